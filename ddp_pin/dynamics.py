@@ -1,0 +1,250 @@
+"""The discrete model of the paper (eqns 6-9): ``x -> x+`` and its Jacobians, from Pinocchio.
+
+State ``x = (q, q')`` with ``q`` of size ``nq`` and ``q'`` of size ``nv``; deviations ``dx``
+live in the tangent space, size ``2 nv`` (``dq = pin.difference(q_ref, q)``), so continuous
+joints (``nq != nv``) stay right. Jacobians are ``Fx = d x+ / d x`` (2nv x 2nv) and
+``Fu = d x+ / d u`` (2nv x nv), from ``pin.computeABADerivatives`` (``da/dq``, ``da/dq'``,
+``da/du = D^-1``) chained through ``pin.dIntegrate``.
+
+Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
+
+- ``euler`` (the paper's, default): ``q+ = q (+) T q'``, ``q'+ = q' + T a``;
+- ``semi-implicit`` (Crocoddyl's): ``q'+ = q' + T a``, ``q+ = q (+) T q'+``;
+- ``rk4``: classical Runge-Kutta on the continuous dynamics, torque held over the period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ProblemError
+
+INTEGRATORS = ("euler", "semi-implicit", "rk4")
+
+
+class DiscreteModel:
+    """One step of the sampled dynamics of a Pinocchio model, with its Jacobians.
+
+    The object owns a Pinocchio ``Data`` and work arrays: `step` and `derivatives` write
+    into arrays the caller passes (``out``), so a solver can call them once per knot without
+    allocating beyond what Pinocchio's bindings return.
+
+    Args:
+        model: the Pinocchio model (fixed base).
+        dt: sampling period T [s], > 0.
+        integrator: one of ``euler``, ``semi-implicit``, ``rk4``.
+    """
+
+    def __init__(self, model: pin.Model, dt: float, integrator: str = "euler"):
+        if integrator not in INTEGRATORS:
+            raise ProblemError(f"unknown integrator {integrator!r}; valid: {', '.join(INTEGRATORS)}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ProblemError(f"sampling period dt must be > 0 s, got {dt}")
+        self.model = model
+        self.data = model.createData()
+        self.dt = float(dt)
+        self.integrator = integrator
+        self.nq, self.nv = model.nq, model.nv
+        self.nx, self.ndx = model.nq + model.nv, 2 * model.nv
+        #: True when configuration space is a vector space (q (+) dq = q + dq).
+        self.euclidean = model.nq == model.nv
+        nv = self.nv
+        self._I = np.eye(nv)
+        self._dI_dq = np.zeros((nv, nv))
+        self._dI_dv = np.zeros((nv, nv))
+
+    # ----------------------------------------------------------------- state helpers
+    def integrate_q(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """``q (+) dq``: configuration moved by the tangent vector dq, shape (nq,)."""
+        return q + dq if self.euclidean else pin.integrate(self.model, q, dq)
+
+    def difference_q(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """``q1 (-) q0``: tangent vector from q0 to q1, shape (nv,)."""
+        return q1 - q0 if self.euclidean else pin.difference(self.model, q0, q1)
+
+    def state_difference(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
+        """``x1 (-) x0`` in the tangent space, shape (2nv,)."""
+        nq = self.nq
+        return np.concatenate([self.difference_q(x0[:nq], x1[:nq]), x1[nq:] - x0[nq:]])
+
+    def state_integrate(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """``x (+) dx``, shape (nq + nv,)."""
+        nq, nv = self.nq, self.nv
+        return np.concatenate([self.integrate_q(x[:nq], dx[:nv]), x[nq:] + dx[nv:]])
+
+    # ----------------------------------------------------------------- dynamics terms
+    def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Forward dynamics ``q'' = D^-1 (u - h - g)`` [m/s^2 or rad/s^2], shape (nv,)."""
+        return pin.aba(self.model, self.data, q, v, u)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Inertia matrix ``D(q)`` [kg or kg m^2], shape (nv, nv), symmetric."""
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``h(q, q') + g(q)``: Coriolis, centrifugal and gravity [N or N m], shape (nv,)."""
+        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torque ``g(q)`` [N or N m], shape (nv,)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    # ----------------------------------------------------------------- one step
+    def step(self, x: np.ndarray, u: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Next state ``x+`` from state x (nq+nv,) under torque u (nv,) held for one period."""
+        nq = self.nq
+        q, v = x[:nq], x[nq:]
+        if out is None:
+            out = np.empty(self.nx)
+        T = self.dt
+        if self.integrator == "euler":
+            a = pin.aba(self.model, self.data, q, v, u)
+            out[:nq] = self.integrate_q(q, T * v)
+            out[nq:] = v + T * a
+        elif self.integrator == "semi-implicit":
+            a = pin.aba(self.model, self.data, q, v, u)
+            vn = v + T * a
+            out[:nq] = self.integrate_q(q, T * vn)
+            out[nq:] = vn
+        else:
+            self._rk4(q, v, u, out, jac=None)
+        return out
+
+    def derivatives(
+        self, x: np.ndarray, u: np.ndarray, Fx: np.ndarray, Fu: np.ndarray,
+        xnext: np.ndarray | None = None,
+    ) -> None:
+        """Jacobians of `step` at (x, u), written into Fx (2nv, 2nv) and Fu (2nv, nv).
+
+        If ``xnext`` (nq+nv,) is given, the next state is written there too (same cost).
+        """
+        nq, nv, T = self.nq, self.nv, self.dt
+        q, v = x[:nq], x[nq:]
+        m, d = self.model, self.data
+        if self.integrator == "rk4":
+            out = xnext if xnext is not None else np.empty(self.nx)
+            self._rk4(q, v, u, out, jac=(Fx, Fu))
+            return
+        pin.computeABADerivatives(m, d, q, v, u)
+        da_dq, da_dv, Minv = d.ddq_dq, d.ddq_dv, _sym(d.Minv)
+        a = d.ddq
+        if self.integrator == "euler":
+            # q+ = q (+) T v ;  v+ = v + T a
+            if self.euclidean:
+                Fx[:nv, :nv] = self._I
+                Fx[:nv, nv:] = T * self._I
+            else:
+                dI_dq, dI_dv = self._dintegrate(q, T * v)
+                Fx[:nv, :nv] = dI_dq
+                Fx[:nv, nv:] = T * dI_dv
+            Fx[nv:, :nv] = T * da_dq
+            Fx[nv:, nv:] = self._I + T * da_dv
+            Fu[:nv] = 0.0
+            Fu[nv:] = T * Minv
+            if xnext is not None:
+                xnext[:nq] = self.integrate_q(q, T * v)
+                xnext[nq:] = v + T * a
+        else:
+            # v+ = v + T a ;  q+ = q (+) T v+
+            vn = v + T * a
+            Fx[nv:, :nv] = T * da_dq
+            Fx[nv:, nv:] = self._I + T * da_dv
+            Fu[nv:] = T * Minv
+            if self.euclidean:
+                Fx[:nv, :nv] = self._I + T * Fx[nv:, :nv]
+                Fx[:nv, nv:] = T * Fx[nv:, nv:]
+                Fu[:nv] = T * Fu[nv:]
+            else:
+                dI_dq, dI_dv = self._dintegrate(q, T * vn)
+                Fx[:nv, :nv] = dI_dq + T * dI_dv @ Fx[nv:, :nv]
+                Fx[:nv, nv:] = T * dI_dv @ Fx[nv:, nv:]
+                Fu[:nv] = T * dI_dv @ Fu[nv:]
+            if xnext is not None:
+                xnext[:nq] = self.integrate_q(q, T * vn)
+                xnext[nq:] = vn
+
+    # ----------------------------------------------------------------- internals
+    def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = self.model
+        return (
+            pin.dIntegrate(m, q, dq, pin.ArgumentPosition.ARG0),
+            pin.dIntegrate(m, q, dq, pin.ArgumentPosition.ARG1),
+        )
+
+    def _rk4(self, q, v, u, out, jac):
+        """RK4 over one period; with ``jac=(Fx, Fu)`` also the Jacobians by the chain rule.
+
+        Stage i evaluates at ``q_i = q (+) c_i T v_{i-1}``, ``v_i = v + c_i T a_{i-1}``;
+        deviations of q_i are tangent vectors at q_i, chained with ``dIntegrate``.
+        """
+        m, d, T, nv = self.model, self.data, self.dt, self.nv
+        cs = (0.0, 0.5, 0.5, 1.0)
+        ws = (1.0, 2.0, 2.0, 1.0)
+        vs, as_ = [], []
+        # tangent Jacobians of (q_i, v_i, a_i) w.r.t. (dx, du): shape (nv, 2nv + nv)
+        Jq = Jv = Ja = None
+        Jv_list, Ja_list = [], []
+        qi, vi = q, v
+        for i, c in enumerate(cs):
+            if i > 0:
+                step_q = c * T * vs[-1]
+                qi = self.integrate_q(q, step_q)
+                vi = v + c * T * as_[-1]
+                if jac is not None:
+                    if self.euclidean:
+                        Jq = Jq0 + c * T * Jv_list[-1]
+                    else:
+                        dI_dq, dI_dv = self._dintegrate(q, step_q)
+                        Jq = dI_dq @ Jq0 + c * T * dI_dv @ Jv_list[-1]
+                    Jv = Jv0 + c * T * Ja_list[-1]
+            elif jac is not None:
+                Jq0 = np.zeros((nv, 3 * nv))
+                Jq0[:, :nv] = self._I
+                Jv0 = np.zeros((nv, 3 * nv))
+                Jv0[:, nv : 2 * nv] = self._I
+                Jq, Jv = Jq0, Jv0
+            if jac is None:
+                ai = pin.aba(m, d, qi, vi, u).copy()
+            else:
+                pin.computeABADerivatives(m, d, qi, vi, u)
+                ai = d.ddq.copy()
+                Ja = d.ddq_dq @ Jq + d.ddq_dv @ Jv
+                Ja[:, 2 * nv :] += _sym(d.Minv)
+                Jv_list.append(Jv)
+                Ja_list.append(Ja)
+            vs.append(vi)
+            as_.append(ai)
+        vbar = sum(w * vv for w, vv in zip(ws, vs)) / 6.0
+        abar = sum(w * aa for w, aa in zip(ws, as_)) / 6.0
+        out[: self.nq] = self.integrate_q(q, T * vbar)
+        out[self.nq :] = v + T * abar
+        if jac is not None:
+            Fx, Fu = jac
+            Jvbar = sum(w * J for w, J in zip(ws, Jv_list)) / 6.0
+            Jabar = sum(w * J for w, J in zip(ws, Ja_list)) / 6.0
+            if self.euclidean:
+                Jqn = Jq0 + T * Jvbar
+            else:
+                dI_dq, dI_dv = self._dintegrate(q, T * vbar)
+                Jqn = dI_dq @ Jq0 + T * dI_dv @ Jvbar
+            Jvn = Jv0 + T * Jabar
+            Fx[:nv] = Jqn[:, : 2 * nv]
+            Fx[nv:] = Jvn[:, : 2 * nv]
+            Fu[:nv] = Jqn[:, 2 * nv :]
+            Fu[nv:] = Jvn[:, 2 * nv :]
+
+    def rollout(self, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """States from x0 under the torque sequence us (N, nv): shape (N+1, nq+nv)."""
+        N = len(us)
+        xs = np.empty((N + 1, self.nx))
+        xs[0] = x0
+        for k in range(N):
+            self.step(xs[k], us[k], out=xs[k + 1])
+        return xs
+
+
+def _sym(M: np.ndarray) -> np.ndarray:
+    """Full symmetric matrix from Pinocchio's Minv (only its upper triangle is filled)."""
+    return np.triu(M) + np.triu(M, 1).T

@@ -1,0 +1,19 @@
+"""Exceptions of ddp-pin: one root, a few specific kinds that also inherit the built-in."""
+
+from __future__ import annotations
+
+
+class DdpPinError(Exception):
+    """Root of every error ddp-pin raises on purpose."""
+
+
+class RobotError(DdpPinError, ValueError):
+    """A robot description that cannot be used: missing file, bad URDF, bad joint list."""
+
+
+class ProblemError(DdpPinError, ValueError):
+    """A transfer problem whose data are inconsistent (sizes, limits, durations)."""
+
+
+class MissingDependencyError(DdpPinError, ImportError):
+    """An optional package is needed for this feature; the message says what to install."""

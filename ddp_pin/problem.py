@@ -1,0 +1,191 @@
+"""The minimum-energy transfer (paper eqns 10-13) as a validated, frozen problem.
+
+``min L(u) = 1/2 sum_k u_k' R u_k`` over ``N = duration / dt`` torque steps, subject to the
+discrete dynamics, ``u_min <= u_k <= u_max`` and the two-point boundary ``x_0 = (q0, v0)``,
+``x_N = (q_end, v_end)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+
+from .dynamics import INTEGRATORS, DiscreteModel
+from .errors import ProblemError
+from .robot import Robot
+
+
+def _vector(name: str, value, size: int, what: str) -> np.ndarray:
+    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    if arr.size == 1 and size > 1 and name in ("u_min", "u_max"):
+        arr = np.full(size, arr[0])
+    if arr.shape != (size,):
+        raise ProblemError(f"{name} has {arr.size} entries {arr.tolist()}; expected {size} ({what})")
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError(f"{name} = {arr.tolist()} has non-finite entries")
+    return arr
+
+
+@dataclasses.dataclass(frozen=True)
+class TransferProblem:
+    """A rest-to-rest (or given-velocity) transfer of a robot in fixed time.
+
+    Args:
+        robot: the `Robot` (its controlled joints define q and u).
+        q0: start configuration [m or rad], shape (nq,).
+        q_end: goal configuration [m or rad], shape (nq,).
+        duration: transfer time t_sim [s], a whole number of periods dt.
+        dt: sampling period T [s], default 10 ms as in the paper.
+        v0: start velocity [m/s or rad/s], shape (nv,), default 0.
+        v_end: goal velocity, shape (nv,), default 0.
+        u_min: lower torque bounds [N or N m], shape (nv,) or scalar, default -effort limit.
+        u_max: upper torque bounds, shape (nv,) or scalar, default +effort limit.
+        integrator: ``euler`` (paper, default), ``semi-implicit`` or ``rk4``.
+        R: torque weight, shape (nv, nv), symmetric positive definite, default identity.
+    """
+
+    robot: Robot
+    q0: np.ndarray
+    q_end: np.ndarray
+    duration: float
+    dt: float = 0.01
+    v0: np.ndarray | None = None
+    v_end: np.ndarray | None = None
+    u_min: np.ndarray | float | None = None
+    u_max: np.ndarray | float | None = None
+    integrator: str = "euler"
+    R: np.ndarray | None = None
+
+    def __post_init__(self):
+        r = self.robot
+        nq, nv = r.nq, r.nv
+        joints = ", ".join(r.joint_names)
+        setf = functools.partial(object.__setattr__, self)
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ProblemError(f"dt = {self.dt} s: the sampling period must be > 0")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ProblemError(f"duration = {self.duration} s: must be > 0")
+        n_steps = self.duration / self.dt
+        if abs(n_steps - round(n_steps)) > 1e-6 or round(n_steps) < 1:
+            raise ProblemError(
+                f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s "
+                f"({n_steps:.6g} periods); use e.g. {max(1, round(n_steps)) * self.dt:.6g} s"
+            )
+        if self.integrator not in INTEGRATORS:
+            raise ProblemError(
+                f"unknown integrator {self.integrator!r}; valid: {', '.join(INTEGRATORS)}"
+            )
+        setf("q0", _vector("q0", self.q0, nq, f"one per configuration entry of {joints}"))
+        setf("q_end", _vector("q_end", self.q_end, nq, f"one per configuration entry of {joints}"))
+        setf("v0", np.zeros(nv) if self.v0 is None else _vector("v0", self.v0, nv, joints))
+        setf("v_end", np.zeros(nv) if self.v_end is None else _vector("v_end", self.v_end, nv, joints))
+        lo, hi = r.lower_limit, r.upper_limit
+        for label, q in (("q0", self.q0), ("q_end", self.q_end)):
+            bad = [
+                i for i in range(nq)
+                if np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]
+                and not lo[i] - 1e-12 <= q[i] <= hi[i] + 1e-12
+            ]
+            if bad:
+                i = bad[0]
+                raise ProblemError(
+                    f"{label}[{i}] = {q[i]:g} ({_qname(r, i)}) is outside the joint limits "
+                    f"[{lo[i]:g}, {hi[i]:g}]"
+                )
+        effort = r.effort_limit
+        if self.u_max is None or self.u_min is None:
+            missing = [r.joint_names[i] for i in range(nv) if not effort[i] > 0]
+            if missing:
+                raise ProblemError(
+                    f"the URDF gives no effort limit (0) for joints {missing}; give u_min/u_max"
+                )
+        u_max = effort if self.u_max is None else _vector("u_max", self.u_max, nv, joints)
+        u_min = -effort if self.u_min is None else _vector("u_min", self.u_min, nv, joints)
+        bad = np.flatnonzero(u_min > u_max)
+        if bad.size:
+            i = bad[0]
+            raise ProblemError(
+                f"u_min = {u_min[i]:g} > u_max = {u_max[i]:g} for joint {r.joint_names[i]!r}; "
+                "need u_min <= u_max"
+            )
+        setf("u_min", u_min)
+        setf("u_max", u_max)
+        R = np.eye(nv) if self.R is None else np.asarray(self.R, dtype=float)
+        if R.shape != (nv, nv) or not np.allclose(R, R.T) or np.linalg.eigvalsh(R).min() <= 0:
+            raise ProblemError(f"R must be a symmetric positive definite {nv}x{nv} matrix")
+        setf("R", R)
+
+    # ------------------------------------------------------------------ derived data
+    @property
+    def N(self) -> int:
+        """Number of torque steps (N + 1 states)."""
+        return int(round(self.duration / self.dt))
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Initial state (q0, v0), shape (nq + nv,)."""
+        return np.concatenate([self.q0, self.v0])
+
+    @property
+    def x_end(self) -> np.ndarray:
+        """Goal state (q_end, v_end), shape (nq + nv,)."""
+        return np.concatenate([self.q_end, self.v_end])
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sampling instants k T [s], shape (N + 1,)."""
+        return np.arange(self.N + 1) * self.dt
+
+    @functools.cached_property
+    def model(self) -> DiscreteModel:
+        """The discrete model of the robot for this dt and integrator."""
+        return DiscreteModel(self.robot.model, self.dt, self.integrator)
+
+    def cost(self, us: np.ndarray) -> float:
+        """``L(u) = 1/2 sum u' R u`` of a torque sequence (N, nv)."""
+        return 0.5 * float(np.einsum("ki,ij,kj->", us, self.R, us))
+
+    def with_(self, **changes) -> TransferProblem:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def summary(self) -> dict:
+        """JSON-ready description of the problem."""
+        return {
+            "robot": self.robot.name,
+            "joints": list(self.robot.joint_names),
+            "q0": self.q0.tolist(),
+            "q_end": self.q_end.tolist(),
+            "v0": self.v0.tolist(),
+            "v_end": self.v_end.tolist(),
+            "duration": self.duration,
+            "dt": self.dt,
+            "N": self.N,
+            "u_min": self.u_min.tolist(),
+            "u_max": self.u_max.tolist(),
+            "integrator": self.integrator,
+            "R": self.R.tolist(),
+        }
+
+
+def _qname(robot: Robot, iq: int) -> str:
+    m = robot.model
+    for jid in range(1, m.njoints):
+        j = m.joints[jid]
+        if j.idx_q <= iq < j.idx_q + j.nq:
+            return f"joint {m.names[jid]!r}"
+    return "?"
+
+
+def make_problem(
+    robot: Robot,
+    q0: Sequence[float],
+    q_end: Sequence[float],
+    duration: float,
+    **kwargs,
+) -> TransferProblem:
+    """Shorthand for `TransferProblem` (same arguments)."""
+    return TransferProblem(robot, np.asarray(q0, float), np.asarray(q_end, float), duration, **kwargs)
