@@ -1,0 +1,300 @@
+"""Closed-loop simulation of a "real" robot under the sampled PD regulator (paper section 4).
+
+The regulator is designed on the nominal model; the real robot is a second `Robot` whose
+masses or inertias differ (`Robot.with_body_mass`, `with_body_scaled`, `with_payload`).
+It is integrated in continuous time with Pinocchio's ``aba`` on the real model, never
+with the controller's Euler step:
+
+- DAC (eqn 5): the torque ``u^k = regulator.torque(k, x^k)`` is held over ``[kT, (k+1)T)``;
+- ADC: the state is read at each sampling instant ``kT``;
+- ``method="rk4"``: classical Runge-Kutta with ``substeps`` steps per period (error
+  O((T/substeps)^4)); ``method="solve_ivp"``: SciPy's DOP853 with tight tolerances, one
+  call per period (the torque jumps at the sampling instants, so no call crosses one).
+
+Within a period the configuration is written ``q(t) = q^k (+) dq(t)`` and ``(dq, q')`` is
+integrated with ``dq' = q'``. This is exact for the joints of fixed-base arms (revolute,
+prismatic, continuous: one-dof joints whose configuration groups are abelian), so
+continuous joints (``nq != nv``) need no special care.
+
+The run goes on past the transfer for ``settle_time`` (hold phase), where the regulator
+holds the goal. Errors are measured against the reference ``x*`` during the transfer and
+against the goal after it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ProblemError
+from .regulator import Regulator
+from .robot import Robot
+
+SIM_METHODS = ("rk4", "solve_ivp")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    """A closed-loop run of the real robot.
+
+    Attributes:
+        t: sampling instants [s], shape (K+1,), K = N + hold periods.
+        x: measured states (q, q') at those instants, shape (K+1, nq+nv).
+        u: torques applied (saturated) [N or N m], shape (K, nv).
+        u_requested: torques before saturation, shape (K, nv).
+        x_ref: what x is compared with: x* during the transfer, the goal after it,
+            shape (K+1, nq+nv).
+        position_error: ``q (-) q_ref`` [m or rad], shape (K+1, nv).
+        velocity_error: ``q' - q'_ref`` [m/s or rad/s], shape (K+1, nv).
+        tool_error: distance between the real tool and the reference tool [m], (K+1,).
+        n_transfer: number of periods of the transfer, N (``t[N] = t_sim``).
+        u_min: lower torque bounds, shape (nv,).
+        u_max: upper torque bounds, shape (nv,).
+        joint_names: the joints, in the order of q and u.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_requested: np.ndarray
+    x_ref: np.ndarray
+    position_error: np.ndarray
+    velocity_error: np.ndarray
+    tool_error: np.ndarray
+    n_transfer: int
+    u_min: np.ndarray
+    u_max: np.ndarray
+    joint_names: tuple[str, ...]
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """Euclidean norm of the position error at each sample [m or rad], shape (K+1,)."""
+        return np.linalg.norm(self.position_error, axis=1)
+
+    @property
+    def static_error(self) -> np.ndarray:
+        """Position error at the last sample (the end of the hold), shape (nv,)."""
+        return self.position_error[-1].copy()
+
+    @property
+    def final_velocity_error(self) -> np.ndarray:
+        """Velocity at the last sample minus the goal's (0), shape (nv,)."""
+        return self.velocity_error[-1].copy()
+
+    @property
+    def transfer_end_error(self) -> np.ndarray:
+        """Position error at t_sim, shape (nv,)."""
+        return self.position_error[self.n_transfer].copy()
+
+    @property
+    def max_tracking_error(self) -> float:
+        """Largest position error norm during the transfer (samples 0 .. N)."""
+        return float(self.error_norm[: self.n_transfer + 1].max())
+
+    @property
+    def max_torque(self) -> np.ndarray:
+        """Largest |u| per joint over the run [N or N m], shape (nv,)."""
+        return np.abs(self.u).max(axis=0)
+
+    @property
+    def saturated_fraction(self) -> np.ndarray:
+        """Fraction of periods where the requested torque was clipped, per joint (nv,)."""
+        clipped = (self.u_requested > self.u_max) | (self.u_requested < self.u_min)
+        return clipped.mean(axis=0)
+
+    @property
+    def bounds_respected(self) -> bool:
+        """True when every applied torque lies within [u_min, u_max]."""
+        return bool(np.all(self.u >= self.u_min) and np.all(self.u <= self.u_max))
+
+    def summary(self) -> dict:
+        """JSON-ready digest of the run."""
+        return {
+            "joints": list(self.joint_names),
+            "max_tracking_error": self.max_tracking_error,
+            "transfer_end_error": self.transfer_end_error.tolist(),
+            "static_error": self.static_error.tolist(),
+            "final_velocity_error": self.final_velocity_error.tolist(),
+            "max_torque": self.max_torque.tolist(),
+            "saturated_fraction": self.saturated_fraction.tolist(),
+            "bounds_respected": self.bounds_respected,
+        }
+
+
+def _check_real_robot(regulator: Regulator, real_robot: Robot) -> None:
+    m = regulator.model
+    if (real_robot.nq, real_robot.nv) != (m.nq, m.nv):
+        raise ProblemError(
+            f"real robot {real_robot.name!r} has nq = {real_robot.nq}, nv = {real_robot.nv} "
+            f"(joints {list(real_robot.joint_names)}); the regulator was designed for "
+            f"nq = {m.nq}, nv = {m.nv} (joints {list(regulator.joint_names)})"
+        )
+    if tuple(real_robot.joint_names) != tuple(regulator.joint_names):
+        raise ProblemError(
+            f"real robot {real_robot.name!r} has joints {list(real_robot.joint_names)}; the "
+            f"regulator was designed for {list(regulator.joint_names)} (same order needed)"
+        )
+
+
+class _Plant:
+    """Continuous dynamics of the real robot over one sampling period, torque held."""
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self.data = model.createData()
+        self.nq, self.nv = model.nq, model.nv
+        self.euclidean = model.nq == model.nv
+
+    def q_of(self, q0: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return q0 + dq if self.euclidean else pin.integrate(self.model, q0, dq)
+
+    def rhs(self, q0: np.ndarray, y: np.ndarray, u: np.ndarray) -> np.ndarray:
+        nv = self.nv
+        v = y[nv:]
+        a = pin.aba(self.model, self.data, self.q_of(q0, y[:nv]), v, u)
+        return np.concatenate([v, a])
+
+    def period(self, x: np.ndarray, u: np.ndarray, T: float, method: str, substeps: int):
+        nq, nv = self.nq, self.nv
+        q0 = x[:nq]
+        y = np.concatenate([np.zeros(nv), x[nq:]])
+        if method == "rk4":
+            h = T / substeps
+            for _ in range(substeps):
+                k1 = self.rhs(q0, y, u)
+                k2 = self.rhs(q0, y + 0.5 * h * k1, u)
+                k3 = self.rhs(q0, y + 0.5 * h * k2, u)
+                k4 = self.rhs(q0, y + h * k3, u)
+                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        else:
+            from scipy.integrate import solve_ivp
+
+            sol = solve_ivp(
+                lambda _t, yy: self.rhs(q0, yy, u), (0.0, T), y, method="DOP853",
+                rtol=1e-10, atol=1e-12,
+            )
+            if not sol.success:
+                raise ProblemError(f"solve_ivp failed over a period: {sol.message}")
+            y = sol.y[:, -1]
+        return np.concatenate([self.q_of(q0, y[:nv]), y[nv:]])
+
+
+def simulate_closed_loop(
+    regulator: Regulator,
+    real_robot: Robot,
+    *,
+    settle_time: float = 0.5,
+    method: str = "rk4",
+    substeps: int = 20,
+    x0: np.ndarray | None = None,
+) -> ClosedLoopResult:
+    """Run the real robot under the regulator: the transfer, then ``settle_time`` of hold.
+
+    Args:
+        regulator: the `Regulator` (designed on the nominal model).
+        real_robot: the robot that is actually driven; same joints as the nominal one.
+        settle_time: hold time after the transfer [s], >= 0, rounded to whole periods.
+        method: ``rk4`` (fixed step, ``substeps`` per period) or ``solve_ivp`` (DOP853).
+        substeps: RK4 steps per sampling period (``rk4`` only), >= 1.
+        x0: initial state of the real robot, shape (nq+nv,); default the reference's.
+
+    Returns:
+        The `ClosedLoopResult`.
+
+    Raises:
+        ProblemError: a real robot with other joints, a bad method, time or state.
+    """
+    _check_real_robot(regulator, real_robot)
+    if method not in SIM_METHODS:
+        raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ProblemError(f"substeps must be a whole number >= 1, got {substeps}")
+    if not (np.isfinite(settle_time) and settle_time >= 0):
+        raise ProblemError(f"settle_time = {settle_time} s must be >= 0")
+    dm = regulator.model
+    T, N, nq, nv = dm.dt, regulator.N, dm.nq, dm.nv
+    K = N + int(round(settle_time / T))
+    x = np.empty((K + 1, dm.nx))
+    if x0 is None:
+        x[0] = regulator.x_ref[0]
+    else:
+        x0 = np.asarray(x0, float)
+        if x0.shape != (dm.nx,):
+            raise ProblemError(f"x0 has shape {x0.shape}; expected ({dm.nx},) = (nq + nv,)")
+        x[0] = x0
+    u = np.empty((K, nv))
+    u_req = np.empty((K, nv))
+    plant = _Plant(real_robot.model)
+    for k in range(K):
+        u_req[k] = regulator.torque(k, x[k], saturate=False)
+        u[k] = np.clip(u_req[k], regulator.u_min, regulator.u_max)
+        x[k + 1] = plant.period(x[k], u[k], T, method, int(substeps))
+        if not np.all(np.isfinite(x[k + 1])):
+            raise ProblemError(
+                f"the closed loop diverged at t = {(k + 1) * T:.4g} s (non-finite state)"
+            )
+    x_ref = np.empty_like(x)
+    x_ref[: N + 1] = regulator.x_ref
+    x_ref[N + 1 :] = regulator.x_goal
+    perr = np.array([dm.difference_q(x_ref[k, :nq], x[k, :nq]) for k in range(K + 1)])
+    verr = x[:, nq:] - x_ref[:, nq:]
+    tool = np.array(
+        [
+            np.linalg.norm(real_robot.tool_position(x[k, :nq]) - real_robot.tool_position(
+                x_ref[k, :nq]))
+            for k in range(K + 1)
+        ]
+    )
+    return ClosedLoopResult(
+        t=np.arange(K + 1) * T,
+        x=x,
+        u=u,
+        u_requested=u_req,
+        x_ref=x_ref,
+        position_error=perr,
+        velocity_error=verr,
+        tool_error=tool,
+        n_transfer=N,
+        u_min=regulator.u_min.copy(),
+        u_max=regulator.u_max.copy(),
+        joint_names=tuple(regulator.joint_names),
+    )
+
+
+def predicted_static_error(
+    regulator: Regulator, real_robot: Robot, iterations: int = 20
+) -> np.ndarray:
+    """Static error of the hold on the real robot, ``q_f (-) q_end``, shape (nv,).
+
+    At rest the hold law balances the real gravity: ``g_real(q_f) = u_hold - Kp_hold e``
+    with ``e = q_f (-) q_end`` and ``u_hold = g_nominal(q_end)``; solved by Newton from
+    ``e = 0``. For a prismatic vertical axis ``g`` does not depend on q and this is the
+    closed form ``e = -(m_real - m_nominal) g0 / Kp_hold``: a heavier real load sags
+    (e < 0). Saturation is not modelled (compare the result with the bounds).
+
+    Args:
+        regulator: the `Regulator`.
+        real_robot: the real robot (same joints).
+        iterations: Newton iterations at most.
+
+    Raises:
+        ProblemError: a real robot with other joints.
+    """
+    _check_real_robot(regulator, real_robot)
+    m, d = real_robot.model, real_robot.model.createData()
+    nq = regulator.model.nq
+    q_end = regulator.x_goal[:nq]
+    Kp = regulator.Kp_hold
+    e = np.zeros(regulator.nv)
+    for _ in range(iterations):
+        q = q_end + e if nq == m.nv else pin.integrate(m, q_end, e)
+        g = pin.computeGeneralizedGravity(m, d, q).copy()
+        F = g - regulator.u_hold + Kp @ e
+        dg = pin.computeGeneralizedGravityDerivatives(m, d, q)
+        step = np.linalg.solve(dg + Kp, F)
+        e = e - step
+        if np.abs(step).max() <= 1e-14 * (1.0 + np.abs(e).max()):
+            break
+    return e
