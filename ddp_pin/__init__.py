@@ -2,17 +2,35 @@
 
 from .dynamics import INTEGRATORS, DiscreteModel
 from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
+from .problem import TransferProblem, make_problem
+from .regulator import GainFit, Regulator, design_regulator
+from .result import IterationRecord, SolveResult, Status
 from .robot import Robot, known_robot_names, load_robot
+from .simulate import ClosedLoopResult, predicted_static_error, simulate_closed_loop
+from .solver import SolverOptions, solve
 
 __all__ = [
     "INTEGRATORS",
+    "ClosedLoopResult",
     "DdpPinError",
     "DiscreteModel",
+    "GainFit",
+    "IterationRecord",
     "MissingDependencyError",
     "ProblemError",
+    "Regulator",
     "Robot",
     "RobotError",
+    "SolveResult",
+    "SolverOptions",
+    "Status",
+    "TransferProblem",
+    "design_regulator",
     "known_robot_names",
     "load_robot",
+    "make_problem",
+    "predicted_static_error",
+    "simulate_closed_loop",
+    "solve",
 ]
 __version__ = "0.1.0"

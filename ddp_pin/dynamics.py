@@ -38,7 +38,8 @@ class DiscreteModel:
 
     def __init__(self, model: pin.Model, dt: float, integrator: str = "euler"):
         if integrator not in INTEGRATORS:
-            raise ProblemError(f"unknown integrator {integrator!r}; valid: {', '.join(INTEGRATORS)}")
+            valid = ", ".join(INTEGRATORS)
+            raise ProblemError(f"unknown integrator {integrator!r}; valid: {valid}")
         if not (np.isfinite(dt) and dt > 0):
             raise ProblemError(f"sampling period dt must be > 0 s, got {dt}")
         self.model = model
@@ -184,8 +185,13 @@ class DiscreteModel:
         ws = (1.0, 2.0, 2.0, 1.0)
         vs, as_ = [], []
         # tangent Jacobians of (q_i, v_i, a_i) w.r.t. (dx, du): shape (nv, 2nv + nv)
-        Jq = Jv = Ja = None
         Jv_list, Ja_list = [], []
+        if jac is not None:
+            Jq0 = np.zeros((nv, 3 * nv))
+            Jq0[:, :nv] = self._I
+            Jv0 = np.zeros((nv, 3 * nv))
+            Jv0[:, nv : 2 * nv] = self._I
+            Jq, Jv = Jq0, Jv0
         qi, vi = q, v
         for i, c in enumerate(cs):
             if i > 0:
@@ -199,12 +205,6 @@ class DiscreteModel:
                         dI_dq, dI_dv = self._dintegrate(q, step_q)
                         Jq = dI_dq @ Jq0 + c * T * dI_dv @ Jv_list[-1]
                     Jv = Jv0 + c * T * Ja_list[-1]
-            elif jac is not None:
-                Jq0 = np.zeros((nv, 3 * nv))
-                Jq0[:, :nv] = self._I
-                Jv0 = np.zeros((nv, 3 * nv))
-                Jv0[:, nv : 2 * nv] = self._I
-                Jq, Jv = Jq0, Jv0
             if jac is None:
                 ai = pin.aba(m, d, qi, vi, u).copy()
             else:

@@ -23,7 +23,9 @@ def _vector(name: str, value, size: int, what: str) -> np.ndarray:
     if arr.size == 1 and size > 1 and name in ("u_min", "u_max"):
         arr = np.full(size, arr[0])
     if arr.shape != (size,):
-        raise ProblemError(f"{name} has {arr.size} entries {arr.tolist()}; expected {size} ({what})")
+        raise ProblemError(
+            f"{name} has {arr.size} entries {arr.tolist()}; expected {size} ({what})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ProblemError(f"{name} = {arr.tolist()} has non-finite entries")
     return arr
@@ -81,7 +83,8 @@ class TransferProblem:
         setf("q0", _vector("q0", self.q0, nq, f"one per configuration entry of {joints}"))
         setf("q_end", _vector("q_end", self.q_end, nq, f"one per configuration entry of {joints}"))
         setf("v0", np.zeros(nv) if self.v0 is None else _vector("v0", self.v0, nv, joints))
-        setf("v_end", np.zeros(nv) if self.v_end is None else _vector("v_end", self.v_end, nv, joints))
+        v_end = np.zeros(nv) if self.v_end is None else _vector("v_end", self.v_end, nv, joints)
+        setf("v_end", v_end)
         lo, hi = r.lower_limit, r.upper_limit
         for label, q in (("q0", self.q0), ("q_end", self.q_end)):
             bad = [
@@ -188,4 +191,5 @@ def make_problem(
     **kwargs,
 ) -> TransferProblem:
     """Shorthand for `TransferProblem` (same arguments)."""
-    return TransferProblem(robot, np.asarray(q0, float), np.asarray(q_end, float), duration, **kwargs)
+    q0, q_end = np.asarray(q0, float), np.asarray(q_end, float)
+    return TransferProblem(robot, q0, q_end, duration, **kwargs)

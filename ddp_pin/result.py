@@ -35,6 +35,9 @@ class IterationRecord:
         bound_violation: largest excess of a torque over its bounds [N or N m].
         regularization: the mu added to Quu.
         penalty: terminal penalty weight (augmented Lagrangian mu, or the paper's p).
+        step: largest feedforward step max |alpha_k| of the backward pass [N or N m];
+            it vanishes with the gradient of the Lagrangian.
+        updates: multiplier updates made before this iteration (default method).
     """
 
     iteration: int
@@ -46,6 +49,8 @@ class IterationRecord:
     bound_violation: float
     regularization: float
     penalty: float
+    step: float = 0.0
+    updates: int = 0
 
 
 @dataclasses.dataclass

@@ -101,6 +101,16 @@ class Robot:
         """Upper position limits [m or rad], shape (nq,)."""
         return np.array(self.model.upperPositionLimit, dtype=float)
 
+    def units(self) -> tuple[str, ...]:
+        """Unit of each degree of freedom: ``m`` (prismatic) or ``rad``, length nv."""
+        out = []
+        for jid in range(1, self.model.njoints):
+            j = self.model.joints[jid]
+            kind = j.shortname()
+            prismatic = kind.startswith("JointModelP") and "Planar" not in kind
+            out += ["m" if prismatic else "rad"] * j.nv
+        return tuple(out)
+
     def neutral(self) -> np.ndarray:
         """Pinocchio's neutral configuration, shape (nq,)."""
         return pin.neutral(self.model)

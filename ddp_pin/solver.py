@@ -18,8 +18,10 @@ Default method (``method="default"``):
 
 Stopping criteria (default method), checked after each backward pass:
 
-1. converged: the expected decrease of the subproblem is below ``stationarity_tol``
-   (relative to 1 + merit) and ``max |e| <= terminal_tol``;
+1. converged: ``max |e| <= terminal_tol`` and the expected decrease of the subproblem is
+   below ``stationarity_tol`` (relative to 1 + merit). While ``|e|`` is above the
+   tolerance, a subproblem counts as solved (time to update the multiplier) once its
+   expected decrease is below ``1e-3 mu |e|^2``;
 2. infeasible: ``mu`` reached ``mu_max`` and ``max |e|`` fell by less than 1 % over the
    last three multiplier updates; the result is the iterate with the smallest terminal
    error, and the message says which joints fall short and by how much;
@@ -33,7 +35,6 @@ The paper's method (``method="paper"``) is described in `solve` and implemented 
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from collections.abc import Callable
 
@@ -54,11 +55,17 @@ class SolverOptions:
 
     Args:
         method: ``default`` (box DDP + augmented Lagrangian) or ``paper`` (Bestaoui 1991).
+        terminal: ``exact`` (x_N = x_end to terminal_tol, default) or ``penalty`` (the
+            default method with the fixed penalty ``penalty |x_N - x_end|^2`` and no
+            multiplier: the problem Crocoddyl and the paper solve).
         terminal_tol: required max |x_N - x_end| [m, rad, m/s, rad/s] (default method).
         stationarity_tol: relative expected decrease below which a subproblem is solved.
         max_iter: forward passes at most.
         mu0: initial augmented-Lagrangian penalty on the terminal state.
         mu_max: its ceiling.
+        mu_growth: factor applied to mu at each multiplier update (> 1).
+        infeasible_tol: a terminal error that stops falling above this is called
+            infeasible; below it, a floor of numerical precision (status stalled).
         reg0: initial regularisation added to Quu.
         reg_max: largest regularisation before the solve is declared stalled.
         penalty: the paper's terminal penalty p (paper method), J has ``p |x_N - x_end|^2``.
@@ -69,11 +76,14 @@ class SolverOptions:
     """
 
     method: str = "default"
+    terminal: str = "exact"
     terminal_tol: float = 1e-8
     stationarity_tol: float = 1e-12
     max_iter: int = 500
     mu0: float = 1e4
-    mu_max: float = 1e12
+    mu_max: float = 1e10
+    mu_growth: float = 10.0
+    infeasible_tol: float = 1e-6
     reg0: float = 1e-9
     reg_max: float = 1e8
     penalty: float = 1e8
@@ -82,6 +92,8 @@ class SolverOptions:
     line_search_fraction: float = 0.1
 
     def __post_init__(self):
+        if self.terminal not in ("exact", "penalty"):
+            raise ProblemError(f"unknown terminal {self.terminal!r}; valid: exact, penalty")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
         for name in ("terminal_tol", "stationarity_tol", "mu0", "mu_max", "penalty", "paper_tol"):
@@ -96,7 +108,7 @@ class SolverOptions:
 Logger = Callable[[IterationRecord], None]
 
 
-def print_log_header(file=sys.stdout) -> None:
+def print_log_header(file=None) -> None:
     """Print the header of the iteration table (the paper's Table 1 plus diagnostics)."""
     print(
         f"{'iter':>4} {'L(u)':>14} {'rho':>7} {'decrease':>11} {'|x_N-x_end|':>11} "
@@ -106,7 +118,7 @@ def print_log_header(file=sys.stdout) -> None:
     )
 
 
-def print_log_row(rec: IterationRecord, file=sys.stdout) -> None:
+def print_log_row(rec: IterationRecord, file=None) -> None:
     """Print one row of the iteration table."""
     print(
         f"{rec.iteration:>4d} {rec.cost:>14.6f} {rec.rho:>7.4g} {rec.decrease:>11.4e} "
@@ -150,6 +162,7 @@ def solve(
         initial_guess: torques (N, nv) or a previous result to warm-start from; default
             gravity compensation at q0.
         log: called with each `IterationRecord` as it is made (e.g. `print_log_row`).
+        **option_overrides: fields of `SolverOptions` to change (``method="paper"``, ...).
 
     Returns:
         The `SolveResult`; its ``status`` says whether it converged.
@@ -165,8 +178,14 @@ def solve(
                 f"initial guess has shape {us0.shape}; expected (N, nv) = "
                 f"({problem.N}, {problem.robot.nv})"
             )
-    cls = _BoxDdpSolver if options.method == "default" else _PaperSolver
-    return cls(problem, options, log).run(us0)
+    solver = _BoxDdpSolver if options.method == "default" else _PaperSolver
+    if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
+        if options.method == "default" and initial_guess.method == "default":
+            # warm start the terminal multiplier and its penalty too
+            return solver(problem, options, log).run(
+                us0, initial_guess.terminal_multiplier, initial_guess.iterations[-1].penalty
+            )
+    return solver(problem, options, log).run(us0)
 
 
 class _Workspace:
@@ -230,7 +249,7 @@ class _SolverBase:
         return self.dm.state_difference(self.x_end, xN)
 
     def terminal_jacobian(self, xN: np.ndarray) -> np.ndarray | None:
-        """d e / d x_N (tangent), or None when it is the identity."""
+        """D e / d x_N (tangent), or None when it is the identity."""
         if self.euclidean:
             return None
         nv, nq = self.dm.nv, self.dm.nq
@@ -274,14 +293,16 @@ class _SolverBase:
         e = self.terminal_error_vec(xN)
         nv = self.dm.nv
         names = self.p.robot.joint_names
+        units = self.p.robot.units()
         parts = []
         scale = max(np.abs(e).max(), 1e-300)
         for i in np.argsort(-np.maximum(np.abs(e[:nv]), np.abs(e[nv:]))):
             if max(abs(e[i]), abs(e[nv + i])) < 0.01 * scale:
                 continue
+            where = "short of" if _short(e[i], self.p, i) else "past"
             parts.append(
-                f"joint {names[i]!r} ends {abs(e[i]):.4g} {'short of' if _short(e[i], self.p, i) else 'past'} "
-                f"its goal with velocity error {e[nv + i]:+.4g}"
+                f"joint {names[i]!r} ends {abs(e[i]):.4g} {units[i]} {where} its goal, "
+                f"velocity off by {e[nv + i]:+.4g} {units[i]}/s"
             )
         return "; ".join(parts)
 
@@ -297,15 +318,18 @@ def _short(ei: float, p: TransferProblem, i: int) -> bool:
 class _BoxDdpSolver(_SolverBase):
     """Box-constrained DDP with an augmented Lagrangian on the terminal state."""
 
-    def run(self, us0: np.ndarray) -> SolveResult:
+    def run(
+        self, us0: np.ndarray, lam0: np.ndarray | None = None, mu0: float | None = None
+    ) -> SolveResult:
         o, p, w, dm = self.o, self.p, self.w, self.dm
         ndx, nv = dm.ndx, dm.nv
         R = p.R
         w.us[:] = us0
         self.rollout(w.us, 0.0, with_feedback=False)
         w.swap()
-        lam = np.zeros(ndx)
-        mu = o.mu0
+        penalty_only = o.terminal == "penalty"
+        lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
+        mu = 2.0 * o.penalty if penalty_only else (o.mu0 if mu0 is None else float(mu0))
         reg = o.reg0
         e = self.terminal_error_vec(w.xs[-1])
         merit = p.cost(w.us) + lam @ e + 0.5 * mu * e @ e
@@ -315,6 +339,7 @@ class _BoxDdpSolver(_SolverBase):
         eye_nv = np.eye(nv)
         status, message = Status.ITERATION_LIMIT, ""
         least_squares = False  # set once the goal is found out of reach
+        best = None  # (max|e|, xs, us, lam) of the best solved subproblem
         while True:
             # ---------------------------------------------------------- backward pass
             J = self.terminal_jacobian(w.xs[-1])
@@ -361,13 +386,29 @@ class _BoxDdpSolver(_SolverBase):
             if not ok:
                 reg = max(reg * 10, 1e-6)
                 if reg > o.reg_max:
-                    status, message = Status.STALLED, "backward pass failed at maximum regularisation"
+                    status = Status.STALLED
+                    message = "backward pass failed at maximum regularisation"
                     break
                 continue
             expected = -(dV1 + dV2)
             err = float(np.abs(e).max())
-            if expected <= o.stationarity_tol * (1.0 + abs(merit)):
+            if penalty_only or least_squares or err <= o.terminal_tol:
+                solved = expected <= o.stationarity_tol * (1.0 + abs(merit))
+            else:
+                # Inexact subproblem: it is solved well enough once its remaining decrease
+                # is small beside what the next multiplier update changes (~ mu |e|^2 / 2).
+                # (A test relative to the merit would stop too early: after an update the
+                # expected decrease is only ~ mu |e|^2 / 2, tiny beside L near the end.)
+                solved = expected <= 1e-3 * mu * float(e @ e)
+            if solved:
                 # subproblem solved: converged, or update the multiplier
+                if penalty_only:
+                    status = Status.CONVERGED
+                    message = (
+                        f"converged (penalty p = {o.penalty:g}): L = {p.cost(w.us):.10g}, "
+                        f"max|x_N - x_end| = {err:.3g}"
+                    )
+                    break
                 if err <= o.terminal_tol:
                     status = Status.CONVERGED
                     message = (
@@ -378,7 +419,15 @@ class _BoxDdpSolver(_SolverBase):
                 if least_squares:
                     status = Status.INFEASIBLE
                     break
-                if mu >= o.mu_max and len(err_hist) >= 4 and err_hist[-1] > 0.99 * err_hist[-4]:
+                if best is None or err < best[0]:
+                    best = (err, w.xs.copy(), w.us.copy(), lam.copy())
+                stagnant = len(err_hist) >= 4 and err_hist[-1] > 0.99 * min(err_hist[-4:-1])
+                if mu >= o.mu_max and stagnant and best[0] <= o.infeasible_tol:
+                    # a floor of numerical precision, above the requested tolerance
+                    status = Status.STALLED
+                    message = f"terminal error stopped falling at {best[0]:.3g}"
+                    break
+                if mu >= o.mu_max and stagnant:
                     # The goal is out of reach: find the torques that get closest to it
                     # (min L + mu_max/2 |e|^2, no multiplier) and report those.
                     least_squares = True
@@ -386,8 +435,10 @@ class _BoxDdpSolver(_SolverBase):
                     merit = p.cost(w.us) + 0.5 * mu * e @ e
                     continue
                 lam = lam + mu * e
-                if len(err_hist) >= 2 and err_hist[-1] > 0.25 * err_hist[-2]:
-                    mu = min(mu * 10.0, o.mu_max)
+                # The multiplier method converges linearly at the rate 1/(1 + mu sigma),
+                # sigma the smallest eigenvalue of the reachability Gramian: raising mu at
+                # every update makes that rate tend to 0, i.e. superlinear convergence.
+                mu = min(mu * o.mu_growth, o.mu_max)
                 merit = p.cost(w.us) + lam @ e + 0.5 * mu * e @ e
                 continue
             if n_iter >= o.max_iter:
@@ -417,15 +468,17 @@ class _BoxDdpSolver(_SolverBase):
             self.record(
                 cost=p.cost(w.us), merit=merit, rho=a if accepted else 0.0, decrease=decrease,
                 terminal_error=float(np.abs(e).max()), bound_violation=self.bound_violation(w.us),
-                regularization=reg, penalty=mu,
+                regularization=reg, penalty=mu, step=float(np.abs(w.k).max()),
+                updates=len(err_hist),
             )
             if not accepted and reg > o.reg_max:
                 status = Status.STALLED
                 message = "line search failed at maximum regularisation"
                 break
         xs, us = w.xs, w.us
-        if least_squares:
-            status = Status.INFEASIBLE
+        if status is Status.STALLED and best is not None:
+            _, xs, us, lam = best
+        if status is Status.INFEASIBLE:
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
             message = (
                 f"infeasible: the torque bounds do not let the robot reach x_end in "
@@ -469,7 +522,7 @@ class _PaperSolver(_SolverBase):
         self.record(
             cost=p.cost(w.us), merit=J_old, rho=1.0, decrease=float("nan"),
             terminal_error=float(np.abs(self.terminal_error_vec(w.xs[-1])).max()),
-            bound_violation=self.bound_violation(w.us), regularization=0.0, penalty=P,
+            bound_violation=self.bound_violation(w.us), regularization=0.0, penalty=P, step=0.0,
         )
         status, message = Status.ITERATION_LIMIT, ""
         c = np.empty(ndx)
@@ -517,8 +570,10 @@ class _PaperSolver(_SolverBase):
                 cost=p.cost(w.us), merit=J_new, rho=rho, decrease=decrease,
                 terminal_error=float(np.abs(self.terminal_error_vec(w.xs[-1])).max()),
                 bound_violation=self.bound_violation(w.us), regularization=0.0, penalty=P,
+                step=float(np.abs(w.k).max()),
             )
-            if decrease <= o.paper_tol * abs(J_new) and abs(J_upd - J_new) <= o.paper_tol * abs(J_new):
+            tol = o.paper_tol * abs(J_new)
+            if decrease <= tol and abs(J_upd - J_new) <= tol:
                 status = Status.CONVERGED
                 break
             J_old = J_upd

@@ -1,0 +1,212 @@
+"""The ``ddp-pin`` command line: ``robots``, ``info``, ``solve``, ``reproduce``, ``play``.
+
+Every subcommand returns an exit code from `main` (0 on success), so tests call
+``main([...])``. Errors of ddp-pin print one line ``ddp-pin: error: ...`` and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DdpPinError
+
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> None:
+    """Options that define a transfer (shared by ``solve`` and ``play``)."""
+    p.add_argument("robot", help="bundled name (cartesian, ma23), example-robot-data name "
+                   "(ur5, panda, ...) or path to a URDF file")
+    p.add_argument("--joints", nargs="+", metavar="NAME",
+                   help="joints to control (the others are locked at neutral)")
+    p.add_argument("--q0", nargs="+", type=float, required=required, metavar="Q",
+                   help="start configuration [m or rad], one value per joint")
+    p.add_argument("--qf", nargs="+", type=float, required=required, metavar="Q",
+                   help="goal configuration [m or rad], one value per joint")
+    p.add_argument("--duration", type=float, required=required, metavar="S",
+                   help="transfer time [s], a whole number of periods")
+    p.add_argument("--dt", type=float, default=0.01, metavar="S",
+                   help="sampling period [s] (default 0.01)")
+    p.add_argument("--umin", nargs="+", type=float, metavar="U",
+                   help="lower torque bounds [N or N m]: one value for all joints or one "
+                        "per joint (default: -URDF effort limit)")
+    p.add_argument("--umax", nargs="+", type=float, metavar="U",
+                   help="upper torque bounds (default: URDF effort limit)")
+    p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler",
+                   help="discretisation (default euler, the paper's)")
+    p.add_argument("--method", choices=["default", "paper"], default="default",
+                   help="default: exact terminal state and bounds; paper: Bestaoui 1991")
+    p.add_argument("--penalty", type=float, default=1e8,
+                   help="terminal penalty p of the paper method (default 1e8)")
+    p.add_argument("--terminal-tol", type=float, default=1e-8,
+                   help="max |x_N - x_end| of the default method (default 1e-8)")
+    p.add_argument("--max-iter", type=int, default=500, help="iterations at most (default 500)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ddp-pin",
+        description="Minimum-energy point-to-point motion of robot arms by DDP (Bestaoui 1991).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("robots", help="list the robots known by name")
+
+    p = sub.add_parser("info", help="load robots and print their models")
+    p.add_argument("robots", nargs="*", default=["cartesian", "ma23"],
+                   help="robots to describe (default: the bundled ones)")
+    p.add_argument("--joints", nargs="+", metavar="NAME", help="joints to control")
+
+    p = sub.add_parser("solve", help="solve a minimum-energy transfer")
+    _add_transfer_options(p)
+    p.add_argument("--out", type=Path, metavar="FILE", help="write the result (.json or .npz)")
+    p.add_argument("--quiet", action="store_true", help="no iteration table")
+
+    p = sub.add_parser("reproduce", help="run every experiment of the paper")
+    p.add_argument("--out", type=Path, default=Path("reproduction"), metavar="DIR",
+                   help="output folder (default ./reproduction)")
+    p.add_argument("--quick", action="store_true",
+                   help="a reduced, fast set of experiments (for tests)")
+    p.add_argument("--no-html", action="store_true", help="skip the meshcat playback pages")
+
+    p = sub.add_parser("play", help="meshcat playback of a transfer and its perturbed loads")
+    p.add_argument("robot", help="robot name or URDF, or a RESULT.json written by solve")
+    p.add_argument("--joints", nargs="+", metavar="NAME")
+    p.add_argument("--q0", nargs="+", type=float, metavar="Q")
+    p.add_argument("--qf", nargs="+", type=float, metavar="Q")
+    p.add_argument("--duration", type=float, metavar="S")
+    p.add_argument("--dt", type=float, default=0.01, metavar="S")
+    p.add_argument("--umin", nargs="+", type=float, metavar="U")
+    p.add_argument("--umax", nargs="+", type=float, metavar="U")
+    p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler")
+    p.add_argument("--method", choices=["default", "paper"], default="default")
+    p.add_argument("--loads", nargs="+", type=float, metavar="KG",
+                   help="masses of the perturbed robots: on the Cartesian arm the third axis "
+                        "plus load (default 2 6, nominal 4); elsewhere a payload at the tool "
+                        "(default -1 1 kg)")
+    p.add_argument("--html", type=Path, metavar="FILE",
+                   help="write a self-contained page and exit (default: serve until Ctrl-C)")
+    p.add_argument("--port", type=int, default=None, help="port of the live server")
+    return parser
+
+
+def _bounds(values: list[float] | None) -> np.ndarray | float | None:
+    if values is None:
+        return None
+    return values[0] if len(values) == 1 else np.asarray(values, float)
+
+
+def build_problem(args: argparse.Namespace):
+    """The `TransferProblem` described by the transfer options."""
+    from .problem import make_problem
+    from .robot import load_robot
+
+    robot = load_robot(args.robot, joints=args.joints)
+    for name in ("q0", "qf", "duration"):
+        if getattr(args, name) is None:
+            raise DdpPinError(f"--{name} is required to define the transfer of {args.robot!r}")
+    return make_problem(
+        robot, args.q0, args.qf, args.duration, dt=args.dt,
+        u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
+    )
+
+
+def _cmd_robots(args) -> int:
+    from .robot import BUNDLED_ROBOTS, EXAMPLE_ROBOTS
+
+    print("bundled:", ", ".join(BUNDLED_ROBOTS))
+    print("example-robot-data:", ", ".join(sorted(EXAMPLE_ROBOTS)))
+    print("or a path to a URDF file")
+    return EXIT_OK
+
+
+def _cmd_info(args) -> int:
+    from .robot import load_robot
+
+    for name in args.robots:
+        print(load_robot(name, joints=args.joints).describe())
+    return EXIT_OK
+
+
+def _cmd_solve(args) -> int:
+    from .solver import SolverOptions, print_log_header, print_log_row, solve
+
+    problem = build_problem(args)
+    options = SolverOptions(
+        method=args.method, penalty=args.penalty, terminal_tol=args.terminal_tol,
+        max_iter=args.max_iter,
+    )
+    print(
+        f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
+        f"{args.integrator}, method {args.method}"
+    )
+    if not args.quiet:
+        print_log_header()
+    res = solve(problem, options, log=None if args.quiet else print_log_row)
+    print_summary(problem, res)
+    if args.out is not None:
+        res.save(args.out)
+        print(f"wrote {args.out}")
+    return EXIT_OK if res.converged else EXIT_NOT_CONVERGED
+
+
+def print_summary(problem, res, file=None) -> None:
+    """A few lines: status, cost, terminal error, peak torque against the bounds."""
+    print(res.message, file=file)
+    print(
+        f"cost L = {res.cost:.6f}, max|x_N - x_end| = {res.terminal_error:.3g}, "
+        f"{len(res.iterations)} iterations, {res.solve_time:.3f} s",
+        file=file,
+    )
+    for i, name in enumerate(problem.robot.joint_names):
+        print(
+            f"  {name:<22s} torque in [{res.u[:, i].min():9.3f}, {res.u[:, i].max():9.3f}]"
+            f"  bounds [{problem.u_min[i]:g}, {problem.u_max[i]:g}]",
+            file=file,
+        )
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    summary = reproduce(args.out, quick=args.quick, html=not args.no_html)
+    failed = [c for c in summary if not c["holds"]]
+    print(f"{len(summary) - len(failed)} of {len(summary)} checks hold; see {args.out}/report.md")
+    return EXIT_OK
+
+
+def _cmd_play(args) -> int:
+    from .view import play_command
+
+    return play_command(args)
+
+
+COMMANDS = {
+    "robots": _cmd_robots,
+    "info": _cmd_info,
+    "solve": _cmd_solve,
+    "reproduce": _cmd_reproduce,
+    "play": _cmd_play,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except DdpPinError as exc:
+        print(f"ddp-pin: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("ddp-pin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

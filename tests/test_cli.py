@@ -1,0 +1,66 @@
+import json
+
+import pytest
+
+from ddp_pin.cli import main
+
+SMALL = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5",
+         "--duration", "0.4"]
+
+
+def test_solve_writes_json_and_exits_0(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", *SMALL, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "L(u)" in text and "converged" in text
+    d = json.loads(out.read_text())
+    for key in ("cost", "t", "x", "u", "alpha", "beta", "terminal_error", "status", "iterations"):
+        assert key in d
+    assert d["status"] == "converged" and d["terminal_error"] <= 1e-8
+    assert abs(d["cost"] - 205618.526) < 0.01
+    assert len(d["u"]) == 40 and len(d["x"]) == 41 and len(d["beta"][0][0]) == 6
+
+
+def test_solve_npz_and_paper_method(tmp_path, capsys):
+    out = tmp_path / "r.npz"
+    assert main(["solve", *SMALL, "--method", "paper", "--out", str(out), "--quiet"]) == 0
+    assert out.exists()
+    assert "paper method converged" in capsys.readouterr().out
+
+
+def test_infeasible_exits_nonzero_and_still_writes(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    args = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "1", "1", "1",
+            "--duration", "0.4", "--quiet", "--out", str(out)]
+    assert main(args) == 1
+    assert "infeasible" in capsys.readouterr().out
+    assert json.loads(out.read_text())["status"] == "infeasible"
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (["--q0", "0.1", "0.1"], "q0 has 2 entries"),
+        (["--qf", "0.5", "0.5", "3"], "outside the joint limits"),
+        (["--umin", "50", "--umax", "10"], "u_min = 50 > u_max = 10"),
+        (["--dt", "-0.01"], "dt = -0.01"),
+        (["--duration", "0.405"], "not a whole number of periods"),
+        (["--joints", "x", "wrist"], "unknown joint"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, change, match):
+    args = ["solve", *SMALL, *change]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_unknown_robot(capsys):
+    assert main(["info", "r2d2"]) == 2
+    assert "unknown robot 'r2d2'" in capsys.readouterr().err
+
+
+def test_info_prints_both_robots(capsys):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "robot 'cartesian'" in out and "robot 'ma23'" in out

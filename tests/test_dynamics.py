@@ -1,0 +1,105 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ddp_pin import DiscreteModel, ProblemError, load_robot
+from ddp_pin.dynamics import INTEGRATORS
+
+
+def random_state(model, rng):
+    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    q = pin.randomConfiguration(model, np.maximum(lo, -2.0), np.minimum(hi, 2.0))
+    return np.concatenate([q, rng.normal(size=model.nv)])
+
+
+def test_cartesian_euler_step_is_the_papers_linear_model(cartesian):
+    """Eqns 6-9: x+ = E x + G u + d with E, G, d constant for the Cartesian arm (1e-12)."""
+    T = 0.01
+    dm = DiscreteModel(cartesian.model, T, "euler")
+    D = np.diag([8.0, 6.0, 4.0])
+    g = np.array([0.0, 0.0, 4 * 9.81])
+    E = np.block([[np.eye(3), T * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    G = np.vstack([np.zeros((3, 3)), T * np.linalg.inv(D)])
+    d = np.concatenate([np.zeros(3), -T * np.linalg.solve(D, g)])
+    rng = np.random.default_rng(2)
+    Fx, Fu = np.zeros((6, 6)), np.zeros((6, 3))
+    for _ in range(10):
+        x = np.concatenate([rng.uniform(0, 1.5, 3), rng.normal(size=3)])
+        u = rng.uniform(-100, 100, 3)
+        assert np.allclose(dm.step(x, u), E @ x + G @ u + d, atol=1e-12, rtol=0)
+        dm.derivatives(x, u, Fx, Fu)
+        assert np.allclose(Fx, E, atol=1e-12, rtol=0)
+        assert np.allclose(Fu, G, atol=1e-12, rtol=0)
+        assert np.allclose(dm.mass_matrix(x[:3]), D, atol=1e-12)
+        assert np.allclose(dm.bias(x[:3], x[3:]), g, atol=1e-12)
+
+
+def fd_jacobians(dm, x, u, eps=1e-6):
+    """Central differences through pin.integrate / pin.difference (tangent space)."""
+    Fx = np.zeros((dm.ndx, dm.ndx))
+    Fu = np.zeros((dm.ndx, dm.nv))
+    for i in range(dm.ndx):
+        e = np.zeros(dm.ndx)
+        e[i] = eps
+        xp, xm = dm.step(dm.state_integrate(x, e), u), dm.step(dm.state_integrate(x, -e), u)
+        Fx[:, i] = dm.state_difference(xm, xp) / (2 * eps)
+    for i in range(dm.nv):
+        e = np.zeros(dm.nv)
+        e[i] = eps
+        Fu[:, i] = dm.state_difference(dm.step(x, u - e), dm.step(x, u + e)) / (2 * eps)
+    return Fx, Fu
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("name", ["ma23", "ur5", "double_pendulum_continuous"])
+def test_jacobians_against_central_differences(name, integrator):
+    """Analytic Fx, Fu equal central differences.
+
+    Tolerance: central differences with eps = 1e-6 have truncation error
+    ~ eps^2 |f'''| ~ 1e-12 and round-off ~ 1e-16 |x| / eps ~ 1e-10 (states of order 1);
+    Jacobian entries are O(1), so 1e-7 absolute leaves a wide margin over both while
+    still catching any missing term (which would be O(T) = 1e-2 or O(T^2) = 1e-4).
+    """
+    robot = load_robot(name)
+    dm = DiscreteModel(robot.model, 0.01, integrator)
+    rng = np.random.default_rng(3)
+    Fx, Fu = np.zeros((dm.ndx, dm.ndx)), np.zeros((dm.ndx, dm.nv))
+    xnext = np.zeros(dm.nx)
+    for _ in range(3):
+        x = random_state(robot.model, rng)
+        u = rng.normal(scale=5.0, size=dm.nv)
+        dm.derivatives(x, u, Fx, Fu, xnext=xnext)
+        assert np.allclose(xnext, dm.step(x, u), atol=1e-14)
+        Fx_fd, Fu_fd = fd_jacobians(dm, x, u)
+        assert np.abs(Fx - Fx_fd).max() < 1e-7
+        assert np.abs(Fu - Fu_fd).max() < 1e-7
+
+
+def test_continuous_joint_stays_on_the_circle():
+    robot = load_robot("double_pendulum_continuous")
+    dm = DiscreteModel(robot.model, 0.01, "rk4")
+    x = np.concatenate([pin.neutral(robot.model), [1.0, -2.0]])
+    xs = dm.rollout(x, np.zeros((50, 2)))
+    for q in xs[:, : robot.nq]:
+        assert np.allclose(np.linalg.norm(q.reshape(-1, 2), axis=1), 1.0, atol=1e-12)
+
+
+def test_integrators_converge_to_each_other_as_T_shrinks(ma23):
+    """Euler (first order) approaches RK4 linearly in T: halving T halves the gap."""
+    x0 = np.array([0.1, 0.1, 0.1, 0.0, 0.0, 0.0])
+    u = np.array([5.0, 60.0, 20.0])
+    gaps = []
+    for T in (0.01, 0.005):
+        n = int(round(0.2 / T))
+        ends = {i: DiscreteModel(ma23.model, T, i).rollout(x0, np.tile(u, (n, 1)))[-1]
+                for i in INTEGRATORS}
+        gaps.append(np.abs(ends["euler"] - ends["rk4"]).max())
+    assert 1.7 < gaps[0] / gaps[1] < 2.3
+
+
+def test_bad_model_arguments(ma23):
+    with pytest.raises(ProblemError, match="unknown integrator 'leapfrog'"):
+        DiscreteModel(ma23.model, 0.01, "leapfrog")
+    with pytest.raises(ProblemError, match="dt must be > 0"):
+        DiscreteModel(ma23.model, 0.0)

@@ -1,0 +1,144 @@
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ddp_pin import RobotError, load_robot
+from ddp_pin.robot import known_robot_names
+
+GOOD_LINKS = """
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/>
+    <inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+"""
+
+
+def write(tmp_path, body, name="r.urdf"):
+    path = tmp_path / name
+    path.write_text(f'<?xml version="1.0"?>\n<robot name="t">{body}</robot>')
+    return path
+
+
+def raw(tmp_path, text):
+    path = tmp_path / "raw.urdf"
+    path.write_text(text)
+    return path
+
+
+def joint(name="j1", parent="base", child="l1", jtype="revolute"):
+    return textwrap.dedent(f"""
+      <joint name="{name}" type="{jtype}"><parent link="{parent}"/><child link="{child}"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>""")
+
+
+def test_bundled_robots_load(cartesian, ma23):
+    assert cartesian.joint_names == ("x", "y", "z")
+    assert ma23.joint_names == ("shoulder_azimuth", "shoulder_elevation", "elbow")
+    for r in (cartesian, ma23):
+        assert r.nq == r.nv == 3
+        assert np.allclose(r.effort_limit, 100.0)
+        assert len(r.visual_model.geometryObjects) > 3
+        assert r.model.existFrame(r.tool_frame)
+
+
+def test_cartesian_matches_analytic_model(cartesian):
+    """D = diag(8, 6, 4) kg, h = 0, g = (0, 0, 4 * 9.81) N at random states (exact: 1e-12)."""
+    rng = np.random.default_rng(1)
+    data = cartesian.model.createData()
+    for _ in range(20):
+        q = rng.uniform(0.0, 1.5, 3)
+        v = rng.normal(size=3)
+        M = pin.crba(cartesian.model, data, q)
+        assert np.allclose(np.triu(M) + np.triu(M, 1).T, np.diag([8.0, 6.0, 4.0]), atol=1e-12)
+        nle = pin.nonLinearEffects(cartesian.model, data, q, v)
+        assert np.allclose(nle, [0.0, 0.0, 4 * 9.81], atol=1e-12)
+
+
+def test_example_robot_data_arm_and_subset():
+    ur5 = load_robot("ur5")
+    assert ur5.nv == 6 and len(ur5.visual_model.geometryObjects) >= 6
+    panda = load_robot("panda", joints=[f"panda_joint{i}" for i in range(1, 8)])
+    assert panda.nv == 7 and "panda_finger_joint1" not in panda.joint_names
+
+
+def test_locked_configuration_moves_the_locked_joint():
+    joints = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]
+    a = load_robot("ur5", joints=joints)
+    b = load_robot("ur5", joints=joints, locked_configuration={"wrist_1_joint": 1.0})
+    q = np.zeros(3)
+    assert a.nv == b.nv == 3
+    assert not np.allclose(a.tool_position(q), b.tool_position(q))
+
+
+def test_continuous_joint_robot_has_nq_ne_nv():
+    r = load_robot("double_pendulum_continuous")
+    assert r.nq == 2 * r.nv
+
+
+def test_payload_and_body_mass(cartesian):
+    heavy = cartesian.with_body_mass("z", 6.0)
+    data = heavy.model.createData()
+    g = pin.computeGeneralizedGravity(heavy.model, data, np.full(3, 0.3))
+    assert np.isclose(g[2], 6 * 9.81)
+    loaded = cartesian.with_payload(2.0)
+    g2 = pin.computeGeneralizedGravity(loaded.model, loaded.model.createData(), np.zeros(3))
+    assert np.isclose(g2[2], 6 * 9.81)
+    # the nominal robot is untouched
+    g0 = pin.computeGeneralizedGravity(cartesian.model, cartesian.model.createData(), np.zeros(3))
+    assert np.isclose(g0[2], 4 * 9.81)
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda p: p / "missing.urdf", "does not exist"),
+        (lambda p: raw(p, "<robot><link"), "not valid XML"),
+        (lambda p: write(p, GOOD_LINKS + joint(child="nolink")), "child link 'nolink'"),
+        (
+            lambda p: write(p, '<link name="base"/><link name="l1"/>' + joint()),
+            "has no <inertial>",
+        ),
+        (
+            lambda p: write(
+                p,
+                '<link name="base"/><link name="l1"><inertial><mass value="0"/>'
+                '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                + joint(),
+            ),
+            "mass 0",
+        ),
+        (lambda p: write(p, GOOD_LINKS + joint(jtype="fixed")), "no movable joint"),
+        (lambda p: write(p, GOOD_LINKS + joint(jtype="floating")), "fixed-base"),
+    ],
+    ids=["missing", "not-xml", "missing-link", "no-inertial", "zero-mass", "no-movable",
+         "floating"],
+)
+def test_bad_urdf_gets_a_clear_error(tmp_path, make, match):
+    with pytest.raises(RobotError, match=match):
+        load_robot(make(tmp_path))
+
+
+def test_unknown_names():
+    with pytest.raises(RobotError, match="unknown robot 'r2d2'.*cartesian.*ur5"):
+        load_robot("r2d2")
+    with pytest.raises(RobotError, match="floating base"):
+        load_robot("solo")
+    with pytest.raises(RobotError, match=r"unknown joint\(s\) \['elbow'\]"):
+        load_robot("cartesian", joints=["x", "elbow"])
+
+
+def test_wheel_ships_bundled_robots():
+    """The robots folder is package data: importlib finds it from the installed package."""
+    code = "import ddp_pin; print(ddp_pin.load_robot('cartesian').nv)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd="/", check=True
+    )
+    assert out.stdout.strip() == "3"
+
+
+def test_known_names_listed():
+    names = known_robot_names()
+    assert {"cartesian", "ma23", "ur5", "panda"} <= set(names)

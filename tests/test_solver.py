@@ -1,0 +1,302 @@
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from ddp_pin import ProblemError, load_robot
+from ddp_pin.problem import make_problem
+from ddp_pin.result import SolveResult, Status
+from ddp_pin.solver import SolverOptions, solve
+
+# ----------------------------------------------------------------- independent references
+
+
+def linear_model(T, n=3, masses=(8.0, 6.0, 4.0), g3=4 * 9.81):
+    """The Cartesian arm's exact discrete model x+ = A x + B u + d (eqn 9)."""
+    D = np.diag(masses)
+    A = np.block([[np.eye(n), T * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+    B = np.vstack([np.zeros((n, n)), T * np.linalg.inv(D)])
+    d = np.concatenate([np.zeros(n), -T * np.linalg.solve(D, [0.0, 0.0, g3])])
+    return A, B, d
+
+
+def reachability(A, B, d, x0, x_end, N):
+    """M_k = A^(N-1-k) B stacked as (N, 2n, n), and e = x_end - A^N x0 - sum A^j d."""
+    M = np.empty((N, A.shape[0], B.shape[1]))
+    P = np.eye(A.shape[0])
+    drift = np.zeros(A.shape[0])
+    for k in range(N - 1, -1, -1):
+        M[k] = P @ B
+        drift += P @ d
+        P = A @ P
+    return M, x_end - P @ x0 - drift
+
+
+def closed_form_exact(M, e):
+    """REFERENCE.md 4: u_k = B'(A')^(N-1-k) W^-1 e, W = sum M_k M_k'."""
+    W = np.einsum("kij,klj->il", M, M)
+    nu = np.linalg.solve(W, e)
+    return np.einsum("kji,j->ki", M, nu)
+
+
+def closed_form_penalty(M, e, p):
+    """REFERENCE.md 4: u_k = B'(A')^(N-1-k) (W + I/(2p))^-1 e."""
+    W = np.einsum("kij,klj->il", M, M)
+    nu = np.linalg.solve(W + np.eye(len(e)) / (2 * p), e)
+    return np.einsum("kji,j->ki", M, nu)
+
+
+def box_qp_by_dual_newton(M, e, lo, hi):
+    """min 1/2 sum |u_k|^2 s.t. sum M_k u_k = e, lo <= u <= hi, independently of ddp_pin.
+
+    The dual gives u_k(nu) = clip(M_k' nu, lo, hi); a semismooth Newton iteration on
+    r(nu) = sum M_k u_k(nu) - e = 0 terminates at the exact active set.
+    """
+    nu = np.linalg.solve(np.einsum("kij,klj->il", M, M), e)
+    for _ in range(100):
+        z = np.einsum("kji,j->ki", M, nu)
+        u = np.clip(z, lo, hi)
+        r = np.einsum("kij,kj->i", M, u) - e
+        if np.abs(r).max() < 1e-13:
+            break
+        free = (z > lo) & (z < hi)
+        H = np.einsum("kij,kj,klj->il", M, free.astype(float), M)
+        step = np.linalg.lstsq(H, -r, rcond=None)[0]
+        t = 1.0
+        while t > 1e-10:
+            nu_t = nu + t * step
+            u_t = np.clip(np.einsum("kji,j->ki", M, nu_t), lo, hi)
+            if np.abs(np.einsum("kij,kj->i", M, u_t) - e).max() < np.abs(r).max():
+                break
+            t *= 0.5
+        nu = nu_t
+    return u
+
+
+def slsqp_reference(problem):
+    """SLSQP on the torques with exact sensitivities of x_N (chained Fx, Fu)."""
+    dm = problem.model
+    N, nv, ndx = problem.N, problem.robot.nv, dm.ndx
+    Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
+
+    cache = {}
+
+    def terminal(z):
+        key = z.tobytes()
+        if key in cache:
+            return cache[key]
+        us = z.reshape(N, nv)
+        x = problem.x0.copy()
+        xn = np.empty_like(x)
+        for k in range(N):
+            dm.derivatives(x, us[k], Fx[k], Fu[k], xnext=xn)
+            x = xn.copy()
+        J = np.zeros((ndx, N * nv))
+        P = np.eye(ndx)
+        for k in range(N - 1, -1, -1):
+            J[:, k * nv : (k + 1) * nv] = P @ Fu[k]
+            P = P @ Fx[k]
+        cache.clear()
+        cache[key] = dm.state_difference(problem.x_end, x), J
+        return cache[key]
+
+    from ddp_pin.solver import initial_torques
+
+    z0 = initial_torques(problem).ravel()
+    bounds = list(zip(np.tile(problem.u_min, N), np.tile(problem.u_max, N)))
+    out = minimize(
+        lambda z: (0.5 * z @ z, z), z0, jac=True, method="SLSQP", bounds=bounds,
+        constraints=[
+            {"type": "eq", "fun": lambda z: terminal(z)[0], "jac": lambda z: terminal(z)[1]}
+        ],
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert np.abs(terminal(out.x)[0]).max() < 1e-7, out.message
+    return out.x.reshape(N, nv), out.fun
+
+
+# ----------------------------------------------------------------- the paper's problems
+
+
+def test_large_amplitude_equals_the_closed_form(cartesian):
+    """No bound active: the exact optimum is REFERENCE.md 4's closed form.
+
+    Tolerance 1e-8 relative on L and torques. The cost error of a solution that misses
+    the goal by |e| is about |lambda| |e| with lambda ~ W^-1 e ~ 1e6, so we ask for
+    terminal_tol = 1e-10 to make that error 1e-4 / 1.7e5 < 1e-9.
+    """
+    p = make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.8, u_min=-75, u_max=75)
+    res = solve(p, terminal_tol=1e-10)
+    assert res.status is Status.CONVERGED, res.message
+    M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
+    u_ref = closed_form_exact(M, e)
+    assert np.abs(u_ref).max() < 75  # no bound active indeed
+    L_ref = 0.5 * np.sum(u_ref**2)
+    assert abs(res.cost - L_ref) <= 1e-8 * L_ref
+    assert np.abs(res.u - u_ref).max() <= 1e-8 * np.abs(u_ref).max() * 10
+    assert abs(L_ref - 171717.686) < 1e-3  # REFERENCE.md 2, to the printed digits
+    assert res.terminal_error <= 1e-10
+
+
+def test_penalty_on_the_linear_model_converges_in_one_iteration(cartesian):
+    """Linear model, quadratic cost, no active bound: one DDP iteration is the optimum."""
+    P = 1e4
+    p = make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.8, u_min=-1e4, u_max=1e4)
+    res = solve(p, terminal="penalty", penalty=P)
+    assert res.status is Status.CONVERGED
+    assert len(res.iterations) == 1
+    M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
+    u_ref = closed_form_penalty(M, e, P)
+    assert np.abs(res.u - u_ref).max() <= 1e-9 * np.abs(u_ref).max()
+    # the miss predicted by REFERENCE.md 4: -(I + 2 p W)^-1 e
+    W = np.einsum("kij,klj->il", M, M)
+    miss = -np.linalg.solve(np.eye(6) + 2 * P * W, e)
+    assert np.allclose(p.model.state_difference(p.x_end, res.x[-1]), miss, atol=1e-9)
+    assert res.terminal_error > 0.1  # REFERENCE.md 2: a penalty misses at this scale
+
+
+def test_small_amplitude_equals_the_box_qp_optimum(cartesian):
+    """Bound active on axis 1: the optimum is that of a convex QP, solved here by dual Newton."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, terminal_tol=1e-10)
+    assert res.status is Status.CONVERGED, res.message
+    M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
+    assert np.abs(closed_form_exact(M, e)[:, 0]).max() > 117  # unconstrained peak 117 N
+    u_ref = box_qp_by_dual_newton(M, e, p.u_min, p.u_max)
+    L_ref = 0.5 * np.sum(u_ref**2)
+    assert abs(res.cost - L_ref) <= 1e-8 * L_ref
+    assert abs(L_ref - 205618.526) < 5e-3  # REFERENCE.md 2 (printed digits)
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+    assert np.isclose(np.abs(res.u[:, 0]).max(), 100.0)  # the bound is active
+    assert res.terminal_error <= 1e-10
+    # the default tolerance is 1e-8
+    assert solve(p).terminal_error <= 1e-8
+
+
+@pytest.mark.parametrize(
+    "name, joints, q0, qf, duration",
+    [
+        ("ma23", None, [0.1] * 3, [0.5] * 3, 0.4),
+        ("ur5", None, [0.1] * 6, [0.5] * 6, 0.5),
+    ],
+)
+def test_nonlinear_arms_agree_with_slsqp(name, joints, q0, qf, duration):
+    """Cost within 1e-6 relative of SLSQP on the same discrete problem; bounds met."""
+    robot = load_robot(name, joints=joints)
+    p = make_problem(robot, q0, qf, duration)
+    res = solve(p, terminal_tol=1e-10)
+    assert res.status is Status.CONVERGED, res.message
+    u_ref, L_ref = slsqp_reference(p)
+    assert abs(res.cost - L_ref) <= 1e-6 * L_ref
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+
+
+def test_bounds_active_on_a_nonlinear_arm(ma23):
+    """Tight bounds on the MA23 elevation: still the SLSQP optimum, never outside the box."""
+    # dt = 20 ms keeps the SLSQP reference (dense, O(n^3) per iteration) to seconds
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, dt=0.02, u_min=-50, u_max=50)
+    res = solve(p, terminal_tol=1e-10)
+    assert res.status is Status.CONVERGED, res.message
+    assert np.isclose(np.abs(res.u).max(), 50.0)  # unconstrained peak is 59 N m
+    assert np.all(np.abs(res.u) <= 50.0)
+    _, L_ref = slsqp_reference(p)
+    assert abs(res.cost - L_ref) <= 1e-6 * L_ref
+
+
+def test_merit_decreases_and_convergence_is_superlinear(cartesian):
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, terminal_tol=1e-10)
+    recs = res.iterations
+    # every accepted step decreases the merit; the merit changes at multiplier updates,
+    # so compare only between them
+    for a, b in zip(recs, recs[1:]):
+        assert b.decrease > 0 and b.rho > 0
+        if a.updates == b.updates:
+            assert b.merit < a.merit
+    # terminal error at each multiplier update: the ratio of successive errors falls
+    ends = [a.terminal_error for a, r in zip(recs, recs[1:]) if r.updates != a.updates]
+    ends.append(recs[-1].terminal_error)
+    ratios = np.array(ends[1:]) / np.array(ends[:-1])
+    assert ratios[-1] < 1e-2 and ratios[-1] < ratios[-3] < 1.0
+    # the gradient (the Newton step max|alpha|) at the last iterations falls with it
+    steps = [r.step for r in recs]
+    assert steps[-1] < 1e-3 * max(steps)
+
+
+def test_infeasible_transfer_is_reported(cartesian):
+    """0.1 -> 1.0 m in 0.4 s at 100 N: the 8 kg axis needs 2 sqrt(0.9 * 8 / 100) = 0.54 s."""
+    p = make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.4)
+    res = solve(p)
+    assert res.status is Status.INFEASIBLE
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+    assert "joint 'x' ends" in res.message and "short of" in res.message
+    assert 0.3 < res.terminal_error < 0.5
+    # the axis at the bound the whole time: bang-bang on x
+    assert np.mean(np.isclose(np.abs(res.u[:, 0]), 100.0)) > 0.9
+
+
+def test_paper_method_behaves_as_its_table_1(cartesian):
+    """The paper's method: J decreases at every iteration, rho is 1 or halved, the goal is
+    only approached (penalty) and the bounds only met in the limit (multipliers)."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, method="paper", penalty=1e8)
+    assert res.status is Status.CONVERGED, res.message
+    recs = res.iterations
+    assert len(recs) >= 5
+    for b in recs[1:]:
+        assert b.decrease > 0
+    assert all(r.rho in (1.0, 0.5, 0.25, 0.125) for r in recs)
+    assert 1e-4 < res.terminal_error < 1e-2  # a penalty misses the goal
+    exact = solve(p)
+    assert exact.terminal_error < 1e-8 < res.terminal_error
+    assert res.bound_violation < 0.1 * recs[1].bound_violation
+
+
+def test_warm_start_from_a_result(cartesian):
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    first = solve(p)
+    again = solve(p, initial_guess=first)
+    assert again.converged and len(again.iterations) <= 3
+    assert abs(again.cost - first.cost) < 1e-6 * first.cost
+
+
+def test_continuous_joint_robot_solves():
+    r = load_robot("double_pendulum_continuous")
+    q0 = np.array([1.0, 0.0, 1.0, 0.0])  # (cos, sin) per joint: angle 0
+    qf = np.array([np.cos(0.5), np.sin(0.5), np.cos(-0.3), np.sin(-0.3)])
+    p = make_problem(r, q0, qf, 0.5, u_min=-20, u_max=20)
+    res = solve(p)
+    assert res.converged, res.message
+    assert res.terminal_error < 1e-8
+
+
+def test_save_and_load_roundtrip(tmp_path, cartesian):
+    res = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4))
+    for suffix in (".json", ".npz"):
+        path = res.save(tmp_path / f"r{suffix}")
+        back = SolveResult.load(path)
+        assert back.status is res.status and back.cost == res.cost
+        assert np.array_equal(back.beta, res.beta) and np.array_equal(back.x, res.x)
+        assert len(back.iterations) == len(res.iterations)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(q0=[0.1, 0.1]), "q0 has 2 entries"),
+        (dict(q0=[0.1, 0.1, 2.0]), r"q0\[2\] = 2 .*outside the joint limits \[0, 1.5\]"),
+        (dict(u_min=[10, 0, 0], u_max=[5, 5, 5]), "u_min = 10 > u_max = 5 for joint 'x'"),
+        (dict(dt=0.0), "dt = 0.0 s"),
+        (dict(duration=0.405), "not a whole number of periods"),
+        (dict(integrator="verlet"), "unknown integrator 'verlet'"),
+    ],
+)
+def test_bad_problems(cartesian, kwargs, match):
+    args = dict(q0=[0.1] * 3, q_end=[0.5] * 3, duration=0.4)
+    args.update(kwargs)
+    with pytest.raises(ProblemError, match=match):
+        make_problem(cartesian, **args)
+
+
+def test_bad_options():
+    with pytest.raises(ProblemError, match="unknown method 'fast'"):
+        SolverOptions(method="fast")
