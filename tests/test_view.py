@@ -1,0 +1,430 @@
+"""ddp_pin.view: the exported page (offline, one frame per period), a real browser, the server."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+import urllib.request
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("meshcat")
+psutil = pytest.importorskip("psutil")
+umsgpack = pytest.importorskip("umsgpack")
+
+from ddp_pin.errors import MissingDependencyError  # noqa: E402
+from ddp_pin.problem import make_problem  # noqa: E402
+from ddp_pin.robot import load_robot  # noqa: E402
+from ddp_pin.solver import solve  # noqa: E402
+from ddp_pin.view import (  # noqa: E402
+    MeshcatServer,
+    Scene,
+    Track,
+    ViewError,
+    build_scene,
+    export_html,
+    jupyter_html,
+    make_tracks,
+    play,
+    serving,
+)
+
+# A colour far from meshcat's blue background, its grey grid and its red/green/blue axes.
+NOMINAL_RGB = (1.0, 0.55, 0.0)
+GHOST_RGB = (0.1, 0.3, 1.0)
+K = 41  # 0.4 s at T = 10 ms: 40 periods, 41 samples
+DT = 0.01
+
+
+def _tracks(robot_name: str) -> list[Track]:
+    r = load_robot(robot_name)
+    s = np.linspace(0.0, 1.0, K)[:, None]
+    if robot_name == "cartesian":
+        q0, q1 = np.full(3, 0.1), np.full(3, 0.5)
+    else:
+        q0 = r.neutral()
+        q1 = q0.copy()
+        q1[:3] += [0.8, -0.6, 0.9]
+    q = q0 + s * (q1 - q0)
+    ghost = q + 0.04 * np.sin(np.pi * s)
+    t = DT * np.arange(K)
+    return [
+        Track("nominal", r, t, q, color=NOMINAL_RGB),
+        Track("load 6 kg", r, t, ghost, color=GHOST_RGB, opacity=0.4),
+    ]
+
+
+@pytest.fixture(scope="module")
+def pages(tmp_path_factory) -> dict[str, tuple[Scene, Path]]:
+    out = tmp_path_factory.mktemp("pages")
+    result = {}
+    for name in ("cartesian", "ur5"):
+        scene = build_scene(_tracks(name))
+        result[name] = (scene, export_html(scene, out / f"{name}.html"))
+    return result
+
+
+def _commands(page: str) -> list[dict]:
+    """The meshcat commands embedded in a static page, decoded."""
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)', page)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+# --------------------------------------------------------------------------------------
+# The page
+
+
+@pytest.mark.parametrize("name", ["cartesian", "ur5"])
+def test_page_is_self_contained(pages, name):
+    scene, path = pages[name]
+    page = path.read_text(encoding="utf-8")
+    assert "MeshCat.Viewer" in page  # the viewer's JavaScript is inline ...
+    assert not re.search(r"""<script[^>]*\bsrc\s*=""", page, re.I)  # ... not loaded
+    # nothing remote: no src/href to another host, no fetch/import/CSS url() of http(s)
+    assert not re.search(r"""\b(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", page, re.I)
+    assert not re.search(r"""\b(?:fetch|import)\s*\(\s*["'`]\s*(?:https?:)?//""", page, re.I)
+    assert not re.search(r"""url\(\s*["']?\s*https?://""", page, re.I)
+    assert not re.search(r"""<link\b""", page, re.I)
+    fetched = re.findall(r"""fetch\(\s*["'`]([a-z]+):""", page)
+    assert fetched and set(fetched) == {"data"}
+
+
+@pytest.mark.parametrize("name", ["cartesian", "ur5"])
+def test_page_has_one_animation_with_one_frame_per_period(pages, name):
+    scene, path = pages[name]
+    cmds = _commands(path.read_text(encoding="utf-8"))
+    anims = [c for c in cmds if c["type"] == "set_animation"]
+    assert len(anims) == 1, "one animation for every robot (a second replaces the first)"
+    clips = anims[0]["animations"]
+    robot = scene.tracks[0].robot
+    moving = [g.name for g in robot.visual_model.geometryObjects if g.parentJoint != 0]
+    for tr in scene.tracks:
+        paths = {f"/ddp-pin/{tr.label}/{g}" for g in moving}
+        assert paths <= {c["path"] for c in clips}, f"every moving visual of {tr.label!r}"
+    for c in clips:
+        clip = c["clip"]
+        # frame rate true to the sampling period: 100 frames per second for T = 10 ms
+        assert clip["fps"] == pytest.approx(1.0 / DT, rel=1e-9)
+        for track in clip["tracks"]:
+            times = [key["time"] for key in track["keys"]]
+            assert times == list(range(K)), "one key per sampling period"
+        duration = (K - 1) / clip["fps"]
+        assert duration == pytest.approx(scene.tracks[0].t[-1], rel=1e-9)  # 0.4 s
+    assert scene.n_frames == K and scene.dt == pytest.approx(DT)
+
+
+def test_page_objects_colours_and_nodes(pages):
+    scene, path = pages["ur5"]
+    cmds = _commands(path.read_text(encoding="utf-8"))
+    objects = {c["path"]: c["object"] for c in cmds if c["type"] == "set_object"}
+    robot = scene.tracks[0].robot
+    for tr in scene.tracks:
+        for g in robot.visual_model.geometryObjects:
+            obj = objects[f"/ddp-pin/{tr.label}/{g.name}"]
+            assert obj["geometries"][0]["type"] == "BufferGeometry"  # trimesh's triangles
+            mat = obj["materials"][0]
+            want = tuple(round(255 * c) for c in tr.color)
+            got = ((mat["color"] >> 16) & 255, (mat["color"] >> 8) & 255, mat["color"] & 255)
+            assert got == want
+            assert mat["opacity"] == pytest.approx(tr.opacity)
+            assert mat["transparent"] == (tr.opacity < 1)
+        assert objects[f"/ddp-pin/{tr.label}/tool path"]["object"]["type"] == "Line"
+    assert {"/ddp-pin/start", "/ddp-pin/goal"} <= set(objects)
+    camera = [c for c in cmds if c["path"] == "/Cameras/default/rotated/<object>"]
+    assert camera and camera[0]["property"] == "position"
+
+
+def test_tracks_are_checked():
+    r = load_robot("cartesian")
+    t = DT * np.arange(5)
+    with pytest.raises(ViewError, match="shape"):
+        Track("a", r, t, np.zeros((5, 2)))
+    with pytest.raises(ViewError, match="'/'"):
+        Track("a/b", r, t, np.zeros((5, 3)))
+    with pytest.raises(ViewError, match="opacity"):
+        Track("a", r, t, np.zeros((5, 3)), opacity=0.0)
+    with pytest.raises(ViewError, match="period"):
+        build_scene([Track("a", r, t, np.zeros((5, 3))), Track("b", r, 2 * t, np.zeros((5, 3)))])
+    with pytest.raises(ViewError, match="differ"):
+        build_scene([Track("a", r, t, np.zeros((5, 3)))] * 2)
+
+
+def test_missing_meshcat_says_what_to_install(monkeypatch):
+    from ddp_pin import view
+
+    monkeypatch.setitem(sys.modules, "meshcat", None)
+    with pytest.raises(MissingDependencyError, match="pip install meshcat"):
+        view._meshcat()
+
+
+def test_jupyter_html_embeds_the_page_without_a_server(pages):
+    scene, _ = pages["cartesian"]
+    before = psutil.Process().children(recursive=True)
+    cell = jupyter_html(scene)
+    assert cell.startswith("<div") and '<iframe srcdoc="' in cell
+    assert "127.0.0.1" not in cell and "&quot;" in cell
+    assert scene._repr_html_() == cell
+    assert psutil.Process().children(recursive=True) == before  # no server started
+
+
+def test_play_writes_the_page_of_a_solved_transfer(tmp_path):
+    r = load_robot("cartesian")
+    res = solve(make_problem(r, [0.1] * 3, [0.5] * 3, 0.4))
+    ghost = (res.t, res.q + 0.02)
+    out = play(res, robot=r, perturbed={"load 6 kg": ghost}, html=tmp_path / "p.html")
+    assert out == tmp_path / "p.html" and out.stat().st_size > 500_000
+    cmds = _commands(out.read_text(encoding="utf-8"))
+    labels = {c["path"].split("/")[2] for c in cmds if c["path"].startswith("/ddp-pin/")}
+    assert {"nominal", "load 6 kg"} <= labels
+    tracks = make_tracks(r, res, {"load 6 kg": ghost})
+    assert tracks[0].opacity == 1 and tracks[1].opacity < 1 and tracks[1].color is not None
+
+
+# --------------------------------------------------------------------------------------
+# A real browser
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no chromium on PATH (.ci/install_browser.sh installs Debian's where apt-get works)",
+)
+
+
+def _screenshot(page: Path, png: Path, netlog: Path | None = None, budget_ms: int = 3000):
+    """Render ``page`` in headless chromium (WebGL on SwiftShader) into ``png``."""
+    with tempfile.TemporaryDirectory() as profile:
+        args = [
+            CHROMIUM, "--headless", "--no-sandbox", "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader", "--no-first-run", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--disable-extensions",
+            f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=800,600",
+            f"--virtual-time-budget={budget_ms}", "--hide-scrollbars",
+        ]
+        if netlog is not None:
+            args.append(f"--log-net-log={netlog}")
+        args.append(page.resolve().as_uri() if page.exists() else str(page))
+        subprocess.run(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=90)
+    assert png.is_file(), f"chromium wrote no screenshot of {page}"
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def _orange(img: np.ndarray) -> np.ndarray:
+    """Mask of the nominal robot's pixels: orange, shaded and seen through the blue ghost.
+
+    Measured: about (160, 112, 96); the background is blue (r < b), the grid grey, the axes
+    and the goal marker thin or small.
+    """
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (r > b + 35) & (r > g + 20)
+
+
+def _with_script(page: Path, out: Path, js: str) -> Path:
+    """A copy of the page that runs ``js`` once the animation is loaded."""
+    script = textwrap.dedent(f"""
+        <script>
+        var __ddp = setInterval(function () {{
+            if (viewer.animator.duration > 0) {{ clearInterval(__ddp); {js}; viewer.set_dirty(); }}
+        }}, 10);
+        </script>
+        """)
+    html = page.read_text(encoding="utf-8")
+    out.write_text(html.replace("</body>", script + "</body>"), encoding="utf-8")
+    return out
+
+
+@needs_chromium
+def test_browser_renders_the_robot_and_its_motion(pages, tmp_path):
+    scene, page = pages["cartesian"]
+    _, ur5_page = pages["ur5"]
+    end = scene.duration
+    variants = {
+        "first": _with_script(page, tmp_path / "first.html",
+                              "viewer.animator.pause(); viewer.animator.seek(0)"),
+        "last": _with_script(page, tmp_path / "last.html",
+                             f"viewer.animator.pause(); viewer.animator.seek({end})"),
+        "hidden": _with_script(page, tmp_path / "hidden.html",
+                               'viewer.animator.pause(); viewer.animator.seek(0); '
+                               'viewer.scene_tree.find(["ddp-pin"]).object.visible = false'),
+        "ur5": _with_script(ur5_page, tmp_path / "ur5.html",
+                            "viewer.animator.pause(); viewer.animator.seek(0)"),
+    }
+    with ThreadPoolExecutor(len(variants)) as pool:
+        jobs = {k: pool.submit(_screenshot, p, tmp_path / f"{k}.png") for k, p in variants.items()}
+        shots = {k: job.result() for k, job in jobs.items()}
+    masks = {k: _orange(img) for k, img in shots.items()}
+    frac = {k: float(m.mean()) for k, m in masks.items()}
+    # The robot is there, and fills a good part of the view; hidden, its colour is gone.
+    assert frac["first"] > 0.02, frac
+    assert frac["hidden"] < 0.001, frac
+    assert frac["ur5"] > 0.01, frac
+    for k in ("first", "ur5"):
+        rows, cols = np.nonzero(masks[k])
+        span = max((rows.max() - rows.min()) / 600, (cols.max() - cols.min()) / 800)
+        assert span > 0.4, f"{k}: robot spans {span:.0%} of the view"
+    # The animation moves it (the carriage goes 0.4 m along x, y and z): frames 0 and K-1
+    # differ, and where they differ is the robot in one or the other.
+    changed = np.abs(shots["first"] - shots["last"]).sum(axis=2) > 40
+    assert changed.mean() > 0.003, changed.mean()
+    robot = masks["first"] | masks["last"]
+    assert (changed & robot).sum() > 0.5 * changed.sum()
+
+
+def _page_requests(netlog: Path) -> list[str]:
+    """URLs of the http(s)/ws requests a page started (not chromium's own background ones)."""
+    data = json.loads(netlog.read_text())
+    start = data["constants"]["logEventTypes"]["URL_REQUEST_START_JOB"]
+    urls = []
+    for e in data["events"]:
+        p = e.get("params", {})
+        if e["type"] == start and p.get("initiator") != "not an origin":
+            if re.match(r"(https?|wss?)://", p.get("url", "")):
+                urls.append(p["url"])
+    return urls
+
+
+@needs_chromium
+def test_browser_page_makes_no_network_request(pages, tmp_path):
+    _, page = pages["ur5"]
+    control = tmp_path / "control.html"
+    control.write_text('<html><body><img src="http://127.0.0.1:9/remote.png"></body></html>')
+    with ThreadPoolExecutor(2) as pool:
+        a = pool.submit(_screenshot, page, tmp_path / "a.png", tmp_path / "a.json")
+        b = pool.submit(_screenshot, control, tmp_path / "b.png", tmp_path / "b.json", 500)
+        a.result(), b.result()
+    # The check sees a remote fetch where there is one ...
+    assert any("127.0.0.1:9" in u for u in _page_requests(tmp_path / "b.json"))
+    # ... and the exported page has none.
+    assert _page_requests(tmp_path / "a.json") == []
+
+
+# --------------------------------------------------------------------------------------
+# The live server
+
+
+def _port_is_free(port: int) -> bool:
+    """Nothing listens on the port, and a new server can bind it (SO_REUSEADDR, as servers
+    do: connections of the test's own clients may linger in TIME_WAIT)."""
+    for host in ("127.0.0.1", "0.0.0.0"):
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, port))
+            except OSError:
+                return False
+    return True
+
+
+def _gone(pid: int, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+async def _scene_over_websocket(port: int) -> list[str]:
+    """Types of the commands the server sends a new client, until 1 s of silence."""
+    import asyncio
+
+    import tornado.websocket
+
+    conn = await tornado.websocket.websocket_connect(f"ws://127.0.0.1:{port}/")
+    types = []
+    try:
+        while True:
+            try:
+                msg = await asyncio.wait_for(conn.read_message(), 1.0)
+            except asyncio.TimeoutError:
+                return types
+            assert msg is not None, "server closed the websocket"
+            types.append(umsgpack.unpackb(msg)["type"])
+    finally:
+        conn.close()
+
+
+def test_live_server_is_loopback_only_and_leaves_nothing(tmp_path):
+    import asyncio
+
+    tracks = _tracks("cartesian")
+    with serving(tracks) as srv:
+        pid, port = srv.pid, int(re.search(r":(\d+)/", srv.url).group(1))
+        assert srv.url == f"http://127.0.0.1:{port}/static/"
+        with urllib.request.urlopen(srv.url, timeout=10) as resp:
+            assert resp.status == 200 and b"MeshCat" in resp.read()
+        with urllib.request.urlopen(srv.url + "main.min.js", timeout=10) as resp:
+            assert resp.status == 200
+        listening = [c.laddr for c in psutil.Process(pid).net_connections("inet")
+                     if c.status == psutil.CONN_LISTEN]
+        assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
+        assert not _port_is_free(port)  # the check sees a server that is there
+        # a client connects: the websocket delivers the scene (2 cartesian robots of 16
+        # visuals each, paths, markers) and the one animation
+        types = asyncio.run(asyncio.wait_for(_scene_over_websocket(port), 30))
+        assert types.count("set_object") >= 2 * 16 + 4 and types.count("set_animation") == 1
+    assert _gone(pid), "the server process survived close"
+    assert _port_is_free(port)
+    assert not [p for p in psutil.Process().children(recursive=True) if p.pid == pid]
+
+
+def test_server_close_is_idempotent():
+    srv = MeshcatServer().start()
+    pid = srv.pid
+    srv.close()
+    srv.close()
+    assert _gone(pid) and srv.pid is None
+
+
+_SERVE = """
+import numpy as np
+from ddp_pin.robot import load_robot
+from ddp_pin.view import Track, serve
+r = load_robot("cartesian")
+q = np.linspace([0.1] * 3, [0.5] * 3, 41)
+serve([Track("nominal", r, 0.01 * np.arange(41), q)])
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
+def test_serve_leaves_no_process_when_stopped(sig):
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SERVE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        line = proc.stdout.readline()
+        url = re.search(r"http://127\.0\.0\.1:(\d+)/static/", line)
+        assert url, f"serve printed {line!r}; stderr: {proc.stderr.read() if not line else ''}"
+        port = int(url.group(1))
+        servers = psutil.Process(proc.pid).children(recursive=True)
+        assert len(servers) == 1
+        with urllib.request.urlopen(url.group(0), timeout=10) as resp:
+            assert resp.status == 200
+        proc.send_signal(getattr(signal, sig))
+        rc = proc.wait(timeout=15)
+        assert rc == (-signal.SIGKILL if sig == "SIGKILL" else 0)
+        # SIGKILL gives no chance to clean up: the server notices its parent is gone.
+        assert _gone(servers[0].pid), f"meshcat server left running after {sig}"
+        assert _port_is_free(port)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
