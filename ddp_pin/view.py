@@ -171,16 +171,17 @@ class Track:
         return np.array([self.robot.tool_position(qk) for qk in self.q])
 
 
-def _trajectory(obj: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(t, q) of a result object (``.t``, ``.q``) or of a (t, q) pair."""
-    if hasattr(obj, "t") and hasattr(obj, "q"):
-        return np.asarray(obj.t, float), np.asarray(obj.q, float)
+def _trajectory(obj: Any, nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t, q) of a result (``.t`` and ``.q``, or ``.x`` whose first nq columns are q)."""
+    if hasattr(obj, "t") and (hasattr(obj, "q") or hasattr(obj, "x")):
+        q = obj.q if hasattr(obj, "q") else np.asarray(obj.x, float)[:, :nq]
+        return np.asarray(obj.t, float), np.asarray(q, float)
     try:
         t, q = obj
     except (TypeError, ValueError):
         raise ViewError(
             f"cannot read a trajectory from {type(obj).__name__}: give an object with .t and "
-            ".q (a SolveResult, a simulation) or a (t, q) pair"
+            ".q or .x (a SolveResult, a ClosedLoopResult) or a (t, q) pair"
         ) from None
     return np.asarray(t, float), np.asarray(q, float)
 
@@ -197,8 +198,9 @@ def make_tracks(
 
     Args:
         robot: the nominal robot (the perturbed ones have the same geometry).
-        nominal: the nominal trajectory: an object with ``.t`` [s] (K,) and ``.q`` (K, nq),
-            such as a `SolveResult`, or a pair (t, q).
+        nominal: the nominal trajectory: an object with ``.t`` [s] (K,) and ``.q`` (K, nq)
+            or ``.x`` (K, nq+nv), such as a `SolveResult` or a `ClosedLoopResult`, or a
+            pair (t, q).
         perturbed: label -> trajectory (same forms), e.g. ``{"load 6 kg": sim}``; shown
             translucent (`GHOST_OPACITY`) in the colours of `PALETTE`.
         nominal_label: label of the nominal track.
@@ -207,10 +209,10 @@ def make_tracks(
     Returns:
         The nominal track first, then the perturbed ones in the mapping's order.
     """
-    t, q = _trajectory(nominal)
+    t, q = _trajectory(nominal, robot.nq)
     tracks = [Track(nominal_label, robot, t, q, color=nominal_color)]
     for i, (label, traj) in enumerate((perturbed or {}).items()):
-        t, q = _trajectory(traj)
+        t, q = _trajectory(traj, robot.nq)
         color = PALETTE[i % len(PALETTE)]
         tracks.append(Track(str(label), robot, t, q, color=color, opacity=GHOST_OPACITY))
     return tracks
@@ -288,10 +290,22 @@ def _rgb_int(rgb: Sequence[float]) -> int:
     return (r << 16) + (g << 8) + b
 
 
-def _material(rgb: Sequence[float], opacity: float):
+def _material(rgb: Sequence[float], opacity: float, layer: int = 0):
+    """Phong material; ``layer`` > 0 draws it just in front of coincident surfaces.
+
+    A ghost that (nearly) coincides with the nominal robot, before their paths diverge,
+    would z-fight with it (stripes); a polygon offset pulls it towards the camera by
+    ``layer`` times 100 depth units (about 1 to 5 mm at 1.5 to 3 m with meshcat's
+    near plane of 1 cm), so it tints the nominal instead.
+    """
     mg = _meshcat().geometry
+    offset = {}
+    if layer:
+        offset = dict(polygonOffset=True, polygonOffsetFactor=-1.0,
+                      polygonOffsetUnits=-100.0 * layer)
     return mg.MeshPhongMaterial(
-        color=_rgb_int(rgb), opacity=opacity, transparent=opacity < 1.0, shininess=30.0
+        color=_rgb_int(rgb), opacity=opacity, transparent=opacity < 1.0, shininess=30.0,
+        **offset,
     )
 
 
@@ -327,12 +341,12 @@ def _primitive_bounds(geom) -> np.ndarray | None:
     return np.stack([-h, h])
 
 
-def _visual_object(go: pin.GeometryObject, color, opacity: float):
+def _visual_object(go: pin.GeometryObject, color, opacity: float, layer: int = 0):
     """(meshcat object or geometry, material, local bounds (2, 3)) of one visual."""
     mg = _meshcat().geometry
     rgb = color if color is not None else tuple(go.meshColor[:3])
     alpha = opacity if color is not None else opacity * float(go.meshColor[3])
-    material = _material(rgb, alpha)
+    material = _material(rgb, alpha, layer)
     mesh_path = go.meshPath
     bounds = _primitive_bounds(go.geometry)
     if bounds is not None:
@@ -475,7 +489,8 @@ def build_scene(
 
     Each robot is drawn from its ``visual_model`` (primitives, and meshes loaded by
     trimesh) under ``/ddp-pin/<label>`` in its track's colour and opacity, with its tool
-    path as a line; the start and goal are small spheres (green, red). The animation has
+    path as a line; the start and goal are small spheres (green, red). Visuals fixed to
+    the world (the base) are drawn once per URDF: the perturbed robots share them. The animation has
     one frame per sampling period and runs at ``1 / dt`` frames per second, so it plays in
     real time; a track shorter than the longest holds its last pose.
 
@@ -516,25 +531,35 @@ def build_scene(
     corners = []
     paths = []
     n_frames = 1
+    drawn_bases = set()
+    layer = 0
     for tr in tracks:
         node = root[tr.label]
         model, gmodel = tr.robot.model, tr.robot.visual_model
         data, gdata = model.createData(), pin.GeometryData(gmodel)
+        # Perturbed robots share the nominal geometry: their visuals fixed to the world
+        # would lie on the nominal's, so they are drawn once.
+        base_drawn = tr.robot.urdf_path in drawn_bases
+        drawn_bases.add(tr.robot.urdf_path)
+        layer += tr.opacity < 1.0
         shapes = []
-        for go in gmodel.geometryObjects:
-            obj, material, bounds = _visual_object(go, tr.color, tr.opacity)
+        for i, go in enumerate(gmodel.geometryObjects):
+            if base_drawn and go.parentJoint == 0:
+                continue
+            obj, material, bounds = _visual_object(go, tr.color, tr.opacity,
+                                                   layer if tr.opacity < 1.0 else 0)
             if isinstance(obj, mg.Object):
                 node[go.name].set_object(obj)
             else:
                 node[go.name].set_object(obj, material)
-            shapes.append((go.name, go.parentJoint, _box_corners(bounds)))
+            shapes.append((i, go.name, go.parentJoint, _box_corners(bounds)))
         frames = np.rint((tr.t - t0) / dt).astype(int)
         n_frames = max(n_frames, int(frames[-1]) + 1)
         for k, qk in zip(frames, tr.q):
             pin.forwardKinematics(model, data, qk)
             pin.updateGeometryPlacements(model, data, gmodel, gdata)
             with animation.at_frame(vis, int(k)) as frame:
-                for i, (name, parent, local) in enumerate(shapes):
+                for i, name, parent, local in shapes:
                     T = gdata.oMg[i].homogeneous
                     corners.append(local @ T[:3, :3].T + T[:3, 3])
                     if parent == 0:  # fixed to the world: one transform, not animated
@@ -936,6 +961,124 @@ def play(
     return None
 
 
+# --------------------------------------------------------------------------------------
+# Closed-loop runs under mis-estimated loads, and the CLI
+
+
+#: the paper's loads on the Cartesian arm: third axis plus load [kg], against a nominal 4.
+CARTESIAN_LOADS = (2.0, 6.0)
+#: default payloads added at the tool of any other robot [kg]; the controller assumes none.
+#: Only added mass: removing 1 kg is impossible on many tools (UR5's last body: 0.19 kg).
+PAYLOADS = (1.0, 2.0)
+
+
+def perturbed_robots(robot: Robot, loads: Sequence[float] | None = None) -> dict[str, Robot]:
+    """The mis-estimated robots of the playback: label -> robot.
+
+    On the Cartesian arm (the paper's tests) the body of the last joint, third axis plus
+    load, weighs ``loads`` kg (default 2 and 6 against the nominal 4). On any other robot
+    a payload of ``loads`` kg is added at the tool (default +1 and +2 kg; a negative one
+    removes mass, as long as the tool's body keeps some).
+    """
+    if robot.name == "cartesian":
+        joint = robot.joint_names[-1]
+        loads = CARTESIAN_LOADS if loads is None else loads
+        return {f"load {m:g} kg": robot.with_body_mass(joint, float(m)) for m in loads}
+    loads = PAYLOADS if loads is None else loads
+    return {f"payload {m:+g} kg": robot.with_payload(float(m)) for m in loads}
+
+
+def closed_loop_tracks(
+    problem,
+    result,
+    loads: Sequence[float] | None = None,
+    *,
+    settle_time: float = 0.5,
+) -> list[Track]:
+    """Tracks of the optimum and of the regulated robots under mis-estimated loads.
+
+    The PD regulator of the solved transfer (`ddp_pin.regulator.design_regulator`, its
+    defaults) drives each robot of `perturbed_robots` (`simulate_closed_loop`, RK4) through
+    the transfer and ``settle_time`` of hold; the nominal optimum then holds its goal.
+
+    Args:
+        problem: the `TransferProblem` solved.
+        result: its `SolveResult`.
+        loads: see `perturbed_robots`.
+        settle_time: hold time after the transfer [s].
+    """
+    import warnings
+
+    from .regulator import design_regulator
+    from .simulate import simulate_closed_loop
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an unstable hold shows in the view
+        regulator = design_regulator(problem, result)
+    runs = {
+        label: simulate_closed_loop(regulator, real, settle_time=settle_time)
+        for label, real in perturbed_robots(problem.robot, loads).items()
+    }
+    return make_tracks(problem.robot, result, runs)
+
+
+def _problem_of_result(summary: dict):
+    """The `TransferProblem` of a saved result's ``problem`` summary."""
+    from .problem import make_problem
+    from .robot import load_robot
+
+    robot = load_robot(summary["robot"], joints=summary.get("joints"))
+    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R")
+    return make_problem(
+        robot, summary["q0"], summary["q_end"], summary["duration"],
+        **{k: summary[k] for k in keys if k in summary},
+    )
+
+
+def play_command(args) -> int:
+    """``ddp-pin play``: solve (or load) a transfer, simulate the loads, show or export.
+
+    Args:
+        args: the parsed options of ``ddp-pin play``: ``robot`` (a robot or a
+            RESULT.json/.npz written by ``solve``), the transfer options (``joints``,
+            ``q0``, ``qf``, ``duration``, ``dt``, ``umin``, ``umax``, ``integrator``,
+            ``method``), ``loads``, ``html`` and ``port``.
+
+    Returns:
+        0, or 1 when the solve did not converge (the page or view is still produced).
+    """
+    from .problem import make_problem
+    from .result import SolveResult
+    from .robot import load_robot
+    from .solver import SolverOptions, solve
+
+    source = Path(args.robot)
+    if source.suffix in (".json", ".npz") and source.is_file():
+        result = SolveResult.load(source)
+        problem = _problem_of_result(result.problem)
+    else:
+        missing = [f"--{n}" for n in ("q0", "qf", "duration") if getattr(args, n, None) is None]
+        if missing:
+            raise ViewError(f"{' '.join(missing)} needed to define the transfer of {args.robot!r}")
+
+        def bound(v):
+            return None if v is None else (v[0] if len(v) == 1 else np.asarray(v, float))
+
+        robot = load_robot(args.robot, joints=getattr(args, "joints", None))
+        problem = make_problem(
+            robot, args.q0, args.qf, args.duration, dt=getattr(args, "dt", 0.01),
+            u_min=bound(getattr(args, "umin", None)), u_max=bound(getattr(args, "umax", None)),
+            integrator=getattr(args, "integrator", "euler"),
+        )
+        result = solve(problem, SolverOptions(method=getattr(args, "method", "default")))
+    print(result.message)
+    tracks = closed_loop_tracks(problem, result, getattr(args, "loads", None))
+    out = play(tracks, html=getattr(args, "html", None), port=getattr(args, "port", None))
+    if out is not None:
+        print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0 if result.converged else 1
+
+
 __all__ = [
     "GHOST_OPACITY",
     "PALETTE",
@@ -944,11 +1087,16 @@ __all__ = [
     "ServerError",
     "Track",
     "ViewError",
+    "CARTESIAN_LOADS",
+    "PAYLOADS",
     "build_scene",
+    "closed_loop_tracks",
     "export_html",
     "jupyter_html",
     "make_tracks",
+    "perturbed_robots",
     "play",
+    "play_command",
     "recording_visualizer",
     "serve",
     "serving",

@@ -131,9 +131,13 @@ def test_page_objects_colours_and_nodes(pages):
     cmds = _commands(path.read_text(encoding="utf-8"))
     objects = {c["path"]: c["object"] for c in cmds if c["type"] == "set_object"}
     robot = scene.tracks[0].robot
-    for tr in scene.tracks:
+    for n, tr in enumerate(scene.tracks):
         for g in robot.visual_model.geometryObjects:
-            obj = objects[f"/ddp-pin/{tr.label}/{g.name}"]
+            path = f"/ddp-pin/{tr.label}/{g.name}"
+            if g.parentJoint == 0 and n > 0:  # the base is drawn once, with the nominal
+                assert path not in objects
+                continue
+            obj = objects[path]
             assert obj["geometries"][0]["type"] == "BufferGeometry"  # trimesh's triangles
             mat = obj["materials"][0]
             want = tuple(round(255 * c) for c in tr.color)
@@ -376,10 +380,12 @@ def test_live_server_is_loopback_only_and_leaves_nothing(tmp_path):
                      if c.status == psutil.CONN_LISTEN]
         assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
         assert not _port_is_free(port)  # the check sees a server that is there
-        # a client connects: the websocket delivers the scene (2 cartesian robots of 16
-        # visuals each, paths, markers) and the one animation
+        # a client connects: the websocket delivers the scene (the nominal's visuals, the
+        # ghost's moving ones, 2 tool paths, start and goal) and the one animation
+        visuals = tracks[0].robot.visual_model.geometryObjects
+        n_objects = len(visuals) + sum(g.parentJoint != 0 for g in visuals) + 4
         types = asyncio.run(asyncio.wait_for(_scene_over_websocket(port), 30))
-        assert types.count("set_object") >= 2 * 16 + 4 and types.count("set_animation") == 1
+        assert types.count("set_object") == n_objects and types.count("set_animation") == 1
     assert _gone(pid), "the server process survived close"
     assert _port_is_free(port)
     assert not [p for p in psutil.Process().children(recursive=True) if p.pid == pid]
@@ -428,3 +434,45 @@ def test_serve_leaves_no_process_when_stopped(sig):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+# --------------------------------------------------------------------------------------
+# ddp-pin play
+
+
+def _labels_and_frames(page: Path) -> tuple[set[str], dict[str, int]]:
+    cmds = _commands(page.read_text(encoding="utf-8"))
+    labels = {c["path"].split("/")[2] for c in cmds if c["path"].startswith("/ddp-pin/")}
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    frames = {}
+    for a in anim["animations"]:
+        label = a["path"].split("/")[2]
+        frames[label] = max(len(t["keys"]) for t in a["clip"]["tracks"])
+    return labels, frames
+
+
+def test_cli_play_html_shows_the_paper_loads(tmp_path, capsys):
+    from ddp_pin.cli import main
+
+    out = tmp_path / "cartesian_playback.html"
+    rc = main(["play", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5",
+               "--duration", "0.4", "--umin", "-100", "--umax", "100", "--html", str(out)])
+    assert rc == 0 and out.is_file()
+    assert f"wrote {out}" in capsys.readouterr().out
+    labels, frames = _labels_and_frames(out)
+    assert {"nominal", "load 2 kg", "load 6 kg", "start", "goal"} <= labels
+    # the optimum: 40 periods; the closed loops: 40 periods and 0.5 s of hold
+    assert frames["nominal"] == 41 and frames["load 6 kg"] == 41 + 50
+
+
+def test_cli_play_result_json(tmp_path, capsys):
+    from ddp_pin.cli import main
+
+    res = tmp_path / "ma23.json"
+    assert main(["solve", "ma23", "--q0", "0", "0.2", "0.5", "--qf", "1", "0.8", "1.2",
+                 "--duration", "0.6", "--quiet", "--out", str(res)]) == 0
+    out = tmp_path / "ma23_playback.html"
+    assert main(["play", str(res), "--html", str(out)]) == 0
+    labels, frames = _labels_and_frames(out)
+    assert {"nominal", "payload +1 kg", "payload +2 kg"} <= labels
+    assert frames["nominal"] == 61
