@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from ddp_pin import design_regulator, make_problem, plots, simulate_closed_loop, solve
+
+
+@pytest.fixture(scope="module")
+def cart_case(cartesian):
+    """The small transfer at T = 50 ms (8 steps: fast), its regulator and a 6 kg run."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, dt=0.05)
+    res = solve(p)
+    reg = design_regulator(p, res)
+    run = simulate_closed_loop(reg, cartesian.with_body_mass("z", 6.0), settle_time=0.2)
+    return p, res, reg, run
+
+
+def _texts(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+@pytest.mark.parametrize(
+    "quantity, unit", [("position", "[m]"), ("velocity", "[m/s]"), ("torque", "[N]")]
+)
+def test_plot_joint_units_and_legend(cart_case, cartesian, quantity, unit):
+    _, res, _, run = cart_case
+    fig = plots.plot_joint({"optimum": res, "6 kg": run}, 2, quantity, units=cartesian)
+    ax = fig.axes[0]
+    assert isinstance(fig, Figure)
+    assert ax.get_xlabel() == "time t [s]" and ax.get_ylabel().endswith(unit)
+    assert _texts(ax)[:2] == ["optimum", "6 kg"]
+    plots.plt.close(fig)
+
+
+def test_torque_bounds_are_dashed_lines(cart_case):
+    _, res, _, _ = cart_case
+    fig = plots.plot_joint(res, 0, "torque")
+    ax = fig.axes[0]
+    dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    levels = sorted(float(ln.get_ydata()[0]) for ln in dashed)
+    assert levels == [-100.0, 100.0]
+    assert any("torque bound" in t for t in _texts(ax))
+    plots.plt.close(fig)
+
+
+def test_revolute_units(ma23):
+    assert plots.unit("torque", "rad") == "N m"
+    assert plots.unit("kp", "rad") == "N m/rad" and plots.unit("kv", "m") == "N s/m"
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    reg = design_regulator(p, solve(p))
+    fig = plots.plot_gains(reg, "kv", units=ma23)
+    assert fig.axes[0].get_ylabel().endswith("[N m s/rad]")
+    plots.plt.close(fig)
+
+
+def test_gains_with_fit_and_r2(cart_case, cartesian):
+    _, _, reg, _ = cart_case
+    fig = plots.plot_gains(reg, "kp", units=cartesian)
+    ax = fig.axes[0]
+    texts = _texts(ax)
+    assert sum("R² = " in t for t in texts) == 3
+    r2 = reg.fit.r2[2, 2]
+    assert f"R² = {r2:.3f}" in texts[5]
+    # the dashed fit is the regulator's least-squares line
+    fit_z = ax.get_lines()[5].get_ydata()
+    assert fit_z[0] == pytest.approx(reg.fit.K0[2, 2])
+    assert ax.get_ylabel().endswith("[N/m]")
+    plots.plt.close(fig)
+
+
+def test_alpha_error_and_sweep(cart_case, tmp_path):
+    _, res, _, run = cart_case
+    fig = plots.plot_alpha(res, joint_names=["x", "y", "z"])
+    assert fig.axes[0].get_ylabel() == "alpha [N]"
+    plots.plt.close(fig)
+    fig = plots.plot_error_norm({"6 kg": run})
+    ax = fig.axes[0]
+    assert np.allclose(ax.get_lines()[0].get_ydata(), run.error_norm)
+    assert any("t_sim" in t for t in _texts(ax))
+    plots.plt.close(fig)
+    fig = plots.plot_sweep([1, 10, 100], [("gain [N/m]", {"a": [1, 2, 3]}),
+                                          ("error [m]", {"b": [3, 2, 1]})], xlabel="W [-]")
+    assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "error [m]"
+    path = plots.save_figure(fig, tmp_path / "sub" / "sweep.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_arguments_say_what_is_valid(cart_case):
+    _, res, reg, _ = cart_case
+    with pytest.raises(ValueError, match="position, velocity, torque"):
+        plots.plot_joint(res, 0, "jerk")
+    with pytest.raises(ValueError, match="kp, kv"):
+        plots.plot_gains(reg, "ki")
+    with pytest.raises(ValueError, match="2 labels for 1"):
+        plots.plot_joint(res, 0, labels=["a", "b"])
+
+
+def test_panels_compose(cart_case):
+    _, res, reg, _ = cart_case
+    fig, axes = plots.panels(2)
+    plots.plot_gains(reg, "kp", ax=axes[0])
+    plots.plot_joint(res, 2, "torque", ax=axes[1])
+    assert len(fig.axes) == 2 and axes[1].get_ylabel().endswith("[N]")
+    plots.plt.close(fig)
