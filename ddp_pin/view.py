@@ -7,7 +7,9 @@ goal as small spheres, one `meshcat.animation.Animation` holding every robot (a 
 ``set_animation`` would replace the first) at one frame per sampling period, and the camera
 framed on the robots. `export_html` writes the scene as one self-contained page;
 `serve` shows it on a meshcat server bound to 127.0.0.1 until Ctrl-C; `jupyter_html` embeds
-it in a notebook cell; `play` is what ``ddp-pin play`` calls.
+it in a notebook cell; `play` does one or the other. `closed_loop_tracks` simulates the
+regulated robot under the mis-estimated loads (`perturbed_robots`), and `play_command`
+is ``ddp-pin play``.
 
 Traps of meshcat 0.3.2 (the newest on PyPI) and Pinocchio's visualiser, and what is done
 here instead:
@@ -79,6 +81,8 @@ CAMERA_FILL = 0.85
 CAMERA_ASPECT = 4.0 / 3.0
 #: elevation of the camera above the horizontal plane [deg].
 CAMERA_ELEVATION = 22.0
+#: preferred azimuth of the camera [deg]: front right, on meshcat's default side (+x).
+CAMERA_AZIMUTH = -30.0
 
 _MESHCAT_HINT = "install it by `pip install meshcat` (ddp-pin's views need meshcat 0.3.2)"
 _TRIMESH_HINT = "install it by `pip install trimesh pycollada` to show mesh geometry"
@@ -444,14 +448,19 @@ def _common_dt(tracks: Sequence[Track], dt: float | None) -> float:
 
 
 def _view_direction(path_extent: np.ndarray) -> np.ndarray:
-    """Unit vector from the centre to the camera: elevated, side-on to the main motion."""
+    """Unit vector from the centre to the camera, `CAMERA_ELEVATION` above the horizon.
+
+    The azimuth, within 90 deg of `CAMERA_AZIMUTH` in steps of 15 deg, shows the tool's
+    motion (start to goal, ``path_extent`` [m], shape (3,)) most side-on; a small
+    penalty per radian away from `CAMERA_AZIMUTH` breaks ties towards it.
+    """
     e = math.radians(CAMERA_ELEVATION)
+    size = float(np.linalg.norm(path_extent))
     best, best_score = None, -np.inf
-    # Prefer meshcat's default side (+x, then towards -y), but look across the motion.
-    for az in np.radians(np.arange(-90.0, 91.0, 15.0)) - math.radians(30.0):
+    for offset in np.radians(np.arange(-90.0, 91.0, 15.0)):
+        az = math.radians(CAMERA_AZIMUTH) + offset
         v = np.array([math.cos(az) * math.cos(e), math.sin(az) * math.cos(e), math.sin(e)])
-        seen = np.linalg.norm(np.cross(path_extent, v))  # motion seen side-on
-        score = seen - 0.05 * np.linalg.norm(path_extent) * abs(az + math.radians(30.0))
+        score = np.linalg.norm(np.cross(path_extent, v)) - 0.05 * size * abs(offset)
         if score > best_score + 1e-12:
             best, best_score = v, score
     return best
