@@ -52,7 +52,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import DdpPinError, MissingDependencyError
-from .robot import Robot
+from .robot import Robot, bundled_robots_dir
 
 ROOT = "ddp-pin"
 LOOPBACK = "127.0.0.1"
@@ -974,7 +974,7 @@ def play(
 # Closed-loop runs under mis-estimated loads, and the CLI
 
 
-#: the paper's loads on the Cartesian arm: third axis plus load [kg], against a nominal 4.
+#: the paper's loads on the bundled arms: last body plus load [kg], against a nominal 4.
 CARTESIAN_LOADS = (2.0, 6.0)
 #: default payloads added at the tool of any other robot [kg]; the controller assumes none.
 #: Only added mass: removing 1 kg is impossible on many tools (UR5's last body: 0.19 kg).
@@ -984,12 +984,13 @@ PAYLOADS = (1.0, 2.0)
 def perturbed_robots(robot: Robot, loads: Sequence[float] | None = None) -> dict[str, Robot]:
     """The mis-estimated robots of the playback: label -> robot.
 
-    On the Cartesian arm (the paper's tests) the body of the last joint, third axis plus
-    load, weighs ``loads`` kg (default 2 and 6 against the nominal 4). On any other robot
-    a payload of ``loads`` kg is added at the tool (default +1 and +2 kg; a negative one
-    removes mass, as long as the tool's body keeps some).
+    On the bundled arms (``cartesian``, ``ma23``: the paper's tests) the body of the last
+    joint, with its load, weighs ``loads`` kg (default 2 and 6 against the nominal 4), as
+    in ``ddp-pin reproduce``. On any other robot a payload of ``loads`` kg is added at the
+    tool (default +1 and +2 kg; a negative one removes mass, as long as the tool's body
+    keeps some).
     """
-    if robot.name == "cartesian":
+    if robot.name in ("cartesian", "ma23") and robot.urdf_path.parent == bundled_robots_dir():
         joint = robot.joint_names[-1]
         loads = CARTESIAN_LOADS if loads is None else loads
         return {f"load {m:g} kg": robot.with_body_mass(joint, float(m)) for m in loads}

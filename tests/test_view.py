@@ -474,5 +474,16 @@ def test_cli_play_result_json(tmp_path, capsys):
     out = tmp_path / "ma23_playback.html"
     assert main(["play", str(res), "--html", str(out)]) == 0
     labels, frames = _labels_and_frames(out)
-    assert {"nominal", "payload +1 kg", "payload +2 kg"} <= labels
+    assert {"nominal", "load 2 kg", "load 6 kg"} <= labels  # the forearm with its load
     assert frames["nominal"] == 61
+
+
+def test_perturbed_robots_elsewhere_add_a_payload_at_the_tool(ur5):
+    from ddp_pin.view import perturbed_robots
+
+    robots = perturbed_robots(ur5)
+    assert list(robots) == ["payload +1 kg", "payload +2 kg"]
+    total = sum(ur5.model.inertias[i].mass for i in range(1, ur5.model.njoints))
+    for m, r in zip((1.0, 2.0), robots.values()):
+        got = sum(r.model.inertias[i].mass for i in range(1, r.model.njoints))
+        assert got == pytest.approx(total + m, rel=1e-12)
