@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from . import _core
 from .errors import ProblemError
 
 INTEGRATORS = ("euler", "semi-implicit", "rk4")
@@ -51,7 +52,15 @@ class DiscreteModel:
         #: True when configuration space is a vector space (q (+) dq = q + dq).
         self.euclidean = model.nq == model.nv
         nv = self.nv
+        #: True when `derivatives_raw` and `jacobians_from_raw` apply (compiled fast path).
+        self.fast = self.euclidean and integrator in ("euler", "semi-implicit")
+        self._semi = integrator == "semi-implicit"
         self._I = np.eye(nv)
+        # Pinocchio 4 fills the whole of Minv in computeABADerivatives; check once.
+        d = model.createData()
+        q = pin.neutral(model)
+        pin.computeABADerivatives(model, d, q, np.zeros(nv), np.zeros(nv))
+        self._minv_full = bool(np.allclose(d.Minv, d.Minv.T))
         self._dI_dq = np.zeros((nv, nv))
         self._dI_dv = np.zeros((nv, nv))
 
@@ -129,8 +138,8 @@ class DiscreteModel:
             self._rk4(q, v, u, out, jac=(Fx, Fu))
             return
         pin.computeABADerivatives(m, d, q, v, u)
-        da_dq, da_dv, Minv = d.ddq_dq, d.ddq_dv, _sym(d.Minv)
-        a = d.ddq
+        da_dq, da_dv, a = d.ddq_dq, d.ddq_dv, d.ddq
+        Minv = d.Minv if self._minv_full else _sym(d.Minv)
         if self.integrator == "euler":
             # q+ = q (+) T v ;  v+ = v + T a
             if self.euclidean:
@@ -165,6 +174,27 @@ class DiscreteModel:
             if xnext is not None:
                 xnext[:nq] = self.integrate_q(q, T * vn)
                 xnext[nq:] = vn
+
+    def derivatives_raw(
+        self, k: int, q: np.ndarray, v: np.ndarray, u: np.ndarray, x: np.ndarray,
+        xnext: np.ndarray, raw: np.ndarray,
+    ) -> None:
+        """Fast path (`fast` models): next state into xnext, ABA derivatives into raw[k].
+
+        ``q``, ``v`` are views of ``x`` (the caller keeps them, to save the slicing);
+        raw has shape (N, 3, nv, nv): ``da/dq``, ``da/dq'`` and ``D^-1`` at each knot;
+        `jacobians_from_raw` turns them into Fx, Fu for all knots at once.
+        """
+        d = self.data
+        pin.computeABADerivatives(self.model, d, q, v, u)
+        _core.store_euler_step(
+            k, self._semi, self.dt, x, d.ddq, d.ddq_dq, d.ddq_dv,
+            d.Minv if self._minv_full else _sym(d.Minv), raw, xnext,
+        )
+
+    def jacobians_from_raw(self, raw: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
+        """Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) from the raw derivatives of every knot."""
+        _core.assemble_euler_jacobians(self._semi, self.dt, raw, Fx, Fu)
 
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

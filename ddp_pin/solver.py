@@ -21,7 +21,7 @@ Stopping criteria (default method), checked after each backward pass:
 1. converged: ``max |e| <= terminal_tol`` and the expected decrease of the subproblem is
    below ``stationarity_tol`` (relative to 1 + merit). While ``|e|`` is above the
    tolerance, a subproblem counts as solved (time to update the multiplier) once its
-   expected decrease is below ``1e-3 mu |e|^2``;
+   expected decrease is below ``subproblem_tol mu |e|^2``;
 2. infeasible: ``mu`` reached ``mu_max`` and ``max |e|`` fell by less than 1 % over the
    last three multiplier updates; the result is the iterate with the smallest terminal
    error, and the message says which joints fall short and by how much;
@@ -41,6 +41,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from . import _core
 from .boxqp import box_qp
 from .errors import ProblemError
 from .problem import TransferProblem
@@ -64,6 +65,8 @@ class SolverOptions:
         mu0: initial augmented-Lagrangian penalty on the terminal state.
         mu_max: its ceiling.
         mu_growth: factor applied to mu at each multiplier update (> 1).
+        subproblem_tol: while ``|e|`` is above the tolerance, a subproblem is solved once
+            its expected decrease is below ``subproblem_tol mu |e|^2``.
         infeasible_tol: a terminal error that stops falling above this is called
             infeasible; below it, a floor of numerical precision (status stalled).
         reg0: initial regularisation added to Quu.
@@ -73,6 +76,8 @@ class SolverOptions:
         paper_tol: the paper method stops when the relative decrease is below this.
         line_search_fraction: accept a step when the actual decrease is at least this
             fraction of the expected one (default method).
+        compiled: use the numba kernels of `ddp_pin._core` (default when numba is
+            installed); False runs the plain numpy reference implementation.
     """
 
     method: str = "default"
@@ -84,12 +89,14 @@ class SolverOptions:
     mu_max: float = 1e10
     mu_growth: float = 10.0
     infeasible_tol: float = 1e-6
+    subproblem_tol: float = 1e-3
     reg0: float = 1e-9
     reg_max: float = 1e8
     penalty: float = 1e8
     paper_c: float = 0.0
     paper_tol: float = 1e-7
     line_search_fraction: float = 0.1
+    compiled: bool = _core.HAVE_NUMBA
 
     def __post_init__(self):
         if self.terminal not in ("exact", "penalty"):
@@ -188,26 +195,88 @@ def solve(
     return solver(problem, options, log).run(us0)
 
 
+def _backward_pass_numpy(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
+    """Reference implementation of `ddp_pin._core.backward_pass` in plain numpy.
+
+    Gauss-Newton Q terms, box QP per knot (unconstrained solve first), feedback rows zero
+    on clamped controls, value update; returns ``(dV1, dV2, ok)``.
+    """
+    N, ndx, nv = Fu.shape
+    Vx, Vxx = Vx_N.copy(), Vxx_N.copy()
+    eye_nv = np.eye(nv)
+    dV1 = dV2 = 0.0
+    for k in range(N - 1, -1, -1):
+        A, B, u = Fx[k], Fu[k], us[k]
+        Qx = A.T @ Vx
+        Qu = R @ u + B.T @ Vx
+        FuV = B.T @ Vxx
+        Quu = R + FuV @ B
+        Qux = FuV @ A
+        Qxx = A.T @ Vxx @ A
+        H = Quu + reg * eye_nv
+        lo, hi = u_min - u, u_max - u
+        try:
+            sol = np.linalg.solve(H, np.column_stack([Qu, Qux]))
+        except np.linalg.LinAlgError:
+            return dV1, dV2, False
+        kk = -sol[:, 0]
+        if np.all(kk >= lo) and np.all(kk <= hi):
+            KK = -sol[:, 1:]
+        else:
+            kk, free, L = box_qp(H, Qu, lo, hi, x0=kff[k])
+            KK = np.zeros((nv, ndx))
+            if free.any():
+                KK[free] = -np.linalg.solve(L @ L.T, Qux[free])
+        kff[k] = kk
+        K[k] = KK
+        Vx = Qx + KK.T @ (Quu @ kk) + KK.T @ Qu + Qux.T @ kk
+        Vxx = Qxx + KK.T @ Quu @ KK + KK.T @ Qux + Qux.T @ KK
+        Vxx = 0.5 * (Vxx + Vxx.T)
+        dV1 += kk @ Qu
+        dV2 += 0.5 * kk @ Quu @ kk
+    return dV1, dV2, True
+
+
+class _Trajectory:
+    """States, torques and Jacobians of one rollout, with per-knot views made once."""
+
+    def __init__(self, N: int, nq: int, nv: int, ndx: int):
+        self.xs = np.empty((N + 1, nq + nv))
+        self.us = np.empty((N, nv))
+        self.Fx = np.zeros((N, ndx, ndx))
+        self.Fu = np.zeros((N, ndx, nv))
+        self.x_rows = list(self.xs)
+        self.q_rows = [x[:nq] for x in self.x_rows]
+        self.v_rows = [x[nq:] for x in self.x_rows]
+        self.u_rows = list(self.us)
+
+
 class _Workspace:
-    """Arrays allocated once per solve: trajectory, Jacobians, gains (nominal and trial)."""
+    """Arrays allocated once per solve: nominal and trial trajectories, gains."""
 
     def __init__(self, problem: TransferProblem):
         dm = problem.model
-        N, nx, ndx, nv = problem.N, dm.nx, dm.ndx, dm.nv
-        self.xs, self.xs_t = np.empty((N + 1, nx)), np.empty((N + 1, nx))
-        self.us, self.us_t = np.empty((N, nv)), np.empty((N, nv))
-        self.Fx, self.Fx_t = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, ndx))
-        self.Fu, self.Fu_t = np.zeros((N, ndx, nv)), np.zeros((N, ndx, nv))
+        N, ndx, nv = problem.N, dm.ndx, dm.nv
+        self.nom = _Trajectory(N, dm.nq, nv, ndx)
+        self.trial = _Trajectory(N, dm.nq, nv, ndx)
         self.k = np.zeros((N, nv))
         self.K = np.zeros((N, nv, ndx))
         self.dx = np.zeros(ndx)
+        # raw ABA derivatives of the trial rollout (fast path), turned into its Fx, Fu
+        self.raw = np.zeros((N, 3, nv, nv))
+
+    xs = property(lambda self: self.nom.xs)
+    us = property(lambda self: self.nom.us)
+    Fx = property(lambda self: self.nom.Fx)
+    Fu = property(lambda self: self.nom.Fu)
+    xs_t = property(lambda self: self.trial.xs)
+    us_t = property(lambda self: self.trial.us)
+    Fx_t = property(lambda self: self.trial.Fx)
+    Fu_t = property(lambda self: self.trial.Fu)
 
     def swap(self):
         """Make the trial trajectory the nominal one."""
-        self.xs, self.xs_t = self.xs_t, self.xs
-        self.us, self.us_t = self.us_t, self.us
-        self.Fx, self.Fx_t = self.Fx_t, self.Fx
-        self.Fu, self.Fu_t = self.Fu_t, self.Fu
+        self.nom, self.trial = self.trial, self.nom
 
 
 class _SolverBase:
@@ -221,14 +290,34 @@ class _SolverBase:
         self.x_end = problem.x_end
         self.nv = problem.robot.nv
         self.euclidean = self.dm.euclidean
+        self._minus_inf = np.full(self.nv, -np.inf)
+        self._plus_inf = np.full(self.nv, np.inf)
         self._t0 = time.perf_counter()
 
-    def rollout(self, us_src: np.ndarray, alpha: float, with_feedback: bool) -> None:
+    def rollout(
+        self, us_src: np.ndarray, alpha: float, with_feedback: bool, clip: bool = True
+    ) -> None:
         """Trial rollout ``u = ubar + alpha k + K dx`` (clipped), Jacobians along."""
         w, dm, p = self.w, self.dm, self.p
-        lo, hi = p.u_min, p.u_max
+        lo, hi = (p.u_min, p.u_max) if clip else (self._minus_inf, self._plus_inf)
         nq = dm.nq
         w.xs_t[0] = p.x0
+        if dm.fast and self.o.compiled:
+            # one Pinocchio call and two compiled calls per knot
+            tr, xs = w.trial, w.xs
+            us_t, raw = tr.us, w.raw
+            x_rows, q_rows, v_rows, u_rows = tr.x_rows, tr.q_rows, tr.v_rows, tr.u_rows
+            control = _core.affine_control
+            step = dm.derivatives_raw
+            a = alpha if with_feedback else 0.0
+            for k in range(p.N):
+                if with_feedback:
+                    control(k, us_src, w.k, w.K, x_rows[k], xs, a, lo, hi, us_t)
+                else:
+                    np.clip(us_src[k], lo, hi, out=u_rows[k])
+                step(k, q_rows[k], v_rows[k], u_rows[k], x_rows[k], x_rows[k + 1], raw)
+            dm.jacobians_from_raw(raw, tr.Fx, tr.Fu)
+            return
         for k in range(p.N):
             if with_feedback:
                 xk = w.xs_t[k]
@@ -322,7 +411,7 @@ class _BoxDdpSolver(_SolverBase):
         self, us0: np.ndarray, lam0: np.ndarray | None = None, mu0: float | None = None
     ) -> SolveResult:
         o, p, w, dm = self.o, self.p, self.w, self.dm
-        ndx, nv = dm.ndx, dm.nv
+        ndx = dm.ndx
         R = p.R
         w.us[:] = us0
         self.rollout(w.us, 0.0, with_feedback=False)
@@ -336,7 +425,6 @@ class _BoxDdpSolver(_SolverBase):
         err_hist: list[float] = []  # max|e| at each multiplier update
         n_iter = 0
         Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
-        eye_nv = np.eye(nv)
         status, message = Status.ITERATION_LIMIT, ""
         least_squares = False  # set once the goal is found out of reach
         best = None  # (max|e|, xs, us, lam) of the best solved subproblem
@@ -349,40 +437,8 @@ class _BoxDdpSolver(_SolverBase):
             else:
                 Vx[:] = J.T @ (lam + mu * e)
                 Vxx[:] = mu * J.T @ J
-            dV1 = dV2 = 0.0
-            ok = True
-            for k in range(p.N - 1, -1, -1):
-                Fx, Fu, u = w.Fx[k], w.Fu[k], w.us[k]
-                Qx = Fx.T @ Vx
-                Qu = R @ u + Fu.T @ Vx
-                FuV = Fu.T @ Vxx
-                Quu = R + FuV @ Fu
-                Qux = FuV @ Fx
-                Qxx = Fx.T @ Vxx @ Fx
-                H = Quu + reg * eye_nv
-                lo, hi = p.u_min - u, p.u_max - u
-                try:
-                    sol = np.linalg.solve(H, np.column_stack([Qu, Qux]))
-                except np.linalg.LinAlgError:
-                    ok = False
-                    break
-                kk = -sol[:, 0]
-                if np.all(kk >= lo) and np.all(kk <= hi):
-                    KK = -sol[:, 1:]
-                else:
-                    kk, free, L = box_qp(H, Qu, lo, hi, x0=w.k[k])
-                    KK = np.zeros((nv, ndx))
-                    if free.any():
-                        Lf = L
-                        KK[free] = -np.linalg.solve(Lf @ Lf.T, Qux[free])
-                w.k[k] = kk
-                w.K[k] = KK
-                QuuK = Quu @ KK
-                Vx[:] = Qx + KK.T @ (Quu @ kk) + KK.T @ Qu + Qux.T @ kk
-                Vxx[:] = Qxx + KK.T @ QuuK + KK.T @ Qux + Qux.T @ KK
-                Vxx[:] = 0.5 * (Vxx + Vxx.T)
-                dV1 += kk @ Qu
-                dV2 += 0.5 * kk @ Quu @ kk
+            backward = _core.backward_pass if o.compiled else _backward_pass_numpy
+            dV1, dV2, ok = backward(w.Fx, w.Fu, w.us, R, p.u_min, p.u_max, Vx, Vxx, reg, w.k, w.K)
             if not ok:
                 reg = max(reg * 10, 1e-6)
                 if reg > o.reg_max:
@@ -399,7 +455,7 @@ class _BoxDdpSolver(_SolverBase):
                 # is small beside what the next multiplier update changes (~ mu |e|^2 / 2).
                 # (A test relative to the merit would stop too early: after an update the
                 # expected decrease is only ~ mu |e|^2 / 2, tiny beside L near the end.)
-                solved = expected <= 1e-3 * mu * float(e @ e)
+                solved = expected <= o.subproblem_tol * mu * float(e @ e)
             if solved:
                 # subproblem solved: converged, or update the multiplier
                 if penalty_only:

@@ -1,0 +1,390 @@
+"""Compiled kernels of the solver (numba).
+
+The backward pass with its box QPs, the affine control law of the forward pass, and the
+assembly of the Euler Jacobians from Pinocchio's ABA derivatives over all knots.
+
+They are plain loops over small dense matrices, compiled once (``cache=True`` keeps the
+machine code in ``__pycache__``, so later runs start in milliseconds). The reference
+implementation in plain numpy is `ddp_pin.solver._backward_pass_numpy`; the tests compare
+the two to 1e-10.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+
+    njit = numba.njit(cache=True, fastmath=False, nogil=True)
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - numba is a dependency; keep a clear fallback
+    HAVE_NUMBA = False
+
+    def njit(f):
+        return f
+
+
+@njit
+def _cholesky(A, L):
+    """Lower Cholesky factor of the n x n SPD matrix A into L; False if not SPD."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit
+def _cho_solve_vec(L, b, out):
+    """Solve (L L') out = b for a vector b."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for p in range(i):
+            s -= L[i, p] * out[p]
+        out[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for p in range(i + 1, n):
+            s -= L[p, i] * out[p]
+        out[i] = s / L[i, i]
+
+
+@njit
+def _active_set(H, g, x, lo, hi, grad, free, idx):
+    """Gradient of the box QP at x; free[i] is False on clamped entries; returns nf."""
+    n = g.size
+    for i in range(n):
+        s = g[i]
+        for j in range(n):
+            s += H[i, j] * x[j]
+        grad[i] = s
+    nf = 0
+    for i in range(n):
+        clamped = (x[i] <= lo[i] and grad[i] > 0.0) or (x[i] >= hi[i] and grad[i] < 0.0)
+        free[i] = not clamped
+        if not clamped:
+            idx[nf] = i
+            nf += 1
+    return nf
+
+
+@njit
+def _box_qp(H, g, lo, hi, x, free, L, work):
+    """Projected Newton for min 1/2 x'Hx + g'x, lo <= x <= hi (x holds the warm start).
+
+    On return x is the minimiser, free[i] is True for unclamped entries and L[:nf, :nf]
+    the Cholesky factor of H restricted to the free entries (nf = free.sum()). Returns
+    False if a factorisation failed.
+    """
+    n = g.size
+    for i in range(n):
+        x[i] = min(max(x[i], lo[i]), hi[i])
+    grad = work[0]
+    dx = work[1]
+    xn = work[2]
+    idx = np.empty(n, np.int64)
+    Hf = np.empty((n, n))
+    gf = np.empty(n)
+    sf = np.empty(n)
+    gscale = 1.0
+    for i in range(n):
+        gscale = max(gscale, abs(g[i]))
+    for _ in range(100):
+        nf = _active_set(H, g, x, lo, hi, grad, free, idx)
+        if nf == 0:
+            return True
+        gmax = 0.0
+        for a in range(nf):
+            gmax = max(gmax, abs(grad[idx[a]]))
+        for a in range(nf):
+            for b in range(nf):
+                Hf[a, b] = H[idx[a], idx[b]]
+            gf[a] = grad[idx[a]]
+        if not _cholesky(Hf[:nf, :nf], L[:nf, :nf]):
+            return False
+        if gmax <= 1e-13 * gscale:
+            return True
+        _cho_solve_vec(L[:nf, :nf], gf[:nf], sf[:nf])
+        for i in range(n):
+            dx[i] = 0.0
+        for a in range(nf):
+            dx[idx[a]] = -sf[a]
+        f0 = 0.0
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += H[i, j] * x[j]
+            f0 += x[i] * (0.5 * s + g[i])
+        step = 1.0
+        moved = 0.0
+        while step > 1e-12:
+            for i in range(n):
+                xn[i] = min(max(x[i] + step * dx[i], lo[i]), hi[i])
+            fn = 0.0
+            lin = 0.0
+            for i in range(n):
+                s = 0.0
+                for j in range(n):
+                    s += H[i, j] * xn[j]
+                fn += xn[i] * (0.5 * s + g[i])
+                lin += grad[i] * (xn[i] - x[i])
+            if fn - f0 <= 0.1 * lin:
+                break
+            step *= 0.5
+        for i in range(n):
+            moved = max(moved, abs(xn[i] - x[i]))
+            x[i] = xn[i]
+        if moved <= 1e-15 * (1.0 + gscale):
+            break
+    # final active set and factor
+    nf = _active_set(H, g, x, lo, hi, grad, free, idx)
+    for a in range(nf):
+        for b in range(nf):
+            Hf[a, b] = H[idx[a], idx[b]]
+    if nf > 0 and not _cholesky(Hf[:nf, :nf], L[:nf, :nf]):
+        return False
+    return True
+
+
+@njit
+def _at_b(A, B, out):
+    """Write A' B into out (small dense matrices)."""
+    for i in range(A.shape[1]):
+        for j in range(B.shape[1]):
+            s = 0.0
+            for p in range(A.shape[0]):
+                s += A[p, i] * B[p, j]
+            out[i, j] = s
+
+
+@njit
+def _a_b(A, B, out):
+    """Write A B into out (small dense matrices)."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            s = 0.0
+            for p in range(A.shape[1]):
+                s += A[i, p] * B[p, j]
+            out[i, j] = s
+
+
+@njit
+def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
+    """Gauss-Newton backward pass of box DDP over all knots.
+
+    Args:
+        Fx: state Jacobians, (N, ndx, ndx).
+        Fu: torque Jacobians, (N, ndx, nv).
+        us: nominal torques, (N, nv).
+        R: torque weight, (nv, nv).
+        u_min: lower bounds, (nv,).
+        u_max: upper bounds, (nv,).
+        Vx_N: terminal value gradient, (ndx,).
+        Vxx_N: terminal value Hessian, (ndx, ndx).
+        reg: regularisation added to Quu.
+        kff: feedforward, (N, nv), output (holds the previous one as warm start).
+        K: feedback gains, (N, nv, ndx), output.
+
+    Returns:
+        (dV1, dV2, ok): expected change ``a dV1 + a^2 dV2`` for a step a; ok is False
+        when a Quu was not positive definite.
+    """
+    N, ndx, nv = Fu.shape
+    Vx = Vx_N.copy()
+    Vxx = Vxx_N.copy()
+    Qx = np.empty(ndx)
+    Qu = np.empty(nv)
+    FuV = np.empty((nv, ndx))
+    FxV = np.empty((ndx, ndx))
+    Quu = np.empty((nv, nv))
+    H = np.empty((nv, nv))
+    Qux = np.empty((nv, ndx))
+    Qxx = np.empty((ndx, ndx))
+    L = np.zeros((nv, nv))
+    lo = np.empty(nv)
+    hi = np.empty(nv)
+    kk = np.empty(nv)
+    col = np.empty(nv)
+    rhs = np.empty(nv)
+    free = np.empty(nv, np.bool_)
+    work = np.empty((3, nv))
+    idx = np.empty(nv, np.int64)
+    Lf = np.zeros((nv, nv))
+    dV1 = 0.0
+    dV2 = 0.0
+    for k in range(N - 1, -1, -1):
+        A = Fx[k]
+        B = Fu[k]
+        u = us[k]
+        # Q terms (Gauss-Newton)
+        for i in range(ndx):
+            s = 0.0
+            for j in range(ndx):
+                s += A[j, i] * Vx[j]
+            Qx[i] = s
+        for i in range(nv):
+            s = 0.0
+            for j in range(nv):
+                s += R[i, j] * u[j]
+            for j in range(ndx):
+                s += B[j, i] * Vx[j]
+            Qu[i] = s
+        _at_b(B, Vxx, FuV)  # Fu' V'xx
+        _at_b(A, Vxx, FxV)  # Fx' V'xx
+        _a_b(FuV, B, Quu)
+        _a_b(FuV, A, Qux)
+        _a_b(FxV, A, Qxx)
+        for i in range(nv):
+            for j in range(nv):
+                Quu[i, j] += R[i, j]
+                H[i, j] = Quu[i, j]
+            H[i, i] += reg
+        # feedforward: unconstrained first, box QP if it leaves the box
+        if not _cholesky(H, L):
+            return dV1, dV2, False
+        inside = True
+        for i in range(nv):
+            lo[i] = u_min[i] - u[i]
+            hi[i] = u_max[i] - u[i]
+        _cho_solve_vec(L, Qu, kk)
+        for i in range(nv):
+            kk[i] = -kk[i]
+            if kk[i] < lo[i] or kk[i] > hi[i]:
+                inside = False
+        if inside:
+            for j in range(ndx):
+                for i in range(nv):
+                    rhs[i] = Qux[i, j]
+                _cho_solve_vec(L, rhs, col)
+                for i in range(nv):
+                    K[k, i, j] = -col[i]
+        else:
+            for i in range(nv):
+                kk[i] = kff[k, i]
+            if not _box_qp(H, Qu, lo, hi, kk, free, Lf, work):
+                return dV1, dV2, False
+            nf = 0
+            for i in range(nv):
+                if free[i]:
+                    idx[nf] = i
+                    nf += 1
+            for i in range(nv):
+                for j in range(ndx):
+                    K[k, i, j] = 0.0
+            for j in range(ndx):
+                for a in range(nf):
+                    rhs[a] = Qux[idx[a], j]
+                _cho_solve_vec(Lf[:nf, :nf], rhs[:nf], col[:nf])
+                for a in range(nf):
+                    K[k, idx[a], j] = -col[a]
+        for i in range(nv):
+            kff[k, i] = kk[i]
+        # value function, with QuuK = Quu K + Qux (nv x ndx) and Quuk = Quu k + Qu (nv)
+        Kk = K[k]
+        for a in range(nv):
+            s = Qu[a]
+            for b in range(nv):
+                s += Quu[a, b] * kk[b]
+            col[a] = s
+            for j in range(ndx):
+                s = Qux[a, j]
+                for b in range(nv):
+                    s += Quu[a, b] * Kk[b, j]
+                FuV[a, j] = s
+        for i in range(ndx):
+            s = Qx[i]
+            for a in range(nv):
+                s += Kk[a, i] * col[a] + Qux[a, i] * kk[a]
+            Vx[i] = s
+        for i in range(ndx):
+            for j in range(i, ndx):
+                s = Qxx[i, j]
+                for a in range(nv):
+                    s += Kk[a, i] * FuV[a, j] + Qux[a, i] * Kk[a, j]
+                s2 = Qxx[j, i]
+                for a in range(nv):
+                    s2 += Kk[a, j] * FuV[a, i] + Qux[a, j] * Kk[a, i]
+                Vxx[i, j] = 0.5 * (s + s2)
+                Vxx[j, i] = Vxx[i, j]
+        for a in range(nv):
+            qk = 0.0
+            for b in range(nv):
+                qk += Quu[a, b] * kk[b]
+            dV1 += kk[a] * Qu[a]
+            dV2 += 0.5 * kk[a] * qk
+    return dV1, dV2, True
+
+
+@njit
+def assemble_euler_jacobians(semi_implicit, T, raw, Fx, Fu):
+    """Fx, Fu of (semi-implicit) Euler on a vector space, from da/dq, da/dv, D^-1.
+
+    Args:
+        semi_implicit: False for explicit Euler (q+ = q + T v), True for q+ = q + T v+.
+        T: sampling period [s].
+        raw: ABA derivatives per knot (da/dq, da/dv, D^-1), (N, 3, nv, nv).
+        Fx: output, (N, 2nv, 2nv).
+        Fu: output, (N, 2nv, nv).
+    """
+    N, nv = raw.shape[0], raw.shape[2]
+    for k in range(N):
+        for i in range(nv):
+            for j in range(nv):
+                dvq = T * raw[k, 0, i, j]
+                dvv = T * raw[k, 1, i, j] + (1.0 if i == j else 0.0)
+                dvu = T * raw[k, 2, i, j]
+                Fx[k, nv + i, j] = dvq
+                Fx[k, nv + i, nv + j] = dvv
+                Fu[k, nv + i, j] = dvu
+                if semi_implicit:
+                    Fx[k, i, j] = (1.0 if i == j else 0.0) + T * dvq
+                    Fx[k, i, nv + j] = T * dvv
+                    Fu[k, i, j] = T * dvu
+                else:
+                    Fx[k, i, j] = 1.0 if i == j else 0.0
+                    Fx[k, i, nv + j] = T if i == j else 0.0
+                    Fu[k, i, j] = 0.0
+
+
+@njit
+def affine_control(k, ubar, kff, K, x, xbar, alpha, u_min, u_max, out):
+    """out[k] = clip(ubar[k] + alpha kff[k] + K[k] (x - xbar[k]), u_min, u_max).
+
+    Vector-space states only (dx = x - xbar).
+    """
+    nv, ndx = K.shape[1], K.shape[2]
+    for i in range(nv):
+        s = ubar[k, i] + alpha * kff[k, i]
+        for j in range(ndx):
+            s += K[k, i, j] * (x[j] - xbar[k, j])
+        out[k, i] = min(max(s, u_min[i]), u_max[i])
+
+
+@njit
+def store_euler_step(k, semi_implicit, T, x, a, da_dq, da_dv, minv, raw, xnext):
+    """Keep the ABA derivatives of knot k and write the next state.
+
+    raw[k] = (da/dq, da/dv, D^-1); xnext is the (semi-implicit) Euler step.
+    """
+    nv = a.size
+    for i in range(nv):
+        for j in range(nv):
+            raw[k, 0, i, j] = da_dq[i, j]
+            raw[k, 1, i, j] = da_dv[i, j]
+            raw[k, 2, i, j] = minv[i, j]
+        vn = x[nv + i] + T * a[i]
+        xnext[nv + i] = vn
+        xnext[i] = x[i] + T * (vn if semi_implicit else x[nv + i])

@@ -1,0 +1,68 @@
+"""The compiled kernels against the plain numpy reference (Crocoddyl-style: fast vs plain)."""
+
+import numpy as np
+import pytest
+
+from ddp_pin import DiscreteModel, _core, load_robot
+from ddp_pin.problem import make_problem
+from ddp_pin.solver import _backward_pass_numpy, solve
+
+
+@pytest.mark.parametrize("nv, active", [(3, False), (3, True), (6, True), (7, True)])
+def test_backward_pass_matches_numpy_reference(nv, active):
+    rng = np.random.default_rng(nv)
+    N, ndx = 25, 2 * nv
+    Fx = np.eye(ndx) + 0.05 * rng.normal(size=(N, ndx, ndx))
+    Fu = 0.05 * rng.normal(size=(N, ndx, nv))
+    us = rng.normal(scale=5.0, size=(N, nv))
+    R = np.eye(nv) + 0.1 * np.diag(rng.random(nv))
+    bound = 1.0 if active else 1e6  # |u| ~ 5: with 1, most knots have active bounds
+    u_min, u_max = -bound * np.ones(nv), bound * np.ones(nv)
+    us = np.clip(us, u_min, u_max)
+    Vx = rng.normal(scale=100.0, size=ndx)
+    M = rng.normal(size=(ndx, ndx))
+    Vxx = 1e3 * (M @ M.T + np.eye(ndx))
+    out = []
+    for fn in (_core.backward_pass, _backward_pass_numpy):
+        k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
+        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-9, k, K)
+        assert ok
+        out.append((k, K, dV1, dV2))
+    (k1, K1, a1, b1), (k2, K2, a2, b2) = out
+    # both solve the same small QPs to 1e-13 relative: 1e-9 leaves room for the
+    # different operation order of the recursion over 25 knots
+    assert np.allclose(k1, k2, rtol=1e-9, atol=1e-9 * np.abs(k2).max())
+    assert np.allclose(K1, K2, rtol=1e-9, atol=1e-9 * np.abs(K2).max())
+    assert np.isclose(a1, a2, rtol=1e-9) and np.isclose(b1, b2, rtol=1e-9)
+    if active:
+        assert np.any(np.all(K2 == 0.0, axis=2))  # some clamped rows
+
+
+@pytest.mark.parametrize("integrator", ["euler", "semi-implicit"])
+def test_assembled_jacobians_match_derivatives(ma23, integrator):
+    dm = DiscreteModel(ma23.model, 0.01, integrator)
+    rng = np.random.default_rng(4)
+    N = 5
+    xs = np.concatenate([rng.uniform(-1, 1, (N + 1, 3)), rng.normal(size=(N + 1, 3))], axis=1)
+    us = rng.normal(scale=10, size=(N, 3))
+    raw = np.zeros((N, 3, 3, 3))
+    Fx, Fu = np.zeros((N, 6, 6)), np.zeros((N, 6, 3))
+    xnext = np.zeros((N, 6))
+    for k in range(N):
+        dm.derivatives_raw(k, xs[k, :3], xs[k, 3:], us[k], xs[k], xnext[k], raw)
+    dm.jacobians_from_raw(raw, Fx, Fu)
+    Fx_ref, Fu_ref = np.zeros((6, 6)), np.zeros((6, 3))
+    for k in range(N):
+        dm.derivatives(xs[k], us[k], Fx_ref, Fu_ref)
+        assert np.allclose(Fx[k], Fx_ref, atol=1e-13) and np.allclose(Fu[k], Fu_ref, atol=1e-13)
+        assert np.allclose(xnext[k], dm.step(xs[k], us[k]), atol=1e-14)
+
+
+@pytest.mark.parametrize("name, bound", [("cartesian", 100.0), ("ma23", 50.0)])
+def test_compiled_solver_equals_reference_solver(name, bound):
+    p = make_problem(load_robot(name), [0.1] * 3, [0.5] * 3, 0.4, u_min=-bound, u_max=bound)
+    fast, plain = solve(p, compiled=True), solve(p, compiled=False)
+    assert fast.status is plain.status
+    assert len(fast.iterations) == len(plain.iterations)
+    assert abs(fast.cost - plain.cost) <= 1e-9 * plain.cost
+    assert np.allclose(fast.u, plain.u, atol=1e-6)
