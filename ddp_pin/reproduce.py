@@ -119,11 +119,13 @@ class Config:
     settle: float = SETTLE
     penalties: tuple[float, ...] = PENALTIES
     weights: tuple[float, ...] = WEIGHTS
+    dpi: int = 110
     quick: bool = False
 
 
+#: the quick set: PNGs at low resolution too (rendering is most of its time).
 QUICK = Config(periods=(0.01, 0.05), settle=0.5, penalties=(1e3, 1e7), weights=(2e4, 2e7),
-               quick=True)
+               dpi=40, quick=True)
 
 
 @dataclasses.dataclass
@@ -253,7 +255,7 @@ class _Reproduction:
         return f"- **{'holds' if holds else 'does not hold'}**: {claim}: {_fmt(value)}"
 
     def figure(self, key: str, fig) -> str:
-        plots.save_figure(fig, self.out / FIGURES[key])
+        plots.save_figure(fig, self.out / FIGURES[key], dpi=self.cfg.dpi)
         return f"![{key}]({FIGURES[key]})"
 
     def solve_pair(self, name: str, problem: TransferProblem) -> Pair:
