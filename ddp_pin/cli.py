@@ -86,9 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler")
     p.add_argument("--method", choices=["default", "paper"], default="default")
     p.add_argument("--loads", nargs="+", type=float, metavar="KG",
-                   help="masses of the perturbed robots: on the Cartesian arm the third axis "
-                        "plus load (default 2 6, nominal 4); elsewhere a payload at the tool "
-                        "(default -1 1 kg)")
+                   help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
+                        "the last body with its load (default 2 6, nominal 4); elsewhere a "
+                        "payload added at the tool (default 1 2 kg)")
     p.add_argument("--html", type=Path, metavar="FILE",
                    help="write a self-contained page and exit (default: serve until Ctrl-C)")
     p.add_argument("--port", type=int, default=None, help="port of the live server")
