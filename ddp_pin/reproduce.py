@@ -932,8 +932,7 @@ def _write_playbacks(out_dir: Path, entries: Sequence[tuple], progress: Callable
         return []
     written = []
     for name, robot, nominal, runs in entries:
-        perturbed = {f"real {m:g} kg": (r.t, r.x[:, : robot.nq]) for m, r in runs.items()
-                     if m != 4.0}
+        perturbed = {f"load {m:g} kg": r for m, r in runs.items() if m != 4.0}
         try:
             tracks = view.make_tracks(robot, nominal, perturbed)
             written.append(view.export_html(tracks, Path(out_dir) / name))
