@@ -107,9 +107,9 @@ def build_problem(args: argparse.Namespace):
     from .robot import load_robot
 
     robot = load_robot(args.robot, joints=args.joints)
-    for name in ("q0", "qf", "duration"):
-        if getattr(args, name) is None:
-            raise DdpPinError(f"--{name} is required to define the transfer of {args.robot!r}")
+    missing = [f"--{n}" for n in ("q0", "qf", "duration") if getattr(args, n) is None]
+    if missing:
+        raise DdpPinError(f"{' '.join(missing)} needed to define the transfer of {args.robot!r}")
     return make_problem(
         robot, args.q0, args.qf, args.duration, dt=args.dt,
         u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
@@ -181,9 +181,23 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_play(args) -> int:
-    from .view import play_command
+    from .problem import problem_from_summary
+    from .result import SolveResult
+    from .solver import SolverOptions, solve
+    from .view import closed_loop_tracks, play
 
-    return play_command(args)
+    if Path(args.robot).suffix in (".json", ".npz"):
+        result = SolveResult.load(args.robot)  # names a missing file
+        problem = problem_from_summary(result.problem)
+    else:
+        problem = build_problem(args)
+        result = solve(problem, SolverOptions(method=args.method))
+    print(result.message)
+    tracks = closed_loop_tracks(problem, result, args.loads)
+    out = play(tracks, html=args.html, port=args.port)
+    if out is not None:
+        print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
 
 COMMANDS = {

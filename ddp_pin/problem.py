@@ -159,6 +159,7 @@ class TransferProblem:
         """JSON-ready description of the problem."""
         return {
             "robot": self.robot.name,
+            "urdf": str(self.robot.urdf_path),
             "joints": list(self.robot.joint_names),
             "q0": self.q0.tolist(),
             "q_end": self.q_end.tolist(),
@@ -193,3 +194,20 @@ def make_problem(
     """Shorthand for `TransferProblem` (same arguments)."""
     q0, q_end = np.asarray(q0, float), np.asarray(q_end, float)
     return TransferProblem(robot, q0, q_end, duration, **kwargs)
+
+
+def problem_from_summary(summary: dict) -> TransferProblem:
+    """The `TransferProblem` of a saved result's ``problem`` summary (`TransferProblem.summary`).
+
+    The robot is loaded by name when it is a known one, else from the saved URDF path.
+    """
+    from .robot import known_robot_names, load_robot
+
+    name = summary["robot"]
+    spec = name if name in known_robot_names() else summary.get("urdf", name)
+    robot = load_robot(spec, joints=summary.get("joints"))
+    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R")
+    return make_problem(
+        robot, summary["q0"], summary["q_end"], summary["duration"],
+        **{k: summary[k] for k in keys if k in summary},
+    )

@@ -8,7 +8,7 @@ goal as small spheres, one `meshcat.animation.Animation` holding every robot (a 
 framed on the robots. `export_html` writes the scene as one self-contained page;
 `serve` shows it on a meshcat server bound to 127.0.0.1 until Ctrl-C; `jupyter_html` embeds
 it in a notebook cell; `play` does one or the other. `closed_loop_tracks` simulates the
-regulated robot under the mis-estimated loads (`perturbed_robots`), and `play_command`
+regulated robot under the mis-estimated loads (`perturbed_robots`), used by ``ddp-pin play``
 is ``ddp-pin play``.
 
 Traps of meshcat 0.3.2 (the newest on PyPI) and Pinocchio's visualiser, and what is done
@@ -1032,63 +1032,6 @@ def closed_loop_tracks(
     return make_tracks(problem.robot, result, runs)
 
 
-def _problem_of_result(summary: dict):
-    """The `TransferProblem` of a saved result's ``problem`` summary."""
-    from .problem import make_problem
-    from .robot import load_robot
-
-    robot = load_robot(summary["robot"], joints=summary.get("joints"))
-    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R")
-    return make_problem(
-        robot, summary["q0"], summary["q_end"], summary["duration"],
-        **{k: summary[k] for k in keys if k in summary},
-    )
-
-
-def play_command(args) -> int:
-    """``ddp-pin play``: solve (or load) a transfer, simulate the loads, show or export.
-
-    Args:
-        args: the parsed options of ``ddp-pin play``: ``robot`` (a robot or a
-            RESULT.json/.npz written by ``solve``), the transfer options (``joints``,
-            ``q0``, ``qf``, ``duration``, ``dt``, ``umin``, ``umax``, ``integrator``,
-            ``method``), ``loads``, ``html`` and ``port``.
-
-    Returns:
-        0, or 1 when the solve did not converge (the page or view is still produced).
-    """
-    from .problem import make_problem
-    from .result import SolveResult
-    from .robot import load_robot
-    from .solver import SolverOptions, solve
-
-    source = Path(args.robot)
-    if source.suffix in (".json", ".npz") and source.is_file():
-        result = SolveResult.load(source)
-        problem = _problem_of_result(result.problem)
-    else:
-        missing = [f"--{n}" for n in ("q0", "qf", "duration") if getattr(args, n, None) is None]
-        if missing:
-            raise ViewError(f"{' '.join(missing)} needed to define the transfer of {args.robot!r}")
-
-        def bound(v):
-            return None if v is None else (v[0] if len(v) == 1 else np.asarray(v, float))
-
-        robot = load_robot(args.robot, joints=getattr(args, "joints", None))
-        problem = make_problem(
-            robot, args.q0, args.qf, args.duration, dt=getattr(args, "dt", 0.01),
-            u_min=bound(getattr(args, "umin", None)), u_max=bound(getattr(args, "umax", None)),
-            integrator=getattr(args, "integrator", "euler"),
-        )
-        result = solve(problem, SolverOptions(method=getattr(args, "method", "default")))
-    print(result.message)
-    tracks = closed_loop_tracks(problem, result, getattr(args, "loads", None))
-    out = play(tracks, html=getattr(args, "html", None), port=getattr(args, "port", None))
-    if out is not None:
-        print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
-    return 0 if result.converged else 1
-
-
 __all__ = [
     "GHOST_OPACITY",
     "PALETTE",
@@ -1106,7 +1049,6 @@ __all__ = [
     "make_tracks",
     "perturbed_robots",
     "play",
-    "play_command",
     "recording_visualizer",
     "serve",
     "serving",
