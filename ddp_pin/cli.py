@@ -163,6 +163,13 @@ def print_summary(problem, res, file=None) -> None:
         f"{len(res.iterations)} iterations, {res.solve_time:.3f} s",
         file=file,
     )
+    if res.position_limit_violation > 0:
+        print(
+            f"warning: the path leaves the URDF position limits by up to "
+            f"{res.position_limit_violation:.3g} (only q0 and q_end are checked; the paper's "
+            "problem bounds the torques, not the positions)",
+            file=file,
+        )
     for i, name in enumerate(problem.robot.joint_names):
         print(
             f"  {name:<22s} torque in [{res.u[:, i].min():9.3f}, {res.u[:, i].max():9.3f}]"

@@ -170,6 +170,8 @@ class TransferProblem:
             "N": self.N,
             "u_min": self.u_min.tolist(),
             "u_max": self.u_max.tolist(),
+            "q_lower": self.robot.lower_limit.tolist(),
+            "q_upper": self.robot.upper_limit.tolist(),
             "integrator": self.integrator,
             "R": self.R.tolist(),
         }

@@ -116,6 +116,22 @@ class SolveResult:
         lo, hi = np.asarray(self.problem["u_min"]), np.asarray(self.problem["u_max"])
         return float(max(0.0, (self.u - hi).max(), (lo - self.u).max()))
 
+    @property
+    def position_limit_violation(self) -> float:
+        """Largest excursion of q beyond the URDF position limits along the path (0 if none).
+
+        The paper's problem bounds the torques only; the joint ranges are checked at q0 and
+        q_end, not along the way: this says whether the optimum leaves them.
+        """
+        lo = np.asarray(self.problem.get("q_lower", []), float)
+        hi = np.asarray(self.problem.get("q_upper", []), float)
+        if lo.size != self.q.shape[1]:
+            return 0.0
+        with np.errstate(invalid="ignore"):
+            over = np.where(np.isfinite(hi), self.q - hi, 0.0).max()
+            under = np.where(np.isfinite(lo), lo - self.q, 0.0).max()
+        return float(max(0.0, over, under))
+
     def to_dict(self) -> dict:
         """JSON-ready dictionary (arrays as nested lists)."""
         return {
@@ -126,6 +142,7 @@ class SolveResult:
             "cost": self.cost,
             "terminal_error": self.terminal_error,
             "bound_violation": self.bound_violation,
+            "position_limit_violation": self.position_limit_violation,
             "solve_time": self.solve_time,
             "t": self.t.tolist(),
             "x": self.x.tolist(),

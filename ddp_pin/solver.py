@@ -505,9 +505,14 @@ class _BoxDdpSolver(_SolverBase):
             a = 1.0
             accepted = False
             while a >= 1e-8:
-                self.rollout(w.us, a, with_feedback=True)
-                e_t = self.terminal_error_vec(w.xs_t[-1])
-                merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * mu * e_t @ e_t
+                with np.errstate(over="ignore", invalid="ignore"):
+                    # a diverging trial gives a non-finite merit: rejected below
+                    self.rollout(w.us, a, with_feedback=True)
+                    e_t = self.terminal_error_vec(w.xs_t[-1])
+                    merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * mu * e_t @ e_t
+                if not np.isfinite(merit_t):
+                    a *= 0.5
+                    continue
                 exp_a = -(a * dV1 + a * a * dV2)
                 if merit - merit_t >= o.line_search_fraction * exp_a:
                     accepted = True
@@ -547,6 +552,14 @@ class _BoxDdpSolver(_SolverBase):
                 f"{status.value} after {n_iter} iterations{': ' + message if message else ''}; "
                 f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g})"
             )
+            saturated = np.isclose(us, p.u_min) | np.isclose(us, p.u_max)
+            if err > o.infeasible_tol and saturated.mean(axis=0).max() > 0.5:
+                j = int(saturated.mean(axis=0).argmax())
+                message += (
+                    f"; joint {p.robot.joint_names[j]!r} is at a torque bound "
+                    f"{100 * saturated[:, j].mean():.0f} % of the time: the transfer may be "
+                    f"infeasible in {p.duration:g} s ({self.shortfall_message(xs[-1])})"
+                )
         return self.make_result(xs, us, status, message, lam)
 
 

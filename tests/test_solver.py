@@ -300,3 +300,14 @@ def test_bad_problems(cartesian, kwargs, match):
 def test_bad_options():
     with pytest.raises(ProblemError, match="unknown method 'fast'"):
         SolverOptions(method="fast")
+
+
+def test_position_limits_along_the_path_are_reported(ma23):
+    """The problem bounds torques only; a path that leaves the joint range is flagged."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p)
+    assert res.position_limit_violation == 0.0
+    lo, hi = ma23.lower_limit, ma23.upper_limit
+    res.x[20, 1] = hi[1] + 0.25  # as if the optimum had left the range
+    assert np.isclose(res.position_limit_violation, 0.25)
+    assert res.to_dict()["position_limit_violation"] > 0 and lo[1] < 0
