@@ -76,6 +76,8 @@ class SolverOptions:
         paper_tol: the paper method stops when the relative decrease is below this.
         line_search_fraction: accept a step when the actual decrease is at least this
             fraction of the expected one (default method).
+        min_step: smallest step of the line search (halving from 1); below it the
+            regularisation is raised instead, as Crocoddyl does.
         compiled: use the numba kernels of `ddp_pin._core` (default when numba is
             installed); False runs the plain numpy reference implementation.
     """
@@ -96,6 +98,7 @@ class SolverOptions:
     paper_c: float = 0.0
     paper_tol: float = 1e-7
     line_search_fraction: float = 0.1
+    min_step: float = 2.0**-10
     compiled: bool = _core.HAVE_NUMBA
 
     def __post_init__(self):
@@ -504,7 +507,7 @@ class _BoxDdpSolver(_SolverBase):
             n_iter += 1
             a = 1.0
             accepted = False
-            while a >= 1e-8:
+            while a >= o.min_step:
                 with np.errstate(over="ignore", invalid="ignore"):
                     # a diverging trial gives a non-finite merit: rejected below
                     self.rollout(w.us, a, with_feedback=True)
