@@ -1,0 +1,430 @@
+"""Compiled forward dynamics (numba): Featherstone's articulated-body algorithm.
+
+For a fixed-base kinematic tree of one-dof revolute or prismatic joints (axes principal or
+unaligned, ``nq == nv``), `compile_model` copies what `pin.aba` needs from a Pinocchio
+model into plain numpy arrays; `aba` is a numba kernel on those arrays, so a whole rollout
+(`rollout_euler`) runs in one compiled call instead of one Python binding call per knot.
+
+Conventions are Pinocchio's: spatial 6-vectors are ``[linear; angular]``, each joint's
+quantities are expressed in its own frame, ``liMi = jointPlacements[i] * M_joint(q_i)``,
+gravity enters as a base acceleration ``a_0 = -model.gravity``, and the armature
+``model.armature`` is added to the joint's articulated inertia. Joint 0 is the universe.
+
+Usage::
+
+    cm = compile_model(model)          # None: not supported, use Pinocchio
+    a = cm.aba(q, v, tau)              # Python convenience (allocates)
+    work = cm.make_work()
+    aba(*cm.args, q, v, tau, out_a, *work)   # from numba code, no allocation
+    cost = rollout_euler(*cm.args, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
+                         semi_implicit, T, R, xs_out, us_out)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ._core import HAVE_NUMBA, njit
+
+if HAVE_NUMBA:
+    import numba
+
+    _inline = numba.njit(cache=True, nogil=True, inline="always")
+else:  # pragma: no cover
+    _inline = njit
+
+REVOLUTE, PRISMATIC = 0, 1
+
+_PRINCIPAL = {
+    "JointModelRX": (REVOLUTE, (1.0, 0.0, 0.0)),
+    "JointModelRY": (REVOLUTE, (0.0, 1.0, 0.0)),
+    "JointModelRZ": (REVOLUTE, (0.0, 0.0, 1.0)),
+    "JointModelPX": (PRISMATIC, (1.0, 0.0, 0.0)),
+    "JointModelPY": (PRISMATIC, (0.0, 1.0, 0.0)),
+    "JointModelPZ": (PRISMATIC, (0.0, 0.0, 1.0)),
+}
+_UNALIGNED = {"JointModelRevoluteUnaligned": REVOLUTE, "JointModelPrismaticUnaligned": PRISMATIC}
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    """The arrays of a Pinocchio model that `aba` reads (index 0: the universe, unused).
+
+    Attributes:
+        parents: (njoints,) int64, parent joint index.
+        jtype: (njoints,) int64, 0 revolute, 1 prismatic.
+        axis: (njoints, 3) unit joint axis in the joint frame.
+        rot, trans: (njoints, 3, 3), (njoints, 3) joint placements in the parent frame.
+        mass, com, inertia_com: (njoints,), (njoints, 3), (njoints, 3, 3) body inertias
+            (rotational inertia about the centre of mass), as in ``model.inertias``.
+        inertia6: (njoints, 6, 6) the same as spatial inertia matrices in the joint frame.
+        armature: (njoints,) armature of each joint's degree of freedom.
+        gravity: (6,) ``model.gravity`` (linear; angular).
+        idx_v: (njoints,) int64, velocity index of each joint (-1 for the universe).
+        nv: number of degrees of freedom.
+    """
+
+    parents: np.ndarray
+    jtype: np.ndarray
+    axis: np.ndarray
+    rot: np.ndarray
+    trans: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    inertia_com: np.ndarray
+    inertia6: np.ndarray
+    armature: np.ndarray
+    gravity: np.ndarray
+    idx_v: np.ndarray
+    nv: int
+
+    @property
+    def njoints(self) -> int:
+        return self.parents.shape[0]
+
+    @property
+    def args(self) -> tuple:
+        """The model arguments of `aba` and `rollout_euler`, in order."""
+        return (self.parents, self.jtype, self.axis, self.rot, self.trans, self.inertia6,
+                self.armature, self.gravity, self.idx_v)
+
+    def make_work(self) -> tuple[np.ndarray, ...]:
+        """Work arrays of `aba`, in order (see `make_work`)."""
+        return make_work(self.njoints)
+
+    def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations, shape (nv,) (allocates; for tests and one-off calls)."""
+        out = np.empty(self.nv)
+        f = np.ascontiguousarray
+        aba(*self.args, f(q, dtype=float), f(v, dtype=float), f(tau, dtype=float), out,
+            *self.make_work())
+        return out
+
+
+def make_work(njoints: int) -> tuple[np.ndarray, ...]:
+    """Work arrays of `aba` for a model of njoints joints (universe included), in order."""
+    return (np.zeros((njoints, 6, 6)), np.zeros((njoints, 4, 3)), np.zeros((6, njoints, 6)),
+            np.zeros((2, njoints)), np.zeros((6, 3, 3)))
+
+
+def _spatial_inertia(m: float, c: np.ndarray, Ic: np.ndarray) -> np.ndarray:
+    """6x6 spatial inertia [linear; angular] about the frame origin."""
+    cx = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+    out = np.zeros((6, 6))
+    out[:3, :3] = m * np.eye(3)
+    out[:3, 3:] = -m * cx
+    out[3:, :3] = m * cx
+    out[3:, 3:] = Ic - m * cx @ cx
+    return out
+
+
+def compile_model(model: pin.Model) -> CompiledModel | None:
+    """The arrays of model for `aba`, or None when a joint is not supported.
+
+    Supported: every joint (but the universe) one-dof revolute or prismatic, about a
+    principal axis (RX..PZ) or an unaligned one, and ``nq == nv``. None otherwise (the
+    caller falls back to Pinocchio).
+    """
+    if model.nq != model.nv:
+        return None
+    nj = model.njoints
+    jtype = np.zeros(nj, dtype=np.int64)
+    axis = np.zeros((nj, 3))
+    idx_v = np.full(nj, -1, dtype=np.int64)
+    for i in range(1, nj):
+        jm = model.joints[i]
+        name = jm.shortname()
+        if jm.nq != 1 or jm.nv != 1:
+            return None
+        if name in _PRINCIPAL:
+            jtype[i], ax = _PRINCIPAL[name]
+            axis[i] = ax
+        elif name in _UNALIGNED:
+            jtype[i] = _UNALIGNED[name]
+            ax = np.asarray(jm.extract().axis, dtype=float)
+            n = np.linalg.norm(ax)
+            if not n > 0:
+                return None
+            axis[i] = ax / n
+        else:
+            return None
+        idx_v[i] = jm.idx_v
+    rot = np.zeros((nj, 3, 3))
+    trans = np.zeros((nj, 3))
+    mass = np.zeros(nj)
+    com = np.zeros((nj, 3))
+    inertia_com = np.zeros((nj, 3, 3))
+    inertia6 = np.zeros((nj, 6, 6))
+    armature = np.zeros(nj)
+    arm = np.asarray(model.armature, dtype=float)
+    for i in range(nj):
+        M = model.jointPlacements[i]
+        rot[i] = M.rotation
+        trans[i] = M.translation
+        Y = model.inertias[i]
+        mass[i] = Y.mass
+        com[i] = Y.lever
+        inertia_com[i] = Y.inertia
+        inertia6[i] = _spatial_inertia(mass[i], com[i], inertia_com[i])
+        if i > 0:
+            armature[i] = arm[idx_v[i]]
+    g = np.asarray(model.gravity.vector, dtype=float).copy()
+    return CompiledModel(
+        parents=np.asarray(model.parents, dtype=np.int64), jtype=jtype, axis=axis, rot=rot,
+        trans=trans, mass=mass, com=com, inertia_com=inertia_com, inertia6=inertia6,
+        armature=armature, gravity=g, idx_v=idx_v, nv=int(model.nv),
+    )
+
+
+@_inline
+def _motion_inv(pose, i, m, jm, out, jo):
+    """out[jo] = the motion m[jm] (parent frame) seen in the frame of joint i.
+
+    pose[i] = (R rows 0-2, p row 3): ``w' = R' w``, ``v' = R' (v - p x w)``. Indices rather
+    than views: in numba a view costs a reference count.
+    """
+    p0, p1, p2 = pose[i, 3, 0], pose[i, 3, 1], pose[i, 3, 2]
+    w0, w1, w2 = m[jm, 3], m[jm, 4], m[jm, 5]
+    u0 = m[jm, 0] - (p1 * w2 - p2 * w1)
+    u1 = m[jm, 1] - (p2 * w0 - p0 * w2)
+    u2 = m[jm, 2] - (p0 * w1 - p1 * w0)
+    for a in range(3):
+        out[jo, a] = pose[i, 0, a] * u0 + pose[i, 1, a] * u1 + pose[i, 2, a] * u2
+        out[jo, 3 + a] = pose[i, 0, a] * w0 + pose[i, 1, a] * w1 + pose[i, 2, a] * w2
+
+
+@_inline
+def _force_act_add(pose, i, f, jf, out, jo):
+    """out[jo] += f[jf] (frame of joint i) in the parent frame: ``R f, R n + p x (R f)``."""
+    p0, p1, p2 = pose[i, 3, 0], pose[i, 3, 1], pose[i, 3, 2]
+    g0 = pose[i, 0, 0] * f[jf, 0] + pose[i, 0, 1] * f[jf, 1] + pose[i, 0, 2] * f[jf, 2]
+    g1 = pose[i, 1, 0] * f[jf, 0] + pose[i, 1, 1] * f[jf, 1] + pose[i, 1, 2] * f[jf, 2]
+    g2 = pose[i, 2, 0] * f[jf, 0] + pose[i, 2, 1] * f[jf, 1] + pose[i, 2, 2] * f[jf, 2]
+    out[jo, 0] += g0
+    out[jo, 1] += g1
+    out[jo, 2] += g2
+    out[jo, 3] += p1 * g2 - p2 * g1
+    out[jo, 4] += p2 * g0 - p0 * g2
+    out[jo, 5] += p0 * g1 - p1 * g0
+    for a in range(3):
+        out[jo, 3 + a] += (pose[i, a, 0] * f[jf, 3] + pose[i, a, 1] * f[jf, 4]
+                           + pose[i, a, 2] * f[jf, 5])
+
+
+@_inline
+def _inertia_act_add(pose, i, IA, par, tmp):
+    """IA[par] += X* IA[i] X^-1: the symmetric 6x6 inertia of joint i in its parent's frame.
+
+    Blocks ``IA[i] = [[A, B], [B', C]]`` rotated (``A' = R A R'`` ...), then moved by p
+    (``P = [p]x``): ``[[A', B' - A'P], [.., C' + P B' + (P B')' - P A' P]]``, with
+    ``A'P = -(P A')'`` as A' is symmetric. tmp (6, 3, 3) scratch.
+    """
+    # tmp[0..2] = A', B', C' (R M R' through tmp[5] = M R')
+    for blk in range(3):
+        r0 = 0 if blk < 2 else 3
+        c0 = 0 if blk == 0 else 3
+        for a in range(3):
+            for b in range(3):
+                tmp[5, a, b] = (IA[i, r0 + a, c0] * pose[i, b, 0]
+                                + IA[i, r0 + a, c0 + 1] * pose[i, b, 1]
+                                + IA[i, r0 + a, c0 + 2] * pose[i, b, 2])
+        for a in range(3):
+            for b in range(3):
+                tmp[blk, a, b] = (pose[i, a, 0] * tmp[5, 0, b] + pose[i, a, 1] * tmp[5, 1, b]
+                                  + pose[i, a, 2] * tmp[5, 2, b])
+    p0, p1, p2 = pose[i, 3, 0], pose[i, 3, 1], pose[i, 3, 2]
+    # tmp[3] = P A', tmp[4] = P B'
+    for k in range(2):
+        for b in range(3):
+            tmp[3 + k, 0, b] = p1 * tmp[k, 2, b] - p2 * tmp[k, 1, b]
+            tmp[3 + k, 1, b] = p2 * tmp[k, 0, b] - p0 * tmp[k, 2, b]
+            tmp[3 + k, 2, b] = p0 * tmp[k, 1, b] - p1 * tmp[k, 0, b]
+    # tmp[5] = P A' P = -P (P A')'
+    for b in range(3):
+        tmp[5, 0, b] = -(p1 * tmp[3, b, 2] - p2 * tmp[3, b, 1])
+        tmp[5, 1, b] = -(p2 * tmp[3, b, 0] - p0 * tmp[3, b, 2])
+        tmp[5, 2, b] = -(p0 * tmp[3, b, 1] - p1 * tmp[3, b, 0])
+    for a in range(3):
+        for b in range(3):
+            bb = tmp[1, a, b] + tmp[3, b, a]
+            IA[par, a, b] += tmp[0, a, b]
+            IA[par, a, 3 + b] += bb
+            IA[par, 3 + b, a] += bb
+            IA[par, 3 + a, 3 + b] += tmp[2, a, b] + tmp[4, a, b] + tmp[4, b, a] - tmp[5, a, b]
+
+
+@njit
+def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+        q, v, tau, out_a, IA, pose, wvec, wsc, tmp):
+    """Forward dynamics ``out_a = M(q)^-1 (tau - b(q, v))`` of a compiled model, no allocation.
+
+    Model arguments as `CompiledModel.args`; q, v, tau, out_a: (nv,); work arrays from
+    `make_work`: IA (nj, 6, 6) articulated inertias; pose (nj, 4, 3) joint placements
+    ``liMi`` (rotation rows 0-2, translation row 3); wvec (6, nj, 6) = (velocities, bias
+    accelerations, bias forces, U = I^A S, accelerations, S); wsc (2, nj) = (D, u);
+    tmp (6, 3, 3) scratch.
+    """
+    nj = parents.shape[0]
+    # rows of wvec: 0 velocities, 1 bias accelerations c, 2 bias forces pA, 3 U, 4 a, 5 S
+    VEL, CB, PA, UU, ACC, SS = 0, 1, 2, 3, 4, 5
+    for k in range(6):
+        wvec[VEL, 0, k] = 0.0
+        wvec[ACC, 0, k] = -gravity[k]
+    vel = wvec[VEL]
+    acc = wvec[ACC]
+    # ---- pass 1: joint placements, velocities, bias terms (root to leaves)
+    for i in range(1, nj):
+        iv = idx_v[i]
+        qi = q[iv]
+        ex, ey, ez = axis[i, 0], axis[i, 1], axis[i, 2]
+        if jtype[i] == 0:
+            # liMi = placement * (Rj, 0): R = Rp Rj (Rodrigues), p = pp
+            s, c = np.sin(qi), np.cos(qi)
+            t = 1.0 - c
+            tmp[0, 0, 0] = c + t * ex * ex
+            tmp[0, 0, 1] = t * ex * ey - s * ez
+            tmp[0, 0, 2] = t * ex * ez + s * ey
+            tmp[0, 1, 0] = t * ex * ey + s * ez
+            tmp[0, 1, 1] = c + t * ey * ey
+            tmp[0, 1, 2] = t * ey * ez - s * ex
+            tmp[0, 2, 0] = t * ex * ez - s * ey
+            tmp[0, 2, 1] = t * ey * ez + s * ex
+            tmp[0, 2, 2] = c + t * ez * ez
+            for a in range(3):
+                for b in range(3):
+                    pose[i, a, b] = (rot[i, a, 0] * tmp[0, 0, b] + rot[i, a, 1] * tmp[0, 1, b]
+                                     + rot[i, a, 2] * tmp[0, 2, b])
+                pose[i, 3, a] = trans[i, a]
+                wvec[SS, i, a] = 0.0
+                wvec[SS, i, 3 + a] = axis[i, a]
+        else:
+            # liMi = placement * (I, e q): R = Rp, p = pp + Rp e q
+            for a in range(3):
+                for b in range(3):
+                    pose[i, a, b] = rot[i, a, b]
+                pose[i, 3, a] = trans[i, a] + qi * (rot[i, a, 0] * ex + rot[i, a, 1] * ey
+                                                    + rot[i, a, 2] * ez)
+                wvec[SS, i, a] = axis[i, a]
+                wvec[SS, i, 3 + a] = 0.0
+        # v_i = X v_parent + S qd ; c_i = v_i x S qd ; pA = v_i x* (I v_i)
+        par = parents[i]
+        qd = v[iv]
+        _motion_inv(pose, i, vel, par, vel, i)
+        for a in range(6):
+            vel[i, a] += wvec[SS, i, a] * qd
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        wx, wy, wz = vel[i, 3], vel[i, 4], vel[i, 5]
+        sx, sy, sz = wvec[SS, i, 0] * qd, wvec[SS, i, 1] * qd, wvec[SS, i, 2] * qd
+        tx, ty, tz = wvec[SS, i, 3] * qd, wvec[SS, i, 4] * qd, wvec[SS, i, 5] * qd
+        # motion cross (v, w) x (s, t) = (w x s + v x t, w x t)
+        wvec[CB, i, 0] = wy * sz - wz * sy + vy * tz - vz * ty
+        wvec[CB, i, 1] = wz * sx - wx * sz + vz * tx - vx * tz
+        wvec[CB, i, 2] = wx * sy - wy * sx + vx * ty - vy * tx
+        wvec[CB, i, 3] = wy * tz - wz * ty
+        wvec[CB, i, 4] = wz * tx - wx * tz
+        wvec[CB, i, 5] = wx * ty - wy * tx
+        # momentum h = I v into wvec[UU, i] (scratch: U is written in pass 2)
+        for a in range(6):
+            s_ = 0.0
+            for b in range(6):
+                IA[i, a, b] = inertia6[i, a, b]
+                s_ += inertia6[i, a, b] * vel[i, b]
+            wvec[UU, i, a] = s_
+        fx, fy, fz = wvec[UU, i, 0], wvec[UU, i, 1], wvec[UU, i, 2]
+        nx, ny, nz = wvec[UU, i, 3], wvec[UU, i, 4], wvec[UU, i, 5]
+        # force cross (v, w) x* (f, n) = (w x f, w x n + v x f)
+        wvec[PA, i, 0] = wy * fz - wz * fy
+        wvec[PA, i, 1] = wz * fx - wx * fz
+        wvec[PA, i, 2] = wx * fy - wy * fx
+        wvec[PA, i, 3] = wy * nz - wz * ny + vy * fz - vz * fy
+        wvec[PA, i, 4] = wz * nx - wx * nz + vz * fx - vx * fz
+        wvec[PA, i, 5] = wx * ny - wy * nx + vx * fy - vy * fx
+    # ---- pass 2: articulated inertias and bias forces (leaves to root)
+    for i in range(nj - 1, 0, -1):
+        d = armature[i]
+        su = tau[idx_v[i]]
+        for a in range(6):
+            s_ = 0.0
+            for b in range(6):
+                s_ += IA[i, a, b] * wvec[SS, i, b]
+            wvec[UU, i, a] = s_
+            d += wvec[SS, i, a] * s_
+            su -= wvec[SS, i, a] * wvec[PA, i, a]
+        wsc[0, i] = d
+        wsc[1, i] = su
+        par = parents[i]
+        if par == 0:
+            continue
+        # Ia = IA - U U'/D ; pa = pA + Ia c + U u/D (into acc[i], scratch until pass 3)
+        invd = 1.0 / d
+        for a in range(6):
+            for b in range(6):
+                IA[i, a, b] -= wvec[UU, i, a] * wvec[UU, i, b] * invd
+        for a in range(6):
+            s_ = wvec[PA, i, a] + wvec[UU, i, a] * su * invd
+            for b in range(6):
+                s_ += IA[i, a, b] * wvec[CB, i, b]
+            acc[i, a] = s_
+        _force_act_add(pose, i, acc, i, wvec[PA], par)
+        _inertia_act_add(pose, i, IA, par, tmp)
+    # ---- pass 3: accelerations (root to leaves)
+    for i in range(1, nj):
+        _motion_inv(pose, i, acc, parents[i], acc, i)
+        s_u = wsc[1, i]
+        for a in range(6):
+            acc[i, a] += wvec[CB, i, a]
+            s_u -= wvec[UU, i, a] * acc[i, a]
+        qdd = s_u / wsc[0, i]
+        out_a[idx_v[i]] = qdd
+        for a in range(6):
+            acc[i, a] += wvec[SS, i, a] * qdd
+
+
+@njit
+def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+                  x0, ubar, kff, K, xbar, alpha, u_min, u_max, semi_implicit, T, R,
+                  xs_out, us_out):
+    """Forward rollout under the clipped affine law, (semi-implicit) Euler; returns the cost.
+
+    For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k - xbar[k]), u_min,
+    u_max)``, ``a = aba(q_k, v_k, u_k)``; explicit: ``q+ = q + T v, v+ = v + T a``;
+    semi-implicit: ``v+ = v + T a, q+ = q + T v+``. Shapes: x0 (2nv,), ubar, kff, us_out
+    (N, nv), K (N, nv, 2nv), xbar (N+1 or N, 2nv), u_min, u_max (nv,), R (nv, nv), xs_out
+    (N+1, 2nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``.
+    """
+    N = ubar.shape[0]
+    nv = ubar.shape[1]
+    nj = parents.shape[0]
+    IA = np.zeros((nj, 6, 6))
+    pose = np.zeros((nj, 4, 3))
+    wvec = np.zeros((6, nj, 6))
+    wsc = np.zeros((2, nj))
+    tmp = np.zeros((6, 3, 3))
+    a = np.empty(nv)
+    for j in range(2 * nv):
+        xs_out[0, j] = x0[j]
+    cost = 0.0
+    for k in range(N):
+        x = xs_out[k]
+        for i in range(nv):
+            s = ubar[k, i] + alpha * kff[k, i]
+            for j in range(2 * nv):
+                s += K[k, i, j] * (x[j] - xbar[k, j])
+            us_out[k, i] = min(max(s, u_min[i]), u_max[i])
+        u = us_out[k]
+        for i in range(nv):
+            s = 0.0
+            for j in range(nv):
+                s += R[i, j] * u[j]
+            cost += 0.5 * u[i] * s
+        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+            x[:nv], x[nv:], u, a, IA, pose, wvec, wsc, tmp)
+        xn = xs_out[k + 1]
+        for i in range(nv):
+            vn = x[nv + i] + T * a[i]
+            xn[nv + i] = vn
+            xn[i] = x[i] + T * (vn if semi_implicit else x[nv + i])
+    return cost
