@@ -41,7 +41,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from . import _core
+from . import _aba, _core
 from .boxqp import box_qp
 from .errors import ProblemError
 from .problem import TransferProblem
@@ -252,6 +252,7 @@ class _Trajectory:
         self.q_rows = [x[:nq] for x in self.x_rows]
         self.v_rows = [x[nq:] for x in self.x_rows]
         self.u_rows = list(self.us)
+        self.linearized = True  # Fx, Fu are those of xs, us
 
 
 class _Workspace:
@@ -265,6 +266,7 @@ class _Workspace:
         self.k = np.zeros((N, nv))
         self.K = np.zeros((N, nv, ndx))
         self.dx = np.zeros(ndx)
+        self.dx_scratch = np.zeros(dm.nx)
         # raw ABA derivatives of the trial rollout (fast path), turned into its Fx, Fu
         self.raw = np.zeros((N, 3, nv, nv))
 
@@ -293,6 +295,10 @@ class _SolverBase:
         self.x_end = problem.x_end
         self.nv = problem.robot.nv
         self.euclidean = self.dm.euclidean
+        # compiled forward dynamics for the trials, where the model allows it
+        fast = options.compiled and self.dm.fast and options.method == "default"
+        self.cm = _aba.compile_model(self.dm.model) if fast else None
+        self._zero_K = np.zeros_like(self.w.K)
         self._minus_inf = np.full(self.nv, -np.inf)
         self._plus_inf = np.full(self.nv, np.inf)
         self._t0 = time.perf_counter()
@@ -305,6 +311,17 @@ class _SolverBase:
         lo, hi = (p.u_min, p.u_max) if clip else (self._minus_inf, self._plus_inf)
         nq = dm.nq
         w.xs_t[0] = p.x0
+        if self.cm is not None:
+            # the whole trial in one compiled call (forward dynamics of `_aba`); its
+            # Jacobians are computed by `accept` only if the line search takes it
+            a = alpha if with_feedback else 0.0
+            K = w.K if with_feedback else self._zero_K
+            _aba.rollout_euler(
+                *self.cm.args, p.x0, us_src, w.k, K, w.xs, a, lo, hi, dm._semi, dm.dt, p.R,
+                w.xs_t, w.us_t,
+            )
+            w.trial.linearized = False
+            return
         if dm.fast and self.o.compiled:
             # one Pinocchio call and two compiled calls per knot
             tr, xs = w.trial, w.xs
@@ -335,6 +352,20 @@ class _SolverBase:
                 u = us_src[k]
             np.clip(u, lo, hi, out=w.us_t[k])
             dm.derivatives(w.xs_t[k], w.us_t[k], w.Fx_t[k], w.Fu_t[k], xnext=w.xs_t[k + 1])
+
+    def accept(self) -> None:
+        """Make the trial the nominal trajectory, with its Jacobians."""
+        w = self.w
+        w.swap()
+        nom = w.nom
+        if not nom.linearized:
+            # one Pinocchio call per knot: ABA derivatives along the accepted rollout
+            step, raw, scratch = self.dm.derivatives_raw, w.raw, w.dx_scratch
+            xr, qr, vr, ur = nom.x_rows, nom.q_rows, nom.v_rows, nom.u_rows
+            for k in range(self.p.N):
+                step(k, qr[k], vr[k], ur[k], xr[k], scratch, raw)
+            self.dm.jacobians_from_raw(raw, nom.Fx, nom.Fu)
+            nom.linearized = True
 
     def terminal_error_vec(self, xN: np.ndarray) -> np.ndarray:
         """``x_N (-) x_end`` in the tangent space, shape (2nv,)."""
@@ -418,7 +449,7 @@ class _BoxDdpSolver(_SolverBase):
         R = p.R
         w.us[:] = us0
         self.rollout(w.us, 0.0, with_feedback=False)
-        w.swap()
+        self.accept()
         penalty_only = o.terminal == "penalty"
         lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
         mu = 2.0 * o.penalty if penalty_only else (o.mu0 if mu0 is None else float(mu0))
@@ -523,7 +554,7 @@ class _BoxDdpSolver(_SolverBase):
                 a *= 0.5
             if accepted:
                 decrease = merit - merit_t
-                w.swap()
+                self.accept()
                 e, merit = e_t, merit_t
                 reg = max(reg / 10.0, 1e-12)
             else:
