@@ -1,7 +1,8 @@
 """Compiled kernels of the solver (numba).
 
-The backward pass with its box QPs, the affine control law of the forward pass, and the
-assembly of the Euler Jacobians from Pinocchio's ABA derivatives over all knots.
+The backward pass with its box QPs, and the assembly of the Euler Jacobians from
+Pinocchio's ABA derivatives over all knots. The compiled forward dynamics of the
+line-search rollouts is in `ddp_pin._aba`.
 
 They are plain loops over small dense matrices, compiled once (``cache=True`` keeps the
 machine code in ``__pycache__``, so later runs start in milliseconds). The reference
@@ -357,20 +358,6 @@ def assemble_euler_jacobians(semi_implicit, T, raw, Fx, Fu):
                     Fx[k, i, j] = 1.0 if i == j else 0.0
                     Fx[k, i, nv + j] = T if i == j else 0.0
                     Fu[k, i, j] = 0.0
-
-
-@njit
-def affine_control(k, ubar, kff, K, x, xbar, alpha, u_min, u_max, out):
-    """out[k] = clip(ubar[k] + alpha kff[k] + K[k] (x - xbar[k]), u_min, u_max).
-
-    Vector-space states only (dx = x - xbar).
-    """
-    nv, ndx = K.shape[1], K.shape[2]
-    for i in range(nv):
-        s = ubar[k, i] + alpha * kff[k, i]
-        for j in range(ndx):
-            s += K[k, i, j] * (x[j] - xbar[k, j])
-        out[k, i] = min(max(s, u_min[i]), u_max[i])
 
 
 @njit

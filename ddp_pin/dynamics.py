@@ -54,7 +54,8 @@ class DiscreteModel:
         nv = self.nv
         #: True when `derivatives_raw` and `jacobians_from_raw` apply (compiled fast path).
         self.fast = self.euclidean and integrator in ("euler", "semi-implicit")
-        self._semi = integrator == "semi-implicit"
+        #: True for Crocoddyl's semi-implicit Euler.
+        self.semi_implicit = integrator == "semi-implicit"
         self._I = np.eye(nv)
         # Pinocchio 4 fills the whole of Minv in computeABADerivatives; check once.
         d = model.createData()
@@ -188,13 +189,13 @@ class DiscreteModel:
         d = self.data
         pin.computeABADerivatives(self.model, d, q, v, u)
         _core.store_euler_step(
-            k, self._semi, self.dt, x, d.ddq, d.ddq_dq, d.ddq_dv,
+            k, self.semi_implicit, self.dt, x, d.ddq, d.ddq_dq, d.ddq_dv,
             d.Minv if self._minv_full else _sym(d.Minv), raw, xnext,
         )
 
     def jacobians_from_raw(self, raw: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
         """Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) from the raw derivatives of every knot."""
-        _core.assemble_euler_jacobians(self._semi, self.dt, raw, Fx, Fu)
+        _core.assemble_euler_jacobians(self.semi_implicit, self.dt, raw, Fx, Fu)
 
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -299,16 +299,16 @@ class _SolverBase:
         fast = options.compiled and self.dm.fast and options.method == "default"
         self.cm = _aba.compile_model(self.dm.model) if fast else None
         self._zero_K = np.zeros_like(self.w.K)
-        self._minus_inf = np.full(self.nv, -np.inf)
-        self._plus_inf = np.full(self.nv, np.inf)
         self._t0 = time.perf_counter()
 
-    def rollout(
-        self, us_src: np.ndarray, alpha: float, with_feedback: bool, clip: bool = True
-    ) -> None:
-        """Trial rollout ``u = ubar + alpha k + K dx`` (clipped), Jacobians along."""
+    def rollout(self, us_src: np.ndarray, alpha: float, with_feedback: bool) -> None:
+        """Trial rollout ``u = clip(ubar + alpha k + K dx)`` into the trial trajectory.
+
+        Compiled (`ddp_pin._aba`) for vector-space models with Euler steps, Jacobians
+        left to `accept`; otherwise a Python loop with Pinocchio, Jacobians along.
+        """
         w, dm, p = self.w, self.dm, self.p
-        lo, hi = (p.u_min, p.u_max) if clip else (self._minus_inf, self._plus_inf)
+        lo, hi = p.u_min, p.u_max
         nq = dm.nq
         w.xs_t[0] = p.x0
         if self.cm is not None:
@@ -317,26 +317,10 @@ class _SolverBase:
             a = alpha if with_feedback else 0.0
             K = w.K if with_feedback else self._zero_K
             _aba.rollout_euler(
-                *self.cm.args, p.x0, us_src, w.k, K, w.xs, a, lo, hi, dm._semi, dm.dt, p.R,
+                *self.cm.args, p.x0, us_src, w.k, K, w.xs, a, lo, hi, dm.semi_implicit, dm.dt, p.R,
                 w.xs_t, w.us_t,
             )
             w.trial.linearized = False
-            return
-        if dm.fast and self.o.compiled:
-            # one Pinocchio call and two compiled calls per knot
-            tr, xs = w.trial, w.xs
-            us_t, raw = tr.us, w.raw
-            x_rows, q_rows, v_rows, u_rows = tr.x_rows, tr.q_rows, tr.v_rows, tr.u_rows
-            control = _core.affine_control
-            step = dm.derivatives_raw
-            a = alpha if with_feedback else 0.0
-            for k in range(p.N):
-                if with_feedback:
-                    control(k, us_src, w.k, w.K, x_rows[k], xs, a, lo, hi, us_t)
-                else:
-                    np.clip(us_src[k], lo, hi, out=u_rows[k])
-                step(k, q_rows[k], v_rows[k], u_rows[k], x_rows[k], x_rows[k + 1], raw)
-            dm.jacobians_from_raw(raw, tr.Fx, tr.Fu)
             return
         for k in range(p.N):
             if with_feedback:
