@@ -244,8 +244,10 @@ class _Trajectory:
     """States, torques and Jacobians of one rollout, with per-knot views made once."""
 
     def __init__(self, N: int, nq: int, nv: int, ndx: int):
-        self.xs = np.empty((N + 1, nq + nv))
-        self.us = np.empty((N, nv))
+        # zeros, not empty: the first rollout reads the nominal states as 0 * (x - xbar),
+        # and uninitialised memory may hold NaN (0 * NaN = NaN)
+        self.xs = np.zeros((N + 1, nq + nv))
+        self.us = np.zeros((N, nv))
         self.Fx = np.zeros((N, ndx, ndx))
         self.Fu = np.zeros((N, ndx, nv))
         self.x_rows = list(self.xs)
@@ -314,11 +316,11 @@ class _SolverBase:
         if self.cm is not None:
             # the whole trial in one compiled call (forward dynamics of `_aba`); its
             # Jacobians are computed by `accept` only if the line search takes it
-            a = alpha if with_feedback else 0.0
-            K = w.K if with_feedback else self._zero_K
+            # without feedback, xbar is the trial itself: dx = 0 whatever the nominal holds
+            a, K, xbar = (alpha, w.K, w.xs) if with_feedback else (0.0, self._zero_K, w.xs_t)
             _aba.rollout_euler(
-                *self.cm.args, p.x0, us_src, w.k, K, w.xs, a, lo, hi, dm.semi_implicit, dm.dt, p.R,
-                w.xs_t, w.us_t,
+                *self.cm.args, p.x0, us_src, w.k, K, xbar, a, lo, hi, dm.semi_implicit, dm.dt,
+                p.R, w.xs_t, w.us_t,
             )
             w.trial.linearized = False
             return

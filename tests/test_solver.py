@@ -311,3 +311,35 @@ def test_position_limits_along_the_path_are_reported(ma23):
     res.x[20, 1] = hi[1] + 0.25  # as if the optimum had left the range
     assert np.isclose(res.position_limit_violation, 0.25)
     assert res.to_dict()["position_limit_violation"] > 0 and lo[1] < 0
+
+
+def test_first_rollout_ignores_garbage_in_the_nominal_buffers(cartesian, monkeypatch):
+    """The initial rollout has no feedback: NaN left in the nominal buffers must not leak."""
+    import ddp_pin.solver as solver_module
+
+    real_zeros = np.zeros
+
+    def nan_filled(shape, *args, **kwargs):
+        out = real_zeros(shape, *args, **kwargs)
+        if out.dtype.kind == "f" and out.ndim == 2:
+            out[:] = np.nan  # what np.empty may hand back
+        return out
+
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    monkeypatch.setattr(solver_module._Trajectory, "__init__", _trajectory_init_with(nan_filled))
+    res = solve(p)
+    assert res.converged and np.isfinite(res.cost)
+
+
+def _trajectory_init_with(alloc):
+    """A `_Trajectory.__init__` whose state and torque buffers come from ``alloc``."""
+    from ddp_pin.solver import _Trajectory
+
+    original = _Trajectory.__init__
+
+    def init(self, N, nq, nv, ndx):
+        original(self, N, nq, nv, ndx)
+        self.xs[:] = alloc(self.xs.shape)
+        self.us[:] = alloc(self.us.shape)
+
+    return init
