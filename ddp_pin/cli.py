@@ -184,6 +184,8 @@ def _cmd_reproduce(args) -> int:
     summary = reproduce(args.out, quick=args.quick, html=not args.no_html)
     failed = [c for c in summary if not c["holds"]]
     print(f"{len(summary) - len(failed)} of {len(summary)} checks hold; see {args.out}/report.md")
+    for c in failed:
+        print(f"  does not hold: {c['claim']}: {c['value']}")
     return EXIT_OK
 
 
