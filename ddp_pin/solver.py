@@ -303,17 +303,20 @@ class _SolverBase:
         self._zero_K = np.zeros_like(self.w.K)
         self._t0 = time.perf_counter()
 
-    def rollout(self, us_src: np.ndarray, alpha: float, with_feedback: bool) -> None:
+    def rollout(
+        self, us_src: np.ndarray, alpha: float, with_feedback: bool, clip: bool = True
+    ) -> None:
         """Trial rollout ``u = clip(ubar + alpha k + K dx)`` into the trial trajectory.
 
         Compiled (`ddp_pin._aba`) for vector-space models with Euler steps, Jacobians
-        left to `accept`; otherwise a Python loop with Pinocchio, Jacobians along.
+        left to `accept`; otherwise a Python loop with Pinocchio, Jacobians along. The
+        paper's method rolls out without clipping (``clip=False``): it relaxes the bounds
+        by multipliers.
         """
         w, dm, p = self.w, self.dm, self.p
         lo, hi = p.u_min, p.u_max
-        nq = dm.nq
         w.xs_t[0] = p.x0
-        if self.cm is not None:
+        if self.cm is not None and clip:
             # the whole trial in one compiled call (forward dynamics of `_aba`); its
             # Jacobians are computed by `accept` only if the line search takes it
             # without feedback, xbar is the trial itself: dx = 0 whatever the nominal holds
@@ -325,18 +328,14 @@ class _SolverBase:
             w.trial.linearized = False
             return
         for k in range(p.N):
+            u = us_src[k]
             if with_feedback:
-                xk = w.xs_t[k]
-                xb = w.xs[k]
-                if self.euclidean:
-                    np.subtract(xk, xb, out=w.dx)
-                else:
-                    w.dx[: dm.nv] = dm.difference_q(xb[:nq], xk[:nq])
-                    w.dx[dm.nv :] = xk[nq:] - xb[nq:]
-                u = us_src[k] + alpha * w.k[k] + w.K[k] @ w.dx
+                w.dx[:] = dm.state_difference(w.xs[k], w.xs_t[k])
+                u = u + alpha * w.k[k] + w.K[k] @ w.dx
+            if clip:
+                np.clip(u, lo, hi, out=w.us_t[k])
             else:
-                u = us_src[k]
-            np.clip(u, lo, hi, out=w.us_t[k])
+                w.us_t[k] = u
             dm.derivatives(w.xs_t[k], w.us_t[k], w.Fx_t[k], w.Fu_t[k], xnext=w.xs_t[k + 1])
 
     def accept(self) -> None:
@@ -605,7 +604,7 @@ class _PaperSolver(_SolverBase):
             )
 
         w.us[:] = us0
-        self._rollout_free(w.us, 0.0, feedback=False)
+        self.rollout(w.us, 0.0, with_feedback=False, clip=False)
         w.swap()
         J_old = merit_of(w.us, w.xs[-1])
         self.record(
@@ -637,7 +636,7 @@ class _PaperSolver(_SolverBase):
             # forward run with rho halving, eqns 31-33
             rho = 1.0
             while True:
-                self._rollout_free(w.us, rho, feedback=True)
+                self.rollout(w.us, rho, with_feedback=True, clip=False)
                 J_new = merit_of(w.us_t, w.xs_t[-1])
                 if J_new - J_old < o.paper_c * rho or rho < 1e-6:
                     break
@@ -675,15 +674,3 @@ class _PaperSolver(_SolverBase):
         )
         message = base + (f" ({message})" if message else "")
         return self.make_result(w.xs, w.us, status, message, np.zeros(ndx))
-
-    def _rollout_free(self, us_src: np.ndarray, rho: float, feedback: bool) -> None:
-        """Forward run without clipping (the paper relaxes the bounds by multipliers)."""
-        w, dm, p = self.w, self.dm, self.p
-        w.xs_t[0] = p.x0
-        for k in range(p.N):
-            if feedback:
-                w.dx[:] = dm.state_difference(w.xs[k], w.xs_t[k])
-                w.us_t[k] = us_src[k] + rho * w.k[k] + w.K[k] @ w.dx
-            else:
-                w.us_t[k] = us_src[k]
-            dm.derivatives(w.xs_t[k], w.us_t[k], w.Fx_t[k], w.Fu_t[k], xnext=w.xs_t[k + 1])
