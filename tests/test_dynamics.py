@@ -7,9 +7,17 @@ from ddp_pin.dynamics import INTEGRATORS
 
 
 def random_state(model, rng):
-    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
-    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
-    q = pin.randomConfiguration(model, np.maximum(lo, -2.0), np.minimum(hi, 2.0))
+    """A state drawn from the numpy generator only (pin.randomConfiguration draws from libc's
+    rand(), whose state depends on whatever ran before: not reproducible).
+
+    The configuration is neutral (+) a tangent vector in [-2, 2] per joint, kept inside
+    the finite joint limits; works for continuous joints (nq != nv) too.
+    """
+    dq = rng.uniform(-2.0, 2.0, model.nv)
+    q = pin.integrate(model, pin.neutral(model), dq)
+    if model.nq == model.nv:
+        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+        q = np.clip(q, lo, hi)  # +-inf limits clip nothing
     return np.concatenate([q, rng.normal(size=model.nv)])
 
 
@@ -36,25 +44,38 @@ def test_cartesian_euler_step_is_the_papers_linear_model(cartesian):
 
 
 def fd_jacobians(dm, x, u, eps=1e-6):
-    """Central differences through pin.integrate / pin.difference (tangent space)."""
+    """Central differences in the tangent spaces at x and at f(x, u).
+
+    Both perturbed steps are measured from the nominal next state ``f(x, u)``:
+    ``(f(x (+) e) (-) f(x)  -  f(x (-) e) (-) f(x)) / 2 eps``. Differencing the two
+    perturbed states directly (``f(x (+) e) (-) f(x (-) e)``) loses the small entries on
+    continuous joints: two (cos, sin) pairs 1e-10 rad apart can round to the same floats.
+    """
     Fx = np.zeros((dm.ndx, dm.ndx))
     Fu = np.zeros((dm.ndx, dm.nv))
+    fx = dm.step(x, u)
     for i in range(dm.ndx):
         e = np.zeros(dm.ndx)
         e[i] = eps
         xp, xm = dm.step(dm.state_integrate(x, e), u), dm.step(dm.state_integrate(x, -e), u)
-        Fx[:, i] = dm.state_difference(xm, xp) / (2 * eps)
+        Fx[:, i] = (dm.state_difference(fx, xp) - dm.state_difference(fx, xm)) / (2 * eps)
     for i in range(dm.nv):
         e = np.zeros(dm.nv)
         e[i] = eps
-        Fu[:, i] = dm.state_difference(dm.step(x, u - e), dm.step(x, u + e)) / (2 * eps)
+        up, um = dm.step(x, u + e), dm.step(x, u - e)
+        Fu[:, i] = (dm.state_difference(fx, up) - dm.state_difference(fx, um)) / (2 * eps)
     return Fx, Fu
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
-@pytest.mark.parametrize("name", ["ma23", "ur5", "double_pendulum_continuous"])
+@pytest.mark.parametrize("name", ["ma23", "ur5", "double_pendulum"])
 def test_jacobians_against_central_differences(name, integrator):
     """Analytic Fx, Fu equal central differences.
+
+    The continuous-joint model is checked through its revolute twin
+    (`test_continuous_jacobians_equal_the_revolute_ones`): its (cos, sin) coordinates
+    go through pin.integrate, whose rounding (~1e-9 on some draws) is amplified by
+    1/eps in a finite difference, so a direct check there flakes with the draw.
 
     Tolerance: central differences with eps = 1e-6 have truncation error
     ~ eps^2 |f'''| ~ 1e-12 and round-off ~ 1e-16 |x| / eps ~ 1e-10 (states of order 1);
@@ -74,6 +95,39 @@ def test_jacobians_against_central_differences(name, integrator):
         Fx_fd, Fu_fd = fd_jacobians(dm, x, u)
         assert np.abs(Fx - Fx_fd).max() < 1e-7
         assert np.abs(Fu - Fu_fd).max() < 1e-7
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_continuous_jacobians_equal_the_revolute_ones(integrator):
+    """A continuous joint at angle th is the revolute joint at th: the same step and the same
+    tangent-space Jacobians (1e-12: the two models run the same ABA on the same numbers)."""
+    cont, rev = load_robot("double_pendulum_continuous"), load_robot("double_pendulum")
+    dc, dr = DiscreteModel(cont.model, 0.01, integrator), DiscreteModel(rev.model, 0.01, integrator)
+    rng = np.random.default_rng(11)
+    Fc, Gc = np.zeros((4, 4)), np.zeros((4, 2))
+    Fr, Gr = np.zeros((4, 4)), np.zeros((4, 2))
+    for _ in range(5):
+        th, v, u = rng.uniform(-3, 3, 2), rng.normal(size=2), rng.normal(scale=5.0, size=2)
+        xc = np.concatenate([np.column_stack([np.cos(th), np.sin(th)]).ravel(), v])
+        xr = np.concatenate([th, v])
+        dc.derivatives(xc, u, Fc, Gc)
+        dr.derivatives(xr, u, Fr, Gr)
+        assert np.abs(Fc - Fr).max() < 1e-12
+        assert np.abs(Gc - Gr).max() < 1e-12
+        q_next = dc.step(xc, u)[:4].reshape(2, 2)
+        th_next = dr.step(xr, u)[:2]
+        assert np.allclose(q_next, np.column_stack([np.cos(th_next), np.sin(th_next)]), atol=1e-12)
+
+
+def test_random_states_do_not_depend_on_libc_rand():
+    """The test states come from the numpy seed alone: reseeding Pinocchio changes nothing."""
+    model = load_robot("double_pendulum_continuous").model
+    pin.seed(1)
+    a = random_state(model, np.random.default_rng(3))
+    pin.seed(2)
+    pin.randomConfiguration(model)
+    b = random_state(model, np.random.default_rng(3))
+    assert np.array_equal(a, b)
 
 
 def test_continuous_joint_stays_on_the_circle():
