@@ -1,8 +1,9 @@
 """Robot descriptions: bundled URDFs, user URDFs and example-robot-data arms, as Pinocchio models.
 
-`load_robot` checks the URDF itself before Pinocchio sees it, so that a bad file gets a
-message naming the file, the joint or the link at fault, instead of a C++ exception or,
-worse, a model with zero masses.
+`load_robot` checks the URDF itself before Pinocchio sees it (`check_urdf`: parsed and
+validated by yourdfpy, then the tree, joints and inertias checked), so that a bad file gets
+a message naming the file, the joint or the link at fault, instead of a C++ exception or,
+worse, a model with zero masses or a non-physical inertia. Pinocchio builds the model.
 
 example-robot-data: we depend on the PyPI release 6.0.0, which ships the URDFs and meshes
 under ``site-packages/cmeel.prefix/share/example-robot-data/robots`` but no Python module.
@@ -16,15 +17,20 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import io
 import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import RobotError
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 BUNDLED_ROBOTS = ("cartesian", "ma23")
 
@@ -251,18 +257,62 @@ def resolve_spec(spec: str | Path) -> tuple[str, Path, tuple[Path, ...]]:
         raise RobotError(
             f"unknown robot {s!r}: give a URDF path or one of {', '.join(known_robot_names())}"
         )
+    if path.is_dir():
+        raise RobotError(f"URDF path {str(path)!r} is a directory; give the .urdf file in it")
     if not path.is_file():
         raise RobotError(f"URDF file {str(path)!r} does not exist")
     path = path.resolve()
     return path.stem, path, (path.parent, path.parent.parent)
 
 
-def check_urdf(path: Path) -> ET.Element:
-    """Check what Pinocchio would accept silently or fail on obscurely; return the root.
+#: Relative tolerance on a link's principal moments of inertia, as a fraction of their sum:
+#: a moment may be as low as ``-rtol * sum`` and ``a + b`` as low as ``c - rtol * sum``.
+#: 1e-4 lets values rounded to 4 significant digits through (the 4-digit disk 0.04166,
+#: 0.04166, 0.08333 misses a + b = c by 6e-5 of the sum) and refuses any real violation.
+INERTIA_RTOL = 1e-4
+
+#: A joint axis shorter than this is taken as zero (Pinocchio normalises the others).
+_AXIS_MIN_NORM = 1e-9
+
+_INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+def check_urdf(path: Path) -> yourdfpy.Robot:
+    """Check what Pinocchio would accept silently or fail on obscurely; return the robot.
+
+    The file is read strictly as XML, then parsed and validated by yourdfpy (required
+    attributes, joint types, numbers); the checks below run on yourdfpy's robot. Every
+    refusal names the file and the link or joint at fault, and the value.
+
+    Structure: a link or joint name used twice, a joint naming a missing link, a link with
+    two parent joints, links not connected to the single root link, a floating or planar
+    joint, no movable joint.
+
+    Joints: a movable joint's axis must be 3 finite numbers, not zero; limits must not
+    be NaN, effort and velocity must be >= 0, and a revolute or prismatic joint needs
+    lower <= upper (lower == upper is accepted: example-robot-data writes 0, 0 for
+    unlimited pendulum joints). A ``<mimic>`` joint must mimic a defined joint; whether
+    it is controlled is decided by `load_robot`.
+
+    Inertia: an ``<inertial>`` needs ``<mass value>`` and ``<inertia>`` with all six
+    ``ixx .. iyz`` (as urdfdom, the reference parser, requires; yourdfpy and Pinocchio
+    would fill in defaults silently). The mass must be finite and >= 0 [kg], and > 0 for
+    a body moved by a joint (itself or with what is fixed to it). The inertia matrix,
+    symmetric by construction, must be finite and physically consistent: principal
+    moments a <= b <= c with a >= 0 and a + b >= c (triangle inequality), both to the
+    relative tolerance `INERTIA_RTOL`. Decision: an all-zero inertia with positive mass
+    is accepted, as a point mass (what many hand-written URDFs write; example-robot-data's
+    tool frames write zero mass and zero inertia), and so are thin rods (a = 0) and flat
+    plates (a + b = c); a negative, non-finite or triangle-violating inertia is refused.
+
+    Args:
+        path: the URDF file.
+
+    Returns:
+        The robot as parsed by yourdfpy (links, joints, inertials, mimic data).
 
     Raises:
-        RobotError: not XML, not a <robot>, a joint naming a missing link, a moving link
-            with no <inertial> or a non-positive mass, a floating joint, no movable joint.
+        RobotError: the first problem found, on one line.
     """
     try:
         root = ET.parse(path).getroot()
@@ -270,64 +320,282 @@ def check_urdf(path: Path) -> ET.Element:
         raise RobotError(f"{path}: not valid XML ({exc})") from None
     if root.tag != "robot":
         raise RobotError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
-    links = {ln.get("name"): ln for ln in root.findall("link")}
-    joints = root.findall("joint")
-    children: dict[str, list[ET.Element]] = {}
-    for j in joints:
-        name, jtype = j.get("name"), j.get("type")
+    _check_elements(path, root)
+    robot = _parse_with_yourdfpy(path, root)
+    _check_tree(path, robot)
+    for j in robot.joints:
+        _check_joint(path, j, robot)
+    raw = {ln.get("name"): ln for ln in root.findall("link")}
+    for ln in robot.links:
+        if ln.inertial is not None:
+            _check_inertial(path, ln, raw[ln.name])
+    _check_moving_masses(path, robot)
+    return robot
+
+
+def _check_elements(path: Path, root: ET.Element) -> None:
+    """What yourdfpy needs to parse at all, and what it would fill in with defaults."""
+    for tag in ("link", "joint"):
+        for el in root.findall(tag):
+            if not el.get("name"):
+                raise RobotError(f"{path}: a <{tag}> has no name attribute")
+    for j in root.findall("joint"):
         for role in ("parent", "child"):
             el = j.find(role)
-            ref = el.get("link") if el is not None else None
+            if el is None or not el.get("link"):
+                raise RobotError(
+                    f"{path}: joint {j.get('name')!r} has no <{role} link=\"...\"/>"
+                )
+    for ln in root.findall("link"):
+        inertial = ln.find("inertial")
+        if inertial is None:
+            continue
+        where = f"{path}: link {ln.get('name')!r} has an <inertial>"
+        mass = inertial.find("mass")
+        if mass is None or mass.get("value") is None:
+            raise RobotError(f"{where} with no <mass value=\"...\"/> [kg]")
+        inertia = inertial.find("inertia")
+        if inertia is None:
+            raise RobotError(
+                f"{where} with no <inertia>; write <inertia ixx=... iyz=.../> (all zero "
+                "for a point mass)"
+            )
+        missing = [k for k in _INERTIA_KEYS if inertia.get(k) is None]
+        if missing:
+            raise RobotError(
+                f"{where} whose <inertia> lacks {', '.join(missing)}; all six of "
+                f"{', '.join(_INERTIA_KEYS)} are required [kg m^2]"
+            )
+
+
+def _yourdfpy():
+    """yourdfpy, imported on first use: it imports trimesh, which takes about 2 s."""
+    import yourdfpy
+
+    return yourdfpy
+
+
+def _parse_with_yourdfpy(path: Path, root: ET.Element) -> yourdfpy.Robot:
+    """The robot as yourdfpy reads and validates it; a failure names the element at fault."""
+    error: object
+    try:
+        with np.errstate(all="ignore"):  # an inf in an <origin> warns in trimesh
+            urdf = _yourdfpy().URDF.load(str(path), **_YOURDFPY_LOAD)
+        if urdf.validate():
+            return urdf.robot
+        error = urdf.errors[0]
+    # yourdfpy raises whatever its parsing hits (ValueError from float(), KeyError, ...)
+    except Exception as exc:  # noqa: BLE001
+        error = exc
+    for el in root:
+        if el.tag in ("link", "joint", "material"):
+            problem = _yourdfpy_problem(el)
+            if problem is not None:
+                raise RobotError(
+                    f"{path}: {el.tag} {el.get('name')!r} cannot be read by yourdfpy: {problem}"
+                )
+    raise RobotError(f"{path}: yourdfpy cannot read it: {_one_line(error)}")
+
+
+_YOURDFPY_LOAD = {
+    "build_scene_graph": False,
+    "build_collision_scene_graph": False,
+    "load_meshes": False,
+    "load_collision_meshes": False,
+}
+
+
+def _yourdfpy_problem(el: ET.Element) -> str | None:
+    """What yourdfpy finds wrong with one element, read alone in a robot, or None."""
+    text = f'<robot name="check">{ET.tostring(el, encoding="unicode")}</robot>'
+    try:
+        with np.errstate(all="ignore"):
+            urdf = _yourdfpy().URDF.load(io.BytesIO(text.encode()), **_YOURDFPY_LOAD)
+    except Exception as exc:  # noqa: BLE001 (see _parse_with_yourdfpy)
+        return _one_line(exc)
+    if urdf.validate():
+        return None
+    return _one_line(urdf.errors[0])
+
+
+def _one_line(error: object) -> str:
+    return " ".join(str(error).split())
+
+
+def _check_tree(path: Path, robot: yourdfpy.Robot) -> None:
+    links = [ln.name for ln in robot.links]
+    for kind, names in (("link", links), ("joint", [j.name for j in robot.joints])):
+        for name in dict.fromkeys(names):
+            if names.count(name) > 1:
+                raise RobotError(
+                    f"{path}: {kind} name {name!r} is used {names.count(name)} times; "
+                    f"{kind} names must be unique"
+                )
+    parents: dict[str, list[yourdfpy.Joint]] = {}
+    for j in robot.joints:
+        for role, ref in (("parent", j.parent), ("child", j.child)):
             if ref not in links:
                 raise RobotError(
-                    f"{path}: joint {name!r} names {role} link {ref!r}, which is not defined "
+                    f"{path}: joint {j.name!r} names {role} link {ref!r}, which is not defined "
                     f"(links: {sorted(links)})"
                 )
-        if jtype in ("floating", "planar"):
+        if j.type in ("floating", "planar"):
             raise RobotError(
-                f"{path}: joint {name!r} is {jtype}; ddp-pin handles fixed-base arms "
+                f"{path}: joint {j.name!r} is {j.type}; ddp-pin handles fixed-base arms "
                 "(revolute, continuous, prismatic and fixed joints) only"
             )
-        children.setdefault(j.find("parent").get("link"), []).append(j)
-    movable = [j for j in joints if j.get("type") in _MOVABLE]
-    if not movable:
+        parents.setdefault(j.child, []).append(j)
+    for child, js in parents.items():
+        if len(js) > 1:
+            which = " and ".join(f"{j.name!r} (from {j.parent!r})" for j in js)
+            raise RobotError(
+                f"{path}: link {child!r} has {_count(len(js))} parents: joints {which}; "
+                "a URDF is a tree, each link has at most one parent joint"
+            )
+    roots = [ln for ln in links if ln not in parents]
+    if len(roots) != 1:
+        raise RobotError(
+            f"{path}: {len(roots)} root links {roots} (links that no joint has as child); "
+            "a URDF has exactly one"
+        )
+    reached, todo = set(roots), list(roots)
+    while todo:
+        parent = todo.pop()
+        for j in robot.joints:
+            if j.parent == parent and j.child not in reached:
+                reached.add(j.child)
+                todo.append(j.child)
+    lost = [ln for ln in links if ln not in reached]
+    if lost:
+        raise RobotError(
+            f"{path}: links {lost} are not connected to the root link {roots[0]!r}: "
+            "their joints form a cycle"
+        )
+    if not any(j.type in _MOVABLE for j in robot.joints):
         raise RobotError(f"{path}: no movable joint (revolute, continuous or prismatic)")
 
-    def rigid_mass(link_name: str) -> float:
-        """Mass of a link plus everything fixed to it."""
-        m = _link_mass(path, links[link_name])
-        for j in children.get(link_name, []):
-            if j.get("type") == "fixed":
-                m += rigid_mass(j.find("child").get("link"))
-        return m
 
-    for j in movable:
-        child = j.find("child").get("link")
-        inertial = links[child].find("inertial")
-        if inertial is not None and _link_mass(path, links[child]) <= 0:
+def _count(n: int) -> str:
+    return {2: "two", 3: "three"}.get(n, str(n))
+
+
+def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
+    where = f"{path}: joint {j.name!r}"
+    if j.origin is not None and not np.all(np.isfinite(j.origin)):
+        raise RobotError(f"{where} has an <origin> that is not finite (xyz, rpy: NaN or inf)")
+    if j.type not in _MOVABLE:
+        return
+    axis = np.asarray(j.axis, dtype=float)
+    if axis.shape != (3,):
+        raise RobotError(f"{where} has axis ({_fmt(axis.ravel())}); an axis is 3 numbers")
+    if not np.all(np.isfinite(axis)):
+        raise RobotError(f"{where} has axis ({_fmt(axis)}), which is not finite")
+    if not np.linalg.norm(axis) >= _AXIS_MIN_NORM:
+        raise RobotError(
+            f"{where} has a zero axis ({_fmt(axis)}); give the direction it moves along, "
+            'e.g. <axis xyz="0 0 1"/>'
+        )
+    lim = j.limit
+    if lim is not None:
+        for key in ("lower", "upper", "effort", "velocity"):
+            value = getattr(lim, key)
+            if value is None:
+                continue
+            if np.isnan(value) or (key in ("effort", "velocity") and value < 0):
+                raise RobotError(
+                    f"{where} has limit {key}={value:g}; "
+                    + ("it must be a number" if key in ("lower", "upper") else "it must be >= 0")
+                )
+        if (
+            j.type in ("revolute", "prismatic")
+            and lim.lower is not None and lim.upper is not None
+            and lim.lower > lim.upper
+        ):
             raise RobotError(
-                f"{path}: link {child!r} moved by joint {j.get('name')!r} has mass "
-                f"{_link_mass(path, links[child])}; a moving link needs mass > 0"
+                f"{where} has lower limit {lim.lower:g} > upper limit {lim.upper:g}; "
+                "it needs lower <= upper"
             )
-        if rigid_mass(child) <= 0:
+    if j.mimic is not None:
+        names = [k.name for k in robot.joints]
+        if j.mimic.joint not in names:
             raise RobotError(
-                f"{path}: link {child!r} moved by joint {j.get('name')!r} has no <inertial> "
+                f"{where} mimics joint {j.mimic.joint!r}, which is not defined "
+                f"(joints: {names})"
+            )
+        for key in ("multiplier", "offset"):
+            value = getattr(j.mimic, key)
+            if value is not None and not np.isfinite(value):
+                raise RobotError(f"{where} has <mimic {key}={value:g}>; it must be finite")
+
+
+def _check_inertial(path: Path, link: yourdfpy.Link, raw: ET.Element) -> None:
+    """Mass and inertia of one link (their presence is checked by `_check_elements`)."""
+    inertial = link.inertial
+    where = f"{path}: link {link.name!r}"
+    text = raw.find("inertial/mass").get("value")  # type: ignore[union-attr]
+    m = inertial.mass
+    if not (np.isfinite(m) and m >= 0):
+        shown = f"{text!r}" if text.strip() == f"{m:g}" else f"{text!r} ({m:g})"
+        raise RobotError(f"{where} has mass {shown}; a mass must be a finite number >= 0 [kg]")
+    if inertial.origin is not None and not np.all(np.isfinite(inertial.origin)):
+        raise RobotError(f"{where} has an <inertial> <origin> that is not finite (NaN or inf)")
+    attrs = raw.find("inertial/inertia").attrib  # type: ignore[union-attr]
+    values = " ".join(f"{k}={attrs[k]}" for k in _INERTIA_KEYS)
+    I = np.asarray(inertial.inertia, dtype=float)
+    if not np.all(np.isfinite(I)):
+        bad = next(k for k in _INERTIA_KEYS if not np.isfinite(float(attrs[k])))
+        raise RobotError(
+            f"{where} has inertia {bad}={attrs[bad]!r}; every one of {values} must be a "
+            "finite number [kg m^2]"
+        )
+    moments = np.linalg.eigvalsh(I)  # ascending: a <= b <= c
+    scale = float(np.abs(moments).sum())
+    if scale == 0.0:
+        return  # a point mass
+    a, b, c = moments
+    if a < -INERTIA_RTOL * scale:
+        raise RobotError(
+            f"{where} has inertia {values} with principal moment {a:.3g} kg m^2 < 0 "
+            f"(moments {_fmt(moments)}); an inertia matrix must be positive semidefinite"
+        )
+    if a + b < c - INERTIA_RTOL * scale:
+        raise RobotError(
+            f"{where} has inertia {values} whose principal moments break the triangle "
+            f"inequality: {a:.3g} + {b:.3g} < {c:.3g} kg m^2; no rigid body has such moments"
+        )
+
+
+def _check_moving_masses(path: Path, robot: yourdfpy.Robot) -> None:
+    """A body moved by a joint has mass, itself or through links fixed to it."""
+    links = {ln.name: ln for ln in robot.links}
+    children: dict[str, list[yourdfpy.Joint]] = {}
+    for j in robot.joints:
+        children.setdefault(j.parent, []).append(j)
+
+    def mass(name: str) -> float:
+        inertial = links[name].inertial
+        return inertial.mass if inertial is not None else 0.0
+
+    def rigid_mass(name: str) -> float:
+        """Mass of a link plus everything fixed to it (the tree is checked: no cycle)."""
+        return mass(name) + sum(
+            rigid_mass(j.child) for j in children.get(name, []) if j.type == "fixed"
+        )
+
+    for j in robot.joints:
+        if j.type not in _MOVABLE:
+            continue
+        child = links[j.child]
+        if child.inertial is not None and not mass(j.child) > 0:
+            raise RobotError(
+                f"{path}: link {j.child!r} moved by joint {j.name!r} has mass "
+                f"{mass(j.child):g}; a moving link needs mass > 0"
+            )
+        if not rigid_mass(j.child) > 0:
+            raise RobotError(
+                f"{path}: link {j.child!r} moved by joint {j.name!r} has no <inertial> "
                 "(and nothing with mass is fixed to it); a moving link needs mass > 0"
             )
-    return root
-
-
-def _link_mass(path: Path, link: ET.Element) -> float:
-    inertial = link.find("inertial")
-    if inertial is None:
-        return 0.0
-    mass = inertial.find("mass")
-    try:
-        return float(mass.get("value"))  # type: ignore[union-attr]
-    except (AttributeError, TypeError, ValueError):
-        raise RobotError(
-            f"{path}: link {link.get('name')!r} has an <inertial> without a numeric <mass value>"
-        ) from None
 
 
 def load_robot(
@@ -337,11 +605,22 @@ def load_robot(
 ) -> Robot:
     """Load a fixed-base arm as a Pinocchio model, with a subset of joints controlled.
 
+    The URDF is checked first (`check_urdf`); Pinocchio then builds the model.
+
+    Mimic joints (``<mimic>``) are not supported as controlled joints: Pinocchio would
+    make each an independent actuated joint. A mimic joint and the joint it mimics are
+    therefore locked by default (Panda's gripper: ``load_robot("panda")`` controls the
+    seven arm joints), and naming either in ``joints`` is refused. The locked mimic joint
+    is placed where its relation puts it: multiplier * (locked value of the mimicked
+    joint) + offset.
+
     Args:
         spec: a bundled name (``cartesian``, ``ma23``), an example-robot-data name
             (``ur5``, ``panda``, ...) or a path to a URDF file.
-        joints: names of the joints to control, default all movable joints; the others
-            are locked (Pinocchio's reduced model).
+        joints: names of the joints to control, in the model's tree order (the order of
+            `Robot.joint_names` of the full robot), which is the order of ``q`` and
+            ``u``; default all movable joints except mimic joints and the joints they
+            mimic. The others are locked (Pinocchio's reduced model).
         locked_configuration: where locked joints stay: a full configuration of the
             unreduced model, shape (nq_full,), or a mapping joint name -> value for
             one-dof joints; default the neutral configuration.
@@ -350,28 +629,35 @@ def load_robot(
         The `Robot`.
 
     Raises:
-        RobotError: the spec, file, joint list or locked configuration is unusable.
+        RobotError: the spec, file, joint list or locked configuration is unusable; a
+            joint list out of tree order, with a duplicate, or with a mimic joint.
     """
     name, path, package_dirs = resolve_spec(spec)
-    check_urdf(path)
+    urdf = check_urdf(path)
     dirs = [str(d) for d in package_dirs]
     try:
         model = pin.buildModelFromUrdf(str(path))
         visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
     except (RuntimeError, ValueError) as exc:
-        raise RobotError(f"{path}: Pinocchio could not load it: {exc}") from None
+        raise RobotError(f"{path}: Pinocchio could not load it: {_one_line(exc)}") from None
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
     all_joints = [model.names[i] for i in range(1, model.njoints)]
+    mimic = {j.name: j.mimic for j in urdf.joints if j.mimic is not None and j.type in _MOVABLE}
+    coupled = set(mimic) | {m.joint for m in mimic.values()}
     if joints is not None:
-        joints = list(joints)
-        unknown = [j for j in joints if j not in all_joints]
-        if unknown:
-            raise RobotError(
-                f"unknown joint(s) {unknown} on {name!r}; its joints are {all_joints}"
-            )
+        joints = _check_joint_list(name, joints, all_joints, mimic)
+    elif coupled:
+        joints = [j for j in all_joints if j not in coupled]
         if not joints:
-            raise RobotError(f"empty joint list for {name!r}; its joints are {all_joints}")
+            j, m = next(iter(mimic.items()))
+            raise RobotError(
+                f"{path}: joint {j!r} mimics joint {m.joint!r}; mimic joints are not "
+                "supported, so they and the joints they mimic are locked, which leaves no "
+                f"joint to control (movable joints: {all_joints})"
+            )
+    if joints is not None:
         q_ref = _locked_configuration(model, name, locked_configuration)
+        _place_mimic_joints(model, name, q_ref, mimic, locked_configuration)
         lock = [model.getJointId(j) for j in all_joints if j not in joints]
         if lock:
             model, visual = pin.buildReducedModel(model, visual, lock, q_ref)
@@ -387,6 +673,75 @@ def load_robot(
         joint_names=tuple(model.names[i] for i in range(1, model.njoints)),
         tool_frame=tool,
     )
+
+
+def _check_joint_list(
+    name: str, joints: Sequence[str], all_joints: list[str], mimic: Mapping[str, object]
+) -> list[str]:
+    """The controlled joints: known, distinct, in tree order, none coupled by a mimic."""
+    if isinstance(joints, str):
+        raise RobotError(
+            f"joints must be a sequence of joint names, got the string {joints!r}; "
+            f"write [{joints!r}]"
+        )
+    joints = list(joints)
+    if not joints:
+        raise RobotError(f"empty joint list for {name!r}; its joints are {all_joints}")
+    for j in dict.fromkeys(joints):
+        if joints.count(j) > 1:
+            raise RobotError(
+                f"duplicate joint {j!r} in joints {joints}; name each joint once"
+            )
+    unknown = [j for j in joints if j not in all_joints]
+    if unknown:
+        raise RobotError(f"unknown joint(s) {unknown} on {name!r}; its joints are {all_joints}")
+    for j, m in mimic.items():
+        for asked in (j, m.joint):  # type: ignore[attr-defined]
+            if asked in joints:
+                raise RobotError(
+                    f"joint {j!r} mimics joint {m.joint!r} on {name!r}; "  # type: ignore[attr-defined]
+                    f"mimic joints are not supported, so {asked!r} cannot be controlled: "
+                    "leave both out of joints and they stay locked"
+                )
+    ordered = [j for j in all_joints if j in joints]
+    if joints != ordered:
+        raise RobotError(
+            f"joints {joints} are not in the tree order of {name!r}; give them as {ordered} "
+            "(q, u, --q0 and --q-end follow this order)"
+        )
+    return joints
+
+
+def _place_mimic_joints(
+    model: pin.Model,
+    name: str,
+    q: np.ndarray,
+    mimic: Mapping[str, object],
+    locked: Mapping[str, float] | np.ndarray | None,
+) -> None:
+    """Set each locked mimic joint of ``q`` from the joint it mimics, in place.
+
+    A value given for the mimic joint itself (a mapping entry, or any full vector) must
+    agree with the relation, to 1e-9 (relative): otherwise the locked body would sit where
+    the real mechanism cannot put it.
+    """
+    for jname, m in mimic.items():
+        j = model.joints[model.getJointId(jname)]
+        p = model.joints[model.getJointId(m.joint)]  # type: ignore[attr-defined]
+        if j.nq != 1 or p.nq != 1:
+            raise RobotError(
+                f"joint {jname!r} on {name!r} mimics {m.joint!r} and one of them is "  # type: ignore[attr-defined]
+                "continuous; mimic joints are supported locked, on one-dof joints only"
+            )
+        value = m.multiplier * q[p.idx_q] + m.offset  # type: ignore[attr-defined]
+        given = locked is not None and (not isinstance(locked, Mapping) or jname in locked)
+        if given and abs(q[j.idx_q] - value) > 1e-9 * (1.0 + abs(value)):
+            raise RobotError(
+                f"locked_configuration puts joint {jname!r} at {q[j.idx_q]:g}, but it mimics "
+                f"{m.joint!r} at {q[p.idx_q]:g}: it must be "  # type: ignore[attr-defined]
+                f"{m.multiplier:g} * {q[p.idx_q]:g} + {m.offset:g} = {value:g}"  # type: ignore[attr-defined]
+            )
+        q[j.idx_q] = value
 
 
 def _locked_configuration(

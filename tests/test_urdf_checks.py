@@ -1,0 +1,277 @@
+"""Bad URDFs are refused by `load_robot` with a `RobotError` naming the link or joint (#11).
+
+Each row of `BAD` is a small URDF, written into ``tmp_path``, that Pinocchio alone would
+turn into a wrong model (or fail on obscurely), and a fragment of the message expected.
+"""
+
+import re
+
+import numpy as np
+import pytest
+
+from ddp_pin import RobotError, load_robot
+from ddp_pin.cli import main
+from ddp_pin.robot import EXAMPLE_ROBOTS, known_robot_names
+
+INERTIA = 'ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"'
+
+
+def link(name="l1", mass="1", inertia=INERTIA, inertial=None):
+    """A link element; ``inertial`` replaces the whole <inertial> body when given."""
+    if inertial is None:
+        inertial = f'<mass value="{mass}"/><inertia {inertia}/>'
+    return f'<link name="{name}"><inertial>{inertial}</inertial></link>'
+
+
+def joint(name="j1", parent="base", child="l1", jtype="revolute", axis="0 0 1",
+          limit='lower="-1" upper="1" effort="10" velocity="1"', extra=""):
+    return (
+        f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/>'
+        f'<child link="{child}"/><axis xyz="{axis}"/><limit {limit}/>{extra}</joint>'
+    )
+
+
+def robot(*elements):
+    return '<?xml version="1.0"?>\n<robot name="t"><link name="base"/>' + "".join(
+        elements) + "</robot>"
+
+
+def one_link(**kwargs):
+    return robot(link(**kwargs), joint())
+
+
+def one_joint(**kwargs):
+    return robot(link(), joint(**kwargs))
+
+
+def inertia(ixx=0.1, iyy=0.1, izz=0.1, ixy=0, ixz=0, iyz=0):
+    return f'ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"'
+
+
+CHAIN = robot(link("l1"), link("l2"), joint("j1", "base", "l1"), joint("j2", "l1", "l2"))
+
+#: id -> (URDF text, regular expression the message must match)
+BAD = {
+    # item 1: inertial data
+    "mass-nan": (one_link(mass="nan"), r"link 'l1' has mass 'nan'"),
+    "mass-inf": (one_link(mass="inf"), r"link 'l1' has mass 'inf'"),
+    "mass-overflow": (one_link(mass="1e400"), r"link 'l1' has mass '1e400' \(inf\)"),
+    "mass-negative": (one_link(mass="-2"), r"link 'l1' has mass '-2'.*>= 0"),
+    "mass-not-a-number": (one_link(mass="abc"), r"link 'l1'.*'abc'"),
+    "mass-missing": (
+        one_link(inertial=f"<inertia {INERTIA}/>"), r"link 'l1'.*no <mass value"
+    ),
+    "iyy-nan": (one_link(inertia=inertia(iyy="nan")), r"link 'l1'.*iyy='nan'"),
+    "iyy-abc": (one_link(inertia=inertia(iyy="abc")), r"link 'l1'.*'abc'"),
+    "iyy-missing": (
+        one_link(inertia='ixx="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"'),
+        r"link 'l1'.*<inertia> lacks iyy",
+    ),
+    "no-inertia": (one_link(inertial='<mass value="1"/>'), r"link 'l1'.*no <inertia>"),
+    "iyy-negative": (
+        one_link(inertia=inertia(iyy=-0.1)), r"link 'l1'.*iyy=-0.1.*moment -0.1"
+    ),
+    "not-positive-semidefinite": (
+        one_link(inertia=inertia(ixy=0.2)), r"link 'l1'.*ixy=0.2.*moment -0.1"
+    ),
+    "triangle": (
+        one_link(inertia=inertia(0.1, 0.1, 0.3)),
+        r"link 'l1'.*triangle inequality.*0.1 \+ 0.1 < 0.3",
+    ),
+    "inertial-origin-nan": (
+        one_link(inertial=f'<origin xyz="0 nan 0"/><mass value="1"/><inertia {INERTIA}/>'),
+        r"link 'l1'.*<inertial> <origin>.*not finite",
+    ),
+    # item 2: joints
+    "zero-axis": (one_joint(axis="0 0 0"), r"joint 'j1' has a zero axis"),
+    "nan-axis": (one_joint(axis="0 nan 1"), r"joint 'j1' has axis .*not finite"),
+    "short-axis": (one_joint(axis="0 1"), r"joint 'j1' has axis .*3 numbers"),
+    "lower-gt-upper": (
+        one_joint(limit='lower="1" upper="-1" effort="10" velocity="1"'),
+        r"joint 'j1' has lower limit 1 > upper limit -1",
+    ),
+    "limit-nan": (
+        one_joint(limit='lower="nan" upper="1" effort="10" velocity="1"'),
+        r"joint 'j1' has limit lower=nan",
+    ),
+    "effort-negative": (
+        one_joint(limit='lower="-1" upper="1" effort="-10" velocity="1"'),
+        r"joint 'j1' has limit effort=-10",
+    ),
+    "limit-missing": (
+        one_joint(limit='effort="10" velocity="1"'), r"joint 'j1'.*missing attribute 'upper'"
+    ),
+    "limit-not-a-number": (
+        one_joint(limit='lower="-1" upper="one" effort="10" velocity="1"'),
+        r"joint 'j1'.*'one'",
+    ),
+    "joint-origin-inf": (
+        one_joint(extra='<origin xyz="0 0 inf"/>'), r"joint 'j1' has an <origin>.*not finite"
+    ),
+    "mimic": (
+        robot(link("l1"), link("l2"), joint("j1", "base", "l1"),
+              joint("j2", "l1", "l2", extra='<mimic joint="j1"/>')),
+        r"joint 'j2' mimics joint 'j1'.*mimic joints are not supported",
+    ),
+    "mimic-unknown": (
+        robot(link("l1"), link("l2"), joint("j1", "base", "l1"),
+              joint("j2", "l1", "l2", extra='<mimic joint="j9"/>')),
+        r"joint 'j2' mimics joint 'j9', which is not defined",
+    ),
+    "two-parents": (
+        robot(link("l1"), link("l2"), joint("j1", "base", "l1"), joint("j2", "l1", "l2"),
+              joint("j3", "base", "l2")),
+        r"link 'l2' has two parents: joints 'j2' \(from 'l1'\) and 'j3' \(from 'base'\)",
+    ),
+    "missing-parent-link": (one_joint(parent="nolink"), r"joint 'j1'.*parent link 'nolink'"),
+    "missing-child-link": (one_joint(child="nolink"), r"joint 'j1'.*child link 'nolink'"),
+    "no-parent-element": (
+        robot(link(), '<joint name="j1" type="revolute"><child link="l1"/>'
+              '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'),
+        r"joint 'j1' has no <parent link=",
+    ),
+    "duplicate-joint-name": (
+        robot(link("l1"), link("l2"), joint("j1", "base", "l1"), joint("j1", "l1", "l2")),
+        r"joint name 'j1' is used 2 times",
+    ),
+    "duplicate-link-name": (robot(link(), link(), joint()), r"link name 'l1' is used 2 times"),
+    "cycle": (
+        robot(link("l1"), link("l2"), link("l3"), joint("j1", "base", "l1"),
+              joint("j2", "l3", "l2"), joint("j3", "l2", "l3")),
+        r"links \['l2', 'l3'\] are not connected to the root link 'base'",
+    ),
+    "two-roots": (
+        robot(link(), link("l2"), joint()), r"2 root links \['base', 'l2'\]"
+    ),
+    "unknown-joint-type": (one_joint(jtype="ball"), r"joint 'j1'.*type"),
+}
+
+
+@pytest.mark.parametrize("text, match", list(BAD.values()), ids=list(BAD))
+def test_bad_urdf_is_refused(tmp_path, text, match):
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(RobotError, match=match) as info:
+        load_robot(path)
+    assert "\n" not in str(info.value)
+    assert str(path) in str(info.value)
+
+
+#: id -> URDF text that real files contain and that must stay accepted
+GOOD = {
+    "zero-inertia-point-mass": one_link(inertia=inertia(0, 0, 0)),
+    "thin-rod": one_link(inertia=inertia(0.1, 0.1, 0)),
+    "flat-plate": one_link(inertia=inertia(0.1, 0.2, 0.3)),
+    # 1/24, 1/24, 1/12 rounded down to 4 digits: a + b < c by 6e-5 of the trace
+    "rounded-disk": one_link(inertia=inertia(0.04166, 0.04166, 0.08333)),
+    "lower-eq-upper": one_joint(limit='lower="0" upper="0" effort="0" velocity="0"'),
+    "unaligned-axis": one_joint(axis="0 1 1"),
+    "continuous-no-limit": robot(
+        link(), '<joint name="j1" type="continuous"><parent link="base"/>'
+        '<child link="l1"/><axis xyz="0 0 1"/></joint>'
+    ),
+}
+
+
+@pytest.mark.parametrize("text", list(GOOD.values()), ids=list(GOOD))
+def test_legitimate_quirks_are_accepted(tmp_path, text):
+    path = tmp_path / "good.urdf"
+    path.write_text(text)
+    assert load_robot(path).nv == 1
+
+
+@pytest.mark.parametrize("name", known_robot_names())
+def test_every_known_robot_loads(name):
+    r = load_robot(name)
+    assert r.nv >= 1 and r.model.existFrame(r.tool_frame)
+
+
+def test_example_robots_are_all_known():
+    assert set(EXAMPLE_ROBOTS) <= set(known_robot_names())
+
+
+def test_cli_refuses_bad_urdf_with_one_line(tmp_path, capsys):
+    path = tmp_path / "bad.urdf"
+    path.write_text(one_link(mass="nan"))
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert re.match(r"ddp-pin: error: .*link 'l1' has mass 'nan'", err)
+
+
+def test_directory_is_not_a_file(tmp_path):
+    with pytest.raises(RobotError, match="is a directory"):
+        load_robot(tmp_path)
+    with pytest.raises(RobotError, match="does not exist"):
+        load_robot(tmp_path / "missing.urdf")
+
+
+# item 5 and 13: the joints argument
+
+
+def test_joints_out_of_tree_order_are_refused(ma23):
+    assert ma23.joint_names == ("shoulder_azimuth", "shoulder_elevation", "elbow")
+    with pytest.raises(
+        RobotError, match=r"tree order.*\['shoulder_elevation', 'elbow'\]"
+    ):
+        load_robot("ma23", joints=["elbow", "shoulder_elevation"])
+    r = load_robot("ma23", joints=["shoulder_elevation", "elbow"])
+    assert r.joint_names == ("shoulder_elevation", "elbow")
+
+
+def test_duplicate_joints_are_refused():
+    with pytest.raises(RobotError, match="duplicate joint 'elbow'"):
+        load_robot("ma23", joints=["elbow", "elbow"])
+
+
+def test_joints_as_one_string_is_refused():
+    with pytest.raises(RobotError, match="sequence of joint names.*'elbow'"):
+        load_robot("ma23", joints="elbow")
+
+
+# mimic joints: refused when controlled, locked by default
+
+
+def test_panda_locks_its_mimic_gripper_by_default():
+    r = load_robot("panda")
+    assert r.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+
+
+@pytest.mark.parametrize("finger", ["panda_finger_joint1", "panda_finger_joint2"])
+def test_controlling_a_mimic_pair_is_refused(finger):
+    arm = [f"panda_joint{i}" for i in range(1, 8)]
+    with pytest.raises(RobotError, match="panda_finger_joint2' mimics.*not supported"):
+        load_robot("panda", joints=[*arm, finger])
+
+
+def test_locked_mimic_joint_follows_its_primary():
+    """Panda's fingers (0.015 kg each) open symmetrically along y when finger 1 is locked open.
+
+    Both fingers at 0.03 m keep the centre of mass of the last body where it is with
+    both closed (to rounding, 1e-12 m) and raise its inertia; finger 2 left at 0 would
+    move the centre of mass by 0.015 * 0.03 / m sideways.
+    """
+    arm = [f"panda_joint{i}" for i in range(1, 8)]
+    closed = load_robot("panda", joints=arm)
+    opened = load_robot("panda", joints=arm, locked_configuration={"panda_finger_joint1": 0.03})
+    body_closed, body_open = closed.model.inertias[7], opened.model.inertias[7]
+    assert np.allclose(body_closed.lever, body_open.lever, rtol=0, atol=1e-12)
+    assert np.all(np.diag(body_open.inertia) > np.diag(body_closed.inertia) + 1e-5)
+    with pytest.raises(RobotError, match="panda_finger_joint2' at 0.01.*mimics.*= 0.03"):
+        load_robot("panda", joints=arm, locked_configuration={
+            "panda_finger_joint1": 0.03, "panda_finger_joint2": 0.01})
+
+
+@pytest.mark.parametrize(
+    "joints, match",
+    [
+        (["elbow", "elbow"], "duplicate joint 'elbow'"),
+        (["elbow", "shoulder_elevation"], r"give them as \['shoulder_elevation', 'elbow'\]"),
+    ],
+    ids=["duplicate", "order"],
+)
+def test_cli_refuses_bad_joint_list_with_one_line(capsys, joints, match):
+    assert main(["info", "ma23", "--joints", *joints]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert re.search(match, err)
