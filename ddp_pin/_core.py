@@ -183,8 +183,11 @@ def _a_b(A, B, out):
 
 
 @njit
-def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
-    """Gauss-Newton backward pass of box DDP over all knots.
+def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg):
+    """Gauss-Newton backward pass of box DDP over all knots, with multiple-shooting gaps.
+
+    The LQ model of knot k is ``dx+ = Fx dx + Fu du + gaps[k+1]`` (FDDP, Mastalli et al.
+    2020): the next value gradient seen from knot k is ``V'x + V'xx gaps[k+1]``.
 
     Args:
         Fx: state Jacobians, (N, ndx, ndx).
@@ -195,9 +198,15 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
         u_max: upper bounds, (nv,).
         Vx_N: terminal value gradient, (ndx,).
         Vxx_N: terminal value Hessian, (ndx, ndx).
-        reg: regularisation added to Quu.
+        reg: state regularisation (Tassa, Erez, Todorov 2012): the gains are computed with
+            ``V'xx + reg Sreg`` in place of ``V'xx``, which keeps the trial near the
+            nominal states (the right damping for arms that gravity destabilises) and
+            shrinks the step in the problem's own metric.
         kff: feedforward, (N, nv), output (holds the previous one as warm start).
         K: feedback gains, (N, nv, ndx), output.
+        gaps: defects ``f(x_k, u_k) (-) x_{k+1}`` at index k+1, (N+1, ndx); zeros for a
+            dynamically feasible nominal trajectory.
+        Sreg: metric of the state regularisation, (ndx, ndx), symmetric PSD.
 
     Returns:
         (dV1, dV2, ok): expected change ``a dV1 + a^2 dV2`` for a step a; ok is False
@@ -224,35 +233,48 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
     work = np.empty((3, nv))
     idx = np.empty(nv, np.int64)
     Lf = np.zeros((nv, nv))
+    Vg = np.empty(ndx)
+    SB = np.empty((nv, ndx))
+    Quxr = np.empty((nv, ndx))
     dV1 = 0.0
     dV2 = 0.0
     for k in range(N - 1, -1, -1):
         A = Fx[k]
         B = Fu[k]
         u = us[k]
+        # value gradient at the defect: V'x + V'xx gap
+        for i in range(ndx):
+            s = Vx[i]
+            for j in range(ndx):
+                s += Vxx[i, j] * gaps[k + 1, j]
+            Vg[i] = s
         # Q terms (Gauss-Newton)
         for i in range(ndx):
             s = 0.0
             for j in range(ndx):
-                s += A[j, i] * Vx[j]
+                s += A[j, i] * Vg[j]
             Qx[i] = s
         for i in range(nv):
             s = 0.0
             for j in range(nv):
                 s += R[i, j] * u[j]
             for j in range(ndx):
-                s += B[j, i] * Vx[j]
+                s += B[j, i] * Vg[j]
             Qu[i] = s
         _at_b(B, Vxx, FuV)  # Fu' V'xx
         _at_b(A, Vxx, FxV)  # Fx' V'xx
         _a_b(FuV, B, Quu)
         _a_b(FuV, A, Qux)
         _a_b(FxV, A, Qxx)
+        _at_b(B, Sreg, SB)  # Fu' Sreg
+        _a_b(SB, B, H)
+        _a_b(SB, A, Quxr)
         for i in range(nv):
             for j in range(nv):
                 Quu[i, j] += R[i, j]
-                H[i, j] = Quu[i, j]
-            H[i, i] += reg
+                H[i, j] = Quu[i, j] + reg * H[i, j]
+            for j in range(ndx):
+                Quxr[i, j] = Qux[i, j] + reg * Quxr[i, j]
         # feedforward: unconstrained first, box QP if it leaves the box
         if not _cholesky(H, L):
             return dV1, dV2, False
@@ -268,7 +290,7 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
         if inside:
             for j in range(ndx):
                 for i in range(nv):
-                    rhs[i] = Qux[i, j]
+                    rhs[i] = Quxr[i, j]
                 _cho_solve_vec(L, rhs, col)
                 for i in range(nv):
                     K[k, i, j] = -col[i]
@@ -287,7 +309,7 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
                     K[k, i, j] = 0.0
             for j in range(ndx):
                 for a in range(nf):
-                    rhs[a] = Qux[idx[a], j]
+                    rhs[a] = Quxr[idx[a], j]
                 _cho_solve_vec(Lf[:nf, :nf], rhs[:nf], col[:nf])
                 for a in range(nf):
                     K[k, idx[a], j] = -col[a]
@@ -375,3 +397,100 @@ def store_euler_step(k, semi_implicit, T, x, a, da_dq, da_dv, minv, raw, xnext):
         vn = x[nv + i] + T * a[i]
         xnext[nv + i] = vn
         xnext[i] = x[i] + T * (vn if semi_implicit else x[nv + i])
+
+
+@njit
+def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN):
+    """Gradient of ``L(u) + phi(x_N)`` in u along a rollout, projected on the torque box.
+
+    The costates are ``p_N = d phi / d x_N`` and ``p_k = Fx_k' p_{k+1}``; the gradient at
+    knot k is ``g_k = R u_k + Fu_k' p_{k+1}``, with the entries that push a torque out of
+    its bound set to zero (a torque at ``u_min`` with ``g > 0``, or at ``u_max`` with
+    ``g < 0``, cannot move that way).
+
+    Args:
+        Fx: state Jacobians of the rollout, (N, ndx, ndx).
+        Fu: torque Jacobians, (N, ndx, nv).
+        us: torques, (N, nv).
+        R: torque weight, (nv, nv).
+        Rinv: its inverse, (nv, nv).
+        u_min: lower bounds, (nv,).
+        u_max: upper bounds, (nv,).
+        pN: terminal costate, (ndx,).
+
+    Returns:
+        ``(max_k |g_k|_{R^-1}, max_k |u_k|_R)``: the projected gradient and the torque
+        scale in the metric of the cost, so that their ratio is free of units.
+    """
+    N, ndx, nv = Fu.shape
+    p = pN.copy()
+    pn = np.empty(ndx)
+    g = np.empty(nv)
+    gmax = 0.0
+    umax = 0.0
+    for k in range(N - 1, -1, -1):
+        A = Fx[k]
+        B = Fu[k]
+        u = us[k]
+        for i in range(nv):
+            s = 0.0
+            for j in range(nv):
+                s += R[i, j] * u[j]
+            for j in range(ndx):
+                s += B[j, i] * p[j]
+            if (u[i] <= u_min[i] and s > 0.0) or (u[i] >= u_max[i] and s < 0.0):
+                s = 0.0
+            g[i] = s
+        gg = 0.0
+        uu = 0.0
+        for i in range(nv):
+            for j in range(nv):
+                gg += g[i] * Rinv[i, j] * g[j]
+                uu += u[i] * R[i, j] * u[j]
+        gmax = max(gmax, gg)
+        umax = max(umax, uu)
+        for i in range(ndx):
+            s = 0.0
+            for j in range(ndx):
+                s += A[j, i] * p[j]
+            pn[i] = s
+        for i in range(ndx):
+            p[i] = pn[i]
+    return np.sqrt(gmax), np.sqrt(umax)
+
+
+@njit
+def reachability_gramian(Fx, Fu, Rinv, W):
+    """``W = sum_k Phi(N, k+1) Fu_k R^-1 Fu_k' Phi(N, k+1)'`` of the LTV model, into W.
+
+    By the recursion ``W <- Fx_k W Fx_k' + Fu_k R^-1 Fu_k'``; ``x_N`` moves by ``C du``
+    with ``C R^-1 C' = W``, so ``1/2 e' W^-1 e`` is the least energy that moves x_N by e.
+    """
+    N, ndx, nv = Fu.shape
+    T1 = np.empty((ndx, ndx))
+    BR = np.empty((ndx, nv))
+    for i in range(ndx):
+        for j in range(ndx):
+            W[i, j] = 0.0
+    for k in range(N):
+        A = Fx[k]
+        B = Fu[k]
+        _a_b(A, W, T1)
+        for i in range(ndx):
+            for j in range(ndx):
+                s = 0.0
+                for p in range(ndx):
+                    s += T1[i, p] * A[j, p]
+                W[i, j] = s
+        _a_b(B, Rinv, BR)
+        for i in range(ndx):
+            for j in range(ndx):
+                s = 0.0
+                for p in range(nv):
+                    s += BR[i, p] * B[j, p]
+                W[i, j] += s
+    for i in range(ndx):
+        for j in range(i + 1, ndx):
+            s = 0.5 * (W[i, j] + W[j, i])
+            W[i, j] = s
+            W[j, i] = s

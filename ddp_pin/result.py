@@ -38,6 +38,10 @@ class IterationRecord:
         step: largest feedforward step max |alpha_k| of the backward pass [N or N m];
             it vanishes with the gradient of the Lagrangian.
         updates: multiplier updates made before this iteration (default method).
+        dual_residual: projected gradient of the Lagrangian in u over the torque scale,
+            unit-free, at the backward pass before this iteration (default method).
+        gap: largest multiple-shooting gap after the iteration (0 once the trajectory is
+            dynamically consistent).
     """
 
     iteration: int
@@ -51,6 +55,8 @@ class IterationRecord:
     penalty: float
     step: float = 0.0
     updates: int = 0
+    dual_residual: float = 0.0
+    gap: float = 0.0
 
 
 @dataclasses.dataclass
@@ -73,6 +79,8 @@ class SolveResult:
         iterations: the iteration log.
         solve_time: wall time of the solve [s].
         terminal_multiplier: multiplier of x_N = x_end (augmented Lagrangian), shape (2nv,).
+        dual_residual: final projected gradient of the Lagrangian in u, relative to the
+            torque scale (the primal residual is ``terminal_error``).
     """
 
     problem: dict
@@ -89,6 +97,7 @@ class SolveResult:
     iterations: list[IterationRecord]
     solve_time: float
     terminal_multiplier: np.ndarray
+    dual_residual: float = 0.0
 
     @property
     def converged(self) -> bool:
@@ -141,6 +150,7 @@ class SolveResult:
             "message": self.message,
             "cost": self.cost,
             "terminal_error": self.terminal_error,
+            "dual_residual": self.dual_residual,
             "bound_violation": self.bound_violation,
             "position_limit_violation": self.position_limit_violation,
             "solve_time": self.solve_time,
@@ -201,6 +211,7 @@ class SolveResult:
                 iterations=[IterationRecord(**r) for r in d["iterations"]],
                 solve_time=float(d["solve_time"]),
                 terminal_multiplier=np.asarray(d["terminal_multiplier"], float),
+                dual_residual=float(d.get("dual_residual", 0.0)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {exc})") from None

@@ -1,32 +1,42 @@
 """DDP for the minimum-energy transfer: exact torque bounds and an exact terminal state.
 
-Default method (``method="default"``):
+Default method (``method="default"``), an outer loop around an inner DDP:
 
-- Box-constrained DDP (Tassa, Mansard, Todorov 2014): Gauss-Newton backward pass, the box
-  QP ``min 1/2 du' Quu du + Qu' du, u_min - u <= du <= u_max - u`` at every knot, feedback
-  rows zero on clamped controls; the forward pass clips to the box, so no returned torque
-  is ever outside the bounds.
-- The terminal state ``x_N = x_end`` is an equality constraint handled by an augmented
-  Lagrangian: terminal cost ``lam' e + mu/2 |e|^2`` with ``e = x_N (-) x_end``. Each time
-  the DDP subproblem is stationary, ``lam <- lam + mu e`` (first-order multiplier update);
-  ``mu`` is multiplied by 10 when ``|e|`` did not fall by 4x. A pure penalty needs
-  ``mu -> inf`` and ill-conditioning to approach the goal (REFERENCE.md 2); with the
-  multiplier the goal is met to ``terminal_tol`` at moderate ``mu``. We chose this over
-  an exact constraint in the backward pass because it composes with the box QP without
-  changing it, and its outer loop also measures infeasibility: if ``|e|`` stops falling
-  while ``mu`` is at its ceiling, the bounds make the goal unreachable.
+- **Inner: multiple-shooting box DDP.** Gauss-Newton backward pass with the box QP
+  ``min 1/2 du' Quu du + Qu' du, u_min - u <= du <= u_max - u`` at every knot (Tassa,
+  Mansard, Todorov 2014), feedback rows zero on clamped controls; the forward pass clips
+  to the box, so no returned torque is ever outside the bounds. The nominal trajectory
+  may have gaps ``f(x_k, u_k) (-) x_{k+1}`` (FDDP, Mastalli et al. 2020): the LQ model
+  carries them and a step ``a`` closes the fraction ``a`` of each.
+- **Start.** A rest-to-rest quintic in joint space from q0 to q_end (through
+  ``pin.integrate``, so continuous joints stay right), its torques by inverse dynamics
+  (``pin.rnea``) clipped to the bounds: a state trajectory that already ends at x_end, so
+  the first closed-loop rollout tracks it instead of drifting off under gravity.
+- **Outer: a preconditioned augmented Lagrangian on ``e = x_N (-) x_end = 0``.** The
+  merit is ``L + lam' e + 1/2 e' P e`` with ``P = c W^-1``, W the reachability Gramian
+  of the linearised model (``1/2 e' W^-1 e`` is the least energy that moves x_N by e). So
+  the penalty is measured in the problem's own energy, whatever its units, and equally
+  stiff along every joint however uneven the control authority. When the inner DDP is
+  solved: if ``|e|_W`` fell by 4x since the last update, ``lam <- lam + P e`` (each
+  update divides the error by about ``1 + c`` on a linear model); else ``c <- 10 c``.
+  A fixed absolute penalty (the first release: mu = 1e4) is too weak for a heavy arm and
+  too stiff for a light one.
+- **Infeasibility, with evidence.** When c reaches ``penalty_max`` and ``|e|`` still
+  does not fall, a least-squares phase (``lam = 0``, energy weighing ``1/penalty_max``)
+  finds the smallest terminal error the bounds allow; only if that is above
+  ``terminal_tol`` is the transfer reported infeasible, with the joints that fall short.
 
 Stopping criteria (default method), checked after each backward pass:
 
-1. converged: ``max |e| <= terminal_tol`` and the expected decrease of the subproblem is
-   below ``stationarity_tol`` (relative to 1 + merit). While ``|e|`` is above the
-   tolerance, a subproblem counts as solved (time to update the multiplier) once its
-   expected decrease is below ``subproblem_tol mu |e|^2``;
-2. infeasible: ``mu`` reached ``mu_max`` and ``max |e|`` fell by less than 1 % over the
-   last three multiplier updates; the result is the iterate with the smallest terminal
-   error, and the message says which joints fall short and by how much;
+1. converged: ``max |e| <= terminal_tol`` (the primal residual) and the subproblem
+   stationary: its expected decrease below ``stationarity_tol`` relative to the merit,
+   or the dual residual (the projected gradient of the Lagrangian in u, over the torque
+   scale, both in the metric of R) below ``dual_tol``. Both residuals are in the log and
+   the result;
+2. infeasible: as above;
 3. stalled: the line search fails with the regularisation at ``reg_max``;
-4. iteration limit: ``max_iter`` forward passes.
+4. iteration limit: ``max_iter`` forward passes. The iterate returned is then the
+   cheapest one that met the goal, if any did.
 
 The paper's method (``method="paper"``) is described in `solve` and implemented in
 `_PaperSolver`.
@@ -43,41 +53,53 @@ import pinocchio as pin
 
 from . import _aba, _core
 from .boxqp import box_qp
+from .dynamics import DiscreteModel
 from .errors import ProblemError
 from .problem import TransferProblem
 from .result import IterationRecord, SolveResult, Status
 
 METHODS = ("default", "paper")
 
+#: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
+FLOOR = 1e-2
+#: smallest non-zero state regularisation, relative to the terminal metric P
+REG_STEP = 1e-9
+
 
 @dataclasses.dataclass(frozen=True)
 class SolverOptions:
-    """Options of `solve`.
+    """Options of `solve`, validated when made.
 
     Args:
-        method: ``default`` (box DDP + augmented Lagrangian) or ``paper`` (Bestaoui 1991).
+        method: ``default`` (multiple-shooting box DDP + augmented Lagrangian) or
+            ``paper`` (Bestaoui 1991).
         terminal: ``exact`` (x_N = x_end to terminal_tol, default) or ``penalty`` (the
             default method with the fixed penalty ``penalty |x_N - x_end|^2`` and no
             multiplier: the problem Crocoddyl and the paper solve).
         terminal_tol: required max |x_N - x_end| [m, rad, m/s, rad/s] (default method).
+        dual_tol: required projected gradient of the Lagrangian in u, relative to the
+            torque scale (unit-free).
         stationarity_tol: relative expected decrease below which a subproblem is solved.
-        max_iter: forward passes at most.
-        mu0: initial augmented-Lagrangian penalty on the terminal state.
-        mu_max: its ceiling.
-        mu_growth: factor applied to mu at each multiplier update (> 1).
+        max_iter: forward passes at most (an int >= 1).
+        penalty0: initial terminal penalty c, relative to the energy curvature W^-1.
+        penalty_max: its ceiling; above it the goal counts as out of reach.
+        penalty_growth: factor applied to c when the terminal error did not fall (> 1).
         subproblem_tol: while ``|e|`` is above the tolerance, a subproblem is solved once
-            its expected decrease is below ``subproblem_tol mu |e|^2``.
-        infeasible_tol: a terminal error that stops falling above this is called
-            infeasible; below it, a floor of numerical precision (status stalled).
-        reg0: initial regularisation added to Quu.
+            its expected decrease is below ``subproblem_tol e' P e``.
+        inner_max_iter: DDP iterations at most between two outer updates.
+        infeasible_tol: a smallest terminal error below ``max(infeasible_tol, 1e-4 of
+            the move)`` is a floor of numerical precision (status stalled), not evidence
+            of infeasibility.
+        reg0: initial state regularisation, relative to the terminal metric P (>= 0).
         reg_max: largest regularisation before the solve is declared stalled.
-        penalty: the paper's terminal penalty p (paper method), J has ``p |x_N - x_end|^2``.
+        penalty: the paper's terminal penalty p (paper method and ``terminal="penalty"``);
+            J has ``p |x_N - x_end|^2``.
         paper_c: the constant c of the paper's step test (eqn 33), <= 0.
         paper_tol: the paper method stops when the relative decrease is below this.
         line_search_fraction: accept a step when the actual decrease is at least this
-            fraction of the expected one (default method).
-        min_step: smallest step of the line search (halving from 1); below it the
-            regularisation is raised instead, as Crocoddyl does.
+            fraction of the expected one (default method), in (0, 1).
+        min_step: smallest step of the line search (halving from 1), in (0, 1]; below it
+            the regularisation is raised instead, as Crocoddyl does.
         compiled: use the numba kernels of `ddp_pin._core` (default when numba is
             installed); False runs the plain numpy reference implementation.
     """
@@ -85,14 +107,16 @@ class SolverOptions:
     method: str = "default"
     terminal: str = "exact"
     terminal_tol: float = 1e-8
-    stationarity_tol: float = 1e-12
+    dual_tol: float = 1e-7
+    stationarity_tol: float = 1e-10
     max_iter: int = 500
-    mu0: float = 1e4
-    mu_max: float = 1e10
-    mu_growth: float = 10.0
-    infeasible_tol: float = 1e-6
+    penalty0: float = 1e3
+    penalty_max: float = 1e12
+    penalty_growth: float = 10.0
     subproblem_tol: float = 1e-3
-    reg0: float = 1e-9
+    inner_max_iter: int = 20
+    infeasible_tol: float = 1e-6
+    reg0: float = 0.0
     reg_max: float = 1e8
     penalty: float = 1e8
     paper_c: float = 0.0
@@ -100,18 +124,47 @@ class SolverOptions:
     line_search_fraction: float = 0.1
     min_step: float = 2.0**-10
     compiled: bool = _core.HAVE_NUMBA
+    multiplier_estimate: bool = False
 
     def __post_init__(self):
         if self.terminal not in ("exact", "penalty"):
             raise ProblemError(f"unknown terminal {self.terminal!r}; valid: exact, penalty")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
-        for name in ("terminal_tol", "stationarity_tol", "mu0", "mu_max", "penalty", "paper_tol"):
+        for name in ("max_iter", "inner_max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ProblemError(f"{name} must be an integer >= 1, got {v!r}")
+        positive = ("terminal_tol", "dual_tol", "stationarity_tol", "penalty0", "penalty_max",
+                    "penalty", "paper_tol", "subproblem_tol", "infeasible_tol", "reg_max")
+        for name in positive + ("reg0", "paper_c", "penalty_growth", "line_search_fraction",
+                                "min_step"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                raise ProblemError(f"{name} must be a number, got {v!r}")
+            if np.isnan(v):
+                raise ProblemError(f"{name} must be a number, got nan")
+        for name in positive:
             if not getattr(self, name) > 0:
                 raise ProblemError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.max_iter < 1:
-            raise ProblemError(f"max_iter must be >= 1, got {self.max_iter}")
-        if self.paper_c > 0:
+        if not self.reg0 >= 0 or not np.isfinite(self.reg0):
+            raise ProblemError(f"reg0 must be finite and >= 0, got {self.reg0}")
+        if not self.reg_max > self.reg0:
+            raise ProblemError(f"reg_max = {self.reg_max} must be > reg0 = {self.reg0}")
+        if not self.penalty_growth > 1 or not np.isfinite(self.penalty_growth):
+            raise ProblemError(f"penalty_growth must be finite and > 1, got {self.penalty_growth}")
+        if not self.penalty0 <= self.penalty_max or not np.isfinite(self.penalty_max):
+            raise ProblemError(
+                f"penalty0 = {self.penalty0:g} must be <= penalty_max = {self.penalty_max:g} "
+                "(finite)"
+            )
+        if not 0 < self.line_search_fraction < 1:
+            raise ProblemError(
+                f"line_search_fraction must be in (0, 1), got {self.line_search_fraction}"
+            )
+        if not 0 < self.min_step <= 1:
+            raise ProblemError(f"min_step must be in (0, 1], got {self.min_step}")
+        if self.paper_c > 0 or not np.isfinite(self.paper_c):
             raise ProblemError(f"paper_c must be <= 0 (a decrease test), got {self.paper_c}")
 
 
@@ -141,8 +194,55 @@ def print_log_row(rec: IterationRecord, file=None) -> None:
 
 def initial_torques(problem: TransferProblem) -> np.ndarray:
     """Gravity compensation at q0 for every step, clipped to the bounds: shape (N, nv)."""
-    g = problem.model.gravity(problem.q0)
+    dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator)
+    g = dm.gravity(problem.q0)
     return np.tile(np.clip(g, problem.u_min, problem.u_max), (problem.N, 1))
+
+
+def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quintic Hermite basis on s in [0, 1]: ``(h, h', h'')`` for the rest-to-rest part.
+
+    Returns arrays of shape (3, len(s)): rows for the start velocity, the displacement and
+    the end velocity (times the duration); values, first and second derivatives in s.
+    """
+    s = np.asarray(s, float)
+    h1 = np.array([s - 6 * s**3 + 8 * s**4 - 3 * s**5,
+                   10 * s**3 - 15 * s**4 + 6 * s**5,
+                   -4 * s**3 + 7 * s**4 - 3 * s**5])
+    d1 = np.array([1 - 18 * s**2 + 32 * s**3 - 15 * s**4,
+                   30 * s**2 - 60 * s**3 + 30 * s**4,
+                   -12 * s**2 + 28 * s**3 - 15 * s**4])
+    d2 = np.array([-36 * s + 96 * s**2 - 60 * s**3,
+                   60 * s - 180 * s**2 + 120 * s**3,
+                   -24 * s + 84 * s**2 - 60 * s**3])
+    return h1, d1, d2
+
+
+def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray]:
+    """The default start: a quintic from x0 to x_end and its clipped inverse dynamics.
+
+    ``q(t) = q0 (+) p(t/t_sim)`` with p the quintic Hermite interpolation of the tangent
+    displacement ``q_end (-) q0`` (zero acceleration at both ends, the given boundary
+    velocities), through ``pin.integrate`` so that continuous joints stay on their circle.
+    The torques are ``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)``, clipped to the bounds.
+
+    Returns:
+        ``(xs, us)``: states (N+1, nq+nv), ending exactly at x_end, and torques (N, nv).
+        The pair is not dynamically consistent: the solver starts with gaps.
+    """
+    model, N, D, T = problem.robot.model, problem.N, problem.duration, problem.dt
+    dq = pin.difference(model, problem.q0, problem.q_end)
+    h, d1, _ = quintic(np.arange(N + 1) / N)
+    ps = np.outer(h[0], D * problem.v0) + np.outer(h[1], dq) + np.outer(h[2], D * problem.v_end)
+    vs = (np.outer(d1[0], D * problem.v0) + np.outer(d1[1], dq)
+          + np.outer(d1[2], D * problem.v_end)) / D
+    qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
+    qs[-1], vs[0], vs[-1] = problem.q_end, problem.v0, problem.v_end
+    data = model.createData()
+    us = np.array([pin.rnea(model, data, qs[k], vs[k], (vs[k + 1] - vs[k]) / T)
+                   for k in range(N)])
+    np.clip(us, problem.u_min, problem.u_max, out=us)
+    return np.hstack([qs, vs]), us
 
 
 def solve(
@@ -177,9 +277,17 @@ def solve(
     Returns:
         The `SolveResult`; its ``status`` says whether it converged.
     """
-    options = dataclasses.replace(options or SolverOptions(), **option_overrides)
+    try:
+        options = dataclasses.replace(options or SolverOptions(), **option_overrides)
+    except TypeError as exc:  # an unknown option name
+        fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
+        raise ProblemError(f"{exc}; valid options: {fields}") from None
+    xs0 = None
     if initial_guess is None:
-        us0 = initial_torques(problem)
+        if options.method == "default":
+            xs0, us0 = initial_trajectory(problem)
+        else:
+            us0 = initial_torques(problem)
     else:
         us0 = initial_guess.u if isinstance(initial_guess, SolveResult) else initial_guess
         us0 = np.array(us0, dtype=float)
@@ -188,38 +296,45 @@ def solve(
                 f"initial guess has shape {us0.shape}; expected (N, nv) = "
                 f"({problem.N}, {problem.robot.nv})"
             )
-    solver = _BoxDdpSolver if options.method == "default" else _PaperSolver
+        if not np.all(np.isfinite(us0)):
+            raise ProblemError("initial guess has non-finite torques")
+    if options.method == "paper":
+        return _PaperSolver(problem, options, log).run(us0)
+    solver = _BoxDdpSolver(problem, options, log)
     if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
-        if options.method == "default" and initial_guess.method == "default":
+        if initial_guess.method == "default" and options.terminal == "exact":
             # warm start the terminal multiplier and its penalty too
-            return solver(problem, options, log).run(
-                us0, initial_guess.terminal_multiplier, initial_guess.iterations[-1].penalty
-            )
-    return solver(problem, options, log).run(us0)
+            lam0 = initial_guess.terminal_multiplier
+            if lam0.shape == (problem.model.ndx,):
+                return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
+    return solver.run(us0, xs0)
 
 
-def _backward_pass_numpy(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
+def _backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps,
+                              Sreg):
     """Reference implementation of `ddp_pin._core.backward_pass` in plain numpy.
 
-    Gauss-Newton Q terms, box QP per knot (unconstrained solve first), feedback rows zero
-    on clamped controls, value update; returns ``(dV1, dV2, ok)``.
+    Gauss-Newton Q terms at the gap-corrected value gradient, box QP per knot
+    (unconstrained solve first), feedback rows zero on clamped controls, value update;
+    returns ``(dV1, dV2, ok)``.
     """
     N, ndx, nv = Fu.shape
     Vx, Vxx = Vx_N.copy(), Vxx_N.copy()
-    eye_nv = np.eye(nv)
     dV1 = dV2 = 0.0
     for k in range(N - 1, -1, -1):
         A, B, u = Fx[k], Fu[k], us[k]
-        Qx = A.T @ Vx
-        Qu = R @ u + B.T @ Vx
+        Vg = Vx + Vxx @ gaps[k + 1]
+        Qx = A.T @ Vg
+        Qu = R @ u + B.T @ Vg
         FuV = B.T @ Vxx
         Quu = R + FuV @ B
         Qux = FuV @ A
         Qxx = A.T @ Vxx @ A
-        H = Quu + reg * eye_nv
+        H = Quu + reg * B.T @ Sreg @ B
+        Quxr = Qux + reg * B.T @ Sreg @ A
         lo, hi = u_min - u, u_max - u
         try:
-            sol = np.linalg.solve(H, np.column_stack([Qu, Qux]))
+            sol = np.linalg.solve(H, np.column_stack([Qu, Quxr]))
         except np.linalg.LinAlgError:
             return dV1, dV2, False
         kk = -sol[:, 0]
@@ -229,7 +344,7 @@ def _backward_pass_numpy(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K):
             kk, free, L = box_qp(H, Qu, lo, hi, x0=kff[k])
             KK = np.zeros((nv, ndx))
             if free.any():
-                KK[free] = -np.linalg.solve(L @ L.T, Qux[free])
+                KK[free] = -np.linalg.solve(L @ L.T, Quxr[free])
         kff[k] = kk
         K[k] = KK
         Vx = Qx + KK.T @ (Quu @ kk) + KK.T @ Qu + Qux.T @ kk
@@ -291,8 +406,20 @@ class _SolverBase:
         self.p = problem
         self.o = options
         self.log = log
-        self.dm = problem.model
+        # a model of its own (Pinocchio Data included): solves of one problem from several
+        # threads do not share scratch memory
+        self.dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator)
         self.w = _Workspace(problem)
+        self.Rinv = np.linalg.inv(problem.R)
+        self.reg = options.reg0
+        self.dual = 0.0
+        self.stall_reason = ""
+        # gaps[k+1] = f(x_k, u_k) (-) x_{k+1} of the nominal (multiple shooting), and of
+        # the trial
+        self.gaps = np.zeros((problem.N + 1, self.dm.ndx))
+        self.gaps_t = np.zeros_like(self.gaps)
+        self.has_gaps = False
+        self._floor = None
         self.history: list[IterationRecord] = []
         self.x_end = problem.x_end
         self.nv = problem.robot.nv
@@ -316,7 +443,9 @@ class _SolverBase:
         w, dm, p = self.w, self.dm, self.p
         lo, hi = p.u_min, p.u_max
         w.xs_t[0] = p.x0
-        if self.cm is not None and clip:
+        gapped = self.has_gaps and with_feedback and alpha < 1.0
+        self.gaps_t[:] = (1.0 - alpha) * self.gaps if gapped else 0.0
+        if self.cm is not None and clip and not gapped:
             # the whole trial in one compiled call (forward dynamics of `_aba`); its
             # Jacobians are computed by `accept` only if the line search takes it
             # without feedback, xbar is the trial itself: dx = 0 whatever the nominal holds
@@ -337,10 +466,32 @@ class _SolverBase:
             else:
                 w.us_t[k] = u
             dm.derivatives(w.xs_t[k], w.us_t[k], w.Fx_t[k], w.Fu_t[k], xnext=w.xs_t[k + 1])
+            if gapped:
+                # FDDP: the trial keeps the fraction 1 - alpha of each gap
+                w.xs_t[k + 1] = dm.state_integrate(w.xs_t[k + 1], -self.gaps_t[k + 1])
+        w.trial.linearized = True
+
+    def start_with_gaps(self, xs0: np.ndarray) -> None:
+        """Take the states xs0 (N+1, nx) and the torques in ``w.us`` as the nominal.
+
+        A multiple-shooting start: Jacobians at every knot and the gaps
+        ``f(x_k, u_k) (-) x_{k+1}``.
+        """
+        w, dm = self.w, self.dm
+        w.xs[:] = xs0
+        w.xs[0] = self.p.x0
+        xnext = np.empty(dm.nx)
+        for k in range(self.p.N):
+            dm.derivatives(w.xs[k], w.us[k], w.Fx[k], w.Fu[k], xnext=xnext)
+            self.gaps[k + 1] = dm.state_difference(w.xs[k + 1], xnext)
+        w.nom.linearized = True
+        self.has_gaps = bool(np.abs(self.gaps).max() > 0)
 
     def accept(self) -> None:
-        """Make the trial the nominal trajectory, with its Jacobians."""
+        """Make the trial the nominal trajectory, with its Jacobians and gaps."""
         w = self.w
+        self.gaps, self.gaps_t = self.gaps_t, self.gaps
+        self.has_gaps = bool(np.abs(self.gaps).max() > 0)
         w.swap()
         nom = w.nom
         if not nom.linearized:
@@ -394,6 +545,7 @@ class _SolverBase:
             iterations=list(self.history),
             solve_time=time.perf_counter() - self._t0,
             terminal_multiplier=np.asarray(lam, float).copy(),
+            dual_residual=float(self.dual),
         )
 
     def shortfall_message(self, xN: np.ndarray) -> str:
@@ -424,162 +576,355 @@ def _short(ei: float, p: TransferProblem, i: int) -> bool:
 
 
 class _BoxDdpSolver(_SolverBase):
-    """Box-constrained DDP with an augmented Lagrangian on the terminal state."""
+    """Multiple-shooting box DDP inside a preconditioned augmented Lagrangian on x_N = x_end.
+
+    The outer loop owns the terminal multiplier ``lam`` and the penalty ``P = c W^-1``;
+    `inner` runs DDP iterations on the merit ``L + lam' e + 1/2 e' P e`` until its
+    expected decrease is small beside what the next outer update changes, or its budget
+    of iterations is spent.
+    """
 
     def run(
-        self, us0: np.ndarray, lam0: np.ndarray | None = None, mu0: float | None = None
+        self, us0: np.ndarray, xs0: np.ndarray | None = None, lam0: np.ndarray | None = None,
+        c0: float | None = None,
     ) -> SolveResult:
-        o, p, w, dm = self.o, self.p, self.w, self.dm
-        ndx = dm.ndx
-        R = p.R
+        o, p, w = self.o, self.p, self.w
+        ndx = self.dm.ndx
         w.us[:] = us0
-        self.rollout(w.us, 0.0, with_feedback=False)
-        self.accept()
+        if xs0 is None:
+            self.rollout(w.us, 0.0, with_feedback=False)
+            self.accept()
+        else:
+            self.start_with_gaps(xs0)
         penalty_only = o.terminal == "penalty"
         lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
-        mu = 2.0 * o.penalty if penalty_only else (o.mu0 if mu0 is None else float(mu0))
-        reg = o.reg0
-        e = self.terminal_error_vec(w.xs[-1])
-        merit = p.cost(w.us) + lam @ e + 0.5 * mu * e @ e
-        err_hist: list[float] = []  # max|e| at each multiplier update
-        n_iter = 0
-        Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
-        status, message = Status.ITERATION_LIMIT, ""
-        least_squares = False  # set once the goal is found out of reach
-        best = None  # (max|e|, xs, us, lam) of the best solved subproblem
+        if penalty_only:
+            c, Winv = float("nan"), np.eye(ndx)
+            P = 2.0 * o.penalty * np.eye(ndx)
+        else:
+            c = o.penalty0 if c0 is None else float(np.clip(c0, o.penalty0, o.penalty_max))
+            Winv = self.inverse_gramian()
+            P = c * Winv
+            if lam0 is None and o.multiplier_estimate:
+                lam = self.least_squares_multiplier(Winv)
+        self.updates = 0
+        self.best = None  # (cost, xs, us, lam) of the cheapest iterate at the goal
+        phase = "penalty" if penalty_only else "al"
+        restarted = False
+        polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
+        e_ref = np.inf  # W-norm of e at the last outer update
+        message = ""
         while True:
-            # ---------------------------------------------------------- backward pass
-            J = self.terminal_jacobian(w.xs[-1])
-            if J is None:
-                Vx[:] = lam + mu * e
-                Vxx[:] = mu * np.eye(ndx)
-            else:
-                Vx[:] = J.T @ (lam + mu * e)
-                Vxx[:] = mu * J.T @ J
-            backward = _core.backward_pass if o.compiled else _backward_pass_numpy
-            dV1, dV2, ok = backward(w.Fx, w.Fu, w.us, R, p.u_min, p.u_max, Vx, Vxx, reg, w.k, w.K)
-            if not ok:
-                reg = max(reg * 10, 1e-6)
-                if reg > o.reg_max:
-                    status = Status.STALLED
-                    message = "backward pass failed at maximum regularisation"
-                    break
-                continue
-            expected = -(dV1 + dV2)
+            outcome = self.inner(lam, P, c, final=phase == "penalty", budget=o.inner_max_iter,
+                                 min_iter=1 if polish is not None else 0)
+            e = self.terminal_error_vec(w.xs[-1])
             err = float(np.abs(e).max())
-            if penalty_only or least_squares or err <= o.terminal_tol:
-                solved = expected <= o.stationarity_tol * (1.0 + abs(merit))
-            else:
-                # Inexact subproblem: it is solved well enough once its remaining decrease
-                # is small beside what the next multiplier update changes (~ mu |e|^2 / 2).
-                # (A test relative to the merit would stop too early: after an update the
-                # expected decrease is only ~ mu |e|^2 / 2, tiny beside L near the end.)
-                solved = expected <= o.subproblem_tol * mu * float(e @ e)
-            if solved:
-                # subproblem solved: converged, or update the multiplier
-                if penalty_only:
-                    status = Status.CONVERGED
-                    message = (
-                        f"converged (penalty p = {o.penalty:g}): L = {p.cost(w.us):.10g}, "
-                        f"max|x_N - x_end| = {err:.3g}"
-                    )
-                    break
-                if err <= o.terminal_tol:
-                    status = Status.CONVERGED
-                    message = (
-                        f"converged: L = {p.cost(w.us):.10g}, max|x_N - x_end| = {err:.2e}"
-                    )
-                    break
-                err_hist.append(err)
-                if least_squares:
+            if outcome in ("limit", "stalled"):
+                status = Status.ITERATION_LIMIT if outcome == "limit" else Status.STALLED
+                message = self.stall_reason if outcome == "stalled" else ""
+                break
+            if phase == "penalty":
+                status = Status.CONVERGED
+                message = (
+                    f"converged (penalty p = {o.penalty:g}): L = {p.cost(w.us):.10g}, "
+                    f"max|x_N - x_end| = {err:.3g}"
+                )
+                break
+            if phase == "least-squares":
+                if err > max(o.infeasible_tol, 1e-4 * self.move_scale()):
                     status = Status.INFEASIBLE
                     break
-                if best is None or err < best[0]:
-                    best = (err, w.xs.copy(), w.us.copy(), lam.copy())
-                stagnant = len(err_hist) >= 4 and err_hist[-1] > 0.99 * min(err_hist[-4:-1])
-                if mu >= o.mu_max and stagnant and best[0] <= o.infeasible_tol:
-                    # a floor of numerical precision, above the requested tolerance
+                if err > o.terminal_tol:
+                    # a floor of numerical precision, not evidence that the goal is out of
+                    # reach (1e-4 of the move)
                     status = Status.STALLED
-                    message = f"terminal error stopped falling at {best[0]:.3g}"
+                    message = f"terminal error stopped falling at {err:.3g}"
                     break
-                if mu >= o.mu_max and stagnant:
-                    # The goal is out of reach: find the torques that get closest to it
-                    # (min L + mu_max/2 |e|^2, no multiplier) and report those.
-                    least_squares = True
-                    lam = np.zeros(ndx)
-                    merit = p.cost(w.us) + 0.5 * mu * e @ e
-                    continue
-                lam = lam + mu * e
-                # The multiplier method converges linearly at the rate 1/(1 + mu sigma),
-                # sigma the smallest eigenvalue of the reachability Gramian: raising mu at
-                # every update makes that rate tend to 0, i.e. superlinear convergence.
-                mu = min(mu * o.mu_growth, o.mu_max)
-                merit = p.cost(w.us) + lam @ e + 0.5 * mu * e @ e
+                if restarted:
+                    status = Status.STALLED
+                    message = "the augmented Lagrangian did not settle after a feasible restart"
+                    break
+                # the least-squares phase reached the goal: it was feasible after all
+                restarted, phase, lam, c = True, "al", np.zeros(ndx), o.penalty0
+                Winv = self.inverse_gramian()
+                P, e_ref = c * Winv, np.inf
                 continue
-            if n_iter >= o.max_iter:
-                status = Status.ITERATION_LIMIT
-                break
-            # ---------------------------------------------------------- forward pass
-            n_iter += 1
-            a = 1.0
-            accepted = False
-            while a >= o.min_step:
-                with np.errstate(over="ignore", invalid="ignore"):
-                    # a diverging trial gives a non-finite merit: rejected below
-                    self.rollout(w.us, a, with_feedback=True)
-                    e_t = self.terminal_error_vec(w.xs_t[-1])
-                    merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * mu * e_t @ e_t
-                if not np.isfinite(merit_t):
-                    a *= 0.5
+            if err <= o.terminal_tol and outcome == "solved":
+                if polish is None and err > 0:
+                    # One more multiplier update while it is cheap: near the optimum it
+                    # divides |e| by about 1 + c, and the cost error (~ lam' e) with it.
+                    # Kept only if the subproblem is solved again nearer the goal.
+                    polish = (err, w.xs.copy(), w.us.copy(), lam.copy(), len(self.history))
+                    lam = lam + P @ e
+                    self.updates += 1
                     continue
-                exp_a = -(a * dV1 + a * a * dV2)
-                if merit - merit_t >= o.line_search_fraction * exp_a:
-                    accepted = True
-                    break
-                a *= 0.5
-            if accepted:
-                decrease = merit - merit_t
-                self.accept()
-                e, merit = e_t, merit_t
-                reg = max(reg / 10.0, 1e-12)
-            else:
-                decrease = 0.0
-                reg = max(reg * 10.0, 1e-6)
-            self.record(
-                cost=p.cost(w.us), merit=merit, rho=a if accepted else 0.0, decrease=decrease,
-                terminal_error=float(np.abs(e).max()), bound_violation=self.bound_violation(w.us),
-                regularization=reg, penalty=mu, step=float(np.abs(w.k).max()),
-                updates=len(err_hist),
-            )
-            if not accepted and reg > o.reg_max:
-                status = Status.STALLED
-                message = "line search failed at maximum regularisation"
+                status = Status.CONVERGED
                 break
+            if polish is not None:
+                break  # the polishing round did not settle: keep the converged iterate
+            # ---- outer update (bound-constrained Lagrangian schedule)
+            Winv = self.inverse_gramian()
+            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0)))
+            if err <= o.terminal_tol or e_W <= 0.25 * e_ref or outcome == "budget":
+                # enough progress, or an inner budget spent (a first-order step on the dual
+                # after a bounded amount of primal work, as ProxDDP and ALTRO do): update
+                # the multiplier, keep the penalty
+                lam = lam + P @ e
+                e_ref = min(e_ref, e_W) if outcome == "budget" else e_W
+                self.updates += 1
+            elif c < o.penalty_max:
+                c = min(c * o.penalty_growth, o.penalty_max)
+            else:
+                # the penalty is at its ceiling and |e| stopped falling: find the smallest
+                # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
+                phase, lam = "least-squares", np.zeros(ndx)
+            P = c * Winv
         xs, us = w.xs, w.us
-        if status is Status.STALLED and best is not None:
-            _, xs, us, lam = best
-        if status is Status.INFEASIBLE:
+        err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
+        if polish is not None and not (status is Status.CONVERGED and err <= polish[0]):
+            err, xs, us, lam, _ = polish
+            status = Status.CONVERGED
+        if status is Status.CONVERGED and phase != "penalty":
+            message = f"converged: L = {p.cost(us):.10g}, max|x_N - x_end| = {err:.2e}"
+        if status is not Status.CONVERGED and self.best is not None and err > o.terminal_tol:
+            # keep the best iterate at the goal: a solve never returns a worse one
+            _, xs, us, lam = self.best
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
+        n_iter = len(self.history)
+        if status is Status.INFEASIBLE:
             message = (
                 f"infeasible: the torque bounds do not let the robot reach x_end in "
                 f"{p.duration:g} s; smallest max|x_N - x_end| reached {err:.4g}: "
                 + self.shortfall_message(xs[-1])
             )
         elif status is not Status.CONVERGED:
-            err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
             message = (
                 f"{status.value} after {n_iter} iterations{': ' + message if message else ''}; "
                 f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g})"
             )
-            saturated = np.isclose(us, p.u_min) | np.isclose(us, p.u_max)
-            if err > o.infeasible_tol and saturated.mean(axis=0).max() > 0.5:
-                j = int(saturated.mean(axis=0).argmax())
-                message += (
-                    f"; joint {p.robot.joint_names[j]!r} is at a torque bound "
-                    f"{100 * saturated[:, j].mean():.0f} % of the time: the transfer may be "
-                    f"infeasible in {p.duration:g} s ({self.shortfall_message(xs[-1])})"
-                )
         return self.make_result(xs, us, status, message, lam)
+
+    # ------------------------------------------------------------------ inner DDP
+    def inner(
+        self, lam: np.ndarray, P: np.ndarray, c: float, final: bool, budget: int,
+        min_iter: int = 0,
+    ) -> str:
+        """DDP iterations on ``L + lam' e + 1/2 e' P e``; returns why they stopped.
+
+        ``solved``: the expected decrease is below the subproblem tolerance (while
+        ``|e| > terminal_tol``: ``subproblem_tol e' P e``, what the next outer update is
+        about; at the goal, or with ``final``: ``stationarity_tol`` relative to the merit,
+        or the projected gradient below ``dual_tol``); ``budget``: ``budget`` iterations
+        done; ``limit``: ``max_iter`` iterations in all; ``stalled``: the regularisation
+        hit ``reg_max``.
+        """
+        o, p, w, dm = self.o, self.p, self.w, self.dm
+        ndx = dm.ndx
+        R = p.R
+        backward = _core.backward_pass if o.compiled else _backward_pass_reference
+        Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
+        n_inner = 0
+        while True:
+            e = self.terminal_error_vec(w.xs[-1])
+            err = float(np.abs(e).max())
+            merit = p.cost(w.us) + lam @ e + 0.5 * e @ P @ e
+            J = self.terminal_jacobian(w.xs[-1])
+            g_N = lam + P @ e
+            self.Sreg = P if J is None else J.T @ P @ J
+            if J is None:
+                Vx[:], Vxx[:] = g_N, P
+            else:
+                Vx[:], Vxx[:] = J.T @ g_N, J.T @ P @ J
+            dV1, dV2, ok = backward(
+                w.Fx, w.Fu, w.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K, self.gaps,
+                self.Sreg,
+            )
+            if not ok:
+                self.reg = max(self.reg * 10, REG_STEP)
+                if self.reg > o.reg_max:
+                    self.stall_reason = "backward pass failed at maximum regularisation"
+                    return "stalled"
+                continue
+            expected = -(dV1 + dV2)
+            self.dual = self.dual_residual(Vx)
+            at_goal = err <= o.terminal_tol
+            if at_goal and (self.best is None or p.cost(w.us) < self.best[0]) and not self.has_gaps:
+                self.best = (p.cost(w.us), w.xs.copy(), w.us.copy(), lam.copy())
+            if not self.has_gaps:
+                if final or at_goal:
+                    solved = (
+                        expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
+                    )
+                else:
+                    solved = expected <= o.subproblem_tol * float(e @ P @ e)
+                if solved and n_inner >= min_iter:
+                    return "solved"
+            if len(self.history) >= o.max_iter:
+                return "limit"
+            if n_inner >= budget:
+                return "budget"
+            n_inner += 1
+            accepted, a, merit_t = self.line_search(lam, P, merit, dV1, dV2)
+            if accepted:
+                decrease = merit - merit_t
+                self.accept()
+                # a short step means the LQ model was trusted too far: damp the next one
+                # (Crocoddyl's th_stepInc / th_stepDec rule)
+                if a >= 0.5:
+                    self.reg = o.reg0 if self.reg <= REG_STEP else self.reg / 10.0
+                elif a < 0.1:
+                    self.reg = max(self.reg * 10.0, REG_STEP)
+            else:
+                decrease = 0.0
+                self.reg = max(self.reg * 10.0, REG_STEP)
+            e = self.terminal_error_vec(w.xs[-1])
+            self.record(
+                cost=p.cost(w.us), merit=merit_t if accepted else merit,
+                rho=a if accepted else 0.0, decrease=decrease,
+                terminal_error=float(np.abs(e).max()), bound_violation=self.bound_violation(w.us),
+                regularization=self.reg, penalty=c, step=float(np.abs(w.k).max()),
+                updates=self.updates, dual_residual=self.dual,
+                gap=float(np.abs(self.gaps).max()),
+            )
+            if not accepted and self.reg > o.reg_max:
+                self.stall_reason = "line search failed at maximum regularisation"
+                return "stalled"
+
+    def line_search(
+        self, lam: np.ndarray, P: np.ndarray, merit: float, dV1: float, dV2: float
+    ) -> tuple[bool, float, float]:
+        """Backtracking on the step a (1, 1/2, ...); returns (accepted, a, trial merit).
+
+        With gaps (the first iterations of a multiple-shooting start), the largest step
+        whose rollout stays finite is taken, as FDDP does: it closes the fraction a of
+        every gap. Without gaps, a step is taken when the merit falls by at least
+        ``line_search_fraction`` of the decrease the LQ model predicts.
+        """
+        o, p, w = self.o, self.p, self.w
+        a = 1.0
+        gapped = self.has_gaps
+        if gapped:
+            # Two candidates close the gaps: the full LQ step (the optimum in one iteration
+            # on a linear model), and tracking the nominal with the LQ feedback alone (the
+            # feedforward of a multiple-shooting nominal can be large, and under gravity a
+            # rollout that follows it drifts far from where the LQ model holds). The one
+            # with the lower merit is taken.
+            merit_full = self.trial_merit(lam, P, 1.0)
+            k_full = w.k.copy()
+            w.k[:] = 0.0
+            merit_track = self.trial_merit(lam, P, 1.0)
+            if np.isfinite(merit_full) and merit_full <= merit_track:
+                w.k[:] = k_full
+                return True, 1.0, self.trial_merit(lam, P, 1.0)
+            if np.isfinite(merit_track):
+                return True, 1.0, merit_track
+            w.k[:] = k_full
+        # a merit that can only change by rounding: accept what does not make it worse
+        roundoff = 1e-13 * abs(merit)
+        while a >= o.min_step:
+            with np.errstate(over="ignore", invalid="ignore"):
+                # a diverging trial gives a non-finite merit: rejected below
+                self.rollout(w.us, a, with_feedback=True)
+                e_t = self.terminal_error_vec(w.xs_t[-1])
+                merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * e_t @ P @ e_t
+            if np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t)):
+                if gapped:
+                    return True, a, merit_t
+                expected = -(a * dV1 + a * a * dV2)
+                if merit - merit_t >= o.line_search_fraction * expected:
+                    return True, a, merit_t
+                if expected <= roundoff and merit_t <= merit + roundoff:
+                    return True, a, merit_t
+            a *= 0.5
+        return False, a, merit
+
+    def trial_merit(self, lam: np.ndarray, P: np.ndarray, a: float) -> float:
+        """Roll out the step a into the trial trajectory; its merit (inf if it diverged)."""
+        p, w = self.p, self.w
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.rollout(w.us, a, with_feedback=True)
+            e_t = self.terminal_error_vec(w.xs_t[-1])
+            merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * e_t @ P @ e_t
+        ok = np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t))
+        return float(merit_t) if ok else float("inf")
+
+    # ------------------------------------------------------------------ helpers
+    def dual_residual(self, Vx_N: np.ndarray) -> float:
+        """Projected gradient of the merit in u over the torque scale (unit-free)."""
+        p, w = self.p, self.w
+        g, u = _core.projected_gradient(
+            w.Fx, w.Fu, w.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N
+        )
+        return float(g / max(u, np.finfo(float).tiny))
+
+    def least_squares_multiplier(self, Winv: np.ndarray) -> np.ndarray:
+        """The terminal multiplier that best explains the nominal torques as optimal.
+
+        Stationarity of the Lagrangian in u is ``R u_k + Fu_k' Phi(N, k+1)' lam = 0``;
+        its least-squares solution in the metric of ``R^-1`` is ``lam = -W^-1 y`` with
+        ``y = sum_k Phi(N, k+1) Fu_k u_k`` (the SQP multiplier estimate). Started from
+        it, the first subproblems ask the torques to change little, instead of trading
+        the goal for energy and wandering where the linear model no longer holds.
+        """
+        w = self.w
+        y = np.zeros(self.dm.ndx)
+        for k in range(self.p.N):
+            y = w.Fx[k] @ y + w.Fu[k] @ w.us[k]
+        J = self.terminal_jacobian(w.xs[-1])
+        if J is not None:
+            y = J @ y
+        return -Winv @ y
+
+    def inverse_gramian(self) -> np.ndarray:
+        """``W^-1`` of the terminal error along the nominal (``e`` moves by ``J dx_N``).
+
+        ``1/2 e' W^-1 e`` is the least energy that moves the goal error by e on the
+        linearised model: the curvature the energy gives the terminal state. The
+        penalty ``c W^-1`` is thus the same for the problem in any units, and equally
+        stiff along every joint (the per-joint spread of control authority, 1e2-1e4 on
+        common arms, is preconditioned away). Inverted after a symmetric diagonal scaling,
+        eigenvalues floored at 1e-14 of the largest (an uncontrollable direction).
+        """
+        ndx = self.dm.ndx
+        W = np.empty((ndx, ndx))
+        _core.reachability_gramian(self.w.Fx, self.w.Fu, self.Rinv, W)
+        J = self.terminal_jacobian(self.w.xs[-1])
+        if J is not None:
+            W = J @ W @ J.T
+        d = np.sqrt(np.maximum(np.diag(W), np.finfo(float).tiny))
+        Ws = W / np.outer(d, d)
+        lam, V = np.linalg.eigh(0.5 * (Ws + Ws.T))
+        lam = np.maximum(lam, 1e-14 * max(lam.max(), np.finfo(float).tiny))
+        Winv = (V / lam) @ V.T / np.outer(d, d)
+        return 0.5 * (Winv + Winv.T) + np.diag(self.error_floor())
+
+    def move_scale(self) -> float:
+        """Largest displacement of the transfer [m or rad] (1 for a pure velocity change)."""
+        dq = np.abs(self.dm.difference_q(self.p.q0, self.p.q_end))
+        return float(dq.max()) if dq.max() > 0 else 1.0
+
+    def error_floor(self) -> np.ndarray:
+        """A floor under the metric W^-1, shape (2nv,): FLOOR x the start's energy per move.
+
+        W^-1 says what an error costs on the linearised model; along a light wrist it is
+        nearly free (W^-1 ~ 1e-4 on UR10), and the subproblem then trades large wrist
+        excursions for energy elsewhere, where the linear model no longer holds. The
+        floor ``L_0 / s_i^2`` on positions and ``L_0 t_sim^2 / s_i^2`` on velocities
+        (s_i the joint's displacement, at least a tenth of the largest of its kind) keeps
+        every direction at least as stiff as that, in the problem's own units.
+        """
+        if self._floor is None:
+            p = self.p
+            dq = np.abs(self.dm.difference_q(p.q0, p.q_end))
+            units = np.array(p.robot.units())
+            s = np.ones_like(dq)
+            for unit in set(units):
+                mask = units == unit
+                top = dq[mask].max()
+                s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 0 else 1.0
+            L0 = max(p.cost(self.w.us), np.finfo(float).tiny)
+            self._floor = FLOOR * np.concatenate([L0 / s**2, L0 * p.duration**2 / s**2])
+        return self._floor
 
 
 class _PaperSolver(_SolverBase):

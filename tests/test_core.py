@@ -5,11 +5,12 @@ import pytest
 
 from ddp_pin import DiscreteModel, _core, load_robot
 from ddp_pin.problem import make_problem
-from ddp_pin.solver import _backward_pass_numpy, solve
+from ddp_pin.solver import _backward_pass_reference, solve
 
 
+@pytest.mark.parametrize("gapped", [False, True])
 @pytest.mark.parametrize("nv, active", [(3, False), (3, True), (6, True), (7, True)])
-def test_backward_pass_matches_numpy_reference(nv, active):
+def test_backward_pass_matches_numpy_reference(nv, active, gapped):
     rng = np.random.default_rng(nv)
     N, ndx = 25, 2 * nv
     Fx = np.eye(ndx) + 0.05 * rng.normal(size=(N, ndx, ndx))
@@ -22,10 +23,11 @@ def test_backward_pass_matches_numpy_reference(nv, active):
     Vx = rng.normal(scale=100.0, size=ndx)
     M = rng.normal(size=(ndx, ndx))
     Vxx = 1e3 * (M @ M.T + np.eye(ndx))
+    gaps = rng.normal(scale=0.01, size=(N + 1, ndx)) if gapped else np.zeros((N + 1, ndx))
     out = []
-    for fn in (_core.backward_pass, _backward_pass_numpy):
+    for fn in (_core.backward_pass, _backward_pass_reference):
         k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
-        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-9, k, K)
+        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3)
         assert ok
         out.append((k, K, dV1, dV2))
     (k1, K1, a1, b1), (k2, K2, a2, b2) = out

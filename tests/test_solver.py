@@ -202,21 +202,26 @@ def test_bounds_active_on_a_nonlinear_arm(ma23):
     assert abs(res.cost - L_ref) <= 1e-6 * L_ref
 
 
-def test_merit_decreases_and_convergence_is_superlinear(cartesian):
+def test_merit_decreases_and_each_multiplier_update_divides_the_error(cartesian):
+    """On the linear model the preconditioned multiplier method converges at the rate
+    ~1/(1 + c) per update (c = penalty0 = 1e3): every update divides |e| by >= 100."""
     p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
     res = solve(p, terminal_tol=1e-10)
     recs = res.iterations
     # every accepted step decreases the merit; the merit changes at multiplier updates,
-    # so compare only between them
-    for a, b in zip(recs, recs[1:]):
-        assert b.decrease > 0 and b.rho > 0
+    # so compare only between them (the first step closes the gaps of the quintic start)
+    # (up to rounding: 1e-13 of the merit, what the line search accepts as no change)
+    for a, b in zip(recs[1:], recs[2:]):
+        assert b.decrease > -1e-13 * abs(b.merit) and b.rho > 0
         if a.updates == b.updates:
-            assert b.merit < a.merit
-    # terminal error at each multiplier update: the ratio of successive errors falls
+            assert b.merit < a.merit + 1e-13 * abs(a.merit)
+    assert recs[0].gap == 0.0  # the gaps are closed after the first step
+    # terminal error at each multiplier update
     ends = [a.terminal_error for a, r in zip(recs, recs[1:]) if r.updates != a.updates]
     ends.append(recs[-1].terminal_error)
     ratios = np.array(ends[1:]) / np.array(ends[:-1])
-    assert ratios[-1] < 1e-2 and ratios[-1] < ratios[-3] < 1.0
+    assert len(ratios) >= 1 and np.all(ratios < 1e-2), ratios
+    assert res.terminal_error < 1e-10
     # the gradient (the Newton step max|alpha|) at the last iterations falls with it
     steps = [r.step for r in recs]
     assert steps[-1] < 1e-3 * max(steps)
