@@ -661,7 +661,9 @@ class _BoxDdpSolver(_SolverBase):
                 status = Status.CONVERGED
                 break
             if polish is not None:
-                break  # the polishing round did not settle: keep the converged iterate
+                # the polishing round did not settle: the converged iterate is kept below
+                status = Status.STALLED
+                break
             # ---- outer update (bound-constrained Lagrangian schedule)
             Winv = self.inverse_gramian()
             e_W = float(np.sqrt(max(e @ Winv @ e, 0.0)))

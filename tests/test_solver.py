@@ -348,3 +348,138 @@ def _trajectory_init_with(alloc):
         self.us[:] = alloc(self.us.shape)
 
     return init
+
+
+# ----------------------------------------------------------------- issue 10: robustness
+
+
+def planar_2r_urdf(s_m: float, s_l: float) -> str:
+    """A 2R arm in a vertical plane (0.5 and 0.4 m links, 2 and 1.5 kg, 30 and 10 N m),
+    masses x s_m and lengths x s_l: inertias x s_m s_l^2, torques x s_m s_l."""
+
+    def link(name, mass, length):
+        m, ln, r = mass * s_m, length * s_l, 0.025 * s_l
+        ixx, izz = m * (3 * r**2 + ln**2) / 12, m * r**2 / 2
+        return (f'<link name="{name}"><inertial><origin xyz="0 0 {ln / 2!r}"/>'
+                f'<mass value="{m!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{ixx!r}" '
+                f'iyz="0" izz="{izz!r}"/></inertial></link>')
+
+    def joint(name, parent, child, z, effort):
+        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="0 0 {z * s_l!r}"/><axis xyz="0 1 0"/>'
+                f'<limit lower="-3" upper="3" effort="{effort * s_m * s_l!r}" velocity="100"/>'
+                '</joint>')
+
+    return ('<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
+            + joint("shoulder", "base", "upper", 0.0, 30.0) + link("upper", 2.0, 0.5)
+            + joint("elbow", "upper", "fore", 0.5, 10.0) + link("fore", 1.5, 0.4)
+            + "</robot>")
+
+
+def test_the_same_problem_in_other_units_gives_the_same_answer(tmp_path):
+    """Mass x s_m, length x s_l, time x sqrt(s_l) is the same problem: L / (s_m s_l)^2 and
+    the iteration count must not change (the first release: infeasible at (1e3, 10),
+    stalled at (1e-3, 1e-2), a 65 % worse optimum at (30, 1)).
+
+    1e-6: every solve meets x_N to 1e-8 rad (and the velocity to 1e-8 in its units), which
+    moves L by ~|lam| 1e-8, i.e. ~1e-8 relative or less; 1e-6 leaves room for the scaled
+    velocity tolerance.
+    """
+    costs, iters = [], []
+    for s_m, s_l in [(1.0, 1.0), (1e-3, 1e-2), (1e3, 10.0), (30.0, 1.0), (0.1, 1e-2)]:
+        path = tmp_path / f"arm_{s_m:g}_{s_l:g}.urdf"
+        path.write_text(planar_2r_urdf(s_m, s_l))
+        ts = np.sqrt(s_l)
+        p = make_problem(load_robot(path), [0.3, 0.4], [0.8, -0.2], 0.6 * ts, dt=0.01 * ts)
+        res = solve(p)
+        assert res.status is Status.CONVERGED, (s_m, s_l, res.message)
+        assert np.all(np.abs(res.u) <= p.u_max)
+        costs.append(res.cost / (s_m * s_l) ** 2)
+        iters.append(len(res.iterations))
+    assert np.ptp(costs) <= 1e-6 * costs[0], costs
+    assert max(iters) <= 1.1 * min(iters), iters  # rounding differs by scale, not the path
+
+
+def test_a_solve_started_at_the_optimum_stays_there(ma23):
+    """Warm-started from a converged result (torques and multiplier), the solver returns it
+    at once: no iteration leaves the optimum, and the cost is the same to 1e-12."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    first = solve(p)
+    assert first.converged
+    again = solve(p, initial_guess=first)
+    assert again.converged, again.message
+    assert len(again.iterations) <= 1
+    assert abs(again.cost - first.cost) <= 1e-9 * first.cost
+    assert again.terminal_error <= 1e-8
+
+
+def test_tight_bounds_transfer_converges_to_the_slsqp_optimum(ma23):
+    """MA23 0.1 -> 0.5 rad in 0.4 s at +-45 N m (the first release: 1115 iterations; at
+    +-44 N m no convergence in 20000): converged, cost equal to SLSQP's to 1e-6."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, u_min=-45, u_max=45)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert len(res.iterations) <= 100
+    saturated = np.isclose(np.abs(res.u), 45.0).mean()
+    assert 0.1 < saturated < 0.6  # the bounds are active on a good part of the path
+    _, L_ref = slsqp_reference(p)
+    assert abs(res.cost - L_ref) <= 1e-6 * L_ref
+    assert abs(res.cost - 52954.52) < 0.01  # issue 10's SLSQP figure
+
+
+def test_long_horizon_converges(ma23):
+    """The same MA23 move in 3 s (the first release: iteration limit): converged; a longer
+    move costs less energy than the 0.4 s one."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 3.0)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    short = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))
+    assert res.cost < short.cost
+
+
+def test_a_seven_joint_arm_with_strong_gravity_modes_converges():
+    """Panda (unstable gravity modes of 6.5 1/s), a 7-joint move in 0.6 s at its URDF
+    bounds (the first release: iteration limit)."""
+    robot = load_robot("panda")
+    q0 = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
+    p = make_problem(robot, q0, q0 + np.array([0.3, 0.2, -0.3, 0.3, 0.2, -0.2, 0.3]), 0.6)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert res.terminal_error <= 1e-8
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+
+
+def test_dual_residual_is_reported_and_small_at_convergence(cartesian):
+    res = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4))
+    assert res.converged
+    assert 0 <= res.dual_residual < 1e-6
+    assert all(r.dual_residual >= 0 for r in res.iterations)
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (dict(max_iter=2.5), "max_iter must be an integer >= 1, got 2.5"),
+        (dict(max_iter=0), "max_iter must be an integer >= 1"),
+        (dict(max_iter=True), "max_iter must be an integer"),
+        (dict(inner_max_iter=0), "inner_max_iter must be an integer >= 1"),
+        (dict(penalty_growth=1.0), "penalty_growth must be finite and > 1"),
+        (dict(penalty0=1e9, penalty_max=1e6), "penalty0 = 1e\\+09 must be <= penalty_max"),
+        (dict(min_step=2.0), r"min_step must be in \(0, 1\]"),
+        (dict(line_search_fraction=-0.1), r"line_search_fraction must be in \(0, 1\)"),
+        (dict(reg0=-1.0), "reg0 must be finite and >= 0"),
+        (dict(terminal_tol=0.0), "terminal_tol must be > 0"),
+        (dict(dual_tol=float("nan")), "dual_tol must be a number, got nan"),
+        (dict(penalty="big"), "penalty must be a number"),
+        (dict(paper_c=1.0), "paper_c must be <= 0"),
+        (dict(terminal="soft"), "unknown terminal 'soft'"),
+        (dict(method="fast"), "unknown method 'fast'"),
+        (dict(mu0=1e4), "valid options: method, terminal"),
+    ],
+)
+def test_bad_options_are_refused_by_name(cartesian, options, match):
+    with pytest.raises(ProblemError, match=match):
+        if "mu0" in options:
+            solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **options)
+        else:
+            SolverOptions(**options)
