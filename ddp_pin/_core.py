@@ -183,7 +183,7 @@ def _a_b(A, B, out):
 
 
 @njit
-def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg):
+def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx):
     """Gauss-Newton backward pass of box DDP over all knots, with multiple-shooting gaps.
 
     The LQ model of knot k is ``dx+ = Fx dx + Fu du + gaps[k+1]`` (FDDP, Mastalli et al.
@@ -207,6 +207,9 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
         gaps: defects ``f(x_k, u_k) (-) x_{k+1}`` at index k+1, (N+1, ndx); zeros for a
             dynamically feasible nominal trajectory.
         Sreg: metric of the state regularisation, (ndx, ndx), symmetric PSD.
+        lx: gradient of a running state cost at each knot, (N + 1, ndx) (the path
+            constraints' augmented Lagrangian); row N is the caller's, inside Vx_N.
+        lxx: its Gauss-Newton Hessian, diagonal, (N + 1, ndx).
 
     Returns:
         (dV1, dV2, ok): expected change ``a dV1 + a^2 dV2`` for a step a; ok is False
@@ -250,7 +253,7 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
             Vg[i] = s
         # Q terms (Gauss-Newton)
         for i in range(ndx):
-            s = 0.0
+            s = lx[k, i]
             for j in range(ndx):
                 s += A[j, i] * Vg[j]
             Qx[i] = s
@@ -266,6 +269,8 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
         _a_b(FuV, B, Quu)
         _a_b(FuV, A, Qux)
         _a_b(FxV, A, Qxx)
+        for i in range(ndx):
+            Qxx[i, i] += lxx[k, i]
         _at_b(B, Sreg, SB)  # Fu' Sreg
         _a_b(SB, B, H)
         _a_b(SB, A, Quxr)
@@ -400,12 +405,12 @@ def store_euler_step(k, semi_implicit, T, x, a, da_dq, da_dv, minv, raw, xnext):
 
 
 @njit
-def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN):
-    """Gradient of ``L(u) + phi(x_N)`` in u along a rollout, projected on the torque box.
+def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN, lx):
+    """Gradient of ``L(u) + sum_k l_k(x_k) + phi(x_N)`` in u, projected on the torque box.
 
-    The costates are ``p_N = d phi / d x_N`` and ``p_k = Fx_k' p_{k+1}``; the gradient at
-    knot k is ``g_k = R u_k + Fu_k' p_{k+1}``, with the entries that push a torque out of
-    its bound set to zero (a torque at ``u_min`` with ``g > 0``, or at ``u_max`` with
+    The costates are ``p_N = d phi / d x_N`` and ``p_k = Fx_k' p_{k+1} + lx_k``; the
+    gradient at knot k is ``g_k = R u_k + Fu_k' p_{k+1}``, with the entries that push a
+    torque out of its bound set to zero (a torque at ``u_min`` with ``g > 0``, or at ``u_max`` with
     ``g < 0``, cannot move that way).
 
     Args:
@@ -417,6 +422,7 @@ def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN):
         u_min: lower bounds, (nv,).
         u_max: upper bounds, (nv,).
         pN: terminal costate, (ndx,).
+        lx: gradients of the running state cost, (N + 1, ndx); row N is inside pN.
 
     Returns:
         ``(max_k |g_k|_{R^-1}, max_k |u_k|_R)``: the projected gradient and the torque
@@ -455,7 +461,7 @@ def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN):
                 s += A[j, i] * p[j]
             pn[i] = s
         for i in range(ndx):
-            p[i] = pn[i]
+            p[i] = pn[i] + lx[k, i]
     return np.sqrt(gmax), np.sqrt(umax)
 
 

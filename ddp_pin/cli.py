@@ -46,6 +46,30 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
     p.add_argument("--terminal-tol", type=float, default=1e-8,
                    help="max |x_N - x_end| of the default method (default 1e-8)")
     p.add_argument("--max-iter", type=int, default=500, help="iterations at most (default 500)")
+    _add_limit_options(p)
+
+
+def _add_limit_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ignore-position-limits", action="store_true",
+                   help="let the path leave the URDF joint limits (the paper's problem as "
+                        "stated; default: held at every knot)")
+    p.add_argument("--velocity-limits", nargs="+", metavar="V",
+                   help="bound |q'| at every knot: 'urdf' (the URDF's limits) or one value "
+                        "per joint [m/s or rad/s] (default: none, as in the paper)")
+
+
+def _velocity_limits(values: list[str] | None):
+    """``--velocity-limits`` as `TransferProblem` takes it: None, 'urdf' or floats."""
+    if values is None:
+        return None
+    if values == ["urdf"]:
+        return "urdf"
+    try:
+        return [float(v) for v in values]
+    except ValueError:
+        raise DdpPinError(
+            f"--velocity-limits {' '.join(values)}: give 'urdf' or one number per joint"
+        ) from None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -85,6 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--umax", nargs="+", type=float, metavar="U")
     p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler")
     p.add_argument("--method", choices=["default", "paper"], default="default")
+    _add_limit_options(p)
     p.add_argument("--loads", nargs="+", type=float, metavar="KG",
                    help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
                         "the last body with its load (default 2 6, nominal 4); elsewhere a "
@@ -113,6 +138,8 @@ def build_problem(args: argparse.Namespace):
     return make_problem(
         robot, args.q0, args.qf, args.duration, dt=args.dt,
         u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
+        position_limits=not getattr(args, "ignore_position_limits", False),
+        velocity_limits=_velocity_limits(getattr(args, "velocity_limits", None)),
     )
 
 
@@ -163,11 +190,18 @@ def print_summary(problem, res, file=None) -> None:
         f"{len(res.iterations)} iterations, {res.solve_time:.3f} s",
         file=file,
     )
-    if res.position_limit_violation > 0:
+    if res.position_limit_violation > 0 and not problem.position_limits:
         print(
             f"warning: the path leaves the URDF position limits by up to "
-            f"{res.position_limit_violation:.3g} (only q0 and q_end are checked; the paper's "
+            f"{res.position_limit_violation:.3g} (--ignore-position-limits: the paper's "
             "problem bounds the torques, not the positions)",
+            file=file,
+        )
+    for a in res.active_limits:
+        knots = a["knots"]
+        print(
+            f"  limit {a['limit']} {a['bound']} = {a['value']:g} active at {len(knots)} "
+            f"knots ({knots[0]} .. {knots[-1]}), multiplier up to {a['multiplier']:.3g}",
             file=file,
         )
     for i, name in enumerate(problem.robot.joint_names):
@@ -229,6 +263,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ddp-pin: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (``ddp-pin solve ... | head``): stop quietly, as cat does
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -32,6 +32,25 @@ def _vector(name: str, value, size: int, what: str) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True)
+class PathBounds:
+    """State bounds held at every knot k = 1..N: ``lower <= x_k[ix] <= upper``.
+
+    Attributes:
+        it: index of each bounded entry in the tangent space (dq, dv), shape (nb,).
+        ix: its index in the state x = (q, v), shape (nb,).
+        lower: lower bound [m, rad, m/s or rad/s], shape (nb,).
+        upper: upper bound, shape (nb,).
+        labels: ``"<joint> position"`` or ``"<joint> velocity"``, one per entry.
+    """
+
+    it: np.ndarray
+    ix: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    labels: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
 class TransferProblem:
     """A rest-to-rest (or given-velocity) transfer of a robot in fixed time.
 
@@ -47,6 +66,13 @@ class TransferProblem:
         u_max: upper torque bounds, shape (nv,) or scalar, default +effort limit.
         integrator: ``euler`` (paper, default), ``semi-implicit`` or ``rk4``.
         R: torque weight, shape (nv, nv), symmetric positive definite, default identity.
+        position_limits: keep every knot's configuration inside the URDF joint limits
+            (default True; continuous joints have none). False solves the paper's problem
+            as stated, which has no limits: on 3-D arms its optimum may spin a light wrist
+            through several turns.
+        velocity_limits: bounds on |q'| at every knot [m/s or rad/s]: None (default, the
+            paper's problem), ``"urdf"`` (the URDF's velocity limits; a joint with 0 has
+            none), or one value per joint (``inf`` for none).
     """
 
     robot: Robot
@@ -60,6 +86,8 @@ class TransferProblem:
     u_max: np.ndarray | float | None = None
     integrator: str = "euler"
     R: np.ndarray | None = None
+    position_limits: bool = True
+    velocity_limits: str | np.ndarray | Sequence[float] | None = None
 
     def __post_init__(self):
         r = self.robot
@@ -120,6 +148,35 @@ class TransferProblem:
         if R.shape != (nv, nv) or not np.allclose(R, R.T) or np.linalg.eigvalsh(R).min() <= 0:
             raise ProblemError(f"R must be a symmetric positive definite {nv}x{nv} matrix")
         setf("R", R)
+        if not isinstance(self.position_limits, (bool, np.bool_)):
+            raise ProblemError(
+                f"position_limits must be True or False, got {self.position_limits!r}"
+            )
+        vl = self.velocity_limits
+        if vl is not None:
+            if isinstance(vl, str):
+                if vl != "urdf":
+                    raise ProblemError(
+                        f"velocity_limits = {vl!r}: give 'urdf', one value per joint, or None"
+                    )
+                vmax = r.velocity_limit
+                vmax = np.where(vmax > 0, vmax, np.inf)
+            else:
+                vmax = np.atleast_1d(np.asarray(vl, dtype=float)).ravel()
+                if vmax.shape != (nv,) or np.any(np.isnan(vmax)) or np.any(vmax <= 0):
+                    raise ProblemError(
+                        f"velocity_limits = {vmax.tolist()}: need {nv} values > 0 "
+                        f"(inf for none), one per joint of {joints}"
+                    )
+            for label, v in (("v0", self.v0), ("v_end", self.v_end)):
+                bad = np.flatnonzero(np.abs(v) > vmax * (1 + 1e-12))
+                if bad.size:
+                    i = bad[0]
+                    raise ProblemError(
+                        f"{label}[{i}] = {v[i]:g} (joint {r.joint_names[i]!r}) is outside its "
+                        f"velocity limit {vmax[i]:g}"
+                    )
+            setf("velocity_limits", vmax)
 
     # ------------------------------------------------------------------ derived data
     @property
@@ -146,6 +203,45 @@ class TransferProblem:
     def model(self) -> DiscreteModel:
         """The discrete model of the robot for this dt and integrator."""
         return DiscreteModel(self.robot.model, self.dt, self.integrator)
+
+    @functools.cached_property
+    def path_bounds(self) -> PathBounds:
+        """The state bounds held at every knot: position limits, then velocity limits."""
+        r = self.robot
+        m = r.model
+        nq, nv = r.nq, r.nv
+        it, ix, lo, hi, labels = [], [], [], [], []
+        if self.position_limits:
+            qlo, qhi = r.lower_limit, r.upper_limit
+            for jid in range(1, m.njoints):
+                j = m.joints[jid]
+                if j.nq == 1 and j.nv == 1:
+                    a, b = qlo[j.idx_q], qhi[j.idx_q]
+                    if np.isfinite(a) and np.isfinite(b) and a < b:
+                        it.append(j.idx_v)
+                        ix.append(j.idx_q)
+                        lo.append(a)
+                        hi.append(b)
+                        labels.append(f"{m.names[jid]} position")
+        if self.velocity_limits is not None:
+            for i in np.flatnonzero(np.isfinite(self.velocity_limits)):
+                it.append(nv + i)
+                ix.append(nq + i)
+                lo.append(-self.velocity_limits[i])
+                hi.append(self.velocity_limits[i])
+                labels.append(f"{r.joint_names[i]} velocity")
+        return PathBounds(
+            np.array(it, dtype=int), np.array(ix, dtype=int), np.array(lo, dtype=float),
+            np.array(hi, dtype=float), tuple(labels),
+        )
+
+    def limit_violation(self, xs: np.ndarray) -> float:
+        """Largest excursion of the states xs (K, nq+nv) past the path bounds [m, rad, /s]."""
+        b = self.path_bounds
+        if b.ix.size == 0:
+            return 0.0
+        z = xs[:, b.ix]
+        return float(max(0.0, (z - b.upper).max(), (b.lower - z).max()))
 
     def cost(self, us: np.ndarray) -> float:
         """``L(u) = 1/2 sum u' R u`` of a torque sequence (N, nv)."""
@@ -174,6 +270,11 @@ class TransferProblem:
             "q_upper": self.robot.upper_limit.tolist(),
             "integrator": self.integrator,
             "R": self.R.tolist(),
+            "position_limits": bool(self.position_limits),
+            "velocity_limits": (
+                None if self.velocity_limits is None
+                else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
+            ),
         }
 
 
@@ -208,8 +309,8 @@ def problem_from_summary(summary: dict) -> TransferProblem:
     name = summary["robot"]
     spec = name if name in known_robot_names() else summary.get("urdf", name)
     robot = load_robot(spec, joints=summary.get("joints"))
-    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R")
-    return make_problem(
-        robot, summary["q0"], summary["q_end"], summary["duration"],
-        **{k: summary[k] for k in keys if k in summary},
-    )
+    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R", "position_limits")
+    kwargs = {k: summary[k] for k in keys if k in summary}
+    if summary.get("velocity_limits") is not None:
+        kwargs["velocity_limits"] = [np.inf if v is None else v for v in summary["velocity_limits"]]
+    return make_problem(robot, summary["q0"], summary["q_end"], summary["duration"], **kwargs)

@@ -906,6 +906,11 @@ class _Reproduction:
                      f"{', '.join(_ms(d) for d in self.cfg.periods)}, {self.cfg.settle:g} s of "
                      "hold, a short sweep); its values are not the reproduction.", ""]
         head += [
+            "Every transfer is solved with the URDF position limits held at every knot (the "
+            "default of `make_problem`; the paper's problem has none). The Cartesian and MA23 "
+            "moves of the paper stay inside them, so the figures are those of the paper's "
+            "problem as stated (`--ignore-position-limits` gives the same).",
+            "",
             f"**{held} of {len(self.checks)} checks hold** (list at the end, and in "
             "`summary.json`). Figures 15 and 16 are not in the paper.",
             "",

@@ -81,6 +81,8 @@ class SolveResult:
         terminal_multiplier: multiplier of x_N = x_end (augmented Lagrangian), shape (2nv,).
         dual_residual: final projected gradient of the Lagrangian in u, relative to the
             torque scale (the primal residual is ``terminal_error``).
+        active_limits: the path bounds the solution touches (default method): one dict
+            per bound, ``{limit, bound, value, knots, multiplier}``.
     """
 
     problem: dict
@@ -98,6 +100,7 @@ class SolveResult:
     solve_time: float
     terminal_multiplier: np.ndarray
     dual_residual: float = 0.0
+    active_limits: list = dataclasses.field(default_factory=list)
 
     @property
     def converged(self) -> bool:
@@ -160,6 +163,7 @@ class SolveResult:
             "alpha": self.alpha.tolist(),
             "beta": self.beta.tolist(),
             "terminal_multiplier": self.terminal_multiplier.tolist(),
+            "active_limits": self.active_limits,
             "iterations": [dataclasses.asdict(r) for r in self.iterations],
         }
 
@@ -212,6 +216,7 @@ class SolveResult:
                 solve_time=float(d["solve_time"]),
                 terminal_multiplier=np.asarray(d["terminal_multiplier"], float),
                 dual_residual=float(d.get("dual_residual", 0.0)),
+                active_limits=list(d.get("active_limits", [])),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {exc})") from None

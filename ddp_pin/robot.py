@@ -98,6 +98,11 @@ class Robot:
         return np.array(self.model.effortLimit, dtype=float)
 
     @property
+    def velocity_limit(self) -> np.ndarray:
+        """Velocity limits of the URDF [m/s or rad/s], shape (nv,); 0 where none is given."""
+        return np.array(self.model.velocityLimit, dtype=float)
+
+    @property
     def lower_limit(self) -> np.ndarray:
         """Lower position limits [m or rad], shape (nq,)."""
         return np.array(self.model.lowerPositionLimit, dtype=float)

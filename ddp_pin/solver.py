@@ -311,7 +311,7 @@ def solve(
 
 
 def _backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps,
-                              Sreg):
+                              Sreg, lx, lxx):
     """Reference implementation of `ddp_pin._core.backward_pass` in plain numpy.
 
     Gauss-Newton Q terms at the gap-corrected value gradient, box QP per knot
@@ -324,12 +324,12 @@ def _backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff,
     for k in range(N - 1, -1, -1):
         A, B, u = Fx[k], Fu[k], us[k]
         Vg = Vx + Vxx @ gaps[k + 1]
-        Qx = A.T @ Vg
+        Qx = A.T @ Vg + lx[k]
         Qu = R @ u + B.T @ Vg
         FuV = B.T @ Vxx
         Quu = R + FuV @ B
         Qux = FuV @ A
-        Qxx = A.T @ Vxx @ A
+        Qxx = A.T @ Vxx @ A + np.diag(lxx[k])
         H = Quu + reg * B.T @ Sreg @ B
         Quxr = Qux + reg * B.T @ Sreg @ A
         lo, hi = u_min - u, u_max - u
@@ -546,6 +546,7 @@ class _SolverBase:
             solve_time=time.perf_counter() - self._t0,
             terminal_multiplier=np.asarray(lam, float).copy(),
             dual_residual=float(self.dual),
+            active_limits=self.active_limits(xs) if hasattr(self, "lim") else [],
         )
 
     def shortfall_message(self, xN: np.ndarray) -> str:
@@ -598,13 +599,15 @@ class _BoxDdpSolver(_SolverBase):
             self.start_with_gaps(xs0)
         penalty_only = o.terminal == "penalty"
         lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
+        self.init_limits()
         if penalty_only:
             c, Winv = float("nan"), np.eye(ndx)
             P = 2.0 * o.penalty * np.eye(ndx)
+            self.rho[:] = 2.0 * o.penalty
         else:
             c = o.penalty0 if c0 is None else float(np.clip(c0, o.penalty0, o.penalty_max))
             Winv = self.inverse_gramian()
-            P = c * Winv
+            P = self.set_penalty(c, Winv)
             if lam0 is None and o.multiplier_estimate:
                 lam = self.least_squares_multiplier(Winv)
         self.updates = 0
@@ -619,6 +622,8 @@ class _BoxDdpSolver(_SolverBase):
                                  min_iter=1 if polish is not None else 0)
             e = self.terminal_error_vec(w.xs[-1])
             err = float(np.abs(e).max())
+            viol = p.limit_violation(w.xs)
+            feasible = err <= o.terminal_tol and viol <= o.terminal_tol
             if outcome in ("limit", "stalled"):
                 status = Status.ITERATION_LIMIT if outcome == "limit" else Status.STALLED
                 message = self.stall_reason if outcome == "stalled" else ""
@@ -631,10 +636,10 @@ class _BoxDdpSolver(_SolverBase):
                 )
                 break
             if phase == "least-squares":
-                if err > max(o.infeasible_tol, 1e-4 * self.move_scale()):
+                if max(err, viol) > max(o.infeasible_tol, 1e-4 * self.move_scale()):
                     status = Status.INFEASIBLE
                     break
-                if err > o.terminal_tol:
+                if not feasible:
                     # a floor of numerical precision, not evidence that the goal is out of
                     # reach (1e-4 of the move)
                     status = Status.STALLED
@@ -647,15 +652,16 @@ class _BoxDdpSolver(_SolverBase):
                 # the least-squares phase reached the goal: it was feasible after all
                 restarted, phase, lam, c = True, "al", np.zeros(ndx), o.penalty0
                 Winv = self.inverse_gramian()
-                P, e_ref = c * Winv, np.inf
+                P, e_ref = self.set_penalty(c, Winv), np.inf
                 continue
-            if err <= o.terminal_tol and outcome == "solved":
+            if feasible and outcome == "solved":
                 if polish is None and err > 0:
                     # One more multiplier update while it is cheap: near the optimum it
                     # divides |e| by about 1 + c, and the cost error (~ lam' e) with it.
                     # Kept only if the subproblem is solved again nearer the goal.
                     polish = (err, w.xs.copy(), w.us.copy(), lam.copy(), len(self.history))
                     lam = lam + P @ e
+                    self.update_limit_multipliers(w.xs)
                     self.updates += 1
                     continue
                 status = Status.CONVERGED
@@ -666,12 +672,14 @@ class _BoxDdpSolver(_SolverBase):
                 break
             # ---- outer update (bound-constrained Lagrangian schedule)
             Winv = self.inverse_gramian()
-            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0)))
-            if err <= o.terminal_tol or e_W <= 0.25 * e_ref or outcome == "budget":
+            # the primal error in the energy metric: terminal error and limit excursions
+            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(w.xs, Winv)))
+            if feasible or e_W <= 0.25 * e_ref or outcome == "budget":
                 # enough progress, or an inner budget spent (a first-order step on the dual
                 # after a bounded amount of primal work, as ProxDDP and ALTRO do): update
-                # the multiplier, keep the penalty
+                # the multipliers, keep the penalty
                 lam = lam + P @ e
+                self.update_limit_multipliers(w.xs)
                 e_ref = min(e_ref, e_W) if outcome == "budget" else e_W
                 self.updates += 1
             elif c < o.penalty_max:
@@ -680,15 +688,21 @@ class _BoxDdpSolver(_SolverBase):
                 # the penalty is at its ceiling and |e| stopped falling: find the smallest
                 # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
                 phase, lam = "least-squares", np.zeros(ndx)
-            P = c * Winv
+            P = self.set_penalty(c, Winv)
         xs, us = w.xs, w.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
-        if polish is not None and not (status is Status.CONVERGED and err <= polish[0]):
+        if polish is not None and not (
+            status is Status.CONVERGED and err <= polish[0]
+            and p.limit_violation(xs) <= o.terminal_tol
+        ):
             err, xs, us, lam, _ = polish
             status = Status.CONVERGED
         if status is Status.CONVERGED and phase != "penalty":
             message = f"converged: L = {p.cost(us):.10g}, max|x_N - x_end| = {err:.2e}"
-        if status is not Status.CONVERGED and self.best is not None and err > o.terminal_tol:
+        if (
+            status is not Status.CONVERGED and self.best is not None
+            and max(err, p.limit_violation(xs)) > o.terminal_tol
+        ):
             # keep the best iterate at the goal: a solve never returns a worse one
             _, xs, us, lam = self.best
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
@@ -704,6 +718,11 @@ class _BoxDdpSolver(_SolverBase):
                 f"{status.value} after {n_iter} iterations{': ' + message if message else ''}; "
                 f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g})"
             )
+        viol = p.limit_violation(xs)
+        if viol > o.terminal_tol and phase != "penalty":
+            message += f"; the path leaves the joint limits by {viol:.3g}"
+            if status is Status.CONVERGED:
+                status = Status.STALLED
         return self.make_result(xs, us, status, message, lam)
 
     # ------------------------------------------------------------------ inner DDP
@@ -729,7 +748,7 @@ class _BoxDdpSolver(_SolverBase):
         while True:
             e = self.terminal_error_vec(w.xs[-1])
             err = float(np.abs(e).max())
-            merit = p.cost(w.us) + lam @ e + 0.5 * e @ P @ e
+            merit = self.merit(w.xs, w.us, lam, P, derivatives=True)
             J = self.terminal_jacobian(w.xs[-1])
             g_N = lam + P @ e
             self.Sreg = P if J is None else J.T @ P @ J
@@ -737,9 +756,11 @@ class _BoxDdpSolver(_SolverBase):
                 Vx[:], Vxx[:] = g_N, P
             else:
                 Vx[:], Vxx[:] = J.T @ g_N, J.T @ P @ J
+            Vx += self.lx[-1]
+            Vxx[np.diag_indices(ndx)] += self.lxx[-1]
             dV1, dV2, ok = backward(
                 w.Fx, w.Fu, w.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K, self.gaps,
-                self.Sreg,
+                self.Sreg, self.lx, self.lxx,
             )
             if not ok:
                 self.reg = max(self.reg * 10, REG_STEP)
@@ -749,7 +770,7 @@ class _BoxDdpSolver(_SolverBase):
                 continue
             expected = -(dV1 + dV2)
             self.dual = self.dual_residual(Vx)
-            at_goal = err <= o.terminal_tol
+            at_goal = err <= o.terminal_tol and p.limit_violation(w.xs) <= o.terminal_tol
             if at_goal and (self.best is None or p.cost(w.us) < self.best[0]) and not self.has_gaps:
                 self.best = (p.cost(w.us), w.xs.copy(), w.us.copy(), lam.copy())
             if not self.has_gaps:
@@ -758,7 +779,9 @@ class _BoxDdpSolver(_SolverBase):
                         expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
                     )
                 else:
-                    solved = expected <= o.subproblem_tol * float(e @ P @ e)
+                    solved = expected <= o.subproblem_tol * (
+                        float(e @ P @ e) + self.limit_penalty(w.xs)
+                    )
                 if solved and n_inner >= min_iter:
                     return "solved"
             if len(self.history) >= o.max_iter:
@@ -802,7 +825,7 @@ class _BoxDdpSolver(_SolverBase):
         every gap. Without gaps, a step is taken when the merit falls by at least
         ``line_search_fraction`` of the decrease the LQ model predicts.
         """
-        o, p, w = self.o, self.p, self.w
+        o, w = self.o, self.w
         a = 1.0
         gapped = self.has_gaps
         if gapped:
@@ -827,8 +850,7 @@ class _BoxDdpSolver(_SolverBase):
             with np.errstate(over="ignore", invalid="ignore"):
                 # a diverging trial gives a non-finite merit: rejected below
                 self.rollout(w.us, a, with_feedback=True)
-                e_t = self.terminal_error_vec(w.xs_t[-1])
-                merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * e_t @ P @ e_t
+                merit_t = self.merit(w.xs_t, w.us_t, lam, P)
             if np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t)):
                 if gapped:
                     return True, a, merit_t
@@ -842,20 +864,119 @@ class _BoxDdpSolver(_SolverBase):
 
     def trial_merit(self, lam: np.ndarray, P: np.ndarray, a: float) -> float:
         """Roll out the step a into the trial trajectory; its merit (inf if it diverged)."""
-        p, w = self.p, self.w
+        w = self.w
         with np.errstate(over="ignore", invalid="ignore"):
             self.rollout(w.us, a, with_feedback=True)
-            e_t = self.terminal_error_vec(w.xs_t[-1])
-            merit_t = p.cost(w.us_t) + lam @ e_t + 0.5 * e_t @ P @ e_t
+            merit_t = self.merit(w.xs_t, w.us_t, lam, P)
         ok = np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t))
         return float(merit_t) if ok else float("inf")
+
+    # ------------------------------------------------------------------ merit
+    def merit(
+        self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray, P: np.ndarray,
+        derivatives: bool = False,
+    ) -> float:
+        """``L + lam' e + 1/2 e' P e`` plus the limits' augmented Lagrangian, of (xs, us).
+
+        With ``derivatives``, the limits' gradient and Gauss-Newton Hessian in x at every
+        knot go into ``lx``, ``lxx`` for the backward pass.
+        """
+        e = self.terminal_error_vec(xs[-1])
+        return (
+            self.p.cost(us) + float(lam @ e) + 0.5 * float(e @ P @ e)
+            + self.limit_terms(xs, derivatives)
+        )
+
+    # ------------------------------------------------------------------ joint limits
+    def init_limits(self) -> None:
+        """Multipliers, penalties and derivative buffers of the path bounds.
+
+        Each bounded state entry i (`TransferProblem.path_bounds`: positions, velocities)
+        and knot k = 1..N has two inequalities, ``z - upper <= 0`` and ``lower - z <= 0``,
+        held by the same augmented Lagrangian as the terminal state (Powell-Hestenes-
+        Rockafellar for inequalities): the term ``(max(0, mu + rho g)^2 - mu^2) / (2 rho)``,
+        ``mu <- max(0, mu + rho g)`` at an outer update, ``rho_i = c (W^-1)_ii``: the
+        penalty of entry i measured in the energy it takes to move it, as the terminal one.
+        """
+        p, ndx = self.p, self.dm.ndx
+        self.lim = p.path_bounds
+        nb = self.lim.it.size
+        self.mu_up = np.zeros((p.N, nb))
+        self.mu_lo = np.zeros((p.N, nb))
+        self.rho = np.ones(nb)
+        self.lx = np.zeros((p.N + 1, ndx))
+        self.lxx = np.zeros((p.N + 1, ndx))
+
+    def set_penalty(self, c: float, Winv: np.ndarray) -> np.ndarray:
+        """The terminal penalty ``P = c W^-1``; the limits' ``rho = c diag(W^-1)``."""
+        self.rho[:] = c * np.diag(Winv)[self.lim.it]
+        return c * Winv
+
+    def _limit_parts(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``max(0, mu + rho g)`` of the upper and of the lower limits, (N, nb) each."""
+        b = self.lim
+        z = xs[1:, b.ix]
+        up = np.maximum(0.0, self.mu_up + self.rho * (z - b.upper))
+        down = np.maximum(0.0, self.mu_lo + self.rho * (b.lower - z))
+        return up, down
+
+    def limit_terms(self, xs: np.ndarray, derivatives: bool = False) -> float:
+        """The limits' augmented Lagrangian at xs; optionally its derivatives into lx, lxx."""
+        it = self.lim.it
+        if it.size == 0:
+            return 0.0
+        up, down = self._limit_parts(xs)
+        value = float(
+            (((up**2 - self.mu_up**2) + (down**2 - self.mu_lo**2)) / (2.0 * self.rho)).sum()
+        )
+        if derivatives:
+            self.lx[1:, it] = up - down
+            self.lxx[1:, it] = self.rho * ((up > 0) | (down > 0))
+        return value
+
+    def limit_penalty(self, xs: np.ndarray) -> float:
+        """``sum rho max(0, g)^2``: the limits' share of what an outer update is about."""
+        g = self._excess(xs)
+        return float((self.rho * g**2).sum()) if g.size else 0.0
+
+    def _excess(self, xs: np.ndarray) -> np.ndarray:
+        """``max(0, g)`` of the path bounds at knots 1..N, (N, nb)."""
+        b = self.lim
+        z = xs[1:, b.ix]
+        return np.maximum(0.0, np.maximum(z - b.upper, b.lower - z))
+
+    def limit_excess(self, xs: np.ndarray, Winv: np.ndarray) -> float:
+        """``sum_k sum_i (W^-1)_ii max(0, g)^2``: the excursions in the energy metric."""
+        g = self._excess(xs)
+        return float((np.diag(Winv)[self.lim.it] * g**2).sum()) if g.size else 0.0
+
+    def update_limit_multipliers(self, xs: np.ndarray) -> None:
+        """``mu <- max(0, mu + rho g)`` for every limit and knot."""
+        if self.lim.it.size:
+            self.mu_up, self.mu_lo = self._limit_parts(xs)
+
+    def active_limits(self, xs: np.ndarray) -> list[dict]:
+        """The bounds the path touches: joint and quantity, side, knots, largest multiplier."""
+        lim = self.lim
+        out = []
+        for b in range(lim.it.size):
+            for side, mu, value in (("upper", self.mu_up, lim.upper), ("lower", self.mu_lo,
+                                                                      lim.lower)):
+                near = np.abs(xs[1:, lim.ix[b]] - value[b]) <= max(self.o.terminal_tol, 1e-12)
+                knots = np.flatnonzero((mu[:, b] > 0) | near) + 1
+                if knots.size:
+                    out.append({
+                        "limit": lim.labels[b], "bound": side, "value": float(value[b]),
+                        "knots": knots.tolist(), "multiplier": float(mu[:, b].max()),
+                    })
+        return out
 
     # ------------------------------------------------------------------ helpers
     def dual_residual(self, Vx_N: np.ndarray) -> float:
         """Projected gradient of the merit in u over the torque scale (unit-free)."""
         p, w = self.p, self.w
         g, u = _core.projected_gradient(
-            w.Fx, w.Fu, w.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N
+            w.Fx, w.Fu, w.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
         )
         return float(g / max(u, np.finfo(float).tiny))
 

@@ -46,6 +46,8 @@ def test_infeasible_exits_nonzero_and_still_writes(tmp_path, capsys):
         (["--dt", "-0.01"], "dt = -0.01"),
         (["--duration", "0.405"], "not a whole number of periods"),
         (["--joints", "x", "wrist"], "unknown joint"),
+        (["--velocity-limits", "1", "fast", "1"], "--velocity-limits 1 fast 1: give 'urdf' or"),
+        (["--velocity-limits", "1", "1"], r"velocity_limits = [1.0, 1.0]: need 3 values > 0"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, change, match):
@@ -64,3 +66,21 @@ def test_info_prints_both_robots(capsys):
     assert main(["info"]) == 0
     out = capsys.readouterr().out
     assert "robot 'cartesian'" in out and "robot 'ma23'" in out
+
+
+def test_limits_on_the_command_line(tmp_path, capsys):
+    """Velocity limits from the command line are held and reported; the position limits are
+    on unless ``--ignore-position-limits`` (recorded in the result)."""
+    out = tmp_path / "v.json"
+    args = ["solve", *SMALL[:-1], "0.6", "--quiet", "--velocity-limits", "1", "1", "1",
+            "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "limit x velocity upper = 1 active" in text
+    d = json.loads(out.read_text())
+    assert d["problem"]["velocity_limits"] == [1.0, 1.0, 1.0]
+    assert d["problem"]["position_limits"] is True
+    assert max(abs(v) for row in d["x"] for v in row[3:]) <= 1.0 + 1e-8
+    out2 = tmp_path / "free.json"
+    assert main(["solve", *SMALL, "--quiet", "--ignore-position-limits", "--out", str(out2)]) == 0
+    assert json.loads(out2.read_text())["problem"]["position_limits"] is False

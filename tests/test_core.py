@@ -24,10 +24,14 @@ def test_backward_pass_matches_numpy_reference(nv, active, gapped):
     M = rng.normal(size=(ndx, ndx))
     Vxx = 1e3 * (M @ M.T + np.eye(ndx))
     gaps = rng.normal(scale=0.01, size=(N + 1, ndx)) if gapped else np.zeros((N + 1, ndx))
+    # running state terms (the path bounds' augmented Lagrangian) on some knots and entries
+    lx = np.where(rng.random((N + 1, ndx)) < 0.2, rng.normal(scale=10.0, size=(N + 1, ndx)), 0)
+    lxx = np.where(lx != 0, 1e2 * rng.random((N + 1, ndx)), 0.0)
     out = []
     for fn in (_core.backward_pass, _backward_pass_reference):
         k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
-        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3)
+        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3,
+                          lx, lxx)
         assert ok
         out.append((k, K, dV1, dV2))
     (k1, K1, a1, b1), (k2, K2, a2, b2) = out

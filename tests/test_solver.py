@@ -428,13 +428,24 @@ def test_tight_bounds_transfer_converges_to_the_slsqp_optimum(ma23):
 
 
 def test_long_horizon_converges(ma23):
-    """The same MA23 move in 3 s (the first release: iteration limit): converged; a longer
-    move costs less energy than the 0.4 s one."""
+    """The same MA23 move in 3 s (the first release: iteration limit): converged.
+
+    Without position limits (the paper's problem) the longer move costs less energy than
+    the 0.4 s one: the optimum swings the elbow over, past its 2.5 rad limit, where gravity
+    holds it cheaply. With the limits (the default) the elbow stops at 2.5 rad, the path
+    stays inside to 1e-8, and the energy can only be higher.
+    """
+    free = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 3.0, position_limits=False))
+    assert free.status is Status.CONVERGED, free.message
+    short = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, position_limits=False))
+    assert free.cost < short.cost
+    assert free.position_limit_violation > 0.1  # the paper's optimum leaves the limits
     p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 3.0)
     res = solve(p)
     assert res.status is Status.CONVERGED, res.message
-    short = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))
-    assert res.cost < short.cost
+    assert p.limit_violation(res.x) <= 1e-8
+    assert res.cost >= free.cost
+    assert {(a["limit"], a["bound"]) for a in res.active_limits} == {("elbow position", "upper")}
 
 
 def test_a_seven_joint_arm_with_strong_gravity_modes_converges():

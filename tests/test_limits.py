@@ -1,0 +1,191 @@
+"""Position and velocity limits held on the path (issue 13 item 1), against SLSQP and a QP."""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from ddp_pin import ProblemError, SolveResult, Status, load_robot, make_problem, solve
+from ddp_pin.problem import problem_from_summary
+from ddp_pin.solver import initial_torques
+
+TOL = 1e-8  # the issue's accuracy on the path, [rad, m, rad/s, m/s]
+
+
+def planar_2r_urdf(elbow_limit: float) -> str:
+    """Issue 13's 2R arm in a vertical plane (0.5 and 0.4 m links, 2 and 1.5 kg, +-30 and
+    +-10 N m), the elbow limited to +-elbow_limit rad."""
+
+    def link(name, mass, length):
+        r = 0.025
+        ixx, izz = mass * (3 * r**2 + length**2) / 12, mass * r**2 / 2
+        return (f'<link name="{name}"><inertial><origin xyz="0 0 {length / 2!r}"/>'
+                f'<mass value="{mass!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" '
+                f'iyy="{ixx!r}" iyz="0" izz="{izz!r}"/></inertial></link>')
+
+    def joint(name, parent, child, z, effort, limit):
+        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="0 0 {z!r}"/><axis xyz="0 1 0"/>'
+                f'<limit lower="{-limit!r}" upper="{limit!r}" effort="{effort!r}" '
+                'velocity="100"/></joint>')
+
+    return ('<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
+            + joint("shoulder", "base", "upper", 0.0, 30.0, 3.0) + link("upper", 2.0, 0.5)
+            + joint("elbow", "upper", "fore", 0.5, 10.0, elbow_limit) + link("fore", 1.5, 0.4)
+            + "</robot>")
+
+
+@pytest.fixture(scope="module")
+def arm2r(tmp_path_factory):
+    path = tmp_path_factory.mktemp("limits") / "planar2r.urdf"
+    path.write_text(planar_2r_urdf(0.7))
+    return load_robot(path)
+
+
+def sensitivities(problem, us):
+    """States xs (N+1, nx) of a rollout and their Jacobians dX_k/du (N+1, ndx, N nv)."""
+    dm = problem.model
+    N, nv, ndx = problem.N, problem.robot.nv, dm.ndx
+    Fx, Fu = np.zeros((ndx, ndx)), np.zeros((ndx, nv))
+    xs = np.zeros((N + 1, dm.nx))
+    xs[0] = problem.x0
+    S = np.zeros((N + 1, ndx, N * nv))
+    for k in range(N):
+        dm.derivatives(xs[k], us[k], Fx, Fu, xnext=xs[k + 1])
+        S[k + 1] = Fx @ S[k]
+        S[k + 1][:, k * nv:(k + 1) * nv] += Fu
+    return xs, S
+
+
+def slsqp_with_path_bounds(problem, z0):
+    """SLSQP on the torques: x_N = x_end, and every path bound of the problem written out
+    as ``lower <= x_k[ix] <= upper`` for k = 1..N, with exact sensitivities."""
+    N, nv = problem.N, problem.robot.nv
+    b = problem.path_bounds
+    cache = {}
+
+    def rollout(z):
+        key = z.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = sensitivities(problem, z.reshape(N, nv))
+        return cache[key]
+
+    def eq(z):
+        xs, _ = rollout(z)
+        return problem.model.state_difference(problem.x_end, xs[-1])
+
+    def eq_jac(z):
+        return rollout(z)[1][-1]
+
+    def ineq(z):
+        xs, _ = rollout(z)
+        v = xs[1:, b.ix]
+        return np.concatenate([(b.upper - v).ravel(), (v - b.lower).ravel()])
+
+    def ineq_jac(z):
+        S = rollout(z)[1][1:, b.it, :]  # (N, nb, N nv)
+        return np.concatenate([-S.reshape(-1, N * nv), S.reshape(-1, N * nv)])
+
+    out = minimize(
+        lambda z: (0.5 * z @ z, z), z0, jac=True, method="SLSQP",
+        bounds=list(zip(np.tile(problem.u_min, N), np.tile(problem.u_max, N))),
+        constraints=[{"type": "eq", "fun": eq, "jac": eq_jac},
+                     {"type": "ineq", "fun": ineq, "jac": ineq_jac}],
+        options={"ftol": 1e-15, "maxiter": 1000},
+    )
+    z = out.x
+    assert np.abs(eq(z)).max() < 1e-7 and ineq(z).min() > -1e-7, out.message
+    return z.reshape(N, nv), 0.5 * float(z @ z)
+
+
+Q0, Q_END = [0.3, 0.4], [0.1, -0.6]  # in 0.6 s: the free optimum lifts the elbow to 0.9 rad
+
+
+def test_the_paper_problem_leaves_the_limits_and_the_default_does_not(arm2r):
+    """The elbow from 0.4 to -0.6 rad while the shoulder drops 0.2 rad, in 0.6 s: without
+    limits the optimum first lifts the elbow to 0.9 rad, past its 0.7 rad limit; with them
+    (the default) it stays inside to 1e-8 and the energy can only rise."""
+    free = solve(make_problem(arm2r, Q0, Q_END, 0.6, position_limits=False))
+    assert free.status is Status.CONVERGED, free.message
+    assert free.q[:, 1].max() > 0.85
+    p = make_problem(arm2r, Q0, Q_END, 0.6)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert p.limit_violation(res.x) <= TOL
+    assert res.terminal_error <= TOL
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+    assert res.cost >= free.cost
+    active = {(a["limit"], a["bound"]) for a in res.active_limits}
+    assert ("elbow position", "upper") in active
+    assert all(a["multiplier"] > 0 for a in res.active_limits)
+
+
+def test_limited_optimum_equals_slsqp_with_the_path_constraint(arm2r):
+    """The same transfer against SLSQP with ``q_1 ... q_N`` inside [lower, upper] written
+    out, both started from the same torques (gravity compensation). 1e-6 relative: both
+    meet the constraints to 1e-8 and SLSQP's ftol is 1e-15."""
+    p = make_problem(arm2r, Q0, Q_END, 0.6)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert res.active_limits  # the constraint is active: the comparison is not the free one
+    _, L_ref = slsqp_with_path_bounds(p, initial_torques(p).ravel())
+    assert res.cost == pytest.approx(L_ref, rel=1e-6)
+
+
+def cartesian_qp(problem):
+    """The velocity-limited Cartesian transfer as the convex QP it is (linear dynamics,
+    constant gravity): SLSQP finds its unique optimum."""
+    return slsqp_with_path_bounds(problem, initial_torques(problem).ravel())
+
+
+def test_velocity_limited_cartesian_transfer_equals_its_qp(cartesian):
+    """0.1 -> 0.5 m on each axis in 0.6 s at |v| <= 1 m/s (the free optimum peaks at 1.0
+    to 1.5 m/s): the bound is active, met to 1e-8, and the cost is the QP's to 1e-6."""
+    free = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.6))
+    assert np.abs(free.v).max() > 1.0
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.6, velocity_limits=[1.0] * 3)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert np.abs(res.v).max() <= 1.0 + TOL
+    assert res.terminal_error <= TOL
+    _, L_ref = cartesian_qp(p)
+    assert res.cost == pytest.approx(L_ref, rel=1e-6)
+    assert res.cost > free.cost
+    assert any(a["limit"].endswith("velocity") for a in res.active_limits)
+
+
+def test_velocity_limits_from_the_urdf(cartesian):
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, velocity_limits="urdf")
+    assert p.velocity_limits.tolist() == cartesian.velocity_limit.tolist() == [5.0] * 3
+    assert p.path_bounds.labels[-1] == "z velocity"
+
+
+def test_a_result_keeps_its_limits(cartesian, tmp_path):
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.6, velocity_limits=[1.0, np.inf, 1.0])
+    res = solve(p)
+    loaded = SolveResult.load(res.save(tmp_path / "r.json"))
+    assert loaded.active_limits == res.active_limits
+    again = problem_from_summary(loaded.problem)
+    assert again.velocity_limits.tolist() == [1.0, np.inf, 1.0]
+    assert again.path_bounds.labels == p.path_bounds.labels
+    off = problem_from_summary(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4,
+                                            position_limits=False).summary())
+    assert off.position_limits is False and off.path_bounds.it.size == 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"velocity_limits": "fast"}, r"velocity_limits = 'fast': give 'urdf', one value per"),
+        ({"velocity_limits": [1.0, 2.0]}, r"velocity_limits = \[1\.0, 2\.0\]: need 3 values > 0"),
+        ({"velocity_limits": [1.0, -1.0, 1.0]}, "need 3 values > 0"),
+        ({"velocity_limits": [1.0, float("nan"), 1.0]}, "need 3 values > 0"),
+        ({"velocity_limits": [1.0] * 3, "v0": [0.0, 2.0, 0.0]},
+         r"v0\[1\] = 2 \(joint 'y'\) is outside its velocity limit 1"),
+        ({"position_limits": "yes"}, "position_limits must be True or False, got 'yes'"),
+    ],
+    ids=["unknown-word", "wrong-length", "negative", "nan", "v0-outside", "not-bool"],
+)
+def test_bad_limits_are_refused(cartesian, kwargs, message):
+    with pytest.raises(ProblemError, match=message):
+        make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, **kwargs)
