@@ -62,6 +62,7 @@ import warnings  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
 
 import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
 
 import ddp_pin  # noqa: E402
 from ddp_pin.dynamics import DiscreteModel  # noqa: E402
@@ -173,6 +174,12 @@ def crocoddyl_problem(crocoddyl, problem: TransferProblem, penalty: float):
     )
     # weight w gives w/2 |e|^2: w = 2p is the paper's p |e|^2 (not scaled by dt).
     terminal_costs.addCost("goal", goal, 2.0 * penalty)
+    limits = path_bounds_cost(crocoddyl, state, problem)
+    if limits is not None:
+        # ddp-pin holds the path bounds exactly; Crocoddyl gets them as the same penalty
+        # p |excess|^2 at every knot (running costs are integrated: weight 2p / dt)
+        running_costs.addCost("limits", limits, 2.0 * penalty / dt)
+        terminal_costs.addCost("limits", limits, 2.0 * penalty)
     running_dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, actuation, running_costs)
     running_dam.u_lb = problem.u_min.copy()
     running_dam.u_ub = problem.u_max.copy()
@@ -184,6 +191,22 @@ def crocoddyl_problem(crocoddyl, problem: TransferProblem, penalty: float):
     shooting = crocoddyl.ShootingProblem(problem.x0, [running] * problem.N, terminal)
     shooting.nthreads = 1
     return shooting
+
+
+def path_bounds_cost(crocoddyl, state, problem: TransferProblem):
+    """The problem's path bounds (position limits, velocity limits) as a quadratic barrier
+    on ``x (-) x_ref``, x_ref = (neutral q, 0); None when the problem has none."""
+    b = problem.path_bounds
+    if b.it.size == 0:
+        return None
+    model = problem.robot.model
+    x_ref = np.concatenate([pin.neutral(model), np.zeros(model.nv)])
+    ref = x_ref[b.ix]
+    lb, ub = np.full(state.ndx, -1e10), np.full(state.ndx, 1e10)
+    lb[b.it], ub[b.it] = b.lower - ref, b.upper - ref
+    activation = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub))
+    residual = crocoddyl.ResidualModelState(state, x_ref, problem.robot.nv)
+    return crocoddyl.CostModelResidual(state, activation, residual)
 
 
 def check_same_dynamics(crocoddyl, problems: Sequence[TransferProblem], samples: int = 20,
