@@ -1,5 +1,6 @@
 """ddp-pin: minimum-energy motion of robot manipulators by DDP, on Pinocchio."""
 
+from .duration import MinDurationResult, min_duration
 from .dynamics import INTEGRATORS, DiscreteModel
 from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
 from .problem import TransferProblem, make_problem
@@ -16,6 +17,7 @@ __all__ = [
     "DiscreteModel",
     "GainFit",
     "IterationRecord",
+    "MinDurationResult",
     "MissingDependencyError",
     "ProblemError",
     "Regulator",
@@ -29,6 +31,7 @@ __all__ = [
     "known_robot_names",
     "load_robot",
     "make_problem",
+    "min_duration",
     "predicted_static_error",
     "simulate_closed_loop",
     "solve",

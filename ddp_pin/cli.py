@@ -91,6 +91,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="FILE", help="write the result (.json or .npz)")
     p.add_argument("--quiet", action="store_true", help="no iteration table")
 
+    p = sub.add_parser("min-duration", help="the shortest feasible duration of a transfer")
+    _add_transfer_options(p, required=False)
+    p.add_argument("--max-duration", type=float, metavar="S",
+                   help="give up above this (default: 100 x a lower estimate, >= 10 s)")
+    p.add_argument("--out", type=Path, metavar="FILE", help="write the search (.json)")
+
     p = sub.add_parser("reproduce", help="run every experiment of the paper")
     p.add_argument("--out", type=Path, default=Path("reproduction"), metavar="DIR",
                    help="output folder (default ./reproduction)")
@@ -212,6 +218,44 @@ def print_summary(problem, res, file=None) -> None:
         )
 
 
+def _cmd_min_duration(args) -> int:
+    from .duration import min_duration
+    from .robot import load_robot
+    from .solver import SolverOptions
+
+    missing = [f"--{n}" for n in ("q0", "qf") if getattr(args, n) is None]
+    if missing:
+        raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
+    if args.duration is not None:
+        raise DdpPinError("--duration is what min-duration finds: leave it out")
+    if args.out is not None and args.out.suffix != ".json":
+        raise DdpPinError(f"--out {args.out}: use a .json file")
+    robot = load_robot(args.robot, joints=args.joints)
+    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
+                            max_iter=args.max_iter)
+
+    def show(s) -> None:
+        print(f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
+              f"{s.terminal_error:.3g}, {s.iterations} iterations, {s.solve_time:.2f} s"
+              f"{' (warm start)' if s.warm else ''}", flush=True)
+
+    print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, "
+          f"{args.integrator}")
+    out = min_duration(
+        robot, args.q0, args.qf, args.dt, max_duration=args.max_duration, options=options,
+        progress=show, u_min=_bounds(args.umin), u_max=_bounds(args.umax),
+        integrator=args.integrator, position_limits=not args.ignore_position_limits,
+        velocity_limits=_velocity_limits(args.velocity_limits),
+    )
+    if args.out is not None:
+        import json
+
+        args.out.write_text(json.dumps(out.to_dict(), indent=1))
+        print(f"wrote {args.out}")
+    print(out.message)
+    return EXIT_OK if out.certified else EXIT_NOT_CONVERGED
+
+
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -247,6 +291,7 @@ COMMANDS = {
     "robots": _cmd_robots,
     "info": _cmd_info,
     "solve": _cmd_solve,
+    "min-duration": _cmd_min_duration,
     "reproduce": _cmd_reproduce,
     "play": _cmd_play,
 }

@@ -1014,7 +1014,10 @@ class _BoxDdpSolver(_SolverBase):
         J = self.terminal_jacobian(self.w.xs[-1])
         if J is not None:
             W = J @ W @ J.T
-        d = np.sqrt(np.maximum(np.diag(W), np.finfo(float).tiny))
+        d = np.sqrt(np.maximum(np.diag(W), 0.0))
+        # a direction the torques cannot move in N steps (a position after one explicit
+        # Euler step) has d = 0: floor it so that W^-1 stays finite (very stiff, as it is)
+        d = np.maximum(d, 1e-7 * max(d.max(), np.finfo(float).tiny))
         Ws = W / np.outer(d, d)
         lam, V = np.linalg.eigh(0.5 * (Ws + Ws.T))
         lam = np.maximum(lam, 1e-14 * max(lam.max(), np.finfo(float).tiny))

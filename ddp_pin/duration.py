@@ -1,0 +1,249 @@
+"""The shortest feasible duration of a transfer (issue 13 item 2).
+
+``min_duration`` finds the smallest number of periods N such that the transfer
+``q0 -> q_end`` in ``N dt`` seconds is feasible under the torque bounds and the path
+bounds in force: it brackets N from a lower estimate, then bisects. Each solve starts
+from the solver's own quintic (``warm_start=True`` starts it from the nearest feasible
+solve's torques, resampled in normalised time: measured on six transfers of the
+cartesian, ma23, ur5 and panda arms, that saved nothing, 2078 iterations against 1870).
+The answer comes with a certificate on both sides: the solve at ``t_min`` converged, the
+one at ``t_min - dt`` is ``infeasible`` with its evidence (the smallest terminal error
+the bounds allow, from the solver's least-squares phase).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ProblemError
+from .problem import TransferProblem, make_problem
+from .result import SolveResult, Status
+from .robot import Robot
+from .solver import SolverOptions, solve
+
+
+@dataclasses.dataclass(frozen=True)
+class DurationSolve:
+    """One solve of the search: N periods, its status, terminal error [m, rad], time [s]."""
+
+    N: int
+    duration: float
+    status: str
+    terminal_error: float
+    iterations: int
+    solve_time: float
+    warm: bool
+
+
+@dataclasses.dataclass
+class MinDurationResult:
+    """What `min_duration` found.
+
+    Attributes:
+        t_min: shortest feasible duration [s], ``N_min dt``; nan if none was found.
+        N_min: its number of periods (0 if none).
+        dt: the sampling period [s].
+        certified: True when the solve at N_min converged and the one at N_min - 1 is
+            infeasible (or N_min = 1).
+        result: the solve at N_min (None if none was feasible).
+        below: the solve at N_min - 1 (None when N_min = 1 or nothing was found).
+        solves: every solve of the search, in order.
+        elapsed: wall time of the search [s].
+        message: one line: what was found and why it is (not) certified.
+    """
+
+    t_min: float
+    N_min: int
+    dt: float
+    certified: bool
+    result: SolveResult | None
+    below: SolveResult | None
+    solves: list[DurationSolve]
+    elapsed: float
+    message: str
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the figures, the search, and both results of the certificate."""
+        return {
+            "t_min": self.t_min,
+            "N_min": self.N_min,
+            "dt": self.dt,
+            "certified": self.certified,
+            "message": self.message,
+            "elapsed": self.elapsed,
+            "solves": [dataclasses.asdict(s) for s in self.solves],
+            "result": None if self.result is None else self.result.to_dict(),
+            "below": None if self.below is None else {
+                "status": self.below.status.value,
+                "terminal_error": self.below.terminal_error,
+                "message": self.below.message,
+            },
+        }
+
+
+def lower_estimate(robot: Robot, q0: np.ndarray, q_end: np.ndarray, u_min: np.ndarray,
+                   u_max: np.ndarray) -> float:
+    """A guess of t_min [s]: each joint alone, as a double integrator at q0, bang-bang.
+
+    With the inertia ``D_ii(q0)`` and gravity ``g_i(q0)`` frozen, joint i accelerates at
+    most ``a_i = min(u_max - g, g - u_min) / D_ii`` both ways and needs ``2 sqrt(d_i / a_i)``
+    to move d_i from rest to rest. Only a starting point for the bracket: coupling and
+    the change of D and g along the way may make the true t_min larger or smaller.
+    """
+    m = robot.model
+    data = m.createData()
+    D = pin.crba(m, data, q0)
+    g = pin.computeGeneralizedGravity(m, data, q0)
+    d = np.abs(pin.difference(m, q0, q_end))
+    a = np.minimum(u_max - g, g - u_min) / np.maximum(np.diag(D), np.finfo(float).tiny)
+    if np.any((a <= 0) & (d > 0)):
+        return math.inf  # cannot even hold against gravity at q0 on some joint
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d > 0, 2.0 * np.sqrt(d / np.where(a > 0, a, 1.0)), 0.0)
+    return float(t.max())
+
+
+def resample(us: np.ndarray, N: int) -> np.ndarray:
+    """Torques (M, nv) held on M periods, resampled to N periods in normalised time."""
+    M = us.shape[0]
+    s_old = (np.arange(M) + 0.5) / M
+    s_new = (np.arange(N) + 0.5) / N
+    return np.column_stack([np.interp(s_new, s_old, us[:, i]) for i in range(us.shape[1])])
+
+
+def min_duration(
+    robot: Robot,
+    q0,
+    q_end,
+    dt: float = 0.01,
+    *,
+    max_duration: float | None = None,
+    options: SolverOptions | None = None,
+    warm_start: bool = False,
+    progress: Callable[[DurationSolve], None] | None = None,
+    **problem_kwargs,
+) -> MinDurationResult:
+    """The shortest duration, a whole number of periods dt, for a feasible transfer.
+
+    Args:
+        robot: the robot.
+        q0: start configuration, shape (nq,).
+        q_end: goal configuration, shape (nq,).
+        dt: sampling period [s].
+        max_duration: give up above this [s] (default: 100 times the lower estimate, at
+            least 10 s).
+        options: solver options of every solve.
+        warm_start: start each solve from the nearest feasible one's torques, resampled
+            (default False: the solver's own start, which did as well or better).
+        progress: called with each `DurationSolve` as it ends.
+        **problem_kwargs: the other `TransferProblem` arguments (``u_min``, ``u_max``,
+            ``integrator``, ``velocity_limits``, ``position_limits``, ...).
+
+    Returns:
+        The `MinDurationResult`, with its certificate.
+    """
+    if "duration" in problem_kwargs:
+        raise ProblemError("min_duration finds the duration: do not give one")
+    t0 = time.perf_counter()
+    # validate everything once, on a one-period problem
+    probe = make_problem(robot, q0, q_end, dt, dt=dt, **problem_kwargs)
+    options = options or SolverOptions()
+    guess = lower_estimate(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
+    if max_duration is None:
+        max_duration = max(10.0, 100.0 * guess) if math.isfinite(guess) else 10.0
+    if not (np.isfinite(max_duration) and max_duration >= dt):
+        raise ProblemError(f"max_duration = {max_duration} s: must be >= dt = {dt} s")
+    N_max = max(1, int(math.floor(max_duration / dt + 1e-9)))
+    solves: list[DurationSolve] = []
+    results: dict[int, SolveResult] = {}
+
+    def run(N: int) -> SolveResult:
+        if N in results:
+            return results[N]
+        problem: TransferProblem = make_problem(robot, q0, q_end, N * dt, dt=dt,
+                                                **problem_kwargs)
+        feasible = [n for n, r in results.items() if r.status is Status.CONVERGED]
+        guess_u = None
+        if warm_start and feasible:
+            nearest = min(feasible, key=lambda n: abs(n - N))
+            guess_u = resample(results[nearest].u, N)
+            guess_u = np.clip(guess_u, problem.u_min, problem.u_max)
+        res = solve(problem, options, initial_guess=guess_u)
+        results[N] = res
+        rec = DurationSolve(N, N * dt, res.status.value, res.terminal_error,
+                            len(res.iterations), res.solve_time, guess_u is not None)
+        solves.append(rec)
+        if progress is not None:
+            progress(rec)
+        return res
+
+    def ok(N: int) -> bool:
+        return run(N).status is Status.CONVERGED
+
+    # ---- bracket: lo infeasible (or 0), hi feasible
+    start = min(N_max, max(1, int(math.ceil(guess / dt)) if math.isfinite(guess) else 1))
+    if ok(start):
+        hi, lo = start, 0
+        step = 1
+        while True:
+            cand = hi - step
+            if cand < 1:
+                lo = 0
+                break
+            if ok(cand):
+                hi = cand
+                step *= 2
+            else:
+                lo = cand
+                break
+    else:
+        lo, hi = start, None
+        step = 1
+        while hi is None:
+            cand = min(N_max, lo + step)
+            if ok(cand):
+                hi = cand
+            elif cand >= N_max:
+                break
+            else:
+                lo = cand
+                step *= 2
+    elapsed = time.perf_counter() - t0
+    if hi is None:
+        best = min(results.values(), key=lambda r: r.terminal_error)
+        return MinDurationResult(
+            math.nan, 0, dt, False, None, None, solves, elapsed,
+            f"no feasible duration up to {N_max * dt:g} s ({len(solves)} solves); the "
+            f"closest came within {best.terminal_error:.3g} of the goal",
+        )
+    # ---- bisect: lo infeasible (or 0), hi feasible
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    result = results[hi]
+    below = results.get(hi - 1) if hi > 1 else None
+    if hi == 1:
+        certified, why = True, "one period suffices"
+    elif below is not None and below.status is Status.INFEASIBLE:
+        certified = True
+        why = (f"{(hi - 1) * dt:g} s is infeasible: its least-squares phase ends at "
+               f"max|x_N - x_end| = {below.terminal_error:.3g}")
+    else:
+        status = below.status.value if below is not None else "not solved"
+        certified = False
+        why = f"{(hi - 1) * dt:g} s ended {status}, not a proof of infeasibility"
+    elapsed = time.perf_counter() - t0
+    certificate = "certified" if certified else "NOT certified"
+    message = (f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; {certificate}: {why}); "
+               f"{len(solves)} solves in {elapsed:.2f} s")
+    return MinDurationResult(hi * dt, hi, dt, certified, result, below, solves, elapsed,
+                             message)

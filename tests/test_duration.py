@@ -1,0 +1,125 @@
+"""Minimum duration (issue 13 item 2) against the closed form of the Cartesian arm."""
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import linprog
+
+from ddp_pin import ProblemError, Status
+from ddp_pin.cli import main
+from ddp_pin.duration import min_duration, resample
+
+
+def reach(N: int, a_hi: float, a_lo: float, T: float) -> float:
+    """Farthest rest-to-rest move of ``q+ = q + T v, v+ = v + T a``, a_lo <= a <= a_hi, in N
+    steps (explicit Euler, the paper's model).
+
+    ``q_N - q_0 = T^2 sum_j a_j (N - 1 - j)`` and ``v_N = T sum_j a_j = 0``: a linear
+    programme whose weights fall with j, so the optimum is bang-bang: a_hi on the first n
+    steps, one switching step a_s, a_lo after. ``sum a = 0`` with ``a_lo <= a_s <= a_hi``
+    gives ``n = floor(N r)``, ``r = -a_lo / (a_hi - a_lo)``, and
+    ``a_s = -n a_hi - (N - 1 - n) a_lo``; then
+    ``D = T^2 [a_hi (n (N-1) - n (n-1) / 2) + a_s (N - 1 - n) + a_lo (N-1-n)(N-2-n) / 2]``.
+    """
+    n = math.floor(N * (-a_lo) / (a_hi - a_lo))
+    n = min(n, N - 1)
+    a_s = -n * a_hi - (N - 1 - n) * a_lo
+    return T**2 * (a_hi * (n * (N - 1) - n * (n - 1) / 2) + a_s * (N - 1 - n)
+                   + a_lo * (N - 1 - n) * (N - 2 - n) / 2)
+
+
+def reach_lp(N: int, a_hi: float, a_lo: float, T: float) -> float:
+    """The same by scipy's linprog, to check the closed form."""
+    w = np.arange(N - 1, -1, -1.0)
+    out = linprog(-w, A_eq=np.ones((1, N)), b_eq=[0.0], bounds=[(a_lo, a_hi)] * N)
+    return -out.fun * T**2
+
+
+@pytest.mark.parametrize("a_hi, a_lo", [(12.5, -12.5), (15.19, -34.81), (34.81, -15.19)])
+@pytest.mark.parametrize("N", [1, 2, 3, 7, 36, 39, 40])
+def test_closed_form_reach_equals_the_linear_programme(N, a_hi, a_lo):
+    assert reach(N, a_hi, a_lo, 0.01) == pytest.approx(reach_lp(N, a_hi, a_lo, 0.01),
+                                                       rel=1e-9, abs=1e-15)
+
+
+def closed_form_N(robot, q0, q_end, u_min, u_max, T):
+    """Smallest N at which every axis of the (decoupled, constant-inertia) Cartesian arm
+    reaches its goal from rest to rest: each axis alone, toward its goal."""
+    m = robot.model
+    data = m.createData()
+    D = pin.crba(m, data, np.asarray(q0, float))
+    assert np.allclose(D, np.diag(np.diag(D)))  # decoupled axes
+    g = pin.computeGeneralizedGravity(m, data, np.asarray(q0, float))
+    N_axes = []
+    for i, d in enumerate(np.asarray(q_end, float) - np.asarray(q0, float)):
+        if d == 0:
+            continue
+        up, down = (u_max[i] - g[i]) / D[i, i], (u_min[i] - g[i]) / D[i, i]
+        a_hi, a_lo = (up, down) if d > 0 else (-down, -up)
+        N = 1
+        while reach(N, a_hi, a_lo, T) < abs(d):
+            N += 1
+        N_axes.append(N)
+    return max(N_axes)
+
+
+MOVES = {
+    "x": ([0.2, 0.1, 0.1], [0.8, 0.1, 0.1]),
+    "y": ([0.2, 0.1, 0.1], [0.2, 0.7, 0.1]),
+    "z-up": ([0.2, 0.1, 0.1], [0.2, 0.1, 0.9]),  # against gravity: accelerates slowly
+    "z-down": ([0.2, 0.1, 0.9], [0.2, 0.1, 0.1]),  # with gravity: brakes slowly
+    "three-axis": ([0.1, 0.1, 0.1], [0.5, 0.5, 0.5]),
+}
+
+
+@pytest.mark.parametrize("move", MOVES, ids=MOVES)
+def test_min_duration_equals_the_bang_bang_bound(cartesian, move):
+    """The Cartesian arm with explicit Euler: t_min is the closed form's, to the period, and
+    certified on both sides (the solve at t_min - dt is infeasible, with its evidence)."""
+    q0, q_end = MOVES[move]
+    out = min_duration(cartesian, q0, q_end, 0.01)
+    lo, hi = -cartesian.effort_limit, cartesian.effort_limit
+    assert out.N_min == closed_form_N(cartesian, q0, q_end, lo, hi, 0.01), out.message
+    assert out.t_min == pytest.approx(out.N_min * 0.01)
+    assert out.certified, out.message
+    assert out.result.status is Status.CONVERGED
+    assert out.below.status is Status.INFEASIBLE
+    assert out.below.terminal_error > 1e-4
+    assert f"t_min = {out.t_min:.6g} s" in out.message
+
+
+def test_asymmetric_bounds_change_t_min(cartesian):
+    """A weaker push than pull on x: the bound uses both, as the closed form does."""
+    q0, q_end = [0.2, 0.1, 0.1], [0.8, 0.1, 0.1]
+    u_min, u_max = np.array([-100.0] * 3), np.array([40.0, 100.0, 100.0])
+    out = min_duration(cartesian, q0, q_end, 0.01, u_min=u_min, u_max=u_max)
+    assert out.certified, out.message
+    assert out.N_min == closed_form_N(cartesian, q0, q_end, u_min, u_max, 0.01)
+
+
+def test_resample_keeps_a_constant_and_the_shape():
+    us = np.tile([1.0, -2.0], (7, 1))
+    assert np.allclose(resample(us, 13), np.tile([1.0, -2.0], (13, 1)))
+    ramp = np.linspace(0, 1, 10)[:, None]
+    out = resample(ramp, 20)
+    assert out.shape == (20, 1) and np.all(np.diff(out[:, 0]) >= 0)
+
+
+def test_min_duration_refuses_a_duration(cartesian):
+    with pytest.raises(ProblemError, match="do not give one"):
+        min_duration(cartesian, [0.1] * 3, [0.5] * 3, 0.01, duration=0.4)
+
+
+def test_cli_min_duration(tmp_path, capsys):
+    out = tmp_path / "tmin.json"
+    code = main(["min-duration", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5",
+                 "0.5", "--out", str(out)])
+    text = capsys.readouterr().out.strip().splitlines()
+    assert code == 0
+    assert text[-1].startswith("t_min = 0.36 s") and "solves in" in text[-1]
+    d = json.loads(out.read_text())
+    assert d["t_min"] == pytest.approx(0.36) and d["certified"] is True
+    assert d["below"]["status"] == "infeasible" and d["result"]["status"] == "converged"
