@@ -9,6 +9,7 @@ from .result import IterationRecord, SolveResult, Status
 from .robot import Robot, known_robot_names, load_robot
 from .simulate import ClosedLoopResult, predicted_static_error, simulate_closed_loop
 from .solver import SolverOptions, solve
+from .tradeoff import TradeoffResult, tradeoff
 
 __all__ = [
     "INTEGRATORS",
@@ -26,6 +27,7 @@ __all__ = [
     "SolveResult",
     "SolverOptions",
     "Status",
+    "TradeoffResult",
     "TransferProblem",
     "design_regulator",
     "known_robot_names",
@@ -35,5 +37,6 @@ __all__ = [
     "predicted_static_error",
     "simulate_closed_loop",
     "solve",
+    "tradeoff",
 ]
 __version__ = "0.1.0"

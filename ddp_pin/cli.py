@@ -97,6 +97,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="give up above this (default: 100 x a lower estimate, >= 10 s)")
     p.add_argument("--out", type=Path, metavar="FILE", help="write the search (.json)")
 
+    p = sub.add_parser("tradeoff", help="energy against duration for one transfer")
+    _add_transfer_options(p, required=False)
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--durations", nargs="+", type=float, metavar="S",
+                       help="the durations [s], whole numbers of --dt")
+    group.add_argument("--from-min", type=int, metavar="K",
+                       help="K durations from the minimum duration to 4 times it")
+    p.add_argument("--warm-start", action="store_true",
+                   help="start each solve from the previous duration's torques (default: "
+                        "the solver's own start, which measured cheaper)")
+    p.add_argument("--out", type=Path, default=Path("tradeoff"), metavar="DIR",
+                   help="folder for tradeoff.csv, .json, .png (default ./tradeoff)")
+
     p = sub.add_parser("reproduce", help="run every experiment of the paper")
     p.add_argument("--out", type=Path, default=Path("reproduction"), metavar="DIR",
                    help="output folder (default ./reproduction)")
@@ -256,6 +269,45 @@ def _cmd_min_duration(args) -> int:
     return EXIT_OK if out.certified else EXIT_NOT_CONVERGED
 
 
+def _cmd_tradeoff(args) -> int:
+    from .robot import load_robot
+    from .solver import SolverOptions
+    from .tradeoff import tradeoff, write_tradeoff
+
+    missing = [f"--{n}" for n in ("q0", "qf") if getattr(args, n) is None]
+    if missing:
+        raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
+    if args.duration is not None:
+        raise DdpPinError("tradeoff takes --durations D1 D2 ... or --from-min K, not --duration")
+    if args.durations is None and args.from_min is None:
+        raise DdpPinError("give --durations D1 D2 ... or --from-min K")
+    if args.out.exists() and not args.out.is_dir():
+        raise DdpPinError(f"--out {args.out}: is a file, not a folder")
+    robot = load_robot(args.robot, joints=args.joints)
+    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
+                            max_iter=args.max_iter)
+
+    def show(r) -> None:
+        print(f"  {r.duration:8.4g} s: {r.status:<16s} L = {r.cost:.8g}, peak |u| = "
+              f"{r.peak_torque:.4g}, {100 * r.saturated_fraction:.0f} % at a bound, "
+              f"{r.iterations} iterations{' (warm)' if r.warm else ''}", flush=True)
+
+    out = tradeoff(
+        robot, args.q0, args.qf, args.durations, from_min=args.from_min, dt=args.dt,
+        options=options, warm_start=args.warm_start, progress=show,
+        u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
+        position_limits=not args.ignore_position_limits,
+        velocity_limits=_velocity_limits(args.velocity_limits),
+    )
+    if out.min_duration is not None:
+        print(out.min_duration.message)
+    for path in write_tradeoff(out, args.out, title=f"{robot.name}: energy against duration"):
+        print(f"wrote {path}")
+    n_iter = sum(r.iterations for r in out.rows)
+    print(f"{len(out.rows)} durations, {n_iter} iterations in {out.elapsed:.2f} s")
+    return EXIT_OK if all(r.status == "converged" for r in out.rows) else EXIT_NOT_CONVERGED
+
+
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -292,6 +344,7 @@ COMMANDS = {
     "info": _cmd_info,
     "solve": _cmd_solve,
     "min-duration": _cmd_min_duration,
+    "tradeoff": _cmd_tradeoff,
     "reproduce": _cmd_reproduce,
     "play": _cmd_play,
 }
