@@ -6,8 +6,8 @@ line-search rollouts is in `ddp_pin._aba`.
 
 They are plain loops over small dense matrices, compiled once (``cache=True`` keeps the
 machine code in ``__pycache__``, so later runs start in milliseconds). The reference
-implementation in plain numpy is `ddp_pin.solver._backward_pass_numpy`; the tests compare
-the two to 1e-10.
+implementation in plain numpy is in the tests (``tests/reference.py``), compared with
+these to 1e-9.
 """
 
 from __future__ import annotations

@@ -52,13 +52,15 @@ import numpy as np
 import pinocchio as pin
 
 from . import _aba, _core
-from .boxqp import box_qp
 from .dynamics import DiscreteModel
 from .errors import ProblemError
 from .problem import TransferProblem
 from .result import IterationRecord, SolveResult, Status
 
 METHODS = ("default", "paper")
+
+#: the backward pass interpreted by Python (``compiled=False``): the same code, no numba
+_BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_pass)
 
 #: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
 FLOOR = 1e-2
@@ -100,8 +102,9 @@ class SolverOptions:
             fraction of the expected one (default method), in (0, 1).
         min_step: smallest step of the line search (halving from 1), in (0, 1]; below it
             the regularisation is raised instead, as Crocoddyl does.
-        compiled: use the numba kernels of `ddp_pin._core` (default when numba is
-            installed); False runs the plain numpy reference implementation.
+        compiled: use the numba kernels of `ddp_pin._core` and the compiled rollouts of
+            `ddp_pin._aba` (default); False runs the same backward pass interpreted by
+            Python and the rollouts through Pinocchio's bindings (slow; for debugging).
     """
 
     method: str = "default"
@@ -308,51 +311,6 @@ def solve(
             if lam0.shape == (problem.model.ndx,):
                 return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
     return solver.run(us0, xs0)
-
-
-def _backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps,
-                              Sreg, lx, lxx):
-    """Reference implementation of `ddp_pin._core.backward_pass` in plain numpy.
-
-    Gauss-Newton Q terms at the gap-corrected value gradient, box QP per knot
-    (unconstrained solve first), feedback rows zero on clamped controls, value update;
-    returns ``(dV1, dV2, ok)``.
-    """
-    N, ndx, nv = Fu.shape
-    Vx, Vxx = Vx_N.copy(), Vxx_N.copy()
-    dV1 = dV2 = 0.0
-    for k in range(N - 1, -1, -1):
-        A, B, u = Fx[k], Fu[k], us[k]
-        Vg = Vx + Vxx @ gaps[k + 1]
-        Qx = A.T @ Vg + lx[k]
-        Qu = R @ u + B.T @ Vg
-        FuV = B.T @ Vxx
-        Quu = R + FuV @ B
-        Qux = FuV @ A
-        Qxx = A.T @ Vxx @ A + np.diag(lxx[k])
-        H = Quu + reg * B.T @ Sreg @ B
-        Quxr = Qux + reg * B.T @ Sreg @ A
-        lo, hi = u_min - u, u_max - u
-        try:
-            sol = np.linalg.solve(H, np.column_stack([Qu, Quxr]))
-        except np.linalg.LinAlgError:
-            return dV1, dV2, False
-        kk = -sol[:, 0]
-        if np.all(kk >= lo) and np.all(kk <= hi):
-            KK = -sol[:, 1:]
-        else:
-            kk, free, L = box_qp(H, Qu, lo, hi, x0=kff[k])
-            KK = np.zeros((nv, ndx))
-            if free.any():
-                KK[free] = -np.linalg.solve(L @ L.T, Quxr[free])
-        kff[k] = kk
-        K[k] = KK
-        Vx = Qx + KK.T @ (Quu @ kk) + KK.T @ Qu + Qux.T @ kk
-        Vxx = Qxx + KK.T @ Quu @ KK + KK.T @ Qux + Qux.T @ KK
-        Vxx = 0.5 * (Vxx + Vxx.T)
-        dV1 += kk @ Qu
-        dV2 += 0.5 * kk @ Quu @ kk
-    return dV1, dV2, True
 
 
 class _Trajectory:
@@ -742,7 +700,7 @@ class _BoxDdpSolver(_SolverBase):
         o, p, w, dm = self.o, self.p, self.w, self.dm
         ndx = dm.ndx
         R = p.R
-        backward = _core.backward_pass if o.compiled else _backward_pass_reference
+        backward = _core.backward_pass if o.compiled else _BACKWARD_INTERPRETED
         Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
         n_inner = 0
         while True:

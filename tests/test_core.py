@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+from reference import backward_pass_reference
 
-from ddp_pin import DiscreteModel, _core, load_robot
+from ddp_pin import DiscreteModel, _core, load_robot, solver
 from ddp_pin.problem import make_problem
-from ddp_pin.solver import _backward_pass_reference, solve
+from ddp_pin.solver import solve
 
 
 @pytest.mark.parametrize("gapped", [False, True])
@@ -28,7 +29,7 @@ def test_backward_pass_matches_numpy_reference(nv, active, gapped):
     lx = np.where(rng.random((N + 1, ndx)) < 0.2, rng.normal(scale=10.0, size=(N + 1, ndx)), 0)
     lxx = np.where(lx != 0, 1e2 * rng.random((N + 1, ndx)), 0.0)
     out = []
-    for fn in (_core.backward_pass, _backward_pass_reference):
+    for fn in (_core.backward_pass, backward_pass_reference):
         k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
         dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3,
                           lx, lxx)
@@ -65,9 +66,13 @@ def test_assembled_jacobians_match_derivatives(ma23, integrator):
 
 
 @pytest.mark.parametrize("name, bound", [("cartesian", 100.0), ("ma23", 50.0)])
-def test_compiled_solver_equals_reference_solver(name, bound):
+def test_compiled_solver_equals_reference_solver(name, bound, monkeypatch):
+    """The compiled solve against one with Python rollouts through Pinocchio and the numpy
+    reference backward pass (``compiled=False`` with the reference swapped in)."""
     p = make_problem(load_robot(name), [0.1] * 3, [0.5] * 3, 0.4, u_min=-bound, u_max=bound)
-    fast, plain = solve(p, compiled=True), solve(p, compiled=False)
+    fast = solve(p, compiled=True)
+    monkeypatch.setattr(solver, "_BACKWARD_INTERPRETED", backward_pass_reference)
+    plain = solve(p, compiled=False)
     assert fast.status is plain.status
     assert len(fast.iterations) == len(plain.iterations)
     assert abs(fast.cost - plain.cost) <= 1e-9 * plain.cost

@@ -1,6 +1,8 @@
-"""Box-constrained QP by projected Newton (Tassa, Mansard, Todorov, ICRA 2014).
+"""Plain numpy reference implementations of the solver's compiled kernels (tests only).
 
-``min 1/2 x' H x + g' x  s.t.  lo <= x <= hi`` with H symmetric positive definite, small.
+`backward_pass_reference` is `ddp_pin._core.backward_pass` written again with numpy and
+`box_qp` (projected Newton, Tassa, Mansard, Todorov, ICRA 2014) for its box QPs; the tests
+compare the compiled kernels and the compiled solver with them.
 """
 
 from __future__ import annotations
@@ -79,3 +81,48 @@ def box_qp(
     elif not free.any():
         L = np.zeros((0, 0))
     return x, free, L
+
+
+def backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps,
+                              Sreg, lx, lxx):
+    """`ddp_pin._core.backward_pass` written again in plain numpy, for the tests.
+
+    Gauss-Newton Q terms at the gap-corrected value gradient, box QP per knot
+    (unconstrained solve first), feedback rows zero on clamped controls, value update;
+    returns ``(dV1, dV2, ok)``.
+    """
+    N, ndx, nv = Fu.shape
+    Vx, Vxx = Vx_N.copy(), Vxx_N.copy()
+    dV1 = dV2 = 0.0
+    for k in range(N - 1, -1, -1):
+        A, B, u = Fx[k], Fu[k], us[k]
+        Vg = Vx + Vxx @ gaps[k + 1]
+        Qx = A.T @ Vg + lx[k]
+        Qu = R @ u + B.T @ Vg
+        FuV = B.T @ Vxx
+        Quu = R + FuV @ B
+        Qux = FuV @ A
+        Qxx = A.T @ Vxx @ A + np.diag(lxx[k])
+        H = Quu + reg * B.T @ Sreg @ B
+        Quxr = Qux + reg * B.T @ Sreg @ A
+        lo, hi = u_min - u, u_max - u
+        try:
+            sol = np.linalg.solve(H, np.column_stack([Qu, Quxr]))
+        except np.linalg.LinAlgError:
+            return dV1, dV2, False
+        kk = -sol[:, 0]
+        if np.all(kk >= lo) and np.all(kk <= hi):
+            KK = -sol[:, 1:]
+        else:
+            kk, free, L = box_qp(H, Qu, lo, hi, x0=kff[k])
+            KK = np.zeros((nv, ndx))
+            if free.any():
+                KK[free] = -np.linalg.solve(L @ L.T, Quxr[free])
+        kff[k] = kk
+        K[k] = KK
+        Vx = Qx + KK.T @ (Quu @ kk) + KK.T @ Qu + Qux.T @ kk
+        Vxx = Qxx + KK.T @ Quu @ KK + KK.T @ Qux + Qux.T @ KK
+        Vxx = 0.5 * (Vxx + Vxx.T)
+        dV1 += kk @ Qu
+        dV2 += 0.5 * kk @ Quu @ kk
+    return dV1, dV2, True
