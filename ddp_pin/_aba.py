@@ -1,9 +1,10 @@
 """Compiled forward dynamics (numba): Featherstone's articulated-body algorithm.
 
-For a fixed-base kinematic tree of one-dof revolute or prismatic joints (axes principal or
-unaligned, ``nq == nv``), `compile_model` copies what `pin.aba` needs from a Pinocchio
-model into plain numpy arrays; `aba` is a numba kernel on those arrays, so a whole rollout
-(`rollout_euler`) runs in one compiled call instead of one Python binding call per knot.
+For a fixed-base kinematic tree of one-dof revolute, continuous (unbounded revolute, q =
+(cos, sin)) or prismatic joints, axes principal or unaligned, `compile_model` copies what
+`pin.aba` needs from a Pinocchio model into plain numpy arrays; `aba` is a numba kernel on
+those arrays, so a whole rollout (`rollout_euler`) runs in one compiled call instead of one
+Python binding call per knot.
 
 Conventions are Pinocchio's: spatial 6-vectors are ``[linear; angular]``, each joint's
 quantities are expressed in its own frame, ``liMi = jointPlacements[i] * M_joint(q_i)``,
@@ -36,7 +37,7 @@ if HAVE_NUMBA:
 else:  # pragma: no cover
     _inline = njit
 
-REVOLUTE, PRISMATIC = 0, 1
+REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
 
 _PRINCIPAL = {
     "JointModelRX": (REVOLUTE, (1.0, 0.0, 0.0)),
@@ -46,7 +47,14 @@ _PRINCIPAL = {
     "JointModelPY": (PRISMATIC, (0.0, 1.0, 0.0)),
     "JointModelPZ": (PRISMATIC, (0.0, 0.0, 1.0)),
 }
-_UNALIGNED = {"JointModelRevoluteUnaligned": REVOLUTE, "JointModelPrismaticUnaligned": PRISMATIC}
+_UNALIGNED = {"JointModelRevoluteUnaligned": REVOLUTE, "JointModelPrismaticUnaligned": PRISMATIC,
+              "JointModelRevoluteUnboundedUnaligned": CONTINUOUS}
+# continuous joints (nq = 2: cos, sin) about a principal axis
+_CONTINUOUS = {
+    "JointModelRUBX": (1.0, 0.0, 0.0),
+    "JointModelRUBY": (0.0, 1.0, 0.0),
+    "JointModelRUBZ": (0.0, 0.0, 1.0),
+}
 
 
 @dataclass(frozen=True)
@@ -55,7 +63,7 @@ class CompiledModel:
 
     Attributes:
         parents: (njoints,) int64, parent joint index.
-        jtype: (njoints,) int64, 0 revolute, 1 prismatic.
+        jtype: (njoints,) int64, 0 revolute, 1 prismatic, 2 continuous.
         axis: (njoints, 3) unit joint axis in the joint frame.
         rot, trans: (njoints, 3, 3), (njoints, 3) joint placements in the parent frame.
         mass, com, inertia_com: (njoints,), (njoints, 3), (njoints, 3, 3) body inertias
@@ -64,7 +72,9 @@ class CompiledModel:
         armature: (njoints,) armature of each joint's degree of freedom.
         gravity: (6,) ``model.gravity`` (linear; angular).
         idx_v: (njoints,) int64, velocity index of each joint (-1 for the universe).
+        idx_q: (njoints,) int64, configuration index (a continuous joint: cos, sin there).
         nv: number of degrees of freedom.
+        nq: size of the configuration.
     """
 
     parents: np.ndarray
@@ -79,7 +89,9 @@ class CompiledModel:
     armature: np.ndarray
     gravity: np.ndarray
     idx_v: np.ndarray
+    idx_q: np.ndarray
     nv: int
+    nq: int
 
     @property
     def njoints(self) -> int:
@@ -89,7 +101,7 @@ class CompiledModel:
     def args(self) -> tuple:
         """The model arguments of `aba` and `rollout_euler`, in order."""
         return (self.parents, self.jtype, self.axis, self.rot, self.trans, self.inertia6,
-                self.armature, self.gravity, self.idx_v)
+                self.armature, self.gravity, self.idx_v, self.idx_q)
 
     def make_work(self) -> tuple[np.ndarray, ...]:
         """Work arrays of `aba`, in order (see `make_work`)."""
@@ -124,22 +136,24 @@ def _spatial_inertia(m: float, c: np.ndarray, Ic: np.ndarray) -> np.ndarray:
 def compile_model(model: pin.Model) -> CompiledModel | None:
     """The arrays of model for `aba`, or None when a joint is not supported.
 
-    Supported: every joint (but the universe) one-dof revolute or prismatic, about a
-    principal axis (RX..PZ) or an unaligned one, and ``nq == nv``. None otherwise (the
+    Supported: every joint (but the universe) one-dof revolute, continuous or prismatic,
+    about a principal axis (RX..PZ, RUBX..RUBZ) or an unaligned one. None otherwise (the
     caller falls back to Pinocchio).
     """
-    if model.nq != model.nv:
-        return None
     nj = model.njoints
     jtype = np.zeros(nj, dtype=np.int64)
     axis = np.zeros((nj, 3))
     idx_v = np.full(nj, -1, dtype=np.int64)
+    idx_q = np.full(nj, -1, dtype=np.int64)
     for i in range(1, nj):
         jm = model.joints[i]
         name = jm.shortname()
-        if jm.nq != 1 or jm.nv != 1:
+        if jm.nv != 1 or jm.nq != (2 if "Unbounded" in name or name in _CONTINUOUS else 1):
             return None
-        if name in _PRINCIPAL:
+        if name in _CONTINUOUS:
+            jtype[i] = CONTINUOUS
+            axis[i] = _CONTINUOUS[name]
+        elif name in _PRINCIPAL:
             jtype[i], ax = _PRINCIPAL[name]
             axis[i] = ax
         elif name in _UNALIGNED:
@@ -152,6 +166,7 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
         else:
             return None
         idx_v[i] = jm.idx_v
+        idx_q[i] = jm.idx_q
     rot = np.zeros((nj, 3, 3))
     trans = np.zeros((nj, 3))
     mass = np.zeros(nj)
@@ -175,7 +190,8 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
     return CompiledModel(
         parents=np.asarray(model.parents, dtype=np.int64), jtype=jtype, axis=axis, rot=rot,
         trans=trans, mass=mass, com=com, inertia_com=inertia_com, inertia6=inertia6,
-        armature=armature, gravity=g, idx_v=idx_v, nv=int(model.nv),
+        armature=armature, gravity=g, idx_v=idx_v, idx_q=idx_q, nv=int(model.nv),
+        nq=int(model.nq),
     )
 
 
@@ -257,11 +273,11 @@ def _inertia_act_add(pose, i, IA, par, tmp):
 
 
 @njit
-def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
         q, v, tau, out_a, IA, pose, wvec, wsc, tmp):
     """Forward dynamics ``out_a = M(q)^-1 (tau - b(q, v))`` of a compiled model, no allocation.
 
-    Model arguments as `CompiledModel.args`; q, v, tau, out_a: (nv,); work arrays from
+    Model arguments as `CompiledModel.args`; q (nq,); v, tau, out_a: (nv,); work arrays from
     `make_work`: IA (nj, 6, 6) articulated inertias; pose (nj, 4, 3) joint placements
     ``liMi`` (rotation rows 0-2, translation row 3); wvec (6, nj, 6) = (velocities, bias
     accelerations, bias forces, U = I^A S, accelerations, S); wsc (2, nj) = (D, u);
@@ -278,11 +294,15 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
     # ---- pass 1: joint placements, velocities, bias terms (root to leaves)
     for i in range(1, nj):
         iv = idx_v[i]
-        qi = q[iv]
+        qi = q[idx_q[i]]
         ex, ey, ez = axis[i, 0], axis[i, 1], axis[i, 2]
-        if jtype[i] == 0:
-            # liMi = placement * (Rj, 0): R = Rp Rj (Rodrigues), p = pp
-            s, c = np.sin(qi), np.cos(qi)
+        if jtype[i] != 1:
+            # liMi = placement * (Rj, 0): R = Rp Rj (Rodrigues), p = pp; a continuous
+            # joint holds (cos, sin) itself
+            if jtype[i] == 2:
+                c, s = qi, q[idx_q[i] + 1]
+            else:
+                s, c = np.sin(qi), np.cos(qi)
             t = 1.0 - c
             tmp[0, 0, 0] = c + t * ex * ex
             tmp[0, 0, 1] = t * ex * ey - s * ez
@@ -384,19 +404,22 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
 
 
 @njit
-def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
                   x0, ubar, kff, K, xbar, alpha, u_min, u_max, semi_implicit, T, R,
                   xs_out, us_out):
     """Forward rollout under the clipped affine law, (semi-implicit) Euler; returns the cost.
 
-    For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k - xbar[k]), u_min,
-    u_max)``, ``a = aba(q_k, v_k, u_k)``; explicit: ``q+ = q + T v, v+ = v + T a``;
-    semi-implicit: ``v+ = v + T a, q+ = q + T v+``. Shapes: x0 (2nv,), ubar, kff, us_out
-    (N, nv), K (N, nv, 2nv), xbar (N+1 or N, 2nv), u_min, u_max (nv,), R (nv, nv), xs_out
-    (N+1, 2nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``.
+    For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k (-) xbar[k]), u_min,
+    u_max)``, ``a = aba(q_k, v_k, u_k)``; explicit: ``q+ = q (+) T v, v+ = v + T a``;
+    semi-implicit: ``v+ = v + T a, q+ = q (+) T v+`` (``(+)``, ``(-)``: a continuous joint's
+    (cos, sin) turned by the angle, its angle difference). Shapes: x0 (nq+nv,), ubar, kff,
+    us_out (N, nv), K (N, nv, 2nv), xbar (N+1 or N, nq+nv), u_min, u_max (nv,), R (nv, nv),
+    xs_out (N+1, nq+nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``.
     """
     N = ubar.shape[0]
     nv = ubar.shape[1]
+    nx = x0.shape[0]
+    nq = nx - nv
     nj = parents.shape[0]
     IA = np.zeros((nj, 6, 6))
     pose = np.zeros((nj, 4, 3))
@@ -404,15 +427,28 @@ def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
     wsc = np.zeros((2, nj))
     tmp = np.zeros((6, 3, 3))
     a = np.empty(nv)
-    for j in range(2 * nv):
+    dx = np.empty(2 * nv)
+    for j in range(nx):
         xs_out[0, j] = x0[j]
     cost = 0.0
     for k in range(N):
         x = xs_out[k]
+        xb = xbar[k]
+        # dx = x (-) xbar in the tangent space
+        for jj in range(1, nj):
+            iq, iv = idx_q[jj], idx_v[jj]
+            if jtype[jj] == 2:
+                c, s_ = x[iq], x[iq + 1]
+                cb, sb = xb[iq], xb[iq + 1]
+                dx[iv] = np.arctan2(cb * s_ - sb * c, cb * c + sb * s_)
+            else:
+                dx[iv] = x[iq] - xb[iq]
+        for i in range(nv):
+            dx[nv + i] = x[nq + i] - xb[nq + i]
         for i in range(nv):
             s = ubar[k, i] + alpha * kff[k, i]
             for j in range(2 * nv):
-                s += K[k, i, j] * (x[j] - xbar[k, j])
+                s += K[k, i, j] * dx[j]
             us_out[k, i] = min(max(s, u_min[i]), u_max[i])
         u = us_out[k]
         for i in range(nv):
@@ -420,11 +456,19 @@ def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
             for j in range(nv):
                 s += R[i, j] * u[j]
             cost += 0.5 * u[i] * s
-        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
-            x[:nv], x[nv:], u, a, IA, pose, wvec, wsc, tmp)
+        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+            x[:nq], x[nq:], u, a, IA, pose, wvec, wsc, tmp)
         xn = xs_out[k + 1]
         for i in range(nv):
-            vn = x[nv + i] + T * a[i]
-            xn[nv + i] = vn
-            xn[i] = x[i] + T * (vn if semi_implicit else x[nv + i])
+            xn[nq + i] = x[nq + i] + T * a[i]
+        for jj in range(1, nj):
+            iq, iv = idx_q[jj], idx_v[jj]
+            w = T * (xn[nq + iv] if semi_implicit else x[nq + iv])
+            if jtype[jj] == 2:
+                c, s_ = x[iq], x[iq + 1]
+                cw, sw = np.cos(w), np.sin(w)
+                xn[iq] = c * cw - s_ * sw
+                xn[iq + 1] = s_ * cw + c * sw
+            else:
+                xn[iq] = x[iq] + w
     return cost

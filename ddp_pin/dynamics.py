@@ -52,8 +52,16 @@ class DiscreteModel:
         #: True when configuration space is a vector space (q (+) dq = q + dq).
         self.euclidean = model.nq == model.nv
         nv = self.nv
-        #: True when `derivatives_raw` and `jacobians_from_raw` apply (compiled fast path).
-        self.fast = self.euclidean and integrator in ("euler", "semi-implicit")
+        #: True when `derivatives_raw` and `jacobians_from_raw` apply (compiled fast path):
+        #: Euler steps, and every joint with nq = nv or a continuous one (nq = 2, nv = 1),
+        #: whose integration has identity Jacobians in the tangent space as a vector
+        #: space's does.
+        continuous = all(
+            model.joints[i].nq == model.joints[i].nv
+            or (model.joints[i].nq == 2 and model.joints[i].nv == 1)
+            for i in range(1, model.njoints)
+        )
+        self.fast = continuous and integrator in ("euler", "semi-implicit")
         #: True for Crocoddyl's semi-implicit Euler.
         self.semi_implicit = integrator == "semi-implicit"
         self._I = np.eye(nv)
@@ -192,6 +200,12 @@ class DiscreteModel:
             k, self.semi_implicit, self.dt, x, d.ddq, d.ddq_dq, d.ddq_dv,
             d.Minv if self._minv_full else _sym(d.Minv), raw, xnext,
         )
+        if not self.euclidean:
+            # the kernel's step is a vector space's: redo it on the circle
+            nq, T = self.nq, self.dt
+            vn = v + T * d.ddq
+            xnext[nq:] = vn
+            xnext[:nq] = pin.integrate(self.model, q, T * (vn if self.semi_implicit else v))
 
     def jacobians_from_raw(self, raw: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
         """Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) from the raw derivatives of every knot."""

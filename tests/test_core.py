@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from reference import backward_pass_reference
 
-from ddp_pin import DiscreteModel, _core, load_robot, solver
+from ddp_pin import DiscreteModel, Status, _core, load_robot, solver
 from ddp_pin.problem import make_problem
 from ddp_pin.solver import solve
 
@@ -77,3 +77,21 @@ def test_compiled_solver_equals_reference_solver(name, bound, monkeypatch):
     assert len(fast.iterations) == len(plain.iterations)
     assert abs(fast.cost - plain.cost) <= 1e-9 * plain.cost
     assert np.allclose(fast.u, plain.u, atol=1e-6)
+
+
+def test_compiled_solver_on_continuous_joints_equals_the_pinocchio_path(monkeypatch):
+    """Continuous joints (q = (cos, sin)) take the compiled rollouts too: the solve equals
+    the one through Pinocchio's bindings and the numpy backward pass. 1e-8 relative: the
+    kernel turns (cos, sin) exactly where Pinocchio's integrate rounds to ~1e-9."""
+    robot = load_robot("double_pendulum_continuous")
+    q0 = np.array([np.cos(0.2), np.sin(0.2), np.cos(-0.3), np.sin(-0.3)])
+    q_end = np.array([np.cos(0.6), np.sin(0.6), np.cos(0.1), np.sin(0.1)])
+    p = make_problem(robot, q0, q_end, 0.5, u_min=-5.0, u_max=5.0)
+    solver_ = solver._BoxDdpSolver(p, solver.SolverOptions(), None)
+    assert solver_.cm is not None and solver_.cm.nq == 4  # the compiled path is taken
+    fast = solve(p, compiled=True)
+    monkeypatch.setattr(solver, "_BACKWARD_INTERPRETED", backward_pass_reference)
+    plain = solve(p, compiled=False)
+    assert fast.status is plain.status is Status.CONVERGED
+    assert abs(fast.cost - plain.cost) <= 1e-8 * plain.cost
+    assert np.allclose(fast.u, plain.u, rtol=1e-6, atol=1e-6 * np.abs(plain.u).max())
