@@ -94,6 +94,7 @@ _core = getattr(solver, "_core", None)
 COARSE = [
     (solver._SolverBase, "rollout", "rollout"),
     (dynamics.DiscreteModel, "jacobians_from_raw", "jacobians"),
+    (dynamics.DiscreteModel, "linearize", "jacobians"),
     (_core, "backward_pass", "backward"),
     (solver, "_backward_pass_numpy", "backward"),
     (solver, "box_qp", "box_qp"),

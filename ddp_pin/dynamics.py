@@ -52,7 +52,7 @@ class DiscreteModel:
         #: True when configuration space is a vector space (q (+) dq = q + dq).
         self.euclidean = model.nq == model.nv
         nv = self.nv
-        #: True when `derivatives_raw` and `jacobians_from_raw` apply (compiled fast path):
+        #: True when `linearize` takes the compiled path:
         #: Euler steps, and every joint with nq = nv or a continuous one (nq = 2, nv = 1),
         #: whose integration has identity Jacobians in the tangent space as a vector
         #: space's does.
@@ -70,6 +70,8 @@ class DiscreteModel:
         q = pin.neutral(model)
         pin.computeABADerivatives(model, d, q, np.zeros(nv), np.zeros(nv))
         self._minv_full = bool(np.allclose(d.Minv, d.Minv.T))
+        self._raw = None  # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
+        self._xnext = np.zeros(self.nx)
         self._dI_dq = np.zeros((nv, nv))
         self._dI_dv = np.zeros((nv, nv))
 
@@ -184,32 +186,29 @@ class DiscreteModel:
                 xnext[:nq] = self.integrate_q(q, T * vn)
                 xnext[nq:] = vn
 
-    def derivatives_raw(
-        self, k: int, q: np.ndarray, v: np.ndarray, u: np.ndarray, x: np.ndarray,
-        xnext: np.ndarray, raw: np.ndarray,
-    ) -> None:
-        """Fast path (`fast` models): next state into xnext, ABA derivatives into raw[k].
+    def linearize(self, xs: np.ndarray, us: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
+        """Jacobians of `step` at every knot: Fx[k], Fu[k] at (xs[k], us[k]), k < N.
 
-        ``q``, ``v`` are views of ``x`` (the caller keeps them, to save the slicing);
-        raw has shape (N, 3, nv, nv): ``da/dq``, ``da/dq'`` and ``D^-1`` at each knot;
-        `jacobians_from_raw` turns them into Fx, Fu for all knots at once.
+        xs (N+1 or N, nq+nv), us (N, nv); Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) are written.
+        On `fast` models one Pinocchio call per knot (``computeABADerivatives``) and one
+        compiled assembly for all knots; otherwise `derivatives` knot by knot.
         """
-        d = self.data
-        pin.computeABADerivatives(self.model, d, q, v, u)
-        _core.store_euler_step(
-            k, self.semi_implicit, self.dt, x, d.ddq, d.ddq_dq, d.ddq_dv,
-            d.Minv if self._minv_full else _sym(d.Minv), raw, xnext,
-        )
-        if not self.euclidean:
-            # the kernel's step is a vector space's: redo it on the circle
-            nq, T = self.nq, self.dt
-            vn = v + T * d.ddq
-            xnext[nq:] = vn
-            xnext[:nq] = pin.integrate(self.model, q, T * (vn if self.semi_implicit else v))
-
-    def jacobians_from_raw(self, raw: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
-        """Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) from the raw derivatives of every knot."""
-        _core.assemble_euler_jacobians(self.semi_implicit, self.dt, raw, Fx, Fu)
+        N = us.shape[0]
+        if not self.fast:
+            for k in range(N):
+                self.derivatives(xs[k], us[k], Fx[k], Fu[k])
+            return
+        if self._raw is None or self._raw.shape[0] != N:
+            self._raw = np.zeros((N, 3, self.nv, self.nv))
+        raw, scratch, nq = self._raw, self._xnext, self.nq
+        m, d, store = self.model, self.data, _core.store_euler_step
+        semi, T, full = self.semi_implicit, self.dt, self._minv_full
+        for k, (x, u) in enumerate(zip(xs, us)):
+            pin.computeABADerivatives(m, d, x[:nq], x[nq:], u)
+            # the kernel's next state (scratch) is a vector space's; only raw[k] is kept
+            store(k, semi, T, x, d.ddq, d.ddq_dq, d.ddq_dv, d.Minv if full else _sym(d.Minv),
+                  raw, scratch)
+        _core.assemble_euler_jacobians(semi, T, raw, Fx, Fu)
 
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -323,10 +323,6 @@ class _Trajectory:
         self.us = np.zeros((N, nv))
         self.Fx = np.zeros((N, ndx, ndx))
         self.Fu = np.zeros((N, ndx, nv))
-        self.x_rows = list(self.xs)
-        self.q_rows = [x[:nq] for x in self.x_rows]
-        self.v_rows = [x[nq:] for x in self.x_rows]
-        self.u_rows = list(self.us)
         self.linearized = True  # Fx, Fu are those of xs, us
 
 
@@ -341,18 +337,6 @@ class _Workspace:
         self.k = np.zeros((N, nv))
         self.K = np.zeros((N, nv, ndx))
         self.dx = np.zeros(ndx)
-        self.dx_scratch = np.zeros(dm.nx)
-        # raw ABA derivatives of the trial rollout (fast path), turned into its Fx, Fu
-        self.raw = np.zeros((N, 3, nv, nv))
-
-    xs = property(lambda self: self.nom.xs)
-    us = property(lambda self: self.nom.us)
-    Fx = property(lambda self: self.nom.Fx)
-    Fu = property(lambda self: self.nom.Fu)
-    xs_t = property(lambda self: self.trial.xs)
-    us_t = property(lambda self: self.trial.us)
-    Fx_t = property(lambda self: self.trial.Fx)
-    Fu_t = property(lambda self: self.trial.Fu)
 
     def swap(self):
         """Make the trial trajectory the nominal one."""
@@ -400,48 +384,53 @@ class _SolverBase:
         """
         w, dm, p = self.w, self.dm, self.p
         lo, hi = p.u_min, p.u_max
-        w.xs_t[0] = p.x0
+        w.trial.xs[0] = p.x0
         gapped = self.has_gaps and with_feedback and alpha < 1.0
         self.gaps_t[:] = (1.0 - alpha) * self.gaps if gapped else 0.0
         if self.cm is not None and clip and not gapped:
             # the whole trial in one compiled call (forward dynamics of `_aba`); its
             # Jacobians are computed by `accept` only if the line search takes it
             # without feedback, xbar is the trial itself: dx = 0 whatever the nominal holds
-            a, K, xbar = (alpha, w.K, w.xs) if with_feedback else (0.0, self._zero_K, w.xs_t)
+            if with_feedback:
+                a, K, xbar = alpha, w.K, w.nom.xs
+            else:
+                a, K, xbar = 0.0, self._zero_K, w.trial.xs
             _aba.rollout_euler(
                 *self.cm.args, p.x0, us_src, w.k, K, xbar, a, lo, hi, dm.semi_implicit, dm.dt,
-                p.R, w.xs_t, w.us_t,
+                p.R, w.trial.xs, w.trial.us,
             )
             w.trial.linearized = False
             return
         for k in range(p.N):
             u = us_src[k]
             if with_feedback:
-                w.dx[:] = dm.state_difference(w.xs[k], w.xs_t[k])
+                w.dx[:] = dm.state_difference(w.nom.xs[k], w.trial.xs[k])
                 u = u + alpha * w.k[k] + w.K[k] @ w.dx
             if clip:
-                np.clip(u, lo, hi, out=w.us_t[k])
+                np.clip(u, lo, hi, out=w.trial.us[k])
             else:
-                w.us_t[k] = u
-            dm.derivatives(w.xs_t[k], w.us_t[k], w.Fx_t[k], w.Fu_t[k], xnext=w.xs_t[k + 1])
+                w.trial.us[k] = u
+            trial = w.trial
+            dm.derivatives(trial.xs[k], trial.us[k], trial.Fx[k], trial.Fu[k],
+                           xnext=trial.xs[k + 1])
             if gapped:
                 # FDDP: the trial keeps the fraction 1 - alpha of each gap
-                w.xs_t[k + 1] = dm.state_integrate(w.xs_t[k + 1], -self.gaps_t[k + 1])
+                w.trial.xs[k + 1] = dm.state_integrate(w.trial.xs[k + 1], -self.gaps_t[k + 1])
         w.trial.linearized = True
 
     def start_with_gaps(self, xs0: np.ndarray) -> None:
-        """Take the states xs0 (N+1, nx) and the torques in ``w.us`` as the nominal.
+        """Take the states xs0 (N+1, nx) and the torques in ``w.nom.us`` as the nominal.
 
         A multiple-shooting start: Jacobians at every knot and the gaps
         ``f(x_k, u_k) (-) x_{k+1}``.
         """
         w, dm = self.w, self.dm
-        w.xs[:] = xs0
-        w.xs[0] = self.p.x0
+        w.nom.xs[:] = xs0
+        w.nom.xs[0] = self.p.x0
         xnext = np.empty(dm.nx)
         for k in range(self.p.N):
-            dm.derivatives(w.xs[k], w.us[k], w.Fx[k], w.Fu[k], xnext=xnext)
-            self.gaps[k + 1] = dm.state_difference(w.xs[k + 1], xnext)
+            dm.derivatives(w.nom.xs[k], w.nom.us[k], w.nom.Fx[k], w.nom.Fu[k], xnext=xnext)
+            self.gaps[k + 1] = dm.state_difference(w.nom.xs[k + 1], xnext)
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
 
@@ -453,12 +442,8 @@ class _SolverBase:
         w.swap()
         nom = w.nom
         if not nom.linearized:
-            # one Pinocchio call per knot: ABA derivatives along the accepted rollout
-            step, raw, scratch = self.dm.derivatives_raw, w.raw, w.dx_scratch
-            xr, qr, vr, ur = nom.x_rows, nom.q_rows, nom.v_rows, nom.u_rows
-            for k in range(self.p.N):
-                step(k, qr[k], vr[k], ur[k], xr[k], scratch, raw)
-            self.dm.jacobians_from_raw(raw, nom.Fx, nom.Fu)
+            # the compiled rollout left its Jacobians to here: once, if it is accepted
+            self.dm.linearize(nom.xs, nom.us, nom.Fx, nom.Fu)
             nom.linearized = True
 
     def terminal_error_vec(self, xN: np.ndarray) -> np.ndarray:
@@ -549,9 +534,9 @@ class _BoxDdpSolver(_SolverBase):
     ) -> SolveResult:
         o, p, w = self.o, self.p, self.w
         ndx = self.dm.ndx
-        w.us[:] = us0
+        w.nom.us[:] = us0
         if xs0 is None:
-            self.rollout(w.us, 0.0, with_feedback=False)
+            self.rollout(w.nom.us, 0.0, with_feedback=False)
             self.accept()
         else:
             self.start_with_gaps(xs0)
@@ -578,9 +563,9 @@ class _BoxDdpSolver(_SolverBase):
         while True:
             outcome = self.inner(lam, P, c, final=phase == "penalty", budget=o.inner_max_iter,
                                  min_iter=1 if polish is not None else 0)
-            e = self.terminal_error_vec(w.xs[-1])
+            e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
-            viol = p.limit_violation(w.xs)
+            viol = p.limit_violation(w.nom.xs)
             feasible = err <= o.terminal_tol and viol <= o.terminal_tol
             if outcome in ("limit", "stalled"):
                 status = Status.ITERATION_LIMIT if outcome == "limit" else Status.STALLED
@@ -589,7 +574,7 @@ class _BoxDdpSolver(_SolverBase):
             if phase == "penalty":
                 status = Status.CONVERGED
                 message = (
-                    f"converged (penalty p = {o.penalty:g}): L = {p.cost(w.us):.10g}, "
+                    f"converged (penalty p = {o.penalty:g}): L = {p.cost(w.nom.us):.10g}, "
                     f"max|x_N - x_end| = {err:.3g}"
                 )
                 break
@@ -617,9 +602,9 @@ class _BoxDdpSolver(_SolverBase):
                     # One more multiplier update while it is cheap: near the optimum it
                     # divides |e| by about 1 + c, and the cost error (~ lam' e) with it.
                     # Kept only if the subproblem is solved again nearer the goal.
-                    polish = (err, w.xs.copy(), w.us.copy(), lam.copy(), len(self.history))
+                    polish = (err, w.nom.xs.copy(), w.nom.us.copy(), lam.copy(), len(self.history))
                     lam = lam + P @ e
-                    self.update_limit_multipliers(w.xs)
+                    self.update_limit_multipliers(w.nom.xs)
                     self.updates += 1
                     continue
                 status = Status.CONVERGED
@@ -631,13 +616,13 @@ class _BoxDdpSolver(_SolverBase):
             # ---- outer update (bound-constrained Lagrangian schedule)
             Winv = self.inverse_gramian()
             # the primal error in the energy metric: terminal error and limit excursions
-            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(w.xs, Winv)))
+            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(w.nom.xs, Winv)))
             if feasible or e_W <= 0.25 * e_ref or outcome == "budget":
                 # enough progress, or an inner budget spent (a first-order step on the dual
                 # after a bounded amount of primal work, as ProxDDP and ALTRO do): update
                 # the multipliers, keep the penalty
                 lam = lam + P @ e
-                self.update_limit_multipliers(w.xs)
+                self.update_limit_multipliers(w.nom.xs)
                 e_ref = min(e_ref, e_W) if outcome == "budget" else e_W
                 self.updates += 1
             elif c < o.penalty_max:
@@ -647,7 +632,7 @@ class _BoxDdpSolver(_SolverBase):
                 # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
                 phase, lam = "least-squares", np.zeros(ndx)
             P = self.set_penalty(c, Winv)
-        xs, us = w.xs, w.us
+        xs, us = w.nom.xs, w.nom.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if polish is not None and not (
             status is Status.CONVERGED and err <= polish[0]
@@ -704,10 +689,10 @@ class _BoxDdpSolver(_SolverBase):
         Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
         n_inner = 0
         while True:
-            e = self.terminal_error_vec(w.xs[-1])
+            e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
-            merit = self.merit(w.xs, w.us, lam, P, derivatives=True)
-            J = self.terminal_jacobian(w.xs[-1])
+            merit = self.merit(w.nom.xs, w.nom.us, lam, P, derivatives=True)
+            J = self.terminal_jacobian(w.nom.xs[-1])
             g_N = lam + P @ e
             self.Sreg = P if J is None else J.T @ P @ J
             if J is None:
@@ -717,8 +702,8 @@ class _BoxDdpSolver(_SolverBase):
             Vx += self.lx[-1]
             Vxx[np.diag_indices(ndx)] += self.lxx[-1]
             dV1, dV2, ok = backward(
-                w.Fx, w.Fu, w.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K, self.gaps,
-                self.Sreg, self.lx, self.lxx,
+                w.nom.Fx, w.nom.Fu, w.nom.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K,
+                self.gaps, self.Sreg, self.lx, self.lxx,
             )
             if not ok:
                 self.reg = max(self.reg * 10, REG_STEP)
@@ -728,9 +713,10 @@ class _BoxDdpSolver(_SolverBase):
                 continue
             expected = -(dV1 + dV2)
             self.dual = self.dual_residual(Vx)
-            at_goal = err <= o.terminal_tol and p.limit_violation(w.xs) <= o.terminal_tol
-            if at_goal and (self.best is None or p.cost(w.us) < self.best[0]) and not self.has_gaps:
-                self.best = (p.cost(w.us), w.xs.copy(), w.us.copy(), lam.copy())
+            at_goal = err <= o.terminal_tol and p.limit_violation(w.nom.xs) <= o.terminal_tol
+            better = self.best is None or p.cost(w.nom.us) < self.best[0]
+            if at_goal and better and not self.has_gaps:
+                self.best = (p.cost(w.nom.us), w.nom.xs.copy(), w.nom.us.copy(), lam.copy())
             if not self.has_gaps:
                 if final or at_goal:
                     solved = (
@@ -738,7 +724,7 @@ class _BoxDdpSolver(_SolverBase):
                     )
                 else:
                     solved = expected <= o.subproblem_tol * (
-                        float(e @ P @ e) + self.limit_penalty(w.xs)
+                        float(e @ P @ e) + self.limit_penalty(w.nom.xs)
                     )
                 if solved and n_inner >= min_iter:
                     return "solved"
@@ -760,11 +746,12 @@ class _BoxDdpSolver(_SolverBase):
             else:
                 decrease = 0.0
                 self.reg = max(self.reg * 10.0, REG_STEP)
-            e = self.terminal_error_vec(w.xs[-1])
+            e = self.terminal_error_vec(w.nom.xs[-1])
             self.record(
-                cost=p.cost(w.us), merit=merit_t if accepted else merit,
+                cost=p.cost(w.nom.us), merit=merit_t if accepted else merit,
                 rho=a if accepted else 0.0, decrease=decrease,
-                terminal_error=float(np.abs(e).max()), bound_violation=self.bound_violation(w.us),
+                terminal_error=float(np.abs(e).max()),
+                bound_violation=self.bound_violation(w.nom.us),
                 regularization=self.reg, penalty=c, step=float(np.abs(w.k).max()),
                 updates=self.updates, dual_residual=self.dual,
                 gap=float(np.abs(self.gaps).max()),
@@ -807,9 +794,9 @@ class _BoxDdpSolver(_SolverBase):
         while a >= o.min_step:
             with np.errstate(over="ignore", invalid="ignore"):
                 # a diverging trial gives a non-finite merit: rejected below
-                self.rollout(w.us, a, with_feedback=True)
-                merit_t = self.merit(w.xs_t, w.us_t, lam, P)
-            if np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t)):
+                self.rollout(w.nom.us, a, with_feedback=True)
+                merit_t = self.merit(w.trial.xs, w.trial.us, lam, P)
+            if np.isfinite(merit_t) and np.all(np.isfinite(w.trial.xs)):
                 if gapped:
                     return True, a, merit_t
                 expected = -(a * dV1 + a * a * dV2)
@@ -824,9 +811,9 @@ class _BoxDdpSolver(_SolverBase):
         """Roll out the step a into the trial trajectory; its merit (inf if it diverged)."""
         w = self.w
         with np.errstate(over="ignore", invalid="ignore"):
-            self.rollout(w.us, a, with_feedback=True)
-            merit_t = self.merit(w.xs_t, w.us_t, lam, P)
-        ok = np.isfinite(merit_t) and np.all(np.isfinite(w.xs_t))
+            self.rollout(w.nom.us, a, with_feedback=True)
+            merit_t = self.merit(w.trial.xs, w.trial.us, lam, P)
+        ok = np.isfinite(merit_t) and np.all(np.isfinite(w.trial.xs))
         return float(merit_t) if ok else float("inf")
 
     # ------------------------------------------------------------------ merit
@@ -934,7 +921,7 @@ class _BoxDdpSolver(_SolverBase):
         """Projected gradient of the merit in u over the torque scale (unit-free)."""
         p, w = self.p, self.w
         g, u = _core.projected_gradient(
-            w.Fx, w.Fu, w.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
+            w.nom.Fx, w.nom.Fu, w.nom.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
         )
         return float(g / max(u, np.finfo(float).tiny))
 
@@ -950,8 +937,8 @@ class _BoxDdpSolver(_SolverBase):
         w = self.w
         y = np.zeros(self.dm.ndx)
         for k in range(self.p.N):
-            y = w.Fx[k] @ y + w.Fu[k] @ w.us[k]
-        J = self.terminal_jacobian(w.xs[-1])
+            y = w.nom.Fx[k] @ y + w.nom.Fu[k] @ w.nom.us[k]
+        J = self.terminal_jacobian(w.nom.xs[-1])
         if J is not None:
             y = J @ y
         return -Winv @ y
@@ -968,8 +955,8 @@ class _BoxDdpSolver(_SolverBase):
         """
         ndx = self.dm.ndx
         W = np.empty((ndx, ndx))
-        _core.reachability_gramian(self.w.Fx, self.w.Fu, self.Rinv, W)
-        J = self.terminal_jacobian(self.w.xs[-1])
+        _core.reachability_gramian(self.w.nom.Fx, self.w.nom.Fu, self.Rinv, W)
+        J = self.terminal_jacobian(self.w.nom.xs[-1])
         if J is not None:
             W = J @ W @ J.T
         d = np.sqrt(np.maximum(np.diag(W), 0.0))
@@ -1006,7 +993,7 @@ class _BoxDdpSolver(_SolverBase):
                 mask = units == unit
                 top = dq[mask].max()
                 s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 0 else 1.0
-            L0 = max(p.cost(self.w.us), np.finfo(float).tiny)
+            L0 = max(p.cost(self.w.nom.us), np.finfo(float).tiny)
             self._floor = FLOOR * np.concatenate([L0 / s**2, L0 * p.duration**2 / s**2])
         return self._floor
 
@@ -1032,26 +1019,26 @@ class _PaperSolver(_SolverBase):
                 + P * float(e @ e)
             )
 
-        w.us[:] = us0
-        self.rollout(w.us, 0.0, with_feedback=False, clip=False)
+        w.nom.us[:] = us0
+        self.rollout(w.nom.us, 0.0, with_feedback=False, clip=False)
         w.swap()
-        J_old = merit_of(w.us, w.xs[-1])
+        J_old = merit_of(w.nom.us, w.nom.xs[-1])
         self.record(
-            cost=p.cost(w.us), merit=J_old, rho=1.0, decrease=float("nan"),
-            terminal_error=float(np.abs(self.terminal_error_vec(w.xs[-1])).max()),
-            bound_violation=self.bound_violation(w.us), regularization=0.0, penalty=P, step=0.0,
+            cost=p.cost(w.nom.us), merit=J_old, rho=1.0, decrease=float("nan"),
+            terminal_error=float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max()),
+            bound_violation=self.bound_violation(w.nom.us), regularization=0.0, penalty=P, step=0.0,
         )
         status, message = Status.ITERATION_LIMIT, ""
         c = np.empty(ndx)
         Q = np.empty((ndx, ndx))
         for _ in range(o.max_iter):
             # backward run, eqns 18-30
-            e = self.terminal_error_vec(w.xs[-1])
+            e = self.terminal_error_vec(w.nom.xs[-1])
             c[:] = 2.0 * P * e
             Q[:] = 2.0 * P * np.eye(ndx)
             for k in range(N - 1, -1, -1):
-                G = w.Fu[k]  # T [0; D^-1(q^k)] for Euler
-                u = w.us[k]
+                G = w.nom.Fu[k]  # T [0; D^-1(q^k)] for Euler
+                u = w.nom.us[k]
                 GQ = G.T @ Q
                 Quu = R + GQ @ G
                 Qu = R @ u + G.T @ c - v1[k] + v2[k]
@@ -1065,8 +1052,8 @@ class _PaperSolver(_SolverBase):
             # forward run with rho halving, eqns 31-33
             rho = 1.0
             while True:
-                self.rollout(w.us, rho, with_feedback=True, clip=False)
-                J_new = merit_of(w.us_t, w.xs_t[-1])
+                self.rollout(w.nom.us, rho, with_feedback=True, clip=False)
+                J_new = merit_of(w.trial.us, w.trial.xs[-1])
                 if J_new - J_old < o.paper_c * rho or rho < 1e-6:
                     break
                 rho *= 0.5
@@ -1080,13 +1067,13 @@ class _PaperSolver(_SolverBase):
             w.swap()
             decrease = J_old - J_new
             # projected-gradient update of the multipliers (step 1: the Hessian in u is R)
-            np.maximum(0.0, v1 + (p.u_min - w.us), out=v1)
-            np.maximum(0.0, v2 + (w.us - p.u_max), out=v2)
-            J_upd = merit_of(w.us, w.xs[-1])
+            np.maximum(0.0, v1 + (p.u_min - w.nom.us), out=v1)
+            np.maximum(0.0, v2 + (w.nom.us - p.u_max), out=v2)
+            J_upd = merit_of(w.nom.us, w.nom.xs[-1])
             self.record(
-                cost=p.cost(w.us), merit=J_new, rho=rho, decrease=decrease,
-                terminal_error=float(np.abs(self.terminal_error_vec(w.xs[-1])).max()),
-                bound_violation=self.bound_violation(w.us), regularization=0.0, penalty=P,
+                cost=p.cost(w.nom.us), merit=J_new, rho=rho, decrease=decrease,
+                terminal_error=float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max()),
+                bound_violation=self.bound_violation(w.nom.us), regularization=0.0, penalty=P,
                 step=float(np.abs(w.k).max()),
             )
             tol = o.paper_tol * abs(J_new)
@@ -1094,12 +1081,12 @@ class _PaperSolver(_SolverBase):
                 status = Status.CONVERGED
                 break
             J_old = J_upd
-        err = float(np.abs(self.terminal_error_vec(w.xs[-1])).max())
-        viol = self.bound_violation(w.us)
+        err = float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max())
+        viol = self.bound_violation(w.nom.us)
         base = (
             f"paper method {status.value} after {len(self.history) - 1} iterations: "
-            f"L = {p.cost(w.us):.10g}, max|x_N - x_end| = {err:.3g} with penalty p = {P:g}, "
+            f"L = {p.cost(w.nom.us):.10g}, max|x_N - x_end| = {err:.3g} with penalty p = {P:g}, "
             f"largest bound violation {viol:.3g}"
         )
         message = base + (f" ({message})" if message else "")
-        return self.make_result(w.xs, w.us, status, message, np.zeros(ndx))
+        return self.make_result(w.nom.xs, w.nom.us, status, message, np.zeros(ndx))

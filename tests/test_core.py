@@ -1,6 +1,7 @@
 """The compiled kernels against the plain numpy reference (Crocoddyl-style: fast vs plain)."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from reference import backward_pass_reference
 
@@ -52,17 +53,13 @@ def test_assembled_jacobians_match_derivatives(ma23, integrator):
     N = 5
     xs = np.concatenate([rng.uniform(-1, 1, (N + 1, 3)), rng.normal(size=(N + 1, 3))], axis=1)
     us = rng.normal(scale=10, size=(N, 3))
-    raw = np.zeros((N, 3, 3, 3))
     Fx, Fu = np.zeros((N, 6, 6)), np.zeros((N, 6, 3))
-    xnext = np.zeros((N, 6))
-    for k in range(N):
-        dm.derivatives_raw(k, xs[k, :3], xs[k, 3:], us[k], xs[k], xnext[k], raw)
-    dm.jacobians_from_raw(raw, Fx, Fu)
+    assert dm.fast
+    dm.linearize(xs, us, Fx, Fu)  # the compiled path
     Fx_ref, Fu_ref = np.zeros((6, 6)), np.zeros((6, 3))
     for k in range(N):
         dm.derivatives(xs[k], us[k], Fx_ref, Fu_ref)
         assert np.allclose(Fx[k], Fx_ref, atol=1e-13) and np.allclose(Fu[k], Fu_ref, atol=1e-13)
-        assert np.allclose(xnext[k], dm.step(xs[k], us[k]), atol=1e-14)
 
 
 @pytest.mark.parametrize("name, bound", [("cartesian", 100.0), ("ma23", 50.0)])
@@ -95,3 +92,23 @@ def test_compiled_solver_on_continuous_joints_equals_the_pinocchio_path(monkeypa
     assert fast.status is plain.status is Status.CONVERGED
     assert abs(fast.cost - plain.cost) <= 1e-8 * plain.cost
     assert np.allclose(fast.u, plain.u, rtol=1e-6, atol=1e-6 * np.abs(plain.u).max())
+
+
+def test_linearize_on_continuous_joints_equals_derivatives():
+    """The compiled assembly serves continuous joints: their integration has identity
+    tangent Jacobians, as a vector space's."""
+    robot = load_robot("double_pendulum_continuous")
+    m = robot.model
+    dm = DiscreteModel(m, 0.01, "semi-implicit")
+    assert dm.fast and not dm.euclidean
+    rng = np.random.default_rng(5)
+    N = 4
+    xs = np.array([np.concatenate([pin.integrate(m, pin.neutral(m), rng.uniform(-3, 3, 2)),
+                                   rng.normal(size=2)]) for _ in range(N + 1)])
+    us = rng.normal(scale=3, size=(N, 2))
+    Fx, Fu = np.zeros((N, 4, 4)), np.zeros((N, 4, 2))
+    dm.linearize(xs, us, Fx, Fu)
+    Fx_ref, Fu_ref = np.zeros((4, 4)), np.zeros((4, 2))
+    for k in range(N):
+        dm.derivatives(xs[k], us[k], Fx_ref, Fu_ref)
+        assert np.allclose(Fx[k], Fx_ref, atol=1e-12) and np.allclose(Fu[k], Fu_ref, atol=1e-12)
