@@ -17,3 +17,7 @@ class ProblemError(DdpPinError, ValueError):
 
 class MissingDependencyError(DdpPinError, ImportError):
     """An optional package is needed for this feature; the message says what to install."""
+
+
+class SimulationError(DdpPinError, RuntimeError):
+    """A closed-loop simulation that cannot go on (the integrator failed, the state diverged)."""

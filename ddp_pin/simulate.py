@@ -28,7 +28,7 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from .errors import ProblemError
+from .errors import ProblemError, SimulationError
 from .regulator import Regulator
 from .robot import Robot
 
@@ -176,7 +176,7 @@ class _Plant:
                 rtol=1e-10, atol=1e-12,
             )
             if not sol.success:
-                raise ProblemError(f"solve_ivp failed over a period: {sol.message}")
+                raise SimulationError(f"solve_ivp failed over a period: {sol.message}")
             y = sol.y[:, -1]
         return np.concatenate([self.q_of(q0, y[:nv]), y[nv:]])
 
@@ -232,7 +232,7 @@ def simulate_closed_loop(
         u[k] = np.clip(u_req[k], regulator.u_min, regulator.u_max)
         x[k + 1] = plant.period(x[k], u[k], T, method, int(substeps))
         if not np.all(np.isfinite(x[k + 1])):
-            raise ProblemError(
+            raise SimulationError(
                 f"the closed loop diverged at t = {(k + 1) * T:.4g} s (non-finite state)"
             )
     x_ref = np.empty_like(x)
