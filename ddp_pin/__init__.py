@@ -2,13 +2,20 @@
 
 from .duration import MinDurationResult, min_duration
 from .dynamics import INTEGRATORS, DiscreteModel
-from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
+from .errors import (
+    DdpPinError,
+    MissingDependencyError,
+    ProblemError,
+    RobotError,
+    SimulationError,
+)
 from .problem import TransferProblem, make_problem
 from .regulator import GainFit, Regulator, design_regulator
-from .result import IterationRecord, SolveResult, Status
+from .result import IterationRecord, SolveResult, Status, load_result
 from .robot import Robot, known_robot_names, load_robot
 from .simulate import ClosedLoopResult, predicted_static_error, simulate_closed_loop
 from .solver import SolverOptions, solve
+from .sweep import SweepResult, sweep, sweep_plots
 from .tradeoff import TradeoffResult, tradeoff
 
 __all__ = [
@@ -24,19 +31,24 @@ __all__ = [
     "Regulator",
     "Robot",
     "RobotError",
+    "SimulationError",
     "SolveResult",
     "SolverOptions",
     "Status",
+    "SweepResult",
     "TradeoffResult",
     "TransferProblem",
     "design_regulator",
     "known_robot_names",
+    "load_result",
     "load_robot",
     "make_problem",
     "min_duration",
     "predicted_static_error",
     "simulate_closed_loop",
     "solve",
+    "sweep",
+    "sweep_plots",
     "tradeoff",
 ]
 __version__ = "0.1.0"

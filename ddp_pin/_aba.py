@@ -158,7 +158,13 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
             axis[i] = ax
         elif name in _UNALIGNED:
             jtype[i] = _UNALIGNED[name]
-            ax = np.asarray(jm.extract().axis, dtype=float)
+            ax = getattr(jm.extract(), "axis", None)
+            if ax is None:  # RevoluteUnboundedUnaligned has no .axis in the bindings
+                jd = jm.createData()
+                jm.calc(jd, pin.neutral(model))
+                S = np.asarray(jd.S, dtype=float).ravel()  # (linear, angular)
+                ax = S[:3] if jtype[i] == PRISMATIC else S[3:]
+            ax = np.asarray(ax, dtype=float)
             n = np.linalg.norm(ax)
             if not n > 0:
                 return None

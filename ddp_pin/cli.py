@@ -2,11 +2,17 @@
 
 Every subcommand returns an exit code from `main` (0 on success), so tests call
 ``main([...])``. Errors of ddp-pin print one line ``ddp-pin: error: ...`` and exit 2.
+
+Exit codes: 0 converged (or done), 1 ran but did not converge (stalled, iteration limit,
+infeasible, bounds violated), 2 bad input (arguments, URDF, result file, an ``--out``
+that cannot be written: checked before solving), 130 interrupted, 141 the reader of
+stdout went away. Continuous joints take one angle [rad] on the command line.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DdpPinError
+from .sweep import add_parser as _add_sweep_parser
+from .sweep import run_cli as _run_sweep
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -25,8 +33,10 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
     p.add_argument("--joints", nargs="+", metavar="NAME",
                    help="joints to control (the others are locked at neutral)")
     p.add_argument("--q0", nargs="+", type=float, required=required, metavar="Q",
-                   help="start configuration [m or rad], one value per joint")
-    p.add_argument("--qf", nargs="+", type=float, required=required, metavar="Q",
+                   help="start configuration [m or rad], one value per joint (one angle "
+                        "for a continuous joint)")
+    p.add_argument("--q-end", "--qf", dest="qf", nargs="+", type=float, required=required,
+                   metavar="Q",
                    help="goal configuration [m or rad], one value per joint")
     p.add_argument("--duration", type=float, required=required, metavar="S",
                    help="transfer time [s], a whole number of periods")
@@ -34,7 +44,8 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
                    help="sampling period [s] (default 0.01)")
     p.add_argument("--umin", nargs="+", type=float, metavar="U",
                    help="lower torque bounds [N or N m]: one value for all joints or one "
-                        "per joint (default: -URDF effort limit)")
+                        "per joint (default: -URDF effort limit); finite (-inf is refused: "
+                        "give a large value)")
     p.add_argument("--umax", nargs="+", type=float, metavar="U",
                    help="upper torque bounds (default: URDF effort limit)")
     p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler",
@@ -77,6 +88,9 @@ def _parser() -> argparse.ArgumentParser:
         prog="ddp-pin",
         description="Minimum-energy point-to-point motion of robot arms by DDP (Bestaoui 1991).",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"ddp-pin {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("robots", help="list the robots known by name")
@@ -97,6 +111,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="give up above this (default: 100 x a lower estimate, >= 10 s)")
     p.add_argument("--out", type=Path, metavar="FILE", help="write the search (.json)")
 
+    _add_sweep_parser(sub)
+
     p = sub.add_parser("tradeoff", help="energy against duration for one transfer")
     _add_transfer_options(p, required=False)
     group = p.add_mutually_exclusive_group()
@@ -116,12 +132,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="a reduced, fast set of experiments (for tests)")
     p.add_argument("--no-html", action="store_true", help="skip the meshcat playback pages")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when a check's verdict is not the documented one (a check "
+                        "that does not hold, other than the paper's claims it refutes)")
 
     p = sub.add_parser("play", help="meshcat playback of a transfer and its perturbed loads")
     p.add_argument("robot", help="robot name or URDF, or a RESULT.json written by solve")
     p.add_argument("--joints", nargs="+", metavar="NAME")
     p.add_argument("--q0", nargs="+", type=float, metavar="Q")
-    p.add_argument("--qf", nargs="+", type=float, metavar="Q")
+    p.add_argument("--q-end", "--qf", dest="qf", nargs="+", type=float, metavar="Q")
     p.add_argument("--duration", type=float, metavar="S")
     p.add_argument("--dt", type=float, default=0.01, metavar="S")
     p.add_argument("--umin", nargs="+", type=float, metavar="U")
@@ -135,8 +154,25 @@ def _parser() -> argparse.ArgumentParser:
                         "payload added at the tool (default 1 2 kg)")
     p.add_argument("--html", type=Path, metavar="FILE",
                    help="write a self-contained page and exit (default: serve until Ctrl-C)")
-    p.add_argument("--port", type=int, default=None, help="port of the live server")
+    p.add_argument("--port", type=int, default=None,
+                   help="port of the live server, 1..65535 (default: the first free from 7000)")
+    _numbers_are_values(parser)
     return parser
+
+
+#: What argparse should take as a (negative) number, not an option: -60, -.5, -1e5, -inf.
+#: argparse's own test (``^-\d+$|^-\d*\.\d+$`` up to Python 3.12) refuses -1e5 and -inf as
+#: "expected one argument"; no option of ours starts with a digit, a dot or "inf"/"nan".
+_NEGATIVE_NUMBER = re.compile(r"^-(\d|\.\d|inf(inity)?$|nan$)", re.IGNORECASE)
+
+
+def _numbers_are_values(parser: argparse.ArgumentParser) -> None:
+    """Let every (sub)parser read -1e5 and -inf as values (argparse's private matcher)."""
+    parser._negative_number_matcher = _NEGATIVE_NUMBER
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _numbers_are_values(sub)
 
 
 def _bounds(values: list[float] | None) -> np.ndarray | float | None:
@@ -180,8 +216,11 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_solve(args) -> int:
+    from .result import check_writable
     from .solver import SolverOptions, print_log_header, print_log_row, solve
 
+    if args.out is not None:
+        check_writable(args.out, (".json", ".npz"))  # before a solve that may take minutes
     problem = build_problem(args)
     options = SolverOptions(
         method=args.method, penalty=args.penalty, terminal_tol=args.terminal_tol,
@@ -241,8 +280,10 @@ def _cmd_min_duration(args) -> int:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
     if args.duration is not None:
         raise DdpPinError("--duration is what min-duration finds: leave it out")
-    if args.out is not None and args.out.suffix != ".json":
-        raise DdpPinError(f"--out {args.out}: use a .json file")
+    if args.out is not None:
+        from .result import check_writable
+
+        check_writable(args.out, (".json",))
     robot = load_robot(args.robot, joints=args.joints)
     options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
                             max_iter=args.max_iter)
@@ -263,7 +304,13 @@ def _cmd_min_duration(args) -> int:
     if args.out is not None:
         import json
 
-        args.out.write_text(json.dumps(out.to_dict(), indent=1))
+        from .result import strict_json_ready
+
+        text = json.dumps(strict_json_ready(out.to_dict()), indent=1, allow_nan=False)
+        try:
+            args.out.write_text(text)
+        except OSError as exc:
+            raise DdpPinError(f"cannot write {str(args.out)!r}: {exc.strerror or exc}") from None
         print(f"wrote {args.out}")
     print(out.message)
     return EXIT_OK if out.certified else EXIT_NOT_CONVERGED
@@ -309,30 +356,65 @@ def _cmd_tradeoff(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .reproduce import reproduce, unexpected
 
+    _check_out_folder(args.out)
     summary = reproduce(args.out, quick=args.quick, html=not args.no_html)
     failed = [c for c in summary if not c["holds"]]
     print(f"{len(summary) - len(failed)} of {len(summary)} checks hold; see {args.out}/report.md")
     for c in failed:
         print(f"  does not hold: {c['claim']}: {c['value']}")
+    wrong = unexpected(summary)
+    for c in wrong:
+        verdict = "holds, but is documented not to" if c["holds"] else "does not hold"
+        print(f"  unexpected: {verdict}: {c['claim']}")
+    if args.strict and wrong:
+        print(f"ddp-pin: --strict: {len(wrong)} checks not as documented (see "
+              "ddp_pin.reproduce.FINDINGS)", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     return EXIT_OK
 
 
+def _check_out_folder(out: Path) -> None:
+    """An output folder that exists or can be made: not a file, under a folder."""
+    out = Path(out)
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise DdpPinError(f"--out {out}: {str(p)!r} is a file, not a folder")
+            import os
+
+            if not os.access(p, os.W_OK):
+                raise DdpPinError(f"--out {out}: cannot write in {str(p)!r} (permission denied)")
+            return
+
+
+#: ``play`` options that define a transfer: with a result file they could only disagree.
+_TRANSFER_OPTIONS = ("joints", "q0", "qf", "duration", "umin", "umax", "velocity_limits")
+
+
 def _cmd_play(args) -> int:
-    from .problem import problem_from_summary
-    from .result import SolveResult
+    from .result import check_writable, load_result
     from .solver import SolverOptions, solve
     from .view import closed_loop_tracks, play
 
+    if args.port is not None and not 1 <= args.port <= 65535:
+        raise DdpPinError(f"--port {args.port}: a TCP port is 1..65535")
+    if args.html is not None:
+        check_writable(args.html, (".html", ".htm"))
     if Path(args.robot).suffix in (".json", ".npz"):
-        result = SolveResult.load(args.robot)  # names a missing file
-        problem = problem_from_summary(result.problem)
+        given = [f"--{n.replace('_', '-')}" for n in _TRANSFER_OPTIONS
+                 if getattr(args, n) is not None]
+        given += ["--ignore-position-limits"] * args.ignore_position_limits
+        if given:
+            raise DdpPinError(
+                f"{args.robot} is a result: it carries its transfer; leave out {' '.join(given)}"
+            )
+        result = load_result(args.robot)  # one line for a missing, foreign or stale file
     else:
-        problem = build_problem(args)
-        result = solve(problem, SolverOptions(method=args.method))
+        result = solve(build_problem(args), SolverOptions(method=args.method))
     print(result.message)
-    tracks = closed_loop_tracks(problem, result, args.loads)
+    tracks = closed_loop_tracks(result, args.loads)
     out = play(tracks, html=args.html, port=args.port)
     if out is not None:
         print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
@@ -347,6 +429,7 @@ COMMANDS = {
     "tradeoff": _cmd_tradeoff,
     "reproduce": _cmd_reproduce,
     "play": _cmd_play,
+    "sweep": _run_sweep,
 }
 
 

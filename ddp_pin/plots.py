@@ -142,6 +142,8 @@ def _bounds_of(traj: Any) -> tuple[np.ndarray, np.ndarray] | None:
     if hasattr(traj, "u_min") and hasattr(traj, "u_max"):
         return np.asarray(traj.u_min, float), np.asarray(traj.u_max, float)
     problem = getattr(traj, "problem", None)
+    if hasattr(problem, "u_min") and hasattr(problem, "u_max"):  # a TransferProblem
+        return np.asarray(problem.u_min, float), np.asarray(problem.u_max, float)
     if isinstance(problem, Mapping) and "u_min" in problem:
         return np.asarray(problem["u_min"], float), np.asarray(problem["u_max"], float)
     return None

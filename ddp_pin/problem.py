@@ -9,17 +9,70 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Sequence
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from .dynamics import INTEGRATORS, DiscreteModel
-from .errors import ProblemError
+from .errors import ProblemError, RobotError
 from .robot import Robot
+
+#: Version of the saved problem (and result) layout. 1: the robot by name or path, q in
+#: Pinocchio's form; 2: the robot's recipe (URDF path, locked joints, mass changes) and
+#: fingerprint, one angle per continuous joint.
+FORMAT_VERSION = 2
+
+
+def solve_memory(N: int, nq: int, nv: int) -> int:
+    """Estimate of the memory a solve of N steps needs [bytes] (workspace and result).
+
+    ``4 ndx^2 + 4 nv ndx + 32 nx`` floats a knot, plus 50 MB: measured with tracemalloc
+    (peak of a solve, both methods) at 3.3 kB a knot on ma23 (ndx = 6), where it is exact,
+    and 10.8 kB on Panda (ndx = 14), which it overestimates by 20 %.
+    """
+    ndx, nx = 2 * nv, nq + nv
+    return int(8 * (N + 1) * (4 * ndx * ndx + 4 * nv * ndx + 32 * nx)) + 50_000_000
+
+
+def available_memory() -> int | None:
+    """Memory this process can still get [bytes].
+
+    ``MemAvailable`` of /proc/meminfo, else the physical memory; None when unknown (then
+    no horizon is refused for its size).
+    """
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _scalar(name: str, value, unit: str) -> float:
+    """A real number given as a Python or numpy scalar (not a string, bool or array)."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) or (
+        isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+    )
+    if isinstance(value, (bool, np.bool_)) or not ok:
+        raise ProblemError(f"{name} = {value!r} ({type(value).__name__}); give a number [{unit}]")
+    return float(value)
 
 
 def _vector(name: str, value, size: int, what: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    if value is None:
+        raise ProblemError(f"{name} is None; give {size} numbers ({what})")
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise ProblemError(f"{name} = {value!r}: give {size} numbers ({what})") from None
     if arr.size == 1 and size > 1 and name in ("u_min", "u_max"):
         arr = np.full(size, arr[0])
     if arr.shape != (size,):
@@ -27,8 +80,34 @@ def _vector(name: str, value, size: int, what: str) -> np.ndarray:
             f"{name} has {arr.size} entries {arr.tolist()}; expected {size} ({what})"
         )
     if not np.all(np.isfinite(arr)):
-        raise ProblemError(f"{name} = {arr.tolist()} has non-finite entries")
+        hint = (
+            "; torque bounds must be finite: for a joint with no practical bound give a large "
+            "value (e.g. 1e6)"
+            if name in ("u_min", "u_max") and not np.any(np.isnan(arr)) else ""
+        )
+        raise ProblemError(f"{name} = {arr.tolist()} has non-finite entries{hint}")
     return arr
+
+
+def _configuration(name: str, value, robot: Robot) -> np.ndarray:
+    """A configuration in Pinocchio's form, from one value per joint or from that form.
+
+    One value per joint is an angle for a continuous joint; Pinocchio's form is accepted
+    when each continuous joint's (cos, sin) pair is a unit vector.
+    """
+    if value is None:
+        raise ProblemError(
+            f"{name} is None; give {robot.nv} values, one per joint of "
+            f"{', '.join(robot.joint_names)}"
+        )
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{name} = {value!r}: give {robot.nv} numbers") from None
+    try:
+        return robot.q_from_angles(arr, name)
+    except RobotError as exc:
+        raise ProblemError(str(exc)) from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,10 +133,19 @@ class PathBounds:
 class TransferProblem:
     """A rest-to-rest (or given-velocity) transfer of a robot in fixed time.
 
+    Continuous joints: ``q0`` and ``q_end`` take one angle [rad] per continuous joint, as
+    for every other joint (shape (nv,)); Pinocchio's form, a (cos, sin) pair per
+    continuous joint (shape (nq,)), is accepted when each pair is a unit vector. The
+    fields hold Pinocchio's form; `summary` writes the angles.
+
+    The horizon must fit in memory: a problem whose solve would need more than the
+    machine has available (`solve_memory` against `available_memory`) is refused.
+
     Args:
-        robot: the `Robot` (its controlled joints define q and u).
-        q0: start configuration [m or rad], shape (nq,).
-        q_end: goal configuration [m or rad], shape (nq,).
+        robot: the `Robot` (its controlled joints define q and u), or a name or URDF path
+            that `ddp_pin.load_robot` loads.
+        q0: start configuration [m or rad], shape (nv,) (or (nq,), see above).
+        q_end: goal configuration [m or rad], shape (nv,) (or (nq,)).
         duration: transfer time t_sim [s], a whole number of periods dt.
         dt: sampling period T [s], default 10 ms as in the paper.
         v0: start velocity [m/s or rad/s], shape (nv,), default 0.
@@ -90,10 +178,21 @@ class TransferProblem:
     velocity_limits: str | np.ndarray | Sequence[float] | None = None
 
     def __post_init__(self):
+        setf = functools.partial(object.__setattr__, self)
+        if isinstance(self.robot, (str, Path)):
+            from .robot import load_robot
+
+            setf("robot", load_robot(self.robot))
+        elif not isinstance(self.robot, Robot):
+            raise ProblemError(
+                f"robot = {self.robot!r}: give a Robot (ddp_pin.load_robot) or a robot name or "
+                "URDF path"
+            )
         r = self.robot
         nq, nv = r.nq, r.nv
         joints = ", ".join(r.joint_names)
-        setf = functools.partial(object.__setattr__, self)
+        setf("dt", _scalar("dt", self.dt, "s"))
+        setf("duration", _scalar("duration", self.duration, "s"))
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ProblemError(f"dt = {self.dt} s: the sampling period must be > 0")
         if not (np.isfinite(self.duration) and self.duration > 0):
@@ -104,12 +203,19 @@ class TransferProblem:
                 f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s "
                 f"({n_steps:.6g} periods); use e.g. {max(1, round(n_steps)) * self.dt:.6g} s"
             )
+        need, have = solve_memory(round(n_steps), nq, nv), available_memory()
+        if have is not None and need > have:
+            raise ProblemError(
+                f"N = {round(n_steps)} steps ({self.duration:g} s / {self.dt:g} s) would need "
+                f"about {need / 1e9:.3g} GB to solve, more than the {have / 1e9:.3g} GB "
+                "available: use a larger dt or a shorter duration"
+            )
         if self.integrator not in INTEGRATORS:
             raise ProblemError(
                 f"unknown integrator {self.integrator!r}; valid: {', '.join(INTEGRATORS)}"
             )
-        setf("q0", _vector("q0", self.q0, nq, f"one per configuration entry of {joints}"))
-        setf("q_end", _vector("q_end", self.q_end, nq, f"one per configuration entry of {joints}"))
+        setf("q0", _configuration("q0", self.q0, r))
+        setf("q_end", _configuration("q_end", self.q_end, r))
         setf("v0", np.zeros(nv) if self.v0 is None else _vector("v0", self.v0, nv, joints))
         v_end = np.zeros(nv) if self.v_end is None else _vector("v_end", self.v_end, nv, joints)
         setf("v_end", v_end)
@@ -251,14 +357,25 @@ class TransferProblem:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def summary(self) -> dict:
-        """JSON-ready description of the problem."""
-        return {
+    def summary(self) -> ProblemSummary:
+        """JSON-ready description of the problem (`problem_from_summary` inverts it).
+
+        ``q0`` and ``q_end`` hold one value per joint (an angle for a continuous joint);
+        ``robot_recipe`` says how to rebuild the robot (URDF path, locked joints, mass
+        changes), ``fingerprint`` and ``body_masses`` identify its model
+        (`Robot.fingerprint`). The dict also carries the problem itself, as its
+        ``problem`` attribute (not saved).
+        """
+        out = ProblemSummary({
+            "format": FORMAT_VERSION,
             "robot": self.robot.name,
             "urdf": str(self.robot.urdf_path),
             "joints": list(self.robot.joint_names),
-            "q0": self.q0.tolist(),
-            "q_end": self.q_end.tolist(),
+            "robot_recipe": self.robot.recipe(),
+            "fingerprint": self.robot.fingerprint(),
+            "body_masses": self.robot.body_masses(),
+            "q0": self.robot.angles_from_q(self.q0).tolist(),
+            "q_end": self.robot.angles_from_q(self.q_end).tolist(),
             "v0": self.v0.tolist(),
             "v_end": self.v_end.tolist(),
             "duration": self.duration,
@@ -275,7 +392,61 @@ class TransferProblem:
                 None if self.velocity_limits is None
                 else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
             ),
-        }
+        })
+        out.problem = self
+        return out
+
+    def same_as(self, other: TransferProblem) -> bool:
+        """True when ``other`` is the same transfer of the same model.
+
+        The summaries agree: robot fingerprint, boundary states, horizon, bounds, weights,
+        floats to 1e-12.
+        """
+        if other is self:
+            return True
+        if not isinstance(other, TransferProblem):
+            return False
+        return not self.differences(other)
+
+    def differences(self, other: TransferProblem) -> list[str]:
+        """The `summary` entries in which ``other`` differs (floats to 1e-12), sorted."""
+        a, b = self.summary(), other.summary()
+        return sorted(k for k in set(a) | set(b) if not (k in a and k in b and _same(a[k], b[k])))
+
+    # backwards compatibility: a result's ``problem`` used to be the summary dict
+    def __getitem__(self, key: str):
+        """``problem["u_min"]``: the entry of `summary` (results held the summary dict)."""
+        return self.summary()[key]
+
+    def get(self, key: str, default=None):
+        """``problem.get(key)``: the entry of `summary`, or ``default``."""
+        return self.summary().get(key, default)
+
+
+class ProblemSummary(dict):
+    """`TransferProblem.summary`: a plain JSON-ready dict that also knows its problem.
+
+    Attributes:
+        problem: the `TransferProblem` it describes (None when read from a file).
+    """
+
+    problem: TransferProblem | None = None
+
+
+def _same(a, b) -> bool:
+    """Equality of two summaries, floats to 1e-12 (relative) and None as NaN."""
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        keys = set(a) | set(b)
+        return all(k in a and k in b and _same(a[k], b[k]) for k in keys)
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    if a is None or b is None:
+        return a is b
+    try:
+        x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    except (TypeError, ValueError):
+        return a == b
+    return x.shape == y.shape and bool(np.allclose(x, y, rtol=1e-12, atol=1e-12, equal_nan=True))
 
 
 def _qname(robot: Robot, iq: int) -> str:
@@ -288,29 +459,99 @@ def _qname(robot: Robot, iq: int) -> str:
 
 
 def make_problem(
-    robot: Robot,
+    robot: Robot | str | Path,
     q0: Sequence[float],
     q_end: Sequence[float],
     duration: float,
     **kwargs,
 ) -> TransferProblem:
-    """Shorthand for `TransferProblem` (same arguments)."""
-    q0, q_end = np.asarray(q0, float), np.asarray(q_end, float)
+    """Shorthand for `TransferProblem` (same arguments; ``robot`` may be a name or path)."""
     return TransferProblem(robot, q0, q_end, duration, **kwargs)
 
 
-def problem_from_summary(summary: dict) -> TransferProblem:
+def problem_from_summary(summary: Mapping, where: str = "summary") -> TransferProblem:
     """The `TransferProblem` of a saved result's ``problem`` summary (`TransferProblem.summary`).
 
-    The robot is loaded by name when it is a known one, else from the saved URDF path.
-    """
-    from .robot import known_robot_names, load_robot
+    Format 2 (``robot_recipe``): the robot is rebuilt from its URDF path first (a known
+    name only when it names the same file, or when the path has gone), with its locked
+    joints and mass changes, and its fingerprint must match the saved one. Format 1 (no
+    recipe): the saved URDF path first, else the name, with a warning that the model
+    cannot be checked.
 
-    name = summary["robot"]
-    spec = name if name in known_robot_names() else summary.get("urdf", name)
-    robot = load_robot(spec, joints=summary.get("joints"))
-    keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R", "position_limits")
-    kwargs = {k: summary[k] for k in keys if k in summary}
-    if summary.get("velocity_limits") is not None:
-        kwargs["velocity_limits"] = [np.inf if v is None else v for v in summary["velocity_limits"]]
-    return make_problem(robot, summary["q0"], summary["q_end"], summary["duration"], **kwargs)
+    Args:
+        summary: the ``problem`` entry of a saved result.
+        where: what to name in messages (e.g. the result file).
+
+    Raises:
+        ProblemError: a malformed summary, or a robot whose model differs from the one
+            solved (the URDF changed since).
+        RobotError: the robot cannot be loaded.
+    """
+    from .robot import load_robot, resolve_spec, robot_from_recipe
+
+    if isinstance(summary, TransferProblem):  # a result's problem already
+        return summary
+    if isinstance(summary, ProblemSummary) and summary.problem is not None:
+        return summary.problem
+    if not isinstance(summary, Mapping):
+        raise ProblemError(
+            f"{where}: 'problem' is a {type(summary).__name__}, not a problem description"
+        )
+    try:
+        recipe = summary.get("robot_recipe")
+        if recipe is not None:
+            robot = robot_from_recipe(recipe)
+            saved = summary.get("fingerprint")
+            if saved != robot.fingerprint():
+                message = _changed_model_message(where, summary, robot)
+                urdf = str(recipe.get("urdf", "?"))
+                if not Path(urdf).is_file():
+                    message = message.replace(
+                        f"{where}: ", f"{where}: its URDF {urdf!r} no longer exists, and ", 1
+                    )
+                raise ProblemError(message)
+        else:
+            name, urdf = str(summary["robot"]), summary.get("urdf")
+            spec = urdf if urdf is not None and Path(str(urdf)).is_file() else name
+            if spec == name:
+                resolve_spec(name)  # a clear error for a name that is not a robot
+            robot = load_robot(spec, joints=summary.get("joints"))
+        keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R", "position_limits")
+        kwargs = {k: summary[k] for k in keys if k in summary}
+        if summary.get("velocity_limits") is not None:
+            kwargs["velocity_limits"] = [
+                np.inf if v is None else v for v in summary["velocity_limits"]
+            ]
+        problem = make_problem(
+            robot, summary["q0"], summary["q_end"], summary["duration"], **kwargs
+        )
+        if recipe is None:
+            warnings.warn(
+                f"{where}: saved without the robot's fingerprint (format 1): cannot check that "
+                f"{robot.urdf_path} is the model it was solved on, nor restore mass changes",
+                UserWarning,
+                stacklevel=2,
+            )
+        return problem
+    except KeyError as exc:
+        raise ProblemError(f"{where}: the problem description lacks {exc}") from None
+    except (TypeError, AttributeError, ValueError) as exc:
+        if isinstance(exc, (ProblemError, RobotError)):
+            raise
+        raise ProblemError(f"{where}: malformed problem description ({exc})") from None
+
+
+def _changed_model_message(where: str, summary: Mapping, robot: Robot) -> str:
+    """Why a rebuilt robot is refused: the first body whose mass changed, if any."""
+    saved = summary.get("body_masses") or {}
+    now = robot.body_masses()
+    what = "inertia, joint axis, placement or limits"
+    if isinstance(saved, Mapping):
+        for joint, m in saved.items():
+            if joint in now and not np.isclose(now[joint], m, rtol=1e-12, atol=0):
+                what = f"the body moved by joint {joint!r} is {now[joint]:g} kg, was {m:g} kg"
+                break
+    return (
+        f"{where}: the robot {robot.name!r} ({robot.urdf_path}) is not the model this was "
+        f"solved on ({what}): its URDF has changed since; solve again"
+    )

@@ -397,6 +397,34 @@ def _weight_matrix(w, ndx: int) -> np.ndarray:
     return 0.5 * (W + W.T)
 
 
+def _own_problem(result, problem) -> tuple[SolveResult, TransferProblem]:
+    """The result and the problem it solved; a second problem must be that same one.
+
+    Accepts the old argument order ``(problem, result)``.
+    """
+    if isinstance(result, TransferProblem) and isinstance(problem, SolveResult):
+        result, problem = problem, result
+    if not isinstance(result, SolveResult):
+        raise ProblemError(
+            f"design_regulator needs the SolveResult of a solve, got {type(result).__name__}"
+        )
+    own = result.problem
+    if problem is not None and not own.same_as(problem):
+        if not isinstance(problem, TransferProblem):
+            raise ProblemError(
+                f"design_regulator(result, problem): problem is a {type(problem).__name__}, "
+                "not a TransferProblem; leave it out, the result carries its problem"
+            )
+        differ = own.differences(problem)
+        raise ProblemError(
+            f"result was solved for robot {own.robot.name!r} with dt = {own.dt} s; the problem "
+            f"is robot {problem.robot.name!r} with dt = {problem.dt} s (they differ in "
+            f"{', '.join(differ)}): was the result solved for another problem? "
+            "design_regulator(result) uses the result's own problem"
+        )
+    return result, own
+
+
 def _check_result(problem: TransferProblem, result: SolveResult) -> None:
     N, nv, nx = problem.N, problem.robot.nv, problem.model.nx
     expected = {"x": (N + 1, nx), "u": (N, nv), "beta": (N, nv, 2 * nv), "t": (N + 1,)}
@@ -407,14 +435,6 @@ def _check_result(problem: TransferProblem, result: SolveResult) -> None:
                 f"result.{name} has shape {got}; the problem ({problem.robot.name!r}, N = {N}, "
                 f"nv = {nv}) needs {shape}: was the result solved for another problem?"
             )
-    s = result.problem
-    if s.get("robot") not in (None, problem.robot.name) or (
-        "dt" in s and not np.isclose(s["dt"], problem.dt)
-    ):
-        raise ProblemError(
-            f"result was solved for robot {s.get('robot')!r} with dt = {s.get('dt')} s; the "
-            f"problem is robot {problem.robot.name!r} with dt = {problem.dt} s"
-        )
     if not (np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.u))):
         raise ProblemError("result has non-finite states or torques; cannot design a regulator")
 
@@ -428,8 +448,8 @@ def _linearise(dm: DiscreteModel, xs: np.ndarray, us: np.ndarray) -> tuple[np.nd
 
 
 def design_regulator(
-    problem: TransferProblem,
     result: SolveResult,
+    problem: TransferProblem | None = None,
     *,
     terminal_weight: float | np.ndarray = DEFAULT_TERMINAL_WEIGHT,
     diagonal: bool = True,
@@ -440,8 +460,10 @@ def design_regulator(
     """Build the PD regulator of a solved transfer.
 
     Args:
-        problem: the transfer (its nominal robot, T, R and torque bounds).
-        result: the solve of ``problem``; its (x, u) is the reference.
+        result: a solve (`ddp_pin.solve` or `ddp_pin.load_result`): its (x, u) is the
+            reference, its ``problem`` the transfer (nominal robot, T, R, torque bounds).
+        problem: optional, for the old call ``design_regulator(problem, result)`` (either
+            order is accepted): it must be the result's own problem, else refused.
         terminal_weight: W of the Riccati design: a scalar (times I), a (2nv,) diagonal
             or a (2nv, 2nv) matrix, in the units of ``1/2 dx' W dx`` against ``1/2 u' R u``
             (W = 2 p I matches the paper's penalty p). Also sets the hold gains.
@@ -458,8 +480,8 @@ def design_regulator(
         The `Regulator`.
 
     Raises:
-        ProblemError: unknown ``gains``, a bad weight or horizon, or a result that does
-            not belong to ``problem``.
+        ProblemError: unknown ``gains``, a bad weight or horizon, or a ``problem`` that is
+            not the result's.
 
     Warns:
         RuntimeWarning: the hold gains do not stabilise the nominal model at the goal.
@@ -470,6 +492,7 @@ def design_regulator(
     """
     if gains not in GAIN_SOURCES:
         raise ProblemError(f"unknown gains {gains!r}; valid: {', '.join(GAIN_SOURCES)}")
+    result, problem = _own_problem(result, problem)
     _check_result(problem, result)
     dm = problem.model
     nv, N, ndx = dm.nv, problem.N, dm.ndx

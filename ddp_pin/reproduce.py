@@ -123,9 +123,28 @@ class Config:
     quick: bool = False
 
 
-#: the quick set: PNGs at low resolution too (rendering is most of its time).
-QUICK = Config(periods=(0.01, 0.05), settle=0.5, penalties=(1e3, 1e7), weights=(2e4, 2e7),
+#: the quick set: PNGs at low resolution too (rendering is most of its time). It keeps the
+#: full hold (`SETTLE`, ~1 s of its time): with less, the static-error and settling checks
+#: judge a transient, and ``reproduce --quick --strict`` could not tell a bug from it.
+QUICK = Config(periods=(0.01, 0.05), penalties=(1e3, 1e7), weights=(2e4, 2e7),
                dpi=40, quick=True)
+
+#: the paper's claims that this reproduction finds do not hold (beginnings of their check's
+#: claim; the report says why): a penalty of 10 .. 1000 leaves the arm far from its goal, the
+#: gains of a finite terminal weight are not close to linear (except the paper-like Kp of the
+#: Cartesian arm), and the multipliers only approach the bounds. Every other check is one
+#: that holds; `unexpected` lists the checks whose verdict differs from this.
+FINDINGS = (
+    "Section 2: the suggested penalties p = 10 .. 1000 reach the goal",
+    "Figs. 6-7 (Cartesian): Kp close to linear in tau, default W",
+    "Figs. 6-7 (Cartesian): Kv close to linear in tau, default W",
+    "Figs. 6-7 (Cartesian): Kv close to linear in tau, paper-like W",
+    "Figs. 13-14 (MA23): Kp close to linear in tau, default W",
+    "Figs. 13-14 (MA23): Kv close to linear in tau, default W",
+    "Figs. 13-14 (MA23): Kp close to linear in tau, paper-like W",
+    "Figs. 13-14 (MA23): Kv close to linear in tau, paper-like W",
+    "Paper method (p = ",  # the one check of the paper method's bounds
+)
 
 
 @dataclasses.dataclass
@@ -136,6 +155,19 @@ class Pair:
     problem: TransferProblem
     default: SolveResult
     paper: SolveResult
+
+
+def unexpected(checks: Sequence[dict]) -> list[dict]:
+    """The checks whose verdict is not the documented one (what ``--strict`` fails on).
+
+    Args:
+        checks: the list `reproduce` returns.
+
+    Returns:
+        Each check that does not hold although it is not one of `FINDINGS`, and each
+        finding that holds (the report's account of it would then be wrong), in order.
+    """
+    return [c for c in checks if c["holds"] == c["claim"].startswith(FINDINGS)]
 
 
 # --------------------------------------------------------------------------- measures
@@ -956,8 +988,9 @@ def reproduce(
 
     Args:
         out_dir: output folder (created).
-        quick: a reduced, fast set (two sampling periods, 0.5 s of hold, a two-point
-            sweep) that still writes every file.
+        quick: a reduced, fast set (two sampling periods, two penalties, a two-point
+            sweep, small PNGs) that still writes every file, and whose checks have the
+            full run's verdicts (`unexpected`).
         html: also write the meshcat playback pages (skipped with a note when
             ``ddp_pin.view`` or meshcat is unavailable).
         progress: called with one line per experiment (elapsed time); None for silence.

@@ -4,12 +4,35 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib.metadata
 import json
+import math
+import zipfile
+import zlib
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from .errors import DdpPinError
+from .errors import DdpPinError, ProblemError, RobotError
+from .problem import FORMAT_VERSION, ProblemSummary, TransferProblem, problem_from_summary
+
+#: The ddp-pin version written into results (the installed distribution's).
+try:
+    VERSION = importlib.metadata.version("ddp-pin")
+except importlib.metadata.PackageNotFoundError:  # pragma: no cover (run from a checkout)
+    VERSION = "unknown"
+
+#: A solve whose torques exceed the bounds by more than this, relative to the largest
+#: bound magnitude (at least 1 N or N m), is not converged. The default method clips to
+#: the box (violation 0 to rounding); the paper method's multipliers meet the bounds only
+#: in the limit: 5e-4 of the bound on its own Table 1 transfer (0.05 N at 100 N), which
+#: passes, against 6 % (3.6 N m at 60 N m) on the MA23 transfer of issue 11, which does not.
+BOUND_RTOL = 1e-3
+
+_ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
+_REQUIRED = ("problem", "method", *_ARRAYS, "cost", "terminal_error", "status", "message",
+             "iterations", "solve_time")
 
 
 class Status(str, enum.Enum):
@@ -63,8 +86,14 @@ class IterationRecord:
 class SolveResult:
     """A solved (or failed) transfer.
 
+    ``converged`` means inside the torque bounds (to `BOUND_RTOL`) as well as at the goal:
+    a result made with status converged whose torques leave the bounds gets status
+    stalled, and its message says by how much.
+
     Attributes:
-        problem: `TransferProblem.summary()` of the problem solved.
+        problem: the `TransferProblem` solved (same robot: URDF, locked joints, mass
+            changes). Given its `TransferProblem.summary()`, the problem it carries is
+            used; a summary read from a file is rebuilt (`problem_from_summary`).
         method: ``default`` or ``paper``.
         t: sampling instants [s], shape (N+1,).
         x: states (q, q'), shape (N+1, nq+nv).
@@ -85,7 +114,7 @@ class SolveResult:
             per bound, ``{limit, bound, value, knots, multiplier}``.
     """
 
-    problem: dict
+    problem: TransferProblem
     method: str
     t: np.ndarray
     x: np.ndarray
@@ -101,6 +130,26 @@ class SolveResult:
     terminal_multiplier: np.ndarray
     dual_residual: float = 0.0
     active_limits: list = dataclasses.field(default_factory=list)
+
+    def __post_init__(self):
+        if not isinstance(self.problem, TransferProblem):
+            if isinstance(self.problem, ProblemSummary) and self.problem.problem is not None:
+                self.problem = self.problem.problem
+            else:
+                self.problem = problem_from_summary(self.problem)
+        if not isinstance(self.status, Status):
+            self.status = Status(self.status)
+        if self.status is Status.CONVERGED and self.u.size:
+            scale = max(1.0, float(np.max(np.abs(np.concatenate(
+                [self.problem.u_min, self.problem.u_max])))))
+            viol = self.bound_violation
+            if not viol <= BOUND_RTOL * scale:
+                self.status = Status.STALLED
+                self.message = (
+                    f"stalled outside the bounds: torques exceed them by up to {viol:.3g} "
+                    f"(tolerance {BOUND_RTOL * scale:.3g}), so not converged although the "
+                    f"solver's stopping test was met ({self.message})"
+                )
 
     @property
     def converged(self) -> bool:
@@ -125,7 +174,11 @@ class SolveResult:
     @property
     def bound_violation(self) -> float:
         """Largest excess of a torque over its bounds (0 when inside)."""
-        lo, hi = np.asarray(self.problem["u_min"]), np.asarray(self.problem["u_max"])
+        lo, hi = self.problem.u_min, self.problem.u_max
+        if self.u.size == 0:
+            return 0.0
+        if np.isnan(self.u).any():
+            return math.inf
         return float(max(0.0, (self.u - hi).max(), (lo - self.u).max()))
 
     @property
@@ -135,8 +188,7 @@ class SolveResult:
         The paper's problem bounds the torques only; the joint ranges are checked at q0 and
         q_end, not along the way: this says whether the optimum leaves them.
         """
-        lo = np.asarray(self.problem.get("q_lower", []), float)
-        hi = np.asarray(self.problem.get("q_upper", []), float)
+        lo, hi = self.problem.robot.lower_limit, self.problem.robot.upper_limit
         if lo.size != self.q.shape[1]:
             return 0.0
         with np.errstate(invalid="ignore"):
@@ -145,9 +197,18 @@ class SolveResult:
         return float(max(0.0, over, under))
 
     def to_dict(self) -> dict:
-        """JSON-ready dictionary (arrays as nested lists)."""
-        return {
-            "problem": self.problem,
+        """JSON-ready dictionary (arrays as nested lists, NaN and inf as None).
+
+        Besides the result it holds ``format`` (the layout version), ``ddp_pin_version``
+        and, in ``problem``, the robot's recipe and fingerprint (`TransferProblem.summary`).
+        """
+        return self._to_dict(arrays=True)
+
+    def _to_dict(self, arrays: bool) -> dict:
+        d = {
+            "format": FORMAT_VERSION,
+            "ddp_pin_version": VERSION,
+            "problem": dict(self.problem.summary()),
             "method": self.method,
             "status": self.status.value,
             "message": self.message,
@@ -157,66 +218,194 @@ class SolveResult:
             "bound_violation": self.bound_violation,
             "position_limit_violation": self.position_limit_violation,
             "solve_time": self.solve_time,
-            "t": self.t.tolist(),
-            "x": self.x.tolist(),
-            "u": self.u.tolist(),
-            "alpha": self.alpha.tolist(),
-            "beta": self.beta.tolist(),
-            "terminal_multiplier": self.terminal_multiplier.tolist(),
             "active_limits": self.active_limits,
             "iterations": [dataclasses.asdict(r) for r in self.iterations],
         }
+        if arrays:
+            d.update({k: np.asarray(getattr(self, k), float).tolist() for k in _ARRAYS})
+        return _strict(d)
 
     def save(self, path: str | Path) -> Path:
-        """Write to ``.json`` or ``.npz`` (by the suffix); return the path."""
+        """Write to ``.json`` or ``.npz`` (by the suffix); return the path.
+
+        The JSON is strict (no NaN or Infinity tokens: `to_dict` writes them as null).
+
+        Raises:
+            DdpPinError: another suffix, or the file cannot be written (one line).
+        """
         path = Path(path)
-        if path.suffix == ".json":
-            path.write_text(json.dumps(self.to_dict(), indent=1))
-        elif path.suffix == ".npz":
-            d = self.to_dict()
-            arrays = {k: np.asarray(d.pop(k)) for k in ("t", "x", "u", "alpha", "beta",
-                                                      "terminal_multiplier")}
-            np.savez_compressed(path, meta=np.asarray(json.dumps(d)), **arrays)
-        else:
-            raise DdpPinError(f"cannot save to {str(path)!r}: use a .json or .npz file")
+        check_writable(path, (".json", ".npz"))
+        try:
+            if path.suffix == ".json":
+                path.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False))
+            else:
+                arrays = {k: np.asarray(getattr(self, k), float) for k in _ARRAYS}
+                meta = np.asarray(json.dumps(self._to_dict(arrays=False), allow_nan=False))
+                np.savez_compressed(path, meta=meta, **arrays)
+        except OSError as exc:
+            raise DdpPinError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> SolveResult:
-        """Read a result written by `save`."""
+        """Read a result written by `save`; its ``problem`` is rebuilt (`load_result`)."""
         path = Path(path)
+        if path.is_dir():
+            raise DdpPinError(f"result file {str(path)!r} is a directory")
         if not path.is_file():
             raise DdpPinError(f"result file {str(path)!r} does not exist")
-        if path.suffix == ".json":
-            try:
-                d = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise DdpPinError(f"{path}: not a ddp-pin result ({exc})") from None
-        elif path.suffix == ".npz":
-            with np.load(path) as z:
-                d = json.loads(str(z["meta"]))
-                for k in ("t", "x", "u", "alpha", "beta", "terminal_multiplier"):
-                    d[k] = z[k]
-        else:
+        if path.suffix not in (".json", ".npz"):
             raise DdpPinError(f"cannot load {str(path)!r}: use a .json or .npz file")
+        d = _read(path)
+        missing = [k for k in _REQUIRED if k not in d]
+        if missing:
+            raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {missing[0]!r})")
+        fmt = d.get("format", 1)
+        if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt > FORMAT_VERSION:
+            raise DdpPinError(
+                f"{path}: result format {fmt!r} (ddp-pin {d.get('ddp_pin_version', '?')}) is "
+                f"newer than this ddp-pin {VERSION} reads (format <= {FORMAT_VERSION})"
+            )
+        try:
+            problem = problem_from_summary(d["problem"], where=str(path))
+        except KeyError:
+            raise DdpPinError(f"{path}: not a ddp-pin result (no 'problem')") from None
+        except RobotError as exc:
+            raise DdpPinError(f"{path}: cannot rebuild its robot: {exc}") from None
         try:
             return cls(
-                problem=d["problem"],
+                problem=problem,
                 method=d["method"],
                 t=np.asarray(d["t"], float),
                 x=np.asarray(d["x"], float),
                 u=np.asarray(d["u"], float),
                 alpha=np.asarray(d["alpha"], float),
                 beta=np.asarray(d["beta"], float),
-                cost=float(d["cost"]),
-                terminal_error=float(d["terminal_error"]),
+                cost=_float(d["cost"]),
+                terminal_error=_float(d["terminal_error"]),
                 status=Status(d["status"]),
                 message=d["message"],
-                iterations=[IterationRecord(**r) for r in d["iterations"]],
-                solve_time=float(d["solve_time"]),
+                iterations=[_record(r) for r in d["iterations"]],
+                solve_time=_float(d["solve_time"]),
                 terminal_multiplier=np.asarray(d["terminal_multiplier"], float),
-                dual_residual=float(d.get("dual_residual", 0.0)),
+                dual_residual=_float(d.get("dual_residual", 0.0)),
                 active_limits=list(d.get("active_limits", [])),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except ProblemError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {exc})") from None
+
+
+def load_result(path: str | Path) -> SolveResult:
+    """Read a result written by `SolveResult.save`, with the problem it solved.
+
+    Its ``problem`` is a `TransferProblem` on the same robot: the saved URDF path first
+    (not a bundled robot of the same name), the same locked joints and every mass change
+    (`ddp_pin.robot.robot_from_recipe`). The rebuilt model must have the fingerprint
+    saved with the result.
+
+    Args:
+        path: a ``.json`` or ``.npz`` file.
+
+    Returns:
+        The `SolveResult`.
+
+    Raises:
+        DdpPinError: a missing, unreadable or foreign file (one line).
+        ProblemError: the robot's URDF has changed since the solve (its fingerprint
+            differs), or the saved problem is malformed.
+    """
+    return SolveResult.load(path)
+
+
+def check_writable(path: Path, suffixes: tuple[str, ...]) -> None:
+    """Refuse, before any work, a file path that cannot be written.
+
+    Raises:
+        DdpPinError: a suffix not in ``suffixes``, a directory, a missing folder, a
+            folder that is a file, or a folder without write permission.
+    """
+    import os
+
+    path = Path(path)
+    if path.is_dir():
+        raise DdpPinError(f"cannot write {str(path)!r}: it is a directory; give a file name")
+    if path.suffix not in suffixes:
+        raise DdpPinError(f"cannot write {str(path)!r}: use a {' or '.join(suffixes)} file")
+    parent = path.parent
+    for p in (parent, *parent.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise DdpPinError(f"cannot write {str(path)!r}: {str(p)!r} is a file, not a folder")
+            break
+    if not parent.is_dir():
+        raise DdpPinError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise DdpPinError(f"cannot write {str(path)!r}: permission denied")
+
+
+def _read(path: Path) -> dict:
+    """The saved dict of a result file, arrays included; one-line errors for foreign files."""
+    foreign = f"{path}: not a ddp-pin result"
+    if path.suffix == ".json":
+        try:
+            d = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise DdpPinError(f"{foreign} ({_first_line(exc)})") from None
+        if not isinstance(d, dict):
+            raise DdpPinError(f"{foreign} (a JSON {type(d).__name__}, not an object)")
+        return d
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise DdpPinError(f"{foreign} (a single array, not an .npz archive)")
+        with z:
+            missing = [k for k in ("meta", *_ARRAYS) if k not in z.files]
+            if missing:
+                raise DdpPinError(f"{foreign} (the archive lacks {', '.join(missing)})")
+            d = json.loads(str(z["meta"]))
+            if not isinstance(d, dict):
+                raise DdpPinError(f"{foreign} (its meta is not a JSON object)")
+            for k in _ARRAYS:
+                d[k] = z[k]
+    except DdpPinError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError) as exc:
+        raise DdpPinError(f"{foreign} ({_first_line(exc)})") from None
+    return d
+
+
+def _float(v) -> float:
+    """A saved float: null (a NaN or inf written as strict JSON) reads as NaN."""
+    return math.nan if v is None else float(v)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _record(r: Mapping) -> IterationRecord:
+    """An `IterationRecord` from its saved dict (null floats back to NaN)."""
+    return IterationRecord(**{k: (math.nan if v is None else v) for k, v in r.items()})
+
+
+def _strict(obj):
+    """``obj`` with every non-finite float replaced by None (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _strict(obj.tolist())
+    if isinstance(obj, np.floating):
+        return _strict(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+strict_json_ready = _strict

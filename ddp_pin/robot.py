@@ -72,6 +72,11 @@ class Robot:
         package_dirs: folders used to resolve ``package://`` paths.
         joint_names: the controlled joints, in the order of ``q`` and ``u``.
         tool_frame: name of the frame taken as the tool (the last frame of the chain).
+        locked_configuration: the full configuration of the unreduced model the locked
+            joints were fixed at, shape (nq_full,); None when no joint is locked.
+        edits: the mass changes made since loading, in order (`with_body_mass`,
+            `with_payload`), as JSON-ready dicts; `recipe` and `robot_from_recipe` replay
+            them.
     """
 
     name: str
@@ -81,6 +86,8 @@ class Robot:
     package_dirs: tuple[Path, ...]
     joint_names: tuple[str, ...]
     tool_frame: str
+    locked_configuration: tuple[float, ...] | None = None
+    edits: tuple[dict, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -141,13 +148,16 @@ class Robot:
         of 2, 4 or 6 kg.
         """
         jid = self._joint_id(joint)
-        if not mass > 0:
+        if isinstance(mass, bool) or not isinstance(mass, (int, float, np.integer, np.floating)):
+            raise RobotError(f"mass for joint {joint!r} must be a number [kg], got {mass!r}")
+        if not (mass > 0 and np.isfinite(mass)):
             raise RobotError(f"mass for joint {joint!r} must be > 0 kg, got {mass}")
         model = self.model.copy()
         old = model.inertias[jid]
         ratio = mass / old.mass
         model.inertias[jid] = pin.Inertia(mass, old.lever.copy(), old.inertia * ratio)
-        return dataclasses.replace(self, model=model)
+        edit = {"kind": "body_mass", "joint": joint, "mass": float(mass)}
+        return dataclasses.replace(self, model=model, edits=self.edits + (edit,))
 
     def with_body_scaled(self, joint: str, factor: float) -> Robot:
         """A copy whose body moved by ``joint`` has mass and inertia times ``factor``."""
@@ -162,6 +172,10 @@ class Robot:
             frame: frame where the payload sits; default the tool frame.
         """
         frame = frame or self.tool_frame
+        if isinstance(mass, bool) or not isinstance(mass, (int, float, np.integer, np.floating)):
+            raise RobotError(f"payload mass must be a number [kg], got {mass!r}")
+        if not np.isfinite(mass):
+            raise RobotError(f"payload mass must be finite [kg], got {mass}")
         if not self.model.existFrame(frame):
             raise RobotError(f"unknown frame {frame!r} for payload on {self.name!r}")
         f = self.model.frames[self.model.getFrameId(frame)]
@@ -176,7 +190,134 @@ class Robot:
                 f"{total.mass:.3g} kg; it must stay > 0"
             )
         model.inertias[jid] = total
-        return dataclasses.replace(self, model=model)
+        edit = {"kind": "payload", "mass": float(mass), "frame": frame}
+        return dataclasses.replace(self, model=model, edits=self.edits + (edit,))
+
+    # ------------------------------------------------------------- continuous joints
+    def continuous_joints(self) -> tuple[str, ...]:
+        """The continuous (unbounded revolute) joints: nq = 2 (cos, sin), nv = 1 each."""
+        m = self.model
+        return tuple(
+            m.names[i] for i in range(1, m.njoints) if m.joints[i].nq == 2 and m.joints[i].nv == 1
+        )
+
+    def q_from_angles(self, angles, name: str = "q") -> np.ndarray:
+        """Pinocchio's configuration (nq,) from one value per joint (nv,) [m or rad].
+
+        A continuous joint's angle theta becomes its (cos theta, sin theta) pair; the other
+        joints' values are copied. ``angles`` of size nq (already in Pinocchio's form) is
+        accepted too when every (cos, sin) pair is a unit vector, to 1e-9.
+
+        Raises:
+            RobotError: wrong size, non-finite values, or a (cos, sin) pair off the unit
+                circle.
+        """
+        a = np.atleast_1d(np.asarray(angles, dtype=float)).ravel()
+        m = self.model
+        if not np.all(np.isfinite(a)):
+            raise RobotError(f"{name} = {a.tolist()} has non-finite entries")
+        if a.size == self.nq:
+            for jid in range(1, m.njoints):
+                j = m.joints[jid]
+                if j.nq == 2 and j.nv == 1:
+                    c, s = a[j.idx_q], a[j.idx_q + 1]
+                    if abs(np.hypot(c, s) - 1.0) > 1e-9:
+                        raise RobotError(
+                            f"{name}[{j.idx_q}:{j.idx_q + 2}] = ({c:g}, {s:g}) for continuous "
+                            f"joint {m.names[jid]!r} is not a unit (cos, sin) pair (norm "
+                            f"{np.hypot(c, s):.6g}); give one angle per continuous joint "
+                            f"({self.nv} values) instead"
+                        )
+            return a.copy()
+        if a.size != self.nv:
+            cont = self.continuous_joints()
+            extra = (
+                f" or {self.nq} in Pinocchio's form ((cos, sin) for {list(cont)})" if cont else ""
+            )
+            raise RobotError(
+                f"{name} has {a.size} entries {a.tolist()}; expected {self.nv}, one per joint "
+                f"of {', '.join(self.joint_names)}{extra}"
+            )
+        q = np.empty(self.nq)
+        for jid in range(1, m.njoints):
+            j = m.joints[jid]
+            v = a[j.idx_v : j.idx_v + j.nv]
+            if j.nq == 2 and j.nv == 1:
+                q[j.idx_q : j.idx_q + 2] = np.cos(v[0]), np.sin(v[0])
+            else:
+                q[j.idx_q : j.idx_q + j.nq] = v
+        return q
+
+    def angles_from_q(self, q) -> np.ndarray:
+        """One value per joint (nv,) from Pinocchio's configuration (nq,).
+
+        The inverse of `q_from_angles`: each continuous joint's angle is
+        atan2(sin, cos), in (-pi, pi].
+        """
+        q = np.asarray(q, dtype=float).ravel()
+        m = self.model
+        out = np.empty(self.nv)
+        for jid in range(1, m.njoints):
+            j = m.joints[jid]
+            if j.nq == 2 and j.nv == 1:
+                out[j.idx_v] = np.arctan2(q[j.idx_q + 1], q[j.idx_q])
+            else:
+                out[j.idx_v : j.idx_v + j.nv] = q[j.idx_q : j.idx_q + j.nq]
+        return out
+
+    # ------------------------------------------------------------------ provenance
+    def recipe(self) -> dict:
+        """How to build this robot again (JSON-ready): `robot_from_recipe` replays it.
+
+        ``{name, urdf, joints, locked_configuration, edits}``: the URDF path, the
+        controlled joints and the full configuration of the locked ones (None when none
+        is locked), and the mass changes in order.
+        """
+        locked = self.locked_configuration
+        return {
+            "name": self.name,
+            "urdf": str(self.urdf_path),
+            "joints": list(self.joint_names) if locked is not None else None,
+            "locked_configuration": None if locked is None else [float(v) for v in locked],
+            "edits": [dict(e) for e in self.edits],
+        }
+
+    def body_masses(self) -> dict[str, float]:
+        """Mass of the body moved by each joint [kg] (what is locked to it included)."""
+        m = self.model
+        return {m.names[i]: float(m.inertias[i].mass) for i in range(1, m.njoints)}
+
+    def fingerprint(self) -> str:
+        """A SHA-256 of the dynamic model, as a hex string.
+
+        It covers every body's mass, centre of mass and inertia, every joint's type, axis
+        (motion subspace), placement and limits, and gravity.
+
+        Two robots with the same fingerprint have the same dynamics to 12 significant
+        digits; a result stores it to detect a URDF changed since the solve.
+        """
+        import hashlib
+
+        m = self.model
+        parts: list[np.ndarray | str] = [np.asarray(m.gravity.vector)]
+        q = pin.neutral(m)
+        for i in range(1, m.njoints):
+            j = m.joints[i]
+            jd = j.createData()
+            j.calc(jd, q)
+            inertia = m.inertias[i]
+            parts += [
+                m.names[i], j.shortname(), np.asarray(jd.S), m.jointPlacements[i].homogeneous,
+                np.array([inertia.mass]), np.asarray(inertia.lever), np.asarray(inertia.inertia),
+            ]
+        parts += [self.lower_limit, self.upper_limit, self.velocity_limit, self.effort_limit]
+        h = hashlib.sha256()
+        for part in parts:
+            if isinstance(part, str):
+                h.update(part.encode() + b"\0")
+            else:
+                h.update(" ".join(f"{v:.12g}" for v in np.ravel(part) + 0.0).encode() + b"\0")
+        return h.hexdigest()
 
     def _joint_id(self, joint: str) -> int:
         if not self.model.existJointName(joint):
@@ -660,12 +801,14 @@ def load_robot(
                 "supported, so they and the joints they mimic are locked, which leaves no "
                 f"joint to control (movable joints: {all_joints})"
             )
+    locked_q = None
     if joints is not None:
-        q_ref = _locked_configuration(model, name, locked_configuration)
+        q_ref = _locked_configuration(model, name, locked_configuration, joints)
         _place_mimic_joints(model, name, q_ref, mimic, locked_configuration)
         lock = [model.getJointId(j) for j in all_joints if j not in joints]
         if lock:
             model, visual = pin.buildReducedModel(model, visual, lock, q_ref)
+            locked_q = tuple(float(v) for v in q_ref)
     elif locked_configuration is not None:
         raise RobotError("locked_configuration given without joints: nothing is locked")
     tool = _tool_frame(model)
@@ -677,7 +820,60 @@ def load_robot(
         package_dirs=tuple(package_dirs),
         joint_names=tuple(model.names[i] for i in range(1, model.njoints)),
         tool_frame=tool,
+        locked_configuration=locked_q,
     )
+
+
+def robot_from_recipe(recipe: Mapping) -> Robot:
+    """The robot a `Robot.recipe` describes: its URDF, locked joints and mass changes.
+
+    The saved URDF path comes first: a user's ``.../ma23.urdf`` is loaded from that path,
+    not as the bundled ``ma23``. A known name is used instead when it names that same file
+    (example-robot-data needs its package folders) or when the path no longer exists (a
+    result moved to another machine); the caller checks the fingerprint.
+
+    Raises:
+        RobotError: the recipe is malformed, or neither the path nor the name loads.
+    """
+    if not isinstance(recipe, Mapping):
+        raise RobotError(f"robot recipe must be a mapping, got {type(recipe).__name__}")
+    try:
+        name, urdf = str(recipe["name"]), Path(str(recipe["urdf"]))
+        joints = recipe.get("joints")
+        locked = recipe.get("locked_configuration")
+        edits = list(recipe.get("edits") or [])
+    except (KeyError, TypeError) as exc:
+        raise RobotError(f"robot recipe lacks or mangles {exc}") from None
+    spec: str | Path = urdf
+    if name in known_robot_names():
+        try:
+            _, named_path, _ = resolve_spec(name)
+        except RobotError:
+            named_path = None
+        if named_path is not None and (
+            not urdf.is_file() or named_path.resolve() == urdf.resolve()
+        ):
+            spec = name
+    if spec == urdf and not urdf.is_file():
+        raise RobotError(
+            f"the URDF {str(urdf)!r} of robot {name!r} no longer exists (moved or deleted)"
+        )
+    robot = load_robot(
+        spec,
+        joints=None if joints is None else [str(j) for j in joints],
+        locked_configuration=None if locked is None else np.asarray(locked, dtype=float),
+    )
+    for e in edits:
+        if not isinstance(e, Mapping):
+            raise RobotError(f"robot recipe has a bad mass change {e!r}")
+        kind = e.get("kind")
+        if kind == "body_mass":
+            robot = robot.with_body_mass(str(e["joint"]), float(e["mass"]))
+        elif kind == "payload":
+            robot = robot.with_payload(float(e["mass"]), frame=str(e["frame"]))
+        else:
+            raise RobotError(f"robot recipe has an unknown change {kind!r} (body_mass, payload)")
+    return robot
 
 
 def _check_joint_list(
@@ -750,29 +946,84 @@ def _place_mimic_joints(
 
 
 def _locked_configuration(
-    model: pin.Model, name: str, locked: Mapping[str, float] | np.ndarray | None
+    model: pin.Model,
+    name: str,
+    locked: Mapping[str, float] | np.ndarray | None,
+    controlled: Sequence[str] = (),
 ) -> np.ndarray:
+    """The full configuration the locked joints are fixed at, checked.
+
+    A mapping gives one value per one-dof joint, or an angle [rad] for a continuous joint;
+    a vector is a full configuration (nq_full,), (cos, sin) for continuous joints. Each
+    locked joint's value must be finite, inside its URDF limits (when it has some), and a
+    continuous joint's pair a unit vector.
+    """
     q = pin.neutral(model)
     if locked is None:
         return q
     if isinstance(locked, Mapping):
         for jname, value in locked.items():
-            if not model.existJointName(jname):
+            if not isinstance(jname, str) or not model.existJointName(jname):
                 raise RobotError(f"locked_configuration names unknown joint {jname!r} on {name!r}")
             j = model.joints[model.getJointId(jname)]
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise RobotError(
+                    f"locked_configuration for {jname!r} is {value!r}; give a number"
+                ) from None
+            if j.nq == 2 and j.nv == 1:  # continuous: an angle
+                if not np.isfinite(v):
+                    raise RobotError(
+                        f"locked_configuration for {jname!r} is {v:g}; give a finite angle [rad]"
+                    )
+                q[j.idx_q : j.idx_q + 2] = np.cos(v), np.sin(v)
+                continue
             if j.nq != 1:
                 raise RobotError(
                     f"locked_configuration for {jname!r}: joint has nq={j.nq}; pass a full "
                     "configuration vector instead"
                 )
-            q[j.idx_q] = float(value)
-        return q
-    arr = np.asarray(locked, dtype=float).ravel()
-    if arr.shape != (model.nq,):
-        raise RobotError(
-            f"locked_configuration has {arr.size} entries; {name!r} needs nq={model.nq}"
-        )
-    return arr
+            q[j.idx_q] = v
+    else:
+        try:
+            arr = np.asarray(locked, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise RobotError(
+                f"locked_configuration must be numbers or a mapping joint -> value, got "
+                f"{locked!r}"
+            ) from None
+        if arr.shape != (model.nq,):
+            raise RobotError(
+                f"locked_configuration has {arr.size} entries; {name!r} needs nq={model.nq}"
+            )
+        q = arr.copy()
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    for jid in range(1, model.njoints):
+        jname = model.names[jid]
+        if jname in controlled:
+            continue
+        j = model.joints[jid]
+        vals = q[j.idx_q : j.idx_q + j.nq]
+        if not np.all(np.isfinite(vals)):
+            raise RobotError(
+                f"locked_configuration puts joint {jname!r} at {_fmt(vals)}; give a finite value"
+            )
+        if j.nq == 2 and j.nv == 1:
+            if abs(np.hypot(*vals) - 1.0) > 1e-9:
+                raise RobotError(
+                    f"locked_configuration puts continuous joint {jname!r} at (cos, sin) = "
+                    f"({_fmt(vals)}), not a unit vector"
+                )
+            continue
+        for k in range(j.nq):
+            a, b, v = lo[j.idx_q + k], hi[j.idx_q + k], vals[k]
+            if np.isfinite(a) and np.isfinite(b) and a < b and not a - 1e-12 <= v <= b + 1e-12:
+                raise RobotError(
+                    f"locked_configuration puts joint {jname!r} at {v:g}, outside its limits "
+                    f"[{a:g}, {b:g}]"
+                )
+    return q
 
 
 def _tool_frame(model: pin.Model) -> str:

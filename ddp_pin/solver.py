@@ -923,7 +923,11 @@ class _BoxDdpSolver(_SolverBase):
         g, u = _core.projected_gradient(
             w.nom.Fx, w.nom.Fu, w.nom.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
         )
-        return float(g / max(u, np.finfo(float).tiny))
+        # torques all ~0 (a move without gravity that needs none): measure against the
+        # bounds instead, so the ratio stays finite and unit-free
+        span = float(np.abs(p.u_max - p.u_min).max())
+        with np.errstate(over="ignore"):
+            return float(g / max(u, 1e-9 * span, np.finfo(float).tiny))
 
     def least_squares_multiplier(self, Winv: np.ndarray) -> np.ndarray:
         """The terminal multiplier that best explains the nominal torques as optimal.
@@ -959,15 +963,26 @@ class _BoxDdpSolver(_SolverBase):
         J = self.terminal_jacobian(self.w.nom.xs[-1])
         if J is not None:
             W = J @ W @ J.T
+        floor = np.diag(self.error_floor())
+        if not np.all(np.isfinite(W)):
+            # a long horizon on an arm that gravity destabilises: the transition matrices
+            # overflow (Panda over 40 s: e^260); the floor alone measures the error then
+            return floor
         d = np.sqrt(np.maximum(np.diag(W), 0.0))
         # a direction the torques cannot move in N steps (a position after one explicit
         # Euler step) has d = 0: floor it so that W^-1 stays finite (very stiff, as it is)
         d = np.maximum(d, 1e-7 * max(d.max(), np.finfo(float).tiny))
-        Ws = W / np.outer(d, d)
-        lam, V = np.linalg.eigh(0.5 * (Ws + Ws.T))
-        lam = np.maximum(lam, 1e-14 * max(lam.max(), np.finfo(float).tiny))
-        Winv = (V / lam) @ V.T / np.outer(d, d)
-        return 0.5 * (Winv + Winv.T) + np.diag(self.error_floor())
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            Ws = W / np.outer(d, d)
+            try:
+                lam, V = np.linalg.eigh(0.5 * (Ws + Ws.T))
+            except np.linalg.LinAlgError:
+                return floor
+            lam = np.maximum(lam, 1e-14 * max(lam.max(), np.finfo(float).tiny))
+            Winv = (V / lam) @ V.T / np.outer(d, d)
+        if not np.all(np.isfinite(Winv)):
+            return floor
+        return 0.5 * (Winv + Winv.T) + floor
 
     def move_scale(self) -> float:
         """Largest displacement of the transfer [m or rad] (1 for a pure velocity change)."""

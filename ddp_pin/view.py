@@ -755,7 +755,14 @@ class MeshcatServer:
         Args:
             port: web port; default the first free one from 7000.
             timeout: how long to wait for the server to start or to answer [s].
+
+        Raises:
+            ViewError: a port that is not an integer in 1..65535.
         """
+        if port is not None and (
+            isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535
+        ):
+            raise ViewError(f"port {port!r} is not a TCP port: give an integer in 1..65535")
         self.port = port
         self.timeout = timeout
         self.url: str | None = None
@@ -943,10 +950,11 @@ def play(
     This is what ``ddp-pin play`` calls.
 
     Args:
-        source: tracks (a `Track` or a sequence of them), or a nominal trajectory (an
-            object with ``.t`` and ``.q`` such as a `SolveResult`, or a (t, q) pair),
-            which then needs `robot`.
-        robot: the robot of a nominal trajectory.
+        source: tracks (a `Track` or a sequence of them), or a nominal trajectory: a
+            `SolveResult` (its problem's robot is used), or an object with ``.t`` and
+            ``.q`` or a (t, q) pair, which then needs `robot`.
+        robot: the robot of a nominal trajectory; for a `SolveResult` leave it out (one
+            that is not the result's robot is refused).
         perturbed: label -> trajectory of perturbed runs, with a nominal trajectory (see
             `make_tracks`).
         html: write a self-contained page here and return its path; default serve.
@@ -961,6 +969,15 @@ def play(
     elif isinstance(source, Sequence) and source and all(isinstance(s, Track) for s in source):
         tracks = list(source)
     else:
+        own = getattr(getattr(source, "problem", None), "robot", None)
+        if isinstance(own, Robot):
+            if robot is not None and robot is not own and robot.fingerprint() != own.fingerprint():
+                raise ViewError(
+                    f"play(result, robot=...): the result was solved on {own.name!r} "
+                    f"({own.urdf_path}), another model than robot {robot.name!r}; leave robot "
+                    "out"
+                )
+            robot = own
         if robot is None:
             raise ViewError("play(trajectory) needs robot=: the robot the trajectory is for")
         tracks = make_tracks(robot, source, perturbed)
@@ -999,10 +1016,9 @@ def perturbed_robots(robot: Robot, loads: Sequence[float] | None = None) -> dict
 
 
 def closed_loop_tracks(
-    problem,
     result,
     loads: Sequence[float] | None = None,
-    *,
+    *args,
     settle_time: float = 0.5,
 ) -> list[Track]:
     """Tracks of the optimum and of the regulated robots under mis-estimated loads.
@@ -1012,19 +1028,26 @@ def closed_loop_tracks(
     the transfer and ``settle_time`` of hold; the nominal optimum then holds its goal.
 
     Args:
-        problem: the `TransferProblem` solved.
-        result: its `SolveResult`.
+        result: the `SolveResult` (its ``problem`` gives the robot). The old call
+            ``closed_loop_tracks(problem, result, loads)`` still works; that problem must
+            be the result's own.
         loads: see `perturbed_robots`.
+        *args: the loads, in the old call.
         settle_time: hold time after the transfer [s].
     """
     import warnings
 
     from .regulator import design_regulator
+    from .result import SolveResult
     from .simulate import simulate_closed_loop
 
+    given = None
+    if not isinstance(result, SolveResult) and isinstance(loads, SolveResult):
+        given, result, loads = result, loads, (args[0] if args else None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an unstable hold shows in the view
-        regulator = design_regulator(problem, result)
+        regulator = design_regulator(result, given)
+    problem = result.problem
     runs = {
         label: simulate_closed_loop(regulator, real, settle_time=settle_time)
         for label, real in perturbed_robots(problem.robot, loads).items()

@@ -84,3 +84,32 @@ def test_limits_on_the_command_line(tmp_path, capsys):
     out2 = tmp_path / "free.json"
     assert main(["solve", *SMALL, "--quiet", "--ignore-position-limits", "--out", str(out2)]) == 0
     assert json.loads(out2.read_text())["problem"]["position_limits"] is False
+
+
+def test_version_and_python_m(capsys):
+    import subprocess
+    import sys
+
+    import ddp_pin
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"ddp-pin {ddp_pin.__version__}"
+    out = subprocess.run([sys.executable, "-m", "ddp_pin", "--version"], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == f"ddp-pin {ddp_pin.__version__}"
+
+
+def test_q_end_is_the_name_and_qf_its_alias(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    common = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--duration", "0.4", "--quiet"]
+    assert main([*common, "--q-end", "0.5", "0.5", "0.5", "--out", str(a)]) == 0
+    assert main([*common, "--qf", "0.5", "0.5", "0.5", "--out", str(b)]) == 0
+    assert json.loads(a.read_text())["cost"] == json.loads(b.read_text())["cost"]
+
+
+def test_simulation_error_is_a_ddp_pin_error():
+    from ddp_pin import DdpPinError, SimulationError
+
+    assert issubclass(SimulationError, DdpPinError) and issubclass(SimulationError, RuntimeError)

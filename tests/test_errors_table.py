@@ -129,10 +129,12 @@ ROWS = {
         lambda c: load_robot("cartesian", joints=["x", "y"], locked_configuration=[0.1, 0.2]),
         RobotError, r"locked_configuration has 2 entries; 'cartesian' needs nq=3",
     ),
-    "locked-continuous-by-name": (
+    # a continuous joint locked by name takes an angle (issue 11 item 7); a full
+    # configuration must hold a unit (cos, sin) pair
+    "locked-continuous-not-unit": (
         lambda c: load_robot("double_pendulum_continuous", joints=["joint1"],
-                             locked_configuration={"joint2": 0.3}),
-        RobotError, r"locked_configuration for 'joint2': joint has nq=2",
+                             locked_configuration=[1.0, 0.0, 0.3, 0.3]),
+        RobotError, r"continuous joint 'joint2' at \(cos, sin\) = \(0\.3, 0\.3\), not a unit",
     ),
     # Robot copies
     "body-mass-unknown-joint": (
@@ -163,7 +165,7 @@ ROWS = {
     # SolveResult files
     "save-bad-suffix": (
         lambda c: c.result.save(c.tmp / "r.txt"),
-        DdpPinError, r"cannot save to '.*r\.txt': use a \.json or \.npz file",
+        DdpPinError, r"cannot write '.*r\.txt': use a \.json or \.npz file",
     ),
     "load-bad-suffix": (
         lambda c: SolveResult.load(c.file("r.csv", "1,2\n")),
@@ -192,7 +194,7 @@ ROWS = {
     ),
     "regulator-result-of-another-robot": (
         lambda c: design_regulator(c.problem, dataclasses.replace(
-            c.result, problem={**c.result.problem, "robot": "ma23"})),
+            c.result, problem=make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4))),
         ProblemError, r"result was solved for robot 'ma23' with dt = 0\.01 s; the problem is "
         r"robot 'cartesian'",
     ),

@@ -1,11 +1,17 @@
 """The walkthrough notebooks: stored without outputs, and run top to bottom without error.
 
+Each notebook checks its own key numbers in ``assert`` cells (the closed-form L, the static
+errors against their formula, the bounds), so running it is a test of what it shows. There
+is no limit on a notebook's wall-clock time (a busy machine is not a bug); a cell that hangs
+is stopped by `CELL_TIMEOUT`.
+
 Decision: notebooks are stored *without* outputs (small, reviewable diffs; no stale numbers
 or multi-megabyte playbacks in the repository). `test_stored_without_outputs` enforces it;
 `test_runs` executes each notebook headless in a temporary copy, so nothing is written back.
 To read a notebook with its figures, run it (Jupyter, or ``jupyter nbconvert --execute``).
 """
 
+import ast
 import json
 import shutil
 import time
@@ -18,8 +24,6 @@ NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 EXPECTED = ("01_paper_cartesian.ipynb", "02_ma23.ipynb", "03_your_robot.ipynb")
 #: seconds a single cell may take (the longest measured is a few seconds on 2 busy cores).
 CELL_TIMEOUT = 180
-#: seconds a whole notebook may take (each measured at 10-35 s on 2 busy cores).
-NOTEBOOK_BUDGET = 300
 
 
 def _ids(paths):
@@ -50,6 +54,20 @@ def test_stored_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_checks_its_numbers(path):
+    """At least two cells assert on the notebook's results (not only print them)."""
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    checking = 0
+    for c in nb["cells"]:
+        if c["cell_type"] != "code":
+            continue
+        source = "\n".join(line for line in "".join(c["source"]).splitlines()
+                           if not line.startswith("%"))  # IPython magics are not Python
+        checking += any(isinstance(n, ast.Assert) for n in ast.walk(ast.parse(source)))
+    assert checking >= 2, f"{path.name}: {checking} cells with an assert"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
 def test_runs(path, tmp_path, monkeypatch):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
@@ -69,11 +87,7 @@ def test_runs(path, tmp_path, monkeypatch):
         allow_errors=False,
         resources={"metadata": {"path": str(tmp_path)}},
     )
-    start = time.perf_counter()
-    client.execute()  # raises CellExecutionError on the first failing cell
-    elapsed = time.perf_counter() - start
-
-    assert elapsed < NOTEBOOK_BUDGET, f"{path.name} took {elapsed:.0f} s"
+    client.execute()  # raises CellExecutionError on the first failing cell (an assert too)
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.output_type == "error"]
     assert not errors

@@ -102,3 +102,90 @@ def test_panels_compose(cart_case):
     plots.plot_joint(res, 2, "torque", ax=axes[1])
     assert len(fig.axes) == 2 and axes[1].get_ylabel().endswith("[N]")
     plots.plt.close(fig)
+
+
+# ----------------------------------------------------------------- the data of the lines
+@pytest.mark.parametrize("joint", [0, 2])
+def test_joint_lines_carry_the_trajectory_data(cart_case, joint):
+    """Each line is the data it is labelled with: q_j, q'_j, and u_j held over each period.
+
+    The expected arrays are read from the result's state x = (q, q') directly; position
+    and velocity, or two joints, swapped in `plot_joint` make these differ (q_z runs 0.1 ->
+    0.5 m, q'_z starts and ends at 0). Equality is exact: the data is copied, not computed.
+    """
+    _, res, _, run = cart_case
+    expected = {
+        "position": (res.t, res.x[:, joint], run.x[:, joint]),
+        "velocity": (res.t, res.x[:, 3 + joint], run.x[:, 3 + joint]),
+        "torque": (res.t, np.append(res.u[:, joint], res.u[-1, joint]),
+                   np.append(run.u[:, joint], run.u[-1, joint])),
+    }
+    for quantity, (t, y_res, y_run) in expected.items():
+        fig = plots.plot_joint({"optimum": res, "6 kg": run}, joint, quantity)
+        lines = fig.axes[0].get_lines()
+        np.testing.assert_array_equal(lines[0].get_xdata(), t)
+        np.testing.assert_array_equal(lines[0].get_ydata(), y_res)
+        np.testing.assert_array_equal(lines[1].get_xdata(), run.t[: len(y_run)])
+        np.testing.assert_array_equal(lines[1].get_ydata(), y_run)
+        if quantity == "torque":
+            assert lines[0].get_drawstyle() == "steps-post"
+        plots.plt.close(fig)
+    fig = plots.plot_joint(res, joint, "position", t_max=0.2)
+    line = fig.axes[0].get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), res.t[res.t <= 0.2 + 1e-12])
+    np.testing.assert_array_equal(line.get_ydata(), res.x[res.t <= 0.2 + 1e-12, joint])
+    plots.plt.close(fig)
+
+
+def test_position_and_velocity_lines_differ_as_the_motion_does(cart_case):
+    """Rest to rest from 0.1 to 0.5 m: the position line spans the move, the velocity one
+    starts and ends at 0 with a positive peak (a check that needs no copy of the data)."""
+    _, res, _, _ = cart_case
+    fig = plots.plot_joint(res, 2, "position")
+    q = fig.axes[0].get_lines()[0].get_ydata()
+    assert q[0] == pytest.approx(0.1, abs=1e-12) and q[-1] == pytest.approx(0.5, abs=1e-8)
+    plots.plt.close(fig)
+    fig = plots.plot_joint(res, 2, "velocity")
+    v = fig.axes[0].get_lines()[0].get_ydata()
+    assert v[0] == 0.0 and abs(v[-1]) < 1e-8 and v.max() > 1.0
+    # sum of T v_k is the distance travelled (explicit Euler, q+ = q + T v)
+    assert 0.05 * v[:-1].sum() == pytest.approx(0.4, abs=1e-8)
+    plots.plt.close(fig)
+
+
+@pytest.mark.parametrize("kind", ["kp", "kv"])
+def test_gain_lines_carry_the_diagonal_gains(cart_case, kind):
+    """Line 2j is K_jj(t), line 2j+1 its least-squares line in tau = t / t_sim (here from
+    numpy.polyfit, to rounding: 1e-9 relative): Kp and Kv, or two joints, swapped make
+    these differ."""
+    p, _, reg, _ = cart_case
+    K = reg.Kp if kind == "kp" else reg.Kv
+    fig = plots.plot_gains(reg, kind)
+    lines = fig.axes[0].get_lines()
+    t = reg.t[: p.N]
+    for j in range(3):
+        np.testing.assert_array_equal(lines[2 * j].get_xdata(), t)
+        np.testing.assert_array_equal(lines[2 * j].get_ydata(), K[:, j, j])
+        fit = np.polyval(np.polyfit(t / p.duration, K[:, j, j], 1), t / p.duration)
+        np.testing.assert_allclose(lines[2 * j + 1].get_ydata(), fit, rtol=1e-9,
+                                   atol=1e-9 * np.abs(K[:, j, j]).max())
+    plots.plt.close(fig)
+
+
+def test_alpha_lines_carry_alpha(cart_case):
+    _, res, _, _ = cart_case
+    fig = plots.plot_alpha(res)
+    lines = fig.axes[0].get_lines()
+    for j in range(3):
+        np.testing.assert_array_equal(lines[j].get_ydata(),
+                                      np.append(res.alpha[:, j], res.alpha[-1, j]))
+    plots.plt.close(fig)
+
+
+def test_tool_error_lines_and_end_of_transfer(cart_case):
+    p, _, _, run = cart_case
+    fig = plots.plot_error_norm({"6 kg": run}, which="tool")
+    lines = fig.axes[0].get_lines()
+    np.testing.assert_array_equal(lines[0].get_ydata(), run.tool_error)
+    assert lines[1].get_xdata()[0] == pytest.approx(p.duration)  # t_sim, dotted
+    plots.plt.close(fig)

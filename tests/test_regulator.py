@@ -7,10 +7,33 @@ import pytest
 
 from ddp_pin import DdpPinError, ProblemError, load_robot
 from ddp_pin.problem import make_problem
-from ddp_pin.regulator import design_regulator, fit_gains, riccati_gains
+from ddp_pin.regulator import (
+    DEFAULT_TERMINAL_WEIGHT,
+    design_regulator,
+    fit_gains,
+    riccati_gains,
+)
+from ddp_pin.simulate import simulate_closed_loop
 from ddp_pin.solver import solve
 
 G0 = 9.81
+
+
+def cartesian_feedback(T, N, w):
+    """The Cartesian arm's LQR feedback for a terminal weight w I, in closed form.
+
+    For x+ = A x + B u, R = I, terminal cost only: ``K_k = B' A'^(N-1-k) (W^-1 + Gram_k)^-1
+    A^(N-k)`` with ``Gram_k = sum_{j>=k} A^(N-1-j) B B' A'^(N-1-j)`` (REFERENCE.md 4 written
+    as a feedback), shape (N, 3, 6): no Riccati recursion involved.
+    """
+    A = np.block([[np.eye(3), T * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    B = np.vstack([np.zeros((3, 3)), T * np.diag([1 / 8, 1 / 6, 1 / 4])])
+    powers = [np.linalg.matrix_power(A, i) for i in range(N + 1)]
+    K = np.empty((N, 3, 6))
+    for k in range(N):
+        gram = sum(powers[N - 1 - j] @ B @ B.T @ powers[N - 1 - j].T for j in range(k, N))
+        K[k] = B.T @ powers[N - 1 - k].T @ np.linalg.solve(np.eye(6) / w + gram, powers[N - k])
+    return K
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +97,32 @@ def test_riccati_gains_function_scalar_system():
     assert K[0, 0, 0] == pytest.approx(b * w * a / (r + b * b * w), rel=1e-14)
 
 
+@pytest.mark.parametrize("N", [2, 6])
+def test_riccati_gains_equal_the_batch_least_squares_feedback(N):
+    """Time-varying (Fx_k, Fu_k), several steps, so the P update runs: each K_k is the
+    derivative of the optimal first control of the tail problem from k, solved as one
+    least-squares problem ``u = -(R_bar + G' W G)^-1 G' W Phi x_k`` (G the stacked
+    responses of x_N to u_k.., Phi the transition from k to N). Rounding: 1e-9 relative."""
+    rng = np.random.default_rng(16)
+    n, m = 3, 2
+    Fx = np.eye(n) + 0.3 * rng.normal(size=(N, n, n))
+    Fu = rng.normal(size=(N, n, m))
+    L = rng.normal(size=(m, m))
+    R = L @ L.T + np.eye(m)
+    V = rng.normal(size=(n, n))
+    W = V @ V.T + 0.1 * np.eye(n)
+    K = riccati_gains(Fx, Fu, R, W)
+    for k in range(N):
+        phi, cols = np.eye(n), []
+        for j in range(N - 1, k - 1, -1):  # x_N = Phi x_k + sum_j Phi_(N, j+1) Fu_j u_j
+            cols.insert(0, phi @ Fu[j])
+            phi = phi @ Fx[j]
+        G = np.hstack(cols)
+        H = np.kron(np.eye(N - k), R) + G.T @ W @ G
+        gain = np.linalg.solve(H, G.T @ W @ phi)[:m]  # u_k = -gain x_k
+        np.testing.assert_allclose(K[k], gain, rtol=1e-9, atol=1e-9 * np.abs(gain).max())
+
+
 def test_sign_convention_is_stabilising(small):
     """beta_zz < 0 from the solver; Kp = -beta > 0; z below its reference gets more force."""
     p, res = small
@@ -93,16 +142,41 @@ def test_sign_convention_is_stabilising(small):
     assert np.allclose(u, reg.u_ref[k] + beta @ dx, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("diagonal", [True, False])
-def test_ddp_gains_are_minus_beta(small, diagonal):
-    """gains="ddp": (Kp, Kv) = -beta split per state (eqn 35), diagonal parts (eqn 36)."""
-    p, res = small
-    reg = design_regulator(p, res, gains="ddp", diagonal=diagonal)
-    Kp, Kv = -res.beta[:, :, :3], -res.beta[:, :, 3:]
-    if diagonal:
-        Kp, Kv = Kp * np.eye(3), Kv * np.eye(3)
-        assert np.count_nonzero(reg.Kp - np.einsum("kii->ki", reg.Kp)[:, :, None] * np.eye(3)) == 0
-    assert np.array_equal(reg.Kp, Kp) and np.array_equal(reg.Kv, Kv)
+@pytest.mark.parametrize("penalty", [1e3, 1e5])
+def test_ddp_gains_are_the_feedback_of_the_penalised_problem(cartesian, penalty):
+    """gains="ddp" (eqn 35) of the paper-method solve with penalty p: on the linear
+    Cartesian arm the DDP feedback is the LQR feedback of the terminal cost p |dx_N|^2,
+    i.e. the closed form with W = 2p I (no Riccati pass). 1e-7 relative: rounding of the
+    closed form's matrix powers and inverse."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, method="paper", penalty=penalty)
+    reg = design_regulator(p, res, gains="ddp", diagonal=False)
+    K = cartesian_feedback(p.dt, p.N, 2.0 * penalty)
+    got = np.concatenate([reg.Kp, reg.Kv], axis=2)
+    np.testing.assert_allclose(got, K, rtol=1e-7, atol=1e-7 * np.abs(K).max())
+    # the regulator applies it: a 1 cm error on z at step 10 changes u_z by -Kp_zz 0.01
+    x = reg.x_ref[10].copy()
+    x[2] += 0.01
+    du = reg.torque(10, x, saturate=False) - reg.u_ref[10]
+    np.testing.assert_allclose(du, -K[10, :, 2] * 0.01, rtol=1e-7, atol=1e-12)
+
+
+def test_diagonal_gains_ignore_the_other_joints_errors(ma23):
+    """eqn 36 on a coupled arm (MA23): with diagonal=True an error of the elevation alone
+    moves the elevation's torque only, by what the full design gives it; the full design
+    also moves the elbow (the two joints swing one forearm)."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p)
+    responses = {}
+    for diagonal in (True, False):
+        reg = design_regulator(p, res, gains="ddp", diagonal=diagonal)
+        x = reg.x_ref[20].copy()
+        x[1] += 1e-3  # elevation 1 mrad off
+        responses[diagonal] = reg.torque(20, x, saturate=False) - reg.u_ref[20]
+    diag, full = responses[True], responses[False]
+    assert diag[0] == 0.0 and diag[2] == 0.0 and diag[1] < 0
+    assert diag[1] == pytest.approx(full[1], rel=1e-12)
+    assert abs(full[2]) > 0.1 * abs(full[1])
 
 
 def test_exact_terminal_ddp_gains_blow_up_riccati_gains_stay_finite(small):
@@ -115,6 +189,10 @@ def test_exact_terminal_ddp_gains_blow_up_riccati_gains_stay_finite(small):
     assert kp_ddp[-5:].max() > 20 * kp_ddp[0]
     reg = design_regulator(p, res)
     assert np.all(np.isfinite(reg.Kp)) and reg.Kp[:, 2, 2].max() < 4.0 / p.dt**2
+    # and they are the closed form with the default W = 2e7 I (peak 1148 N/m), to 1e-7
+    K = cartesian_feedback(p.dt, p.N, DEFAULT_TERMINAL_WEIGHT)
+    np.testing.assert_allclose(reg.Kp[:, 2, 2], K[:, 2, 2], rtol=1e-7)
+    np.testing.assert_allclose(reg.Kv[:, 2, 2], K[:, 2, 5], rtol=1e-7)
     # with more weight the gains rise towards the exact-terminal ones
     peaks = [design_regulator(p, res, terminal_weight=w).Kp[:, 2, 2].max() for w in (2e3, 2e5, 2e7)]
     assert peaks[0] < peaks[1] < peaks[2]
@@ -128,7 +206,16 @@ def test_hold_gains_and_torque(small):
     assert np.allclose(reg.u_hold, [0.0, 0.0, 4 * G0], atol=1e-12)
     assert np.allclose(reg.Kp_hold, reg.Kp[0], rtol=1e-10)
     assert np.allclose(reg.Kv_hold, reg.Kv[0], rtol=1e-10)
-    assert reg.hold_spectral_radius < 1.0
+    # the hold loop x+ = (A - B K_0) x with K_0 in closed form: its spectral radius, from
+    # the eigenvalues of each axis's 2 x 2 loop (0.953, the z axis's), to rounding
+    K0 = cartesian_feedback(p.dt, p.N, DEFAULT_TERMINAL_WEIGHT)[0]
+    rho = 0.0
+    for j, m in enumerate((8.0, 6.0, 4.0)):
+        kp, kv = K0[j, j], K0[j, 3 + j]
+        loop = np.array([[1.0, p.dt], [-p.dt * kp / m, 1.0 - p.dt * kv / m]])
+        rho = max(rho, np.abs(np.linalg.eigvals(loop)).max())
+    assert reg.hold_spectral_radius == pytest.approx(rho, rel=1e-9)
+    assert 0.9 < rho < 1.0
     assert np.allclose(reg.torque(p.N, reg.x_goal), reg.u_hold)
     assert np.allclose(reg.torque(p.N + 50, reg.x_goal), reg.u_hold)
     x = reg.x_goal.copy()
@@ -140,15 +227,20 @@ def test_hold_gains_and_torque(small):
 
 
 def test_torque_is_saturated(small):
+    """A metre behind the reference on every axis: every axis pushes forward at its bound;
+    a metre ahead: at the other bound; a millimetre off: the PD law, unchanged."""
     p, res = small
     reg = design_regulator(p, res)
-    x = reg.x_ref[5].copy()
-    x[:3] -= 1.0  # a metre below/behind the reference on every axis
-    raw = reg.torque(5, x, saturate=False)
-    assert np.any(raw > reg.u_max)
-    u = reg.torque(5, x)
-    assert np.all(u <= reg.u_max) and np.all(u >= reg.u_min)
-    assert np.allclose(u, np.clip(raw, reg.u_min, reg.u_max))
+    k = 5
+    for offset, bound in ((-1.0, reg.u_max), (1.0, reg.u_min)):
+        x = reg.x_ref[k].copy()
+        x[:3] += offset
+        assert np.array_equal(reg.torque(k, x), bound)
+    x = reg.x_ref[k].copy()
+    x[:3] -= 1e-3
+    expected = reg.u_ref[k] + 1e-3 * np.diag(reg.Kp[k])
+    assert np.all(expected < reg.u_max)
+    np.testing.assert_allclose(reg.torque(k, x), expected, rtol=1e-12)
 
 
 def test_fit_of_exactly_linear_gains_is_exact():
@@ -187,13 +279,32 @@ def test_fit_matches_polyfit_and_correlation(small):
 
 
 def test_regulator_can_run_on_the_fit(small):
+    """use_fit=True: the torque law applies, at step k, the least-squares line of each gain
+    at tau = k / N (here from numpy.polyfit of the per-step gains, 1e-9 relative), and the
+    hold gains after the transfer; on the exact model the loop tracks the plan within its
+    discretisation error (13 mm, as the per-step gains) and comes to rest near the goal
+    (the soft hold of this weight, 2.5e-4 m after 2 s)."""
     p, res = small
-    reg = design_regulator(p, res, use_fit=True)
+    per_step = design_regulator(p, res, terminal_weight=2e4)  # near-linear gains
+    line = design_regulator(p, res, terminal_weight=2e4, use_fit=True)
+    tau = np.arange(p.N) / p.N
+    rng = np.random.default_rng(7)
     for k in (0, 13, p.N - 1):
-        Kp, Kv = reg.gains(k)
-        Kp_f, Kv_f = reg.fit.gains(k / p.N)
-        assert np.allclose(Kp, Kp_f) and np.allclose(Kv, Kv_f)
-    assert reg.gains(p.N)[0] is reg.Kp_hold
+        dx = rng.normal(scale=1e-3, size=6)
+        du = line.torque(k, line.x_ref[k] + dx, saturate=False) - line.u_ref[k]
+        for j in range(3):
+            kp = np.polyval(np.polyfit(tau, per_step.Kp[:, j, j], 1), k / p.N)
+            kv = np.polyval(np.polyfit(tau, per_step.Kv[:, j, j], 1), k / p.N)
+            assert du[j] == pytest.approx(-(kp * dx[j] + kv * dx[3 + j]), rel=1e-9)
+        assert not np.allclose(du, per_step.torque(k, line.x_ref[k] + dx, saturate=False)
+                               - line.u_ref[k], rtol=1e-6)
+    dx = rng.normal(scale=1e-3, size=6)
+    du = line.torque(p.N, line.x_goal + dx, saturate=False) - line.u_hold
+    np.testing.assert_allclose(du, -np.diag(per_step.Kp_hold) * dx[:3]
+                               - np.diag(per_step.Kv_hold) * dx[3:], rtol=1e-12)
+    run = simulate_closed_loop(line, p.robot, settle_time=2.0)
+    assert run.max_tracking_error < 0.015 and run.bounds_respected
+    assert np.abs(run.static_error).max() < 1e-3 and np.abs(run.final_velocity_error).max() < 1e-3
 
 
 def test_tangent_difference_for_continuous_joints(pendulum):

@@ -1,18 +1,47 @@
 import csv
 import json
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
+from ddp_pin import plots
 from ddp_pin.cli import main
 from ddp_pin.reproduce import (
     FIGURES,
+    FINDINGS,
     QUICK,
     _write_playbacks,
     monotone_decreasing,
     reproduce,
     smoothness,
+    unexpected,
 )
+
+#: claims that must be among the checks, each holding (beginnings of the claim): the
+#: experiments of the paper whose outcome this code is responsible for.
+NAMED_CLAIMS = (
+    "Figs. 3-5: at T <= 11 ms", "Figs. 3-5: at T = 50 ms", "Figs. 3-5: S(T) grows",
+    "Closed loop on the exact model tracks", "Fig. 5: the optimal torques never exceed",
+    "Table 1: every step decreases", "Table 1: L(u) decreases", "Table 1: rho = 1",
+    "Paper method, p = 1e7: terminal error", "Default method: goal reached",
+    "Default method: L(u*) of test 1 equals", "Figs. 6-7 (Cartesian): Kp close to linear "
+    "in tau, paper-like", "Fig. 8: alpha depends", "Fig. 9, exact load 4 kg: no static error",
+    "Fig. 9, real load 2 kg: a static error", "Fig. 9, real load 6 kg: a static error",
+    "Fig. 9: applied torques within", "Fig. 9: every run settles",
+    "Fig. 12, exact load 4 kg", "Fig. 12, real load 2 kg", "Fig. 12, real load 6 kg",
+    "Fig. 12: every run settles", "Fig. 11: the optimal torques", "Large amplitude: L(u*)",
+    "MA23 closed loop, exact load 4 kg", "MA23 closed loop, real load 2 kg",
+    "MA23 closed loop, real load 6 kg", "MA23 closed loop: every run settles",
+    "MA23: the optimal torques", "Design sweep: the peak gain grows", "Design sweep: W = 2e7",
+    "Default method: every experiment reaches", "Default method: no torque outside",
+)
+
+
+#: file name -> per axes (ylabel, [(label, xdata, ydata), ...]) of each figure the quick run
+#: saved (filled by `quick_run`): what the PNGs show, without reading pixels.
+FIGURE_DATA: dict = {}
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +49,18 @@ def quick_run(tmp_path_factory):
     """One quick reproduction (no playback pages), shared by the tests of this module."""
     out = tmp_path_factory.mktemp("reproduction")
     lines = []
-    checks = reproduce(out, quick=True, html=False, progress=lines.append)
+    save = plots.save_figure
+
+    def record(fig, path, **kwargs):
+        FIGURE_DATA[Path(path).name] = [
+            (ax.get_ylabel(), [(ln.get_label(), np.asarray(ln.get_xdata(), float),
+                                np.asarray(ln.get_ydata(), float)) for ln in ax.get_lines()])
+            for ax in fig.axes]
+        return save(fig, path, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(plots, "save_figure", record)
+        checks = reproduce(out, quick=True, html=False, progress=lines.append)
     return out, checks, lines
 
 
@@ -30,6 +70,35 @@ def test_quick_run_writes_every_figure(quick_run):
         path = out / name
         assert path.is_file(), name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_figures_3_to_5_show_position_velocity_and_torque(quick_run):
+    """The data of Figs. 3-5, one line per period: the third joint rests at 0.1 m and then
+    at 0.5 m (position), starts and ends at rest with a positive peak (velocity), and its
+    torque stays in +-100 N with the gravity share 4 g0 = 39.24 N on average (the mean of
+    u_z over the move is m_z g0 exactly: the momentum is 0 at both ends). Position and
+    velocity swapped, or another joint drawn, fail these."""
+    quick_run  # noqa: B018  (fills FIGURE_DATA)
+    periods = {f"T = {dt * 1e3:g} ms" for dt in QUICK.periods}
+    curves = {}
+    for key in ("fig03", "fig04", "fig05"):
+        (ylabel, lines), = FIGURE_DATA[FIGURES[key]]
+        curves[key] = [(x, y) for label, x, y in lines if label.split(" (")[0] in periods]
+        assert len(curves[key]) == len(periods), (key, [ln[0] for ln in lines])
+    assert FIGURE_DATA[FIGURES["fig03"]][0][0].endswith("position [m]")
+    for t, q in curves["fig03"]:
+        assert t[-1] == pytest.approx(0.4) and q[0] == pytest.approx(0.1, abs=1e-12)
+        assert q[-1] == pytest.approx(0.5, abs=1e-8) and q.max() < 0.5 + 1e-8
+    for t, v in curves["fig04"]:
+        assert abs(v[0]) < 1e-12 and abs(v[-1]) < 1e-8 and v.max() > 1.0
+        # explicit Euler: the distance is the sum of T v_k
+        assert (t[1] - t[0]) * v[:-1].sum() == pytest.approx(0.4, abs=1e-8)
+    for _, u in curves["fig05"]:
+        assert np.abs(u).max() <= 100.0 + 1e-9
+        assert u[:-1].mean() == pytest.approx(4 * 9.81, rel=1e-6)
+    dashed = sorted(y[0] for label, _, y in FIGURE_DATA[FIGURES["fig05"]][0][1]
+                    if label.startswith("torque bound") or label.startswith("_"))
+    assert dashed[0] == -100.0 and dashed[-1] == 100.0
 
 
 def test_table1_has_header_and_decreasing_cost(quick_run):
@@ -75,6 +144,44 @@ def test_summary_is_the_list_of_checks(quick_run):
         assert match and all(c["holds"] for c in match), key
 
 
+def test_named_claims_hold_and_findings_do_not(quick_run):
+    """The quick set keeps the full hold, so its verdicts are the reproduction's: every
+    named claim is there and holds, each of the paper's refuted claims is there and does
+    not hold, and nothing else differs from the documented verdict."""
+    _, checks, _ = quick_run
+    for key in NAMED_CLAIMS:
+        match = [c for c in checks if c["claim"].startswith(key)]
+        assert len(match) == 1 and match[0]["holds"], (key, match)
+    for key in FINDINGS:
+        match = [c for c in checks if c["claim"].startswith(key)]
+        assert match and not any(c["holds"] for c in match), (key, match)
+    assert unexpected(checks) == []
+
+
+def test_unexpected_flags_a_failing_claim_and_a_finding_that_holds():
+    ok = {"claim": "Table 1: rho = 1 most times", "value": 1.0, "holds": True}
+    bad = {"claim": "Table 1: rho = 1 most times", "value": 0.1, "holds": False}
+    refuted = {"claim": FINDINGS[0] + " within 1 cm", "value": 0.9, "holds": False}
+    confirmed = dict(refuted, holds=True)
+    assert unexpected([ok, refuted]) == []
+    assert unexpected([ok, bad, refuted, confirmed]) == [bad, confirmed]
+
+
+def test_cli_strict_exits_1_on_an_unexpected_verdict(tmp_path, capsys, monkeypatch):
+    import ddp_pin.reproduce as rp
+
+    bad = {"claim": "Fig. 9: every run settles", "value": 0.5, "holds": False}
+    monkeypatch.setattr(rp, "reproduce", lambda *a, **k: [bad])
+    args = ["reproduce", "--quick", "--out", str(tmp_path / "r"), "--no-html"]
+    assert main(args) == 0  # not strict: the report is the output
+    assert main(args + ["--strict"]) == 1
+    captured = capsys.readouterr()
+    assert "unexpected: does not hold: Fig. 9: every run settles" in captured.out
+    assert "--strict: 1 checks" in captured.err
+    monkeypatch.setattr(rp, "reproduce", lambda *a, **k: [dict(bad, holds=True)])
+    assert main(args + ["--strict"]) == 0
+
+
 def test_progress_one_line_per_experiment_with_time(quick_run):
     _, _, lines = quick_run
     assert len(lines) >= 8
@@ -108,10 +215,14 @@ def test_smoothness_of_identical_and_shifted_trajectories():
 
 
 def test_cli_reproduce_quick(tmp_path, capsys):
+    """--strict: exit 0 only when every check has its documented verdict."""
     out = tmp_path / "repro"
-    assert main(["reproduce", "--quick", "--out", str(out), "--no-html"]) == 0
-    assert "checks hold" in capsys.readouterr().out
+    assert main(["reproduce", "--quick", "--strict", "--out", str(out), "--no-html"]) == 0
+    text = capsys.readouterr().out
+    assert "checks hold" in text and "unexpected" not in text
     assert (out / "report.md").is_file() and (out / "summary.json").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert unexpected(summary) == [] and len(summary) >= len(NAMED_CLAIMS) + len(FINDINGS)
 
 
 def test_quick_config_is_reduced():

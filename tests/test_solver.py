@@ -45,6 +45,23 @@ def closed_form_penalty(M, e, p):
     return np.einsum("kji,j->ki", M, nu)
 
 
+def penalty_box_qp_miss(p, penalty):
+    """x_N - x_end of min 1/2 |u|^2 + penalty |x_N - x_end|^2, |u| <= u_max, on the
+    Cartesian arm's linear model: a bounded linear least-squares problem (scipy's BVLS)."""
+    from scipy.optimize import lsq_linear
+
+    A, B, d = linear_model(p.dt)
+    x0, x_end = np.concatenate([p.q0, np.zeros(3)]), np.concatenate([p.q_end, np.zeros(3)])
+    M, e = reachability(A, B, d, x0, x_end, p.N)
+    Mf = M.transpose(1, 0, 2).reshape(6, -1)  # x_N - x_end = Mf u - e, u stacked by step
+    w = np.sqrt(2.0 * penalty)
+    out = lsq_linear(np.vstack([np.eye(Mf.shape[1]), w * Mf]),
+                     np.concatenate([np.zeros(Mf.shape[1]), w * e]),
+                     bounds=(np.tile(p.u_min, p.N), np.tile(p.u_max, p.N)),
+                     method="bvls", tol=1e-14)
+    return Mf @ out.x - e
+
+
 def box_qp_by_dual_newton(M, e, lo, hi):
     """min 1/2 sum |u_k|^2 s.t. sum M_k u_k = e, lo <= u <= hi, independently of ddp_pin.
 
@@ -234,7 +251,8 @@ def test_infeasible_transfer_is_reported(cartesian):
     assert res.status is Status.INFEASIBLE
     assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
     assert "joint 'x' ends" in res.message and "short of" in res.message
-    assert 0.3 < res.terminal_error < 0.5
+    # bang-bang on x reaches 0.6 m (test_mutants derives it): 0.4 m short, to the bounds' 1e-6
+    assert res.terminal_error == pytest.approx(0.4, abs=1e-6)
     # the axis at the bound the whole time: bang-bang on x
     assert np.mean(np.isclose(np.abs(res.u[:, 0]), 100.0)) > 0.9
 
@@ -250,7 +268,14 @@ def test_paper_method_behaves_as_its_table_1(cartesian):
     for b in recs[1:]:
         assert b.decrease > 0
     assert all(r.rho in (1.0, 0.5, 0.25, 0.125) for r in recs)
-    assert 1e-4 < res.terminal_error < 1e-2  # a penalty misses the goal
+    # a penalty misses the goal, by what the penalised box QP min 1/2|u|^2 + p|x_N - x_end|^2,
+    # |u| <= 100, says (independently: scipy's bounded least squares on the linear model;
+    # 2.55e-3 on x). 1e-3 relative: the multipliers leave x 0.05 N over its bound, which
+    # moves x_N by 1e-6 (measured 4e-4 relative); y and z, off their bounds, agree to 1e-6.
+    miss = res.x[-1] - np.concatenate([p.q_end, np.zeros(3)])
+    ref = penalty_box_qp_miss(p, 1e8)
+    assert res.terminal_error == pytest.approx(np.abs(ref).max(), rel=1e-3)
+    np.testing.assert_allclose(miss, ref, rtol=1e-3, atol=1e-6 * np.abs(ref).max())
     exact = solve(p)
     assert exact.terminal_error < 1e-8 < res.terminal_error
     assert res.bound_violation < 0.1 * recs[1].bound_violation

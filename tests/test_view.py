@@ -16,6 +16,7 @@ import textwrap
 import time
 import urllib.request
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeoutError
 from pathlib import Path
 
 import numpy as np
@@ -201,10 +202,39 @@ def test_play_writes_the_page_of_a_solved_transfer(tmp_path):
 # A real browser
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="no chromium on PATH (.ci/install_browser.sh installs Debian's where apt-get works)",
-)
+
+
+def _in_ci() -> bool:
+    """CI=true (or 1), as CI services set it."""
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def _require_chromium() -> str:
+    """The browser; without one the test skips, or fails under CI=true (CI must run it)."""
+    if CHROMIUM is None:
+        reason = ("no chromium on PATH (.ci/install_browser.sh installs Debian's where "
+                  "apt-get works)")
+        if _in_ci():
+            pytest.fail(f"{reason}; CI=true, where the browser test must run", pytrace=False)
+        pytest.skip(reason)
+    return CHROMIUM
+
+
+@pytest.fixture
+def chromium() -> str:
+    return _require_chromium()
+
+
+needs_chromium = pytest.mark.usefixtures("chromium")
+
+
+def test_a_missing_browser_fails_under_ci(monkeypatch):
+    """What the browser tests do without a browser: skip locally, fail with CI=true."""
+    monkeypatch.setattr(sys.modules[__name__], "CHROMIUM", None)
+    for ci, outcome in (("", pytest.skip.Exception), ("true", pytest.fail.Exception)):
+        monkeypatch.setenv("CI", ci)
+        with pytest.raises(outcome, match="no chromium on PATH"):
+            _require_chromium()
 
 
 def _screenshot(page: Path, png: Path, netlog: Path | None = None, budget_ms: int = 3000):
@@ -409,6 +439,19 @@ serve([Track("nominal", r, 0.01 * np.arange(41), q)])
 """
 
 
+def _readline(stream, timeout: float) -> str:
+    """One line of a child's pipe, or a test failure after ``timeout`` seconds (a server
+    that never prints would otherwise hang the run; the caller kills the child, which
+    ends the reading thread)."""
+    pool = ThreadPoolExecutor(1)
+    try:
+        return pool.submit(stream.readline).result(timeout=timeout)
+    except FutureTimeoutError:
+        pytest.fail(f"no line on the server's stdout in {timeout:g} s")
+    finally:
+        pool.shutdown(wait=False)
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
 def test_serve_leaves_no_process_when_stopped(sig):
     proc = subprocess.Popen(
@@ -416,7 +459,7 @@ def test_serve_leaves_no_process_when_stopped(sig):
         text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        line = proc.stdout.readline()
+        line = _readline(proc.stdout, timeout=60.0)
         url = re.search(r"http://127\.0\.0\.1:(\d+)/static/", line)
         assert url, f"serve printed {line!r}; stderr: {proc.stderr.read() if not line else ''}"
         port = int(url.group(1))

@@ -1,0 +1,1119 @@
+"""Batch sweeps of transfers on Dask (issue 15): a TOML spec, one Parquet row per transfer.
+
+The spec
+--------
+Top-level keys are defaults for every row; each ``[[transfer]]`` block names a robot and
+lists whose Cartesian product gives its rows (payload, then duration, then q0, then q_end,
+the goal varying fastest)::
+
+    dt = 0.01                   # sampling period [s]
+    integrator = "euler"        # euler, semi-implicit or rk4
+    u_min = -80.0               # torque bounds [N or N m]: a number or one per joint
+    u_max = 80.0                #   (default: the URDF effort limits)
+    position_limits = true      # URDF position limits held at every knot
+    velocity_limits = "urdf"    # "urdf" or one value per joint [m/s or rad/s]; default none
+    method = "default"          # solver: method, max_iter, terminal_tol
+    max_duration = 5.0          # [s], upper end of the search of duration = "min" rows
+    warm_start = false          # start a solve from a near one of the same N (see below)
+
+    [[transfer]]
+    robot = "cartesian"         # bundled name, example-robot-data name or URDF path
+    joints = ["x", "y", "z"]    # optional: the controlled joints
+    name = "xy grid"            # optional label, copied to every row
+    q0 = [0.1, 0.1, 0.1]                            # one configuration [m or rad], or
+    q_end = [[0.5, 0.5, 0.5], [0.6, 0.2, 0.4]]      #   a list of configurations, or
+    # q_end = { grid = [5, 5, 1], low = [0.2, 0.2, 0.5], high = [1.0, 1.0, 0.5] }
+    # q_end = { random = 20, seed = 1, low = [...], high = [...] }
+    duration = [0.4, 0.6, "min"]                    # [s], or "min": the shortest one
+    payload = [0.0, 1.5]                            # [kg] at the tool (Robot.with_payload)
+    u_max = 60.0                # any top-level key but warm_start may be set per block
+
+A grid takes ``n_i`` evenly spaced values from ``low_i`` to ``high_i`` on each joint
+(``n_i = 1``: the midpoint), the last joint varying fastest; ``random = n`` draws n
+configurations uniformly in the box from ``numpy.random.default_rng(seed)`` (seed default
+0). ``low``/``high`` default to the URDF position limits; both forms need one-dof
+joints with finite limits. A URDF path is relative to the spec file's folder.
+
+Every key is checked before anything runs; a bad one raises `SpecError`, one line naming
+the block, the key and the value.
+
+The output
+----------
+``out`` is a Parquet dataset: a folder (``RESULTS.parquet/``) of part files, one per
+finished batch, each written to a hidden temporary name and renamed, so a killed run
+loses only the batches in flight. ``pyarrow.parquet.read_table(out)`` (or `read_results`)
+reads it whole. The columns are those of `schema`. ``resume=True`` skips the rows whose ``id`` (a
+hash of the row's inputs) is already there. ``trajectories=DIR`` writes each result as
+``DIR/<id>.npz`` (`SolveResult.save`: x, u, alpha, beta, the log).
+
+The engine
+----------
+Rows go to Dask in batches (``batch_size``, default 16 batches per worker, 1 to 32 rows
+each). Workers receive plain dicts, load robots themselves and keep them (and the
+numba kernels) for the next rows; a worker lost mid-sweep has its batches re-run by the
+scheduler. ``workers=0`` runs every row in this process, without Dask.
+
+Warm starts: with ``warm_start = true`` a row starts from the torques of the converged
+solve of the same problem class (robot, payload, N, bounds) nearest in ``(q0, q_end)``
+among the last 16 its worker solved, when within `WARM_RADIUS`. Measured by
+``benchmarks/sweep.py`` on 36 neighbouring MA23 goals: 32 % fewer iterations, but some
+rows end in another local optimum (costs up to 0.2 % apart). Starting from the whole
+previous result (multiplier and penalty too) was worse (9 iteration limits and 3 stalls
+in 36), and torques resampled from another duration saved nothing (`min_duration`
+measured the same). It is off by default: a warm-started row depends on what its worker
+solved before, so the table would depend on the batching and the number of workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import uuid
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .duration import min_duration
+from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
+from .problem import make_problem
+from .result import SolveResult, Status
+from .robot import Robot, known_robot_names, load_robot
+from .solver import SolverOptions, solve
+
+#: keys allowed at the top level of a spec.
+TOP_KEYS = ("dt", "integrator", "u_min", "u_max", "position_limits", "velocity_limits",
+            "method", "max_iter", "terminal_tol", "max_duration", "warm_start")
+#: keys allowed in a ``[[transfer]]`` block.
+BLOCK_KEYS = ("robot", "joints", "name", "q0", "q_end", "duration", "payload",
+              *[k for k in TOP_KEYS if k != "warm_start"])
+#: keys of a grid or random sample of configurations.
+SAMPLE_KEYS = ("grid", "random", "seed", "low", "high")
+#: largest number of rows a spec may expand to.
+MAX_ROWS = 1_000_000
+#: a warm start is taken from a solve whose (q0, q_end) is within this max-norm [m or rad].
+WARM_RADIUS = 0.3
+#: torque within this fraction of its range (u_max - u_min) from a bound counts as saturated.
+SATURATION_RTOL = 1e-6
+
+_INSTALL_HINT = "install it with: pip install 'ddp-pin[sweep]'"
+
+
+class SpecError(ProblemError):
+    """A sweep spec that cannot be run; the message names the block, the key and the value."""
+
+
+# ---------------------------------------------------------------------------- the spec
+
+
+def _fmt(value: Any) -> str:
+    """A spec value as TOML would show it (strings in double quotes)."""
+    try:
+        return json.dumps(value)
+    except TypeError:
+        return repr(value)
+
+
+def _fail(where: str, key: str, value: Any, why: str) -> SpecError:
+    return SpecError(f"{where}: {key} = {_fmt(value)}: {why}")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _number(where: str, key: str, v: Any, *, positive: bool = False) -> float:
+    if not _is_number(v) or not math.isfinite(v):
+        raise _fail(where, key, v, "need a finite number")
+    if positive and not v > 0:
+        raise _fail(where, key, v, "need a number > 0")
+    return float(v)
+
+
+def _bounds_value(where: str, key: str, v: Any) -> float | list[float]:
+    if _is_number(v):
+        return _number(where, key, v)
+    if isinstance(v, list) and v and all(_is_number(x) and math.isfinite(x) for x in v):
+        return [float(x) for x in v]
+    raise _fail(where, key, v, "need a number or a list of numbers, one per joint [N or N m]")
+
+
+def _velocity_value(where: str, v: Any) -> str | list[float]:
+    if v == "urdf":
+        return v
+    if isinstance(v, list) and v and all(_is_number(x) for x in v):
+        return [float(x) for x in v]
+    raise _fail(where, "velocity_limits", v,
+                'need "urdf" or one value per joint [m/s or rad/s] (inf for none)')
+
+
+def _settings(where: str, table: Mapping[str, Any], base: Mapping[str, Any]) -> dict:
+    """The row defaults of a table (top level or block) over ``base``, each key checked."""
+    out = dict(base)
+    for key, v in table.items():
+        if key == "dt":
+            out[key] = _number(where, key, v, positive=True)
+        elif key in ("u_min", "u_max"):
+            out[key] = _bounds_value(where, key, v)
+        elif key == "integrator":
+            from .dynamics import INTEGRATORS
+
+            if v not in INTEGRATORS:
+                raise _fail(where, key, v, f"valid: {', '.join(INTEGRATORS)}")
+            out[key] = v
+        elif key in ("position_limits", "warm_start"):
+            if not isinstance(v, bool):
+                raise _fail(where, key, v, "need true or false")
+            out[key] = v
+        elif key == "velocity_limits":
+            out[key] = _velocity_value(where, v)
+        elif key == "max_duration":
+            out[key] = _number(where, key, v, positive=True)
+        elif key in ("method", "max_iter", "terminal_tol"):
+            try:
+                SolverOptions(**{key: v})
+            except (ProblemError, TypeError) as exc:
+                raise _fail(where, key, v, str(exc)) from None
+            out[key] = v
+    return out
+
+
+_DEFAULTS = {"dt": 0.01, "integrator": "euler", "u_min": None, "u_max": None,
+             "position_limits": True, "velocity_limits": None, "method": "default",
+             "max_iter": 500, "terminal_tol": 1e-8, "max_duration": None, "warm_start": False}
+
+
+def _unknown_keys(where: str, table: Mapping[str, Any], valid: tuple[str, ...]) -> None:
+    for key, v in table.items():
+        if key not in valid:
+            raise _fail(where, key, v, f"unknown key; valid: {', '.join(valid)}")
+
+
+class _RobotCache:
+    """Robots loaded by (spec, joints), and their payload variants, in one process."""
+
+    def __init__(self, size: int = 64):
+        self.size = size
+        self.robots: dict[tuple, Robot] = {}
+
+    def get(self, spec: str, joints: list[str] | None, payload: float = 0.0) -> Robot:
+        key = (spec, None if joints is None else tuple(joints), float(payload))
+        robot = self.robots.get(key)
+        if robot is None:
+            if payload != 0.0:
+                robot = self.get(spec, joints).with_payload(payload)
+            else:
+                robot = load_robot(spec, joints=joints)
+            if len(self.robots) >= self.size:
+                self.robots.pop(next(iter(self.robots)))
+            self.robots[key] = robot
+        return robot
+
+
+def _robot_spec(where: str, v: Any, base_dir: Path | None) -> str:
+    if not isinstance(v, str) or not v:
+        raise _fail(where, "robot", v, "need a robot name or a URDF path (a string); names: "
+                    + ", ".join(known_robot_names()))
+    path = Path(v).expanduser()
+    looks_like_path = path.suffix.lower() in (".urdf", ".xml") or "/" in v
+    if v in known_robot_names() or base_dir is None or not looks_like_path:
+        return v
+    return str(path if path.is_absolute() else (base_dir / path).resolve())
+
+
+def _load_block_robot(where: str, block: Mapping, spec: str, cache: _RobotCache) -> Robot:
+    joints = block.get("joints")
+    if joints is not None and not (
+        isinstance(joints, list) and joints and all(isinstance(j, str) for j in joints)
+    ):
+        raise _fail(where, "joints", joints, "need a list of joint names")
+    try:
+        return cache.get(spec, joints)
+    except RobotError as exc:
+        if joints is None:
+            raise _fail(where, "robot", block["robot"], str(exc)) from None
+        try:
+            cache.get(spec, None)
+        except RobotError:
+            raise _fail(where, "robot", block["robot"], str(exc)) from None
+        raise _fail(where, "joints", joints, str(exc)) from None
+
+
+def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
+    """The configurations of a ``{grid = ...}`` or ``{random = ...}`` table, shape (n, nq)."""
+    _unknown_keys(f"{where}: {key}", v, SAMPLE_KEYS)
+    if ("grid" in v) == ("random" in v):
+        raise _fail(where, key, v, "give exactly one of grid = [n, ...] or random = n")
+    nq = robot.nq
+    if robot.nq != robot.nv:
+        raise _fail(where, key, v, f"grids and random samples need one-dof joints; robot "
+                    f"{robot.name!r} has nq = {nq} != nv = {robot.nv}: list configurations")
+    joints = ", ".join(robot.joint_names)
+    box = {}
+    for side, default in (("low", robot.lower_limit), ("high", robot.upper_limit)):
+        b = v.get(side, default.tolist())
+        if not (isinstance(b, list) and len(b) == nq and all(_is_number(x) for x in b)):
+            raise _fail(where, f"{key}.{side}", b, f"need {nq} numbers, one per joint of {joints}")
+        b = np.asarray(b, float)
+        if not np.all(np.isfinite(b)):
+            raise _fail(where, f"{key}.{side}", b.tolist(), "joint limits are not finite: give "
+                        f"finite {side} values, one per joint of {joints}")
+        box[side] = b
+    lo, hi = box["low"], box["high"]
+    for side, b in box.items():
+        for i in range(nq):
+            below = b[i] < robot.lower_limit[i] - 1e-12
+            if below or b[i] > robot.upper_limit[i] + 1e-12:
+                limit = robot.lower_limit[i] if below else robot.upper_limit[i]
+                raise _fail(where, f"{key}.{side}", v.get(side), f"{side}[{i}] = {b[i]:g} is "
+                            f"{'below' if below else 'above'} the joint limit {limit:g} of "
+                            f"joint {robot.joint_names[i]!r}")
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        raise _fail(where, f"{key}.low", lo.tolist(), f"low[{bad[0]}] = {lo[bad[0]]:g} > "
+                    f"high[{bad[0]}] = {hi[bad[0]]:g}")
+    if "grid" in v:
+        n = v["grid"]
+        counts = [n] * nq if isinstance(n, int) and not isinstance(n, bool) else n
+        if not (isinstance(counts, list) and len(counts) == nq
+                and all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
+                        for c in counts)):
+            raise _fail(where, f"{key}.grid", n, f"need an integer >= 1 or {nq} of them, one "
+                        f"per joint of {joints}")
+        if math.prod(counts) > MAX_ROWS:
+            raise _fail(where, f"{key}.grid", n, f"{math.prod(counts)} points; at most "
+                        f"{MAX_ROWS}")
+        axes = [np.linspace(a, b, c) if c > 1 else np.array([(a + b) / 2])
+                for a, b, c in zip(lo, hi, counts)]
+        return [list(map(float, p)) for p in itertools.product(*axes)]
+    n, seed = v["random"], v.get("seed", 0)
+    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_ROWS):
+        raise _fail(where, f"{key}.random", n, f"need an integer in [1, {MAX_ROWS}]")
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
+        raise _fail(where, f"{key}.seed", seed, "need an integer >= 0")
+    rng = np.random.default_rng(seed)
+    return rng.uniform(lo, hi, size=(n, nq)).tolist()
+
+
+def _configurations(where: str, key: str, v: Any, robot: Robot) -> list[list[float]]:
+    """The configurations of ``q0`` or ``q_end``: one, a list of them, or a sample."""
+    if isinstance(v, dict):
+        return _sample(where, key, v, robot)
+    if isinstance(v, list) and v and all(_is_number(x) for x in v):
+        configs = [v]
+    elif isinstance(v, list) and v and all(isinstance(c, list) for c in v):
+        configs = v
+    else:
+        raise _fail(where, key, v, "need a configuration [m or rad], a list of them, or a "
+                    "table { grid = [...] } / { random = n }")
+    out = []
+    for i, c in enumerate(configs):
+        label = key if len(configs) == 1 else f"{key}[{i}]"
+        if not (all(_is_number(x) for x in c) and len(c) == robot.nq):
+            raise _fail(where, label, c, f"need {robot.nq} numbers, one per configuration "
+                        f"entry of {robot.name!r} (joints {', '.join(robot.joint_names)})")
+        out.append([float(x) for x in c])
+    return out
+
+
+def _as_list(v: Any) -> list:
+    return v if isinstance(v, list) else [v]
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """A checked spec: its rows, in order, as plain dicts (what workers receive).
+
+    Attributes:
+        rows: one dict per transfer (``id``, inputs, resolved bounds), in spec order.
+        warm_start: the spec's ``warm_start``.
+        source: where the spec came from (a path, or ``<dict>``).
+        duplicates: rows dropped because an earlier row has the same inputs (same id).
+    """
+
+    rows: tuple[dict, ...]
+    warm_start: bool = False
+    source: str = "<dict>"
+    duplicates: int = 0
+
+
+def row_id(row: Mapping[str, Any]) -> str:
+    """The id of a row: 16 hex digits of a SHA-1 of its inputs (not its label)."""
+    keys = ("robot", "joints_spec", "q0", "q_end", "duration_spec", "payload", "dt",
+            "integrator", "u_min", "u_max", "position_limits", "velocity_limits_spec",
+            "method", "max_iter", "terminal_tol", "max_duration")
+    text = json.dumps([row[k] for k in keys])
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
+    """Read and check a sweep spec: a TOML file path, TOML text, or the parsed mapping.
+
+    Every key of every block is checked (robot loaded, configurations against the joint
+    count and limits, durations against dt, bounds, payloads) before any row runs.
+
+    Raises:
+        SpecError: one line naming the block (``top level`` or ``[[transfer]] i``, from
+            1), the key and the value, and what would be valid.
+    """
+    import tomllib
+
+    base_dir: Path | None = None
+    source = "<dict>"
+    if isinstance(spec, Mapping):
+        data = dict(spec)
+    else:
+        text = str(spec)
+        path = Path(text)
+        if "\n" not in text and path.is_file():
+            base_dir, source, text = path.parent.resolve(), str(path), path.read_text()
+        elif isinstance(spec, str) and ("\n" in text or "=" in text):
+            source = "<text>"
+        else:
+            raise SpecError(f"sweep spec {text!r} does not exist (give a .toml file)")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SpecError(f"{source}: not valid TOML: {exc}") from None
+    top = {k: v for k, v in data.items() if k != "transfer"}
+    _unknown_keys("top level", top, (*TOP_KEYS, "transfer"))
+    defaults = _settings("top level", top, _DEFAULTS)
+    blocks = data.get("transfer")
+    if not (isinstance(blocks, list) and blocks and all(isinstance(b, dict) for b in blocks)):
+        raise _fail("top level", "transfer", blocks, "need one or more [[transfer]] blocks")
+    cache = _RobotCache()
+    rows: list[dict] = []
+    seen: set[str] = set()
+    duplicates = 0
+    for b, block in enumerate(blocks):
+        where = f"[[transfer]] {b + 1}"
+        _unknown_keys(where, block, BLOCK_KEYS)
+        for key in ("robot", "q0", "q_end", "duration"):
+            if key not in block:
+                raise SpecError(f"{where}: {key} is missing (need robot, q0, q_end, duration)")
+        s = _settings(where, {k: v for k, v in block.items() if k in TOP_KEYS}, defaults)
+        spec_str = _robot_spec(where, block["robot"], base_dir)
+        robot = _load_block_robot(where, block, spec_str, cache)
+        name = block.get("name", "")
+        if not isinstance(name, str):
+            raise _fail(where, "name", name, "need a string")
+        probe = _probe(where, robot, s, block)
+        q0s = _configurations(where, "q0", block["q0"], robot)
+        q_ends = _configurations(where, "q_end", block["q_end"], robot)
+        for key, configs in (("q0", q0s), ("q_end", q_ends)):
+            for i, q in enumerate(configs):
+                ends = (q, probe.q0) if key == "q0" else (probe.q0, q)
+                try:
+                    make_problem(robot, *ends, s["dt"], dt=s["dt"])
+                except ProblemError as exc:
+                    label = key if len(configs) == 1 else f"{key}[{i}]"
+                    raise _fail(where, label, q, str(exc)) from None
+        durations = _as_list(block["duration"])
+        for d in durations:
+            if d == "min":
+                continue
+            if not _is_number(d):
+                raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
+            try:
+                make_problem(robot, q0s[0], q0s[0], float(d), dt=s["dt"])
+            except ProblemError as exc:
+                raise _fail(where, "duration", d, str(exc)) from None
+        payloads = _as_list(block.get("payload", 0.0))
+        for p in payloads:
+            if not _is_number(p) or not math.isfinite(p):
+                raise _fail(where, "payload", p, "need a mass in kg (a finite number)")
+            try:
+                cache.get(spec_str, block.get("joints"), float(p))
+            except RobotError as exc:
+                raise _fail(where, "payload", p, str(exc)) from None
+        n = len(payloads) * len(durations) * len(q0s) * len(q_ends)
+        if len(rows) + n > MAX_ROWS:
+            raise _fail(where, "q_end", block["q_end"], f"the spec expands to more than "
+                        f"{MAX_ROWS} rows")
+        vl = probe.velocity_limits
+        common = {
+            "block": b, "name": name, "robot": spec_str, "joints_spec": block.get("joints"),
+            "joints": list(robot.joint_names), "dt": s["dt"], "integrator": s["integrator"],
+            "u_min": probe.u_min.tolist(), "u_max": probe.u_max.tolist(),
+            "position_limits": s["position_limits"],
+            "velocity_limits_spec": s["velocity_limits"],
+            "velocity_limits": None if vl is None else [float(x) for x in vl],
+            "method": s["method"], "max_iter": s["max_iter"], "terminal_tol": s["terminal_tol"],
+        }
+        for p, d, q0, qe in itertools.product(payloads, durations, q0s, q_ends):
+            row = dict(common, payload=float(p), q0=q0, q_end=qe,
+                       duration_spec=d if d == "min" else float(d),
+                       max_duration=s["max_duration"] if d == "min" else None)
+            row["id"] = row_id(row)
+            if row["id"] in seen:
+                duplicates += 1
+                continue
+            seen.add(row["id"])
+            row["index"] = len(rows)
+            rows.append(row)
+    return SweepSpec(tuple(rows), bool(defaults["warm_start"]), source, duplicates)
+
+
+def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping):
+    """Check dt, integrator, bounds and limits on a one-period problem; return it."""
+    lo, hi = robot.lower_limit, robot.upper_limit
+    q = robot.neutral()
+    ok = np.isfinite(lo) & np.isfinite(hi) & (lo <= hi)
+    q[ok] = np.clip(q[ok], lo[ok], hi[ok])
+    kwargs: dict[str, Any] = {}
+    steps = (("dt", ("dt",)), ("integrator", ("integrator",)), ("u_min", ("u_min", "u_max")),
+             ("position_limits", ("position_limits",)),
+             ("velocity_limits", ("velocity_limits",)))
+    probe = None
+    for key, names in steps:
+        for name in names:
+            if s[name] is not None:
+                kwargs[name] = np.asarray(s[name], float) if name in ("u_min", "u_max") \
+                    else s[name]
+        try:
+            probe = make_problem(robot, q, q, s["dt"], **kwargs)
+        except ProblemError as exc:
+            label = "u_max" if key == "u_min" and str(exc).startswith("u_max") else key
+            raise _fail(where, label, s[label], str(exc)) from None
+    return probe
+
+
+# ---------------------------------------------------------------------------- workers
+
+_CACHE = _RobotCache()
+_WARM: dict[tuple, list[tuple[np.ndarray, SolveResult]]] = {}
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().name)
+    except (ImportError, ValueError):
+        return f"local:{os.getpid()}"
+
+
+def _saturated_fraction(u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> float:
+    if u.size == 0:
+        return 0.0
+    tol = SATURATION_RTOL * np.maximum(u_max - u_min, 1.0)
+    at = (u <= u_min + tol) | (u >= u_max - tol)
+    return float(at.mean())
+
+
+def _warm_key(row: Mapping, N: int) -> tuple:
+    return (row["robot"], json.dumps(row["joints_spec"]), row["payload"], row["dt"], N,
+            row["integrator"], tuple(row["u_min"]), tuple(row["u_max"]),
+            row["position_limits"], json.dumps(row["velocity_limits_spec"]), row["method"],
+            row["max_iter"], row["terminal_tol"])
+
+
+def solve_row(
+    row: Mapping[str, Any], *, warm_start: bool = False
+) -> tuple[dict, SolveResult | None]:
+    """Solve one row of a spec (a dict of `SweepSpec.rows`) in this process.
+
+    The robot is loaded (or taken from this process's cache) from the row's spec; a
+    ``duration = "min"`` row runs `min_duration` and reports its solve at ``t_min``, with
+    ``iterations`` and ``solve_time`` summed over the search. A Python exception becomes
+    a row of status ``error`` with the exception's text.
+
+    Returns:
+        ``(record, result)``: the record has the columns of `schema`; result is the
+        `SolveResult` (None when there is none).
+    """
+    t0 = time.perf_counter()
+    rec: dict[str, Any] = {k: row[k] for k in (
+        "id", "block", "index", "name", "robot", "joints", "q0", "q_end", "payload", "dt",
+        "integrator", "u_min", "u_max", "position_limits", "velocity_limits")}
+    rec.update(min_duration=row["duration_spec"] == "min", duration=None, status=None,
+               cost=None, terminal_error=None, iterations=None, solve_time=None,
+               peak_torque=None, saturated_fraction=None, t_min=None, t_min_certified=None,
+               worker=_worker_name(), warm_start=False, error=None)
+    result = None
+    try:
+        robot = _CACHE.get(row["robot"], row["joints_spec"], row["payload"])
+        kw = dict(dt=row["dt"], u_min=np.asarray(row["u_min"]), u_max=np.asarray(row["u_max"]),
+                  integrator=row["integrator"], position_limits=row["position_limits"],
+                  velocity_limits=row["velocity_limits_spec"])
+        options = SolverOptions(method=row["method"], max_iter=row["max_iter"],
+                                terminal_tol=row["terminal_tol"])
+        if row["duration_spec"] == "min":
+            m = min_duration(robot, row["q0"], row["q_end"], max_duration=row["max_duration"],
+                             options=options, **kw)
+            result = m.result
+            rec.update(t_min=m.t_min, t_min_certified=m.certified, duration=m.t_min,
+                       iterations=sum(s.iterations for s in m.solves), solve_time=m.elapsed)
+            if result is None:
+                rec.update(status=Status.INFEASIBLE.value, cost=math.nan,
+                           terminal_error=min((s.terminal_error for s in m.solves),
+                                              default=math.nan))
+        else:
+            problem = make_problem(robot, row["q0"], row["q_end"], row["duration_spec"], **kw)
+            guess, key = None, None
+            z = np.concatenate([row["q0"], row["q_end"]])
+            if warm_start:
+                key = _warm_key(row, problem.N)
+                near = [(float(np.abs(z - z1).max()), r) for z1, r in _WARM.get(key, [])]
+                near = [c for c in near if c[0] <= WARM_RADIUS]
+                if near:
+                    guess = min(near, key=lambda c: c[0])[1].u  # torques only (see above)
+            result = solve(problem, options, initial_guess=guess)
+            rec.update(duration=problem.duration, iterations=len(result.iterations),
+                       solve_time=result.solve_time, warm_start=guess is not None)
+            if key is not None and result.status is Status.CONVERGED:
+                _WARM.setdefault(key, []).append((z, result))
+                del _WARM[key][:-16]
+        if result is not None:
+            u_min, u_max = np.asarray(row["u_min"]), np.asarray(row["u_max"])
+            rec.update(status=result.status.value, cost=result.cost,
+                       terminal_error=result.terminal_error,
+                       peak_torque=float(np.abs(result.u).max()) if result.u.size else 0.0,
+                       saturated_fraction=_saturated_fraction(result.u, u_min, u_max))
+    except Exception as exc:  # noqa: BLE001 - a row's failure is data, not the sweep's end
+        rec.update(status="error", error=f"{type(exc).__name__}: {exc}")
+        result = None
+    rec["wall_time"] = time.perf_counter() - t0
+    return rec, result
+
+
+def run_batch(rows: list[dict], keep_results: bool = False,
+              warm_start: bool = False) -> list[tuple[dict, SolveResult | None]]:
+    """Solve rows one after the other (the task a worker runs); results only if kept."""
+    out = []
+    for row in rows:
+        rec, res = solve_row(row, warm_start=warm_start)
+        out.append((rec, res if keep_results else None))
+    return out
+
+
+# ---------------------------------------------------------------------------- output
+
+
+def _pa():
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError as exc:
+        raise MissingDependencyError(f"sweeps write Parquet with pyarrow ({exc}); "
+                                     f"{_INSTALL_HINT}") from None
+    return pa, pq
+
+
+def schema():
+    """The Arrow schema of a sweep's rows (pyarrow is imported on first use).
+
+    Inputs: ``id`` (str), ``block`` (spec block, from 0), ``index`` (row in spec order),
+    ``name``, ``robot`` (spec: name or URDF path), ``joints`` (controlled joints), ``q0``,
+    ``q_end`` [m or rad], ``duration`` [s] (``t_min`` for a ``min`` row, nan if none),
+    ``min_duration`` (bool), ``payload`` [kg], ``dt`` [s], ``integrator``, ``u_min``,
+    ``u_max`` [N or N m] (resolved, one per joint), ``position_limits``,
+    ``velocity_limits`` [m/s or rad/s] (resolved, or null).
+    Results: ``status`` (a `Status` value or ``error``), ``cost`` L = 1/2 sum u'Ru,
+    ``terminal_error`` max|x_N - x_end|, ``iterations``, ``solve_time`` [s],
+    ``peak_torque`` max |u| [N or N m], ``saturated_fraction`` (torque entries at a
+    bound), ``t_min`` [s] and ``t_min_certified`` (``min`` rows), ``worker``,
+    ``warm_start``, ``wall_time`` [s] (row on its worker, robot build included),
+    ``error`` (text of an exception).
+    """
+    pa, _ = _pa()
+    f64, lf = pa.float64(), pa.list_(pa.float64())
+    return pa.schema([
+        ("id", pa.string()), ("block", pa.int32()), ("index", pa.int64()),
+        ("name", pa.string()), ("robot", pa.string()), ("joints", pa.list_(pa.string())),
+        ("q0", lf), ("q_end", lf), ("duration", f64), ("min_duration", pa.bool_()),
+        ("payload", f64), ("dt", f64), ("integrator", pa.string()), ("u_min", lf),
+        ("u_max", lf), ("position_limits", pa.bool_()), ("velocity_limits", lf),
+        ("status", pa.string()), ("cost", f64), ("terminal_error", f64),
+        ("iterations", pa.int64()), ("solve_time", f64), ("peak_torque", f64),
+        ("saturated_fraction", f64), ("t_min", f64), ("t_min_certified", pa.bool_()),
+        ("worker", pa.string()), ("warm_start", pa.bool_()), ("wall_time", f64),
+        ("error", pa.string()),
+    ])
+
+
+def _parts(out: Path) -> list[Path]:
+    return sorted(out.glob("part-*.parquet")) if out.is_dir() else []
+
+
+def read_results(out: str | Path):
+    """Every row of a sweep's output folder as one ``pyarrow.Table``, in spec order."""
+    pa, pq = _pa()
+    out = Path(out)
+    if not out.exists():
+        raise DdpPinError(f"sweep output {str(out)!r} does not exist")
+    if out.is_file():
+        return pq.read_table(out)
+    tables = [pq.read_table(p, schema=schema()) for p in _parts(out)]
+    if not tables:
+        return schema().empty_table()
+    table = pa.concat_tables(tables)
+    return table.sort_by([("block", "ascending"), ("index", "ascending")])
+
+
+def _write_part(out: Path, records: list[dict], token: str, n: int) -> Path:
+    pa, pq = _pa()
+    table = pa.Table.from_pylist(records, schema=schema())
+    final = out / f"part-{token}-{n:05d}.parquet"
+    tmp = out / f".{final.name}.tmp"
+    pq.write_table(table, tmp)
+    os.replace(tmp, final)
+    return final
+
+
+# ---------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    """A one-line bar on a terminal (rows done, failed, rate, ETA); lines at 10 % otherwise."""
+
+    def __init__(self, total: int, file=None, enabled: bool = True):
+        self.total, self.done, self.failed = total, 0, 0
+        self.file = sys.stderr if file is None else file
+        self.enabled = enabled and total > 0
+        self.tty = bool(getattr(self.file, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.last_draw = 0.0
+        self.next_line = 0.1
+
+    def update(self, records: list[dict]) -> None:
+        self.done += len(records)
+        self.failed += sum(r["status"] != Status.CONVERGED.value for r in records)
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        frac = self.done / self.total
+        if self.tty and (now - self.last_draw > 0.1 or self.done == self.total):
+            self.last_draw = now
+            print("\r" + self.line(), end="\n" if self.done == self.total else "",
+                  file=self.file, flush=True)
+        elif not self.tty and (frac >= self.next_line or self.done == self.total):
+            self.next_line = math.floor(frac * 10 + 1e-9) / 10 + 0.1
+            print(self.line(), file=self.file, flush=True)
+
+    def line(self) -> str:
+        """``[####------]  12/24 rows  1 failed  3.1 rows/s  ETA 0:04``."""
+        elapsed = time.perf_counter() - self.t0
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = 24
+        fill = int(width * self.done / self.total)
+        eta_s = "?" if not math.isfinite(eta) else f"{int(eta) // 60}:{int(eta) % 60:02d}"
+        return (f"[{'#' * fill}{'-' * (width - fill)}] {self.done:>{len(str(self.total))}}"
+                f"/{self.total} rows  {self.failed} failed  {rate:.1f} rows/s  ETA {eta_s}")
+
+
+# ---------------------------------------------------------------------------- the engine
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What `sweep` did.
+
+    Attributes:
+        out: the output folder.
+        table: every row now in ``out`` (``pyarrow.Table``, spec order).
+        counts: rows per status, over the whole table.
+        new: rows solved by this call.
+        skipped: rows already in ``out`` (``resume``).
+        lost: rows whose batch the engine gave up on (a worker lost too often); absent
+            from ``out``, a ``resume`` runs them.
+        elapsed: wall time of this call [s], engine start included.
+        workers: names of the workers that ran this call's rows.
+    """
+
+    out: Path
+    table: Any
+    counts: dict[str, int]
+    new: int
+    skipped: int
+    lost: int
+    elapsed: float
+    workers: list[str]
+
+    def summary(self) -> str:
+        """A few lines: rows, counts per status, total and per-row time."""
+        per_row = self.elapsed / self.new if self.new else math.nan
+        solve_times = [t for t in self.table.column("solve_time").to_pylist() if t is not None]
+        med = float(np.median(solve_times)) if solve_times else math.nan
+        lines = [
+            f"sweep: {self.table.num_rows} rows in {self.out} ({self.new} solved now, "
+            f"{self.skipped} already there, {self.lost} lost); {len(self.workers)} "
+            f"worker{'s' if len(self.workers) != 1 else ''}",
+            "  " + ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items())),
+            f"  {self.elapsed:.2f} s in all, {per_row:.4f} s per row, median solve "
+            f"{med:.4f} s",
+        ]
+        return "\n".join(lines)
+
+
+def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
+    """``(client, cluster_or_None, close_client)`` for the engine asked for."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise MissingDependencyError(f"the sweep engine needs dask.distributed ({exc}); "
+                                     f"{_INSTALL_HINT}; or run serially with workers=0") from None
+    if scheduler is not None and not isinstance(scheduler, str):
+        return scheduler, None, False  # a Client made by the caller
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=f"{timeout}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise DdpPinError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+        try:
+            client.wait_for_workers(1, timeout=6 * timeout)
+        except TimeoutError:
+            client.close()
+            raise DdpPinError(f"no Dask worker joined the scheduler {scheduler!r} within "
+                              f"{6 * timeout:g} s; "
+                              f"start some with: dask worker {scheduler}") from None
+        return client, None, True
+    import logging
+
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+    return Client(cluster), cluster, True
+
+
+def _batches(rows: list[dict], size: int) -> list[list[dict]]:
+    return [rows[i:i + size] for i in range(0, len(rows), size)]
+
+
+def sweep(
+    spec: str | Path | Mapping[str, Any] | SweepSpec,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: Any = None,
+    resume: bool = False,
+    trajectories: str | Path | None = None,
+    batch_size: int | None = None,
+    warm_start: bool | None = None,
+    progress: bool = True,
+    progress_file=None,
+    timeout: float = 10.0,
+) -> SweepResult:
+    """Run every row of a sweep spec on Dask and write one Parquet row per transfer.
+
+    Args:
+        spec: a TOML file, TOML text, its parsed mapping, or a `SweepSpec` (see the module
+            docstring for the form).
+        out: output folder of Parquet part files (e.g. ``results.parquet``).
+        workers: process workers of the default `LocalCluster` (default one per core);
+            0 runs the rows in this process, without Dask.
+        scheduler: address of a running Dask scheduler (``tcp://host:8786``) or a
+            ``distributed.Client``; instead of ``workers``.
+        resume: skip the rows already in ``out`` (by id); without it a non-empty ``out`` is
+            refused.
+        trajectories: folder where each result goes as ``<id>.npz``.
+        batch_size: rows per Dask task (default 16 tasks per worker, 1 to 32 rows each:
+            the last task of a worker leaves the others idle, so many small tasks
+            balance better; each task costs a few ms of scheduling).
+        warm_start: override the spec's ``warm_start``.
+        progress: draw the progress bar (on ``progress_file``, default stderr).
+        progress_file: where the bar goes.
+        timeout: how long to wait for the scheduler [s] (and six times that for a first
+            worker).
+
+    Returns:
+        A `SweepResult` (the whole table, counts per status, times).
+
+    Raises:
+        SpecError: a bad spec (before anything runs).
+        DdpPinError: ``out`` not usable, the scheduler unreachable.
+    """
+    t0 = time.perf_counter()
+    sw = spec if isinstance(spec, SweepSpec) else load_spec(spec)
+    warm = sw.warm_start if warm_start is None else bool(warm_start)
+    if workers is not None and scheduler is not None:
+        raise DdpPinError("give workers (a local cluster) or scheduler (a running one), not both")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 0):
+        raise DdpPinError(f"workers = {workers!r}: need an integer >= 0 (0: in this process)")
+    if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+        raise DdpPinError(f"batch_size = {batch_size!r}: need an integer >= 1")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise DdpPinError(f"--out {str(out)!r} is a file; it names a folder of Parquet part "
+                          "files (e.g. results.parquet/)")
+    _pa()
+    done_ids: set[str] = set()
+    if _parts(out):
+        if not resume:
+            n = read_results(out).num_rows
+            raise DdpPinError(f"--out {str(out)!r} already holds {n} rows: give --resume to "
+                              "continue that sweep, or another --out")
+        done_ids = set(read_results(out).column("id").to_pylist())
+    out.mkdir(parents=True, exist_ok=True)
+    traj_dir = None if trajectories is None else Path(trajectories)
+    if traj_dir is not None:
+        traj_dir.mkdir(parents=True, exist_ok=True)
+    todo = [r for r in sw.rows if r["id"] not in done_ids]
+    skipped = len(sw.rows) - len(todo)
+    bar = _Progress(len(todo), progress_file, progress)
+    token = uuid.uuid4().hex[:8]
+    lost, workers_seen, n_part = 0, set(), 0
+
+    def finish(results: list[tuple[dict, SolveResult | None]]) -> None:
+        nonlocal n_part
+        records = [rec for rec, _ in results]
+        if traj_dir is not None:
+            for rec, res in results:
+                if res is not None:
+                    res.save(traj_dir / f"{rec['id']}.npz")
+        _write_part(out, records, token, n_part)
+        n_part += 1
+        workers_seen.update(r["worker"] for r in records)
+        bar.update(records)
+
+    keep = traj_dir is not None
+    if todo and workers == 0:
+        size = batch_size or 8
+        for batch in _batches(todo, size):
+            finish(run_batch(batch, keep, warm))
+    elif todo:
+        client, cluster, close = _client(workers, scheduler, timeout)
+        futures = []
+        bar.t0 = time.perf_counter()  # the rate and ETA count from the engine's start
+        try:
+            n_workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+            size = batch_size or max(1, min(32, math.ceil(len(todo) / (16 * n_workers))))
+            batches = _batches(todo, size)
+            from dask.distributed import as_completed
+
+            futures = [client.submit(run_batch, batch, keep, warm, pure=False,
+                                     key=f"ddp-pin-sweep-{token}-{i:05d}")
+                       for i, batch in enumerate(batches)]
+            sizes = {f.key: len(b) for f, b in zip(futures, batches)}
+            for fut in as_completed(futures):
+                try:
+                    results = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
+                    lost += sizes[fut.key]
+                    print(f"ddp-pin sweep: a batch of {sizes[fut.key]} rows was lost "
+                          f"({type(exc).__name__}: {exc}); --resume runs it again",
+                          file=progress_file or sys.stderr)
+                    continue
+                finish(results)
+                fut.release()
+        except BaseException:
+            client.cancel(futures)
+            raise
+        finally:
+            if close:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+    table = read_results(out)
+    counts: dict[str, int] = {}
+    for s in table.column("status").to_pylist():
+        counts[s] = counts.get(s, 0) + 1
+    return SweepResult(out, table, counts, len(todo) - lost, skipped, lost,
+                       time.perf_counter() - t0, sorted(workers_seen))
+
+
+# ---------------------------------------------------------------------------- figures
+
+
+def _columns(table) -> dict[str, list]:
+    if isinstance(table, (str, Path)):
+        table = read_results(table)
+    if hasattr(table, "to_pydict"):
+        return table.to_pydict()
+    if isinstance(table, Mapping):
+        return {k: list(v) for k, v in table.items()}
+    raise DdpPinError(f"sweep_plots takes a pyarrow Table, a column mapping or a sweep "
+                      f"folder, not {type(table).__name__}")
+
+
+def _coordinate(cols: dict[str, list], name: str) -> np.ndarray:
+    """``q_end[1]``-style coordinate (or a plain column) as floats."""
+    if "[" in name:
+        key, i = name[:-1].split("[")
+        return np.array([v[int(i)] for v in cols[key]], float)
+    return np.array([math.nan if v is None else v for v in cols[name]], float)
+
+
+def _auto_axes(cols: dict[str, list]) -> tuple[str, str] | None:
+    """The first two coordinates of q_end (then q0) that take several values."""
+    names = []
+    for key in ("q_end", "q0"):
+        n = min((len(v) for v in cols[key]), default=0)
+        for i in range(n):
+            if len({v[i] for v in cols[key]}) > 1:
+                names.append(f"{key}[{i}]")
+    return (names[0], names[1]) if len(names) >= 2 else None
+
+
+def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None = None):
+    """Three panels of a sweep: energy against duration per payload, a heat map, failures.
+
+    Args:
+        table: a sweep's rows: a ``pyarrow.Table`` (`read_results`), a mapping of
+            columns, or the output folder.
+        heat: the two coordinates of the heat map, e.g. ``("q_end[0]", "q_end[1]")``
+            (default: the first two swept coordinates of q_end, then of q0).
+        value: the heat map's value, ``cost`` or ``t_min`` (default t_min when the sweep
+            has ``min`` rows, else cost), at the smallest payload (and, for cost, the
+            longest duration). Cells with several rows show their median over converged
+            rows; a cell with none is left blank.
+
+    Returns:
+        The matplotlib ``Figure``: (1) energy L [(N or N m)^2] of converged rows against
+        duration [s], log scale, per payload [kg] a line of medians over the transfers
+        that converged at every duration; (2) the heat map; (3) the fraction of rows not
+        converged per duration, per payload.
+    """
+    from .plots import panels
+
+    cols = _columns(table)
+    status = np.array(cols["status"], dtype=object)
+    ok = status == Status.CONVERGED.value
+    duration = _coordinate(cols, "duration")
+    cost = _coordinate(cols, "cost")
+    payload = _coordinate(cols, "payload")
+    fixed = ~np.array(cols["min_duration"], bool)
+    fig, (ax1, ax2, ax3) = panels(3, width=4.6, height=3.8)
+    # a transfer: the same block, start and goal; its median line only counts transfers
+    # that converged at every duration, so that the curve does not mix different sets
+    transfer = np.array([f"{b}|{a}|{e}" for b, a, e in zip(cols["block"], cols["q0"],
+                                                            cols["q_end"])], dtype=object)
+    for p in np.unique(payload):
+        sel = ok & fixed & (payload == p)
+        if not sel.any():
+            continue
+        pts = ax1.scatter(duration[sel], cost[sel], s=10, alpha=0.35)
+        ds = np.unique(duration[fixed & (payload == p)])
+        full = [t for t in np.unique(transfer[sel])
+                if (sel & (transfer == t)).sum() == ds.size]
+        common = sel & np.isin(transfer, full)
+        label = f"{p:g} kg ({len(full)} transfers)"
+        if common.any():
+            med = [np.median(cost[common & (duration == d)]) for d in ds]
+            ax1.plot(ds, med, "-o", ms=3, color=pts.get_facecolor()[0][:3], label=label)
+        else:
+            pts.set_label(f"{p:g} kg (none at every duration)")
+    ax1.set_xlabel("duration [s]")
+    ax1.set_ylabel("energy L = 1/2 sum u'u")
+    if (cost[ok & fixed] > 0).any():
+        ax1.set_yscale("log")
+    ax1.set_title("energy against duration")
+    if ax1.get_legend_handles_labels()[0]:
+        ax1.legend(title="payload", fontsize=8)
+    # heat map
+    value = value or ("t_min" if any(v is not None and not math.isnan(v)
+                                     for v in cols["t_min"]) else "cost")
+    axes = heat or _auto_axes(cols)
+    if axes is None:
+        ax2.text(0.5, 0.5, "no two swept coordinates", ha="center", va="center",
+                 transform=ax2.transAxes)
+        ax2.set_axis_off()
+    else:
+        xs, ys = _coordinate(cols, axes[0]), _coordinate(cols, axes[1])
+        vals = _coordinate(cols, value)
+        light = payload == payload.min()  # the smallest payload only
+        if value == "t_min":
+            light &= ~fixed
+        elif fixed.any():
+            light &= fixed & (duration == np.max(duration[fixed]))  # the longest duration
+        ux, uy = np.unique(xs), np.unique(ys)
+        grid = np.full((uy.size, ux.size), np.nan)
+        for j, y in enumerate(uy):
+            for i, x in enumerate(ux):
+                sel = ok & light & (xs == x) & (ys == y) & np.isfinite(vals)
+                if sel.any():
+                    grid[j, i] = np.median(vals[sel])
+        if ux.size > 1 and uy.size > 1 and ux.size * uy.size <= 4 * len(xs):
+            im = ax2.pcolormesh(_edges(ux), _edges(uy), np.ma.masked_invalid(grid),
+                                shading="flat")
+        else:  # scattered (random samples): one marker per row
+            im = ax2.scatter(xs[ok & light], ys[ok & light], c=vals[ok & light], s=18)
+        fig.colorbar(im, ax=ax2, label=value + (" [s]" if value == "t_min" else ""))
+        ax2.set_xlabel(axes[0])
+        ax2.set_ylabel(axes[1])
+        what = "" if value == "t_min" else f", {np.max(duration[fixed]):g} s"
+        ax2.set_title(f"{value} at {payload.min():g} kg{what} (blank: not converged)",
+                      fontsize=9)
+    # infeasible fraction
+    keys = sorted({(d if f else math.nan) for d, f in zip(duration, fixed)},
+                  key=lambda d: (math.isnan(d), d))
+    labels = ["min" if math.isnan(d) else f"{d:g}" for d in keys]
+    ps = np.unique(payload)
+    w = 0.8 / max(1, ps.size)
+    for k, p in enumerate(ps):
+        fr = []
+        for d in keys:
+            sel = (payload == p) & ((~fixed) if math.isnan(d) else (fixed & (duration == d)))
+            fr.append(float((~ok[sel]).mean()) if sel.any() else 0.0)
+        ax3.bar(np.arange(len(keys)) + (k - (ps.size - 1) / 2) * w, fr, w, label=f"{p:g} kg")
+    ax3.set_xticks(np.arange(len(keys)), labels)
+    ax3.set_xlabel("duration [s]")
+    ax3.set_ylabel("fraction not converged")
+    ax3.set_ylim(0, 1)
+    ax3.set_title("infeasible (or failed) transfers")
+    ax3.legend(title="payload", fontsize=8)
+    return fig
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted centres c (n,), shape (n + 1,)."""
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+# ---------------------------------------------------------------------------- CLI
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``ddp-pin sweep`` to the CLI's subparsers; return its parser."""
+    p = subparsers.add_parser("sweep", help="a batch of transfers from a TOML spec, on Dask")
+    p.add_argument("spec", type=Path, help="the sweep spec (TOML; see ddp_pin.sweep)")
+    p.add_argument("--out", type=Path, required=True, metavar="RESULTS.parquet",
+                   help="output folder of Parquet part files, one row per transfer")
+    engine = p.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, metavar="N",
+                        help="process workers of a local Dask cluster (default one per "
+                             "core; 0: serially in this process)")
+    engine.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a running Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--resume", action="store_true", help="skip the rows already in --out")
+    p.add_argument("--trajectories", type=Path, metavar="DIR",
+                   help="also write each result (x, u, gains) to DIR/<row id>.npz")
+    p.add_argument("--batch-size", type=int, metavar="N", help="rows per Dask task")
+    p.add_argument("--warm-start", action="store_true",
+                   help="start solves from a near solve of the same N (see ddp_pin.sweep)")
+    p.add_argument("--plot", nargs="?", type=Path, const=True, metavar="FILE",
+                   help="draw the study's figures (default FILE: --out with suffix .png)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
+    """Run ``ddp-pin sweep``: 0 when every row ran, 1 when rows were lost or raised."""
+    sw = load_spec(args.spec)  # a bad spec stops here, before any engine starts
+    engine = (f"scheduler {args.scheduler}" if args.scheduler else
+              "this process" if args.workers == 0 else
+              f"a local cluster of {args.workers or os.cpu_count()} workers")
+    dup = f" ({sw.duplicates} duplicates dropped)" if sw.duplicates else ""
+    out(f"{sw.source}: {len(sw.rows)} rows{dup}, on {engine}", flush=True)
+    res = sweep(sw, args.out, workers=args.workers, scheduler=args.scheduler,
+                resume=args.resume, trajectories=args.trajectories,
+                batch_size=args.batch_size, warm_start=True if args.warm_start else None,
+                progress=not args.no_progress)
+    out(res.summary())
+    if args.plot is not None:
+        from .plots import save_figure
+
+        path = args.out.with_suffix(".png") if args.plot is True else args.plot
+        out(f"wrote {save_figure(sweep_plots(res.table), path)}")
+    return 0 if res.lost == 0 and res.counts.get("error", 0) == 0 else 1

@@ -1,0 +1,550 @@
+"""Batch sweeps (ddp_pin/sweep.py): the spec, a real Dask cluster, worker loss, resume.
+
+A ``dask scheduler`` and two ``dask worker`` processes run on 127.0.0.1 for the module;
+every test that uses them waits for its conditions by polling, never by sleeping a fixed
+time. The Cartesian arm keeps each solve near 10 ms.
+"""
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dask.distributed")
+pytest.importorskip("pyarrow")
+
+from dask.distributed import Client  # noqa: E402
+
+from ddp_pin import load_robot, make_problem, solve, sweep, sweep_plots  # noqa: E402
+from ddp_pin.cli import main  # noqa: E402
+from ddp_pin.errors import DdpPinError  # noqa: E402
+from ddp_pin.result import SolveResult  # noqa: E402
+from ddp_pin.sweep import SpecError, _Progress, load_spec, read_results  # noqa: E402
+
+DASK = Path(sys.executable).with_name("dask")
+
+# 16 rows: 2 starts x 2 goals x 2 durations x 2 payloads
+SPEC16 = """
+dt = 0.01
+
+[[transfer]]
+robot = "cartesian"
+q0 = [[0.1, 0.1, 0.1], [0.2, 0.3, 0.1]]
+q_end = [[0.5, 0.5, 0.5], [0.6, 0.2, 0.4]]
+duration = [0.4, 0.6]
+payload = [0.0, 1.5]
+"""
+
+# 48 rows of longer horizons (N = 100..250, ~15-30 ms each): long enough to kill something
+# while it runs
+SPEC48 = """
+dt = 0.01
+
+[[transfer]]
+robot = "cartesian"
+q0 = [0.1, 0.1, 0.1]
+q_end = { grid = [4, 3, 1], low = [0.3, 0.3, 0.5], high = [0.9, 0.7, 0.5] }
+duration = [1.0, 1.5, 2.0, 2.5]
+"""
+
+
+def _write(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _poll(condition, timeout, what):
+    """Wait until condition() is true (checked every 5 ms), or fail after timeout [s]."""
+    t_end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > t_end:
+            pytest.fail(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.005)
+
+
+class Cluster:
+    """A dask scheduler and named workers (no nanny: a killed worker stays dead)."""
+
+    def __init__(self, tmp):
+        self.tmp = tmp
+        self.address = f"tcp://127.0.0.1:{_free_port()}"
+        self.procs = {}
+        self.scheduler = self._spawn("scheduler", [
+            "scheduler", "--host", "127.0.0.1", "--port", self.address.rsplit(":", 1)[1],
+            "--no-dashboard"])
+        self.client = None
+
+    def _spawn(self, name, args):
+        log = open(self.tmp / f"{name}.log", "w")
+        return subprocess.Popen([str(DASK), *args], stdout=log, stderr=subprocess.STDOUT)
+
+    def start_worker(self, name):
+        self.procs[name] = self._spawn(name, [
+            "worker", self.address, "--name", name, "--nthreads", "1", "--no-nanny",
+            "--no-dashboard", "--host", "127.0.0.1"])
+
+    def connect(self):
+        t_end = time.monotonic() + 30
+        while self.client is None:
+            try:
+                self.client = Client(self.address, timeout="2s")
+            except OSError:
+                if time.monotonic() > t_end or self.scheduler.poll() is not None:
+                    raise
+        return self.client
+
+    def alive(self):
+        return sorted(w["name"] for w in self.client.scheduler_info(n_workers=-1)["workers"]
+                      .values())
+
+    def ensure(self, names=("w0", "w1")):
+        for n in names:
+            if n not in self.procs or self.procs[n].poll() is not None:
+                self.start_worker(n)
+        _poll(lambda: self.alive() == sorted(names), 60, f"workers {names}")
+
+    def kill(self, name):
+        self.procs[name].send_signal(signal.SIGKILL)
+        self.procs[name].wait()
+
+    def stop(self):
+        if self.client is not None:
+            self.client.close()
+        for p in [*self.procs.values(), self.scheduler]:
+            if p.poll() is None:
+                p.terminate()
+        for p in [*self.procs.values(), self.scheduler]:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    c = Cluster(tmp_path_factory.mktemp("dask"))
+    try:
+        c.start_worker("w0")
+        c.start_worker("w1")
+        c.connect()
+        yield c
+    finally:
+        c.stop()
+
+
+@pytest.fixture()
+def cluster(dask_cluster):
+    """The module's cluster with both workers up (a test may have killed one)."""
+    dask_cluster.ensure()
+    return dask_cluster
+
+
+@pytest.fixture(scope="module")
+def serial48(tmp_path_factory):
+    """SPEC48 solved in this process, without Dask: the reference table."""
+    out = tmp_path_factory.mktemp("serial") / "serial.parquet"
+    return {r["id"]: r for r in sweep(SPEC48, out, workers=0, progress=False).table.to_pylist()}
+
+
+def _same_rows(rows, reference):
+    """Each row as its serial twin: same status and iterations, cost to 1e-9."""
+    assert {r["id"] for r in rows} == set(reference)
+    for r in rows:
+        ref = reference[r["id"]]
+        assert r["status"] == ref["status"], r["id"]
+        assert r["iterations"] == ref["iterations"], r["id"]
+        # the same code on the same data: equal up to the summation order of BLAS calls
+        assert math.isclose(r["cost"], ref["cost"], rel_tol=1e-9), (r["id"], r["cost"])
+
+
+# ------------------------------------------------------------------------- the cluster
+
+
+def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys):
+    spec, out, traj = _write(tmp_path, SPEC16), tmp_path / "r.parquet", tmp_path / "traj"
+    code = main(["sweep", str(spec), "--out", str(out), "--scheduler", cluster.address,
+                 "--trajectories", str(traj), "--batch-size", "2"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "16 rows" in text and "converged 15, infeasible 1" in text
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 16 and len({r["id"] for r in rows}) == 16
+    assert [r["index"] for r in rows] == list(range(16))
+    assert {r["worker"] for r in rows} == {"w0", "w1"}  # both workers took batches
+    base = load_robot("cartesian")
+    for r in rows:
+        problem = make_problem(base.with_payload(r["payload"]), r["q0"], r["q_end"],
+                               r["duration"], dt=0.01)
+        ref = solve(problem)
+        assert r["status"] == ref.status.value
+        assert r["iterations"] == len(ref.iterations)
+        # same code, same data: equal up to the summation order of BLAS calls
+        assert math.isclose(r["cost"], ref.cost, rel_tol=1e-9)
+        assert abs(r["terminal_error"] - ref.terminal_error) <= 1e-12
+        assert r["u_max"] == [100.0] * 3 and r["u_min"] == [-100.0] * 3
+        assert math.isclose(r["peak_torque"], np.abs(ref.u).max(), rel_tol=1e-9)
+        at_bound = np.isclose(np.abs(ref.u), 100.0, rtol=0, atol=1e-4).mean()
+        assert r["saturated_fraction"] == pytest.approx(at_bound, abs=1e-12)
+        saved = SolveResult.load(traj / f"{r['id']}.npz")
+        np.testing.assert_allclose(saved.u, ref.u, atol=1e-6)  # N, BLAS order as above
+        np.testing.assert_allclose(saved.beta, ref.beta, atol=1e-6 * np.abs(ref.beta).max())
+        assert saved.x.shape == (problem.N + 1, 6)
+    # energy grows with payload and falls with duration, transfer by transfer
+    by = {(tuple(r["q0"]), tuple(r["q_end"]), r["duration"], r["payload"]): r["cost"]
+          for r in rows if r["status"] == "converged"}
+    assert len(by) == 15
+    for (q0, qe, d, p), c in by.items():
+        if p == 0.0 and (q0, qe, d, 1.5) in by:
+            assert by[(q0, qe, d, 1.5)] > c
+        if d == 0.4:
+            assert by[(q0, qe, 0.6, p)] < c
+
+
+def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48):
+    out = tmp_path / "r.parquet"
+    box = {}
+
+    def run():
+        try:
+            box["result"] = sweep(SPEC48, out, scheduler=cluster.address, batch_size=1,
+                                  progress=False)
+        except BaseException as exc:  # noqa: BLE001 - reported by the main thread
+            box["error"] = exc
+
+    t = threading.Thread(target=run)
+    t.start()
+    parts = lambda: len(list(out.glob("part-*.parquet")))  # noqa: E731
+    _poll(lambda: parts() >= 4 or not t.is_alive(), 60, "four finished rows")
+    cluster.kill("w1")
+    done_at_kill = parts()
+    assert done_at_kill < 48, "the sweep ended before the worker could be killed"
+    print(f"killed w1 after {done_at_kill} of 48 rows")
+    t.join(120)
+    assert not t.is_alive() and "error" not in box, box.get("error")
+    res = box["result"]
+    assert res.lost == 0 and res.new == 48
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 48 and sorted(r["index"] for r in rows) == list(range(48))
+    _same_rows(rows, serial48)
+    assert cluster.alive() == ["w0"]
+    # the rows finished after the kill ran on the survivor
+    assert {r["worker"] for r in rows} <= {"w0", "w1"}
+    assert sum(r["worker"] == "w0" for r in rows) >= 48 - done_at_kill
+
+
+def test_resume_after_a_killed_run(cluster, tmp_path, serial48, capsys):
+    spec, out = _write(tmp_path, SPEC48), tmp_path / "r.parquet"
+    args = ["sweep", str(spec), "--out", str(out), "--scheduler", cluster.address,
+            "--batch-size", "1", "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "ddp_pin.cli", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        _poll(lambda: len(list(out.glob("part-*.parquet"))) >= 3 or proc.poll() is not None,
+              90, "three finished rows")
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
+    first = read_results(out).to_pylist()
+    assert 3 <= len(first) < 48, "the run ended before it could be killed"
+    # without --resume the folder is refused
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert f"({48 - len(first)} solved now, {len(first)} already there, 0 lost)" in text
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 48 and len({r["id"] for r in rows}) == 48
+    _same_rows(rows, serial48)
+    kept = {r["id"]: r for r in rows}
+    for r in first:  # the rows of the killed run are kept as they were
+        assert kept[r["id"]] == r
+    # a second resume has nothing left to do
+    assert main([*args, "--resume"]) == 0
+    assert "(0 solved now, 48 already there" in capsys.readouterr().out
+
+
+def test_default_local_cluster(tmp_path, capsys):
+    spec = _write(tmp_path, SPEC16.replace("duration = [0.4, 0.6]", 'duration = [0.6, "min"]')
+                  .replace("payload = [0.0, 1.5]", "payload = 0.0"))
+    out = tmp_path / "r.parquet"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--plot"]) == 0
+    text = capsys.readouterr().out
+    assert "on a local cluster of 2 workers" in text and "2 workers" in text
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 8 and {r["worker"] for r in rows} == {"0", "1"}
+    serial = {r["id"]: r for r in sweep(spec, tmp_path / "s.parquet", workers=0,
+                                        progress=False).table.to_pylist()}
+    _same_rows(rows, serial)
+    for r in rows:
+        if r["min_duration"]:
+            # the search's answer is a certified whole number of periods
+            assert r["t_min_certified"] and r["duration"] == r["t_min"]
+            assert round(r["t_min"] / 0.01) * 0.01 == pytest.approx(r["t_min"], abs=1e-12)
+            assert r["t_min"] < 0.6 and r["status"] == "converged"
+        else:
+            assert r["t_min"] is None and r["duration"] == 0.6
+
+
+# ------------------------------------------------------------------------- the spec
+
+
+def test_expansion_order_grid_and_random():
+    sw = load_spec("""
+[[transfer]]
+robot = "cartesian"
+q0 = { random = 3, seed = 7, low = [0.1, 0.1, 0.1], high = [0.3, 0.3, 0.3] }
+q_end = { grid = [3, 2, 1], low = [0.5, 0.6, 0.2], high = [0.7, 0.8, 0.6] }
+duration = [0.5, 0.7]
+payload = [0.0, 1.0]
+""")
+    rows = sw.rows
+    assert len(rows) == 2 * 2 * 3 * 6
+    # the goal varies fastest, then the start, the duration, the payload
+    goals = [tuple(r["q_end"]) for r in rows[:6]]
+    assert goals == [(x, y, 0.4) for x in (0.5, 0.6, 0.7) for y in (0.6, 0.8)]
+    assert rows[6]["q0"] != rows[0]["q0"] and rows[6]["q_end"] == rows[0]["q_end"]
+    assert rows[18]["duration_spec"] == 0.7 and rows[36]["payload"] == 1.0
+    starts = np.array([r["q0"] for r in rows[:18:6]])
+    np.testing.assert_array_equal(
+        starts, np.random.default_rng(7).uniform([0.1] * 3, [0.3] * 3, size=(3, 3)))
+    assert len({r["id"] for r in rows}) == len(rows)
+    assert [r["index"] for r in rows] == list(range(len(rows)))
+    # ids are stable: the same spec gives the same ids
+    assert [r["id"] for r in load_spec(SPEC16).rows] == [r["id"] for r in load_spec(SPEC16).rows]
+
+
+def test_defaults_per_block_and_duplicates():
+    sw = load_spec("""
+u_max = 80.0
+u_min = -80.0
+dt = 0.02
+
+[[transfer]]
+robot = "cartesian"
+q0 = [0.1, 0.1, 0.1]
+q_end = [0.5, 0.5, 0.5]
+duration = [0.4, 0.4]
+
+[[transfer]]
+robot = "cartesian"
+q0 = [0.1, 0.1, 0.1]
+q_end = [0.5, 0.5, 0.5]
+duration = 0.4
+u_max = [90.0, 90.0, 95.0]
+""")
+    assert sw.duplicates == 1 and len(sw.rows) == 2
+    a, b = sw.rows
+    assert a["u_max"] == [80.0] * 3 and a["u_min"] == [-80.0] * 3 and a["dt"] == 0.02
+    assert b["u_max"] == [90.0, 90.0, 95.0] and b["u_min"] == [-80.0] * 3
+    assert a["id"] != b["id"]
+
+
+def test_urdf_path_is_relative_to_the_spec(tmp_path):
+    import shutil
+
+    from ddp_pin.robot import bundled_robots_dir
+
+    shutil.copy(bundled_robots_dir() / "cartesian.urdf", tmp_path / "arm.urdf")
+    (tmp_path / "sub").mkdir()
+    spec = _write(tmp_path / "sub", SPEC16.replace('"cartesian"', '"../arm.urdf"'))
+    sw = load_spec(spec)
+    assert sw.rows[0]["robot"] == str(tmp_path / "arm.urdf")
+    rec = sweep(sw, tmp_path / "r.parquet", workers=0, progress=False).table.to_pylist()[0]
+    assert rec["status"] == "converged" and rec["robot"] == str(tmp_path / "arm.urdf")
+
+
+BAD_SPECS = [
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\n", "[[transfer]] 1: q0 = [0.1, 0.1]: need 3 numbers"),
+    ("[[transfer]]\nrobot = 'nosuchbot'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\n", '[[transfer]] 1: robot = "nosuchbot": unknown robot \'nosuchbot\''),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\nspeed = 3\n", "[[transfer]] 1: speed = 3: unknown key; valid: robot"),
+    ("dtt = 0.01\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n", "top level: dtt = 0.01: unknown key"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = [0.4, 0.405]\n", "[[transfer]] 1: duration = 0.405: duration 0.405 s is not"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "q_end = [[0.5, 0.5, 0.5], [0.5, 0.5, 2.0]]\nduration = 0.4\n",
+     "[[transfer]] 1: q_end[1] = [0.5, 0.5, 2.0]: q_end[2] = 2 (joint 'z') is outside"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\nu_min = 50\nu_max = 10\n",
+     "[[transfer]] 1: u_min = 50.0: u_min = 50 > u_max = 10 for joint 'x'"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\nu_max = [10, 10]\n", "[[transfer]] 1: u_max = [10.0, 10.0]: u_max has 2"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\npayload = [0.0, -10.0]\n",
+     "[[transfer]] 1: payload = -10.0: payload -10.0 kg leaves body"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = { grid = [2, 2] }\n"
+     "duration = 0.4\n", "[[transfer]] 1: q_end.grid = [2, 2]: need an integer >= 1 or 3"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "q_end = { grid = 2, random = 3 }\nduration = 0.4\n", "give exactly one of grid"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "q_end = { random = 3, low = [0, 0, -1] }\nduration = 0.4\n",
+     "[[transfer]] 1: q_end.low = [0, 0, -1]: low[2] = -1 is below the joint limit 0"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 'max'\n", '[[transfer]] 1: duration = "max": need a number of seconds > 0 or'),
+    ("[[transfer]]\nrobot = 'cartesian'\njoints = ['x', 'wrist']\nq0 = [0.1, 0.1]\n"
+     "q_end = [0.5, 0.5]\nduration = 0.4\n",
+     '[[transfer]] 1: joints = ["x", "wrist"]: unknown joint'),
+    ("integrator = 'rk5'\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
+     'top level: integrator = "rk5": valid: euler'),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+     "duration = 0.4\n", "[[transfer]] 2: q_end is missing"),
+    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+     "duration = 0.4\nmax_iter = 0\n", "[[transfer]] 1: max_iter = 0: max_iter must be an"),
+    ("dt = 0.01\n", "top level: transfer = null: need one or more [[transfer]] blocks"),
+    ("dt = [\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, match", BAD_SPECS)
+def test_bad_spec_is_one_line_exit_2_before_anything_runs(tmp_path, capsys, text, match):
+    spec, out = _write(tmp_path, text), tmp_path / "r.parquet"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2"]) == 2
+    cap = capsys.readouterr()
+    assert cap.err.startswith("ddp-pin: error: ") and cap.err.count("\n") == 1, cap.err
+    assert match in cap.err, cap.err
+    assert cap.out == "" and not out.exists()  # refused before any engine started
+
+
+def test_bad_spec_from_the_api_raises_spec_error():
+    with pytest.raises(SpecError, match=r"q0 = \[0.1\]: need 3 numbers") as info:
+        sweep({"transfer": [{"robot": "cartesian", "q0": [0.1], "q_end": [0.5] * 3,
+                             "duration": 0.4}]}, "never-written.parquet", workers=0)
+    assert isinstance(info.value, ValueError)
+    assert not Path("never-written.parquet").exists()
+
+
+def test_out_must_be_a_folder_and_engine_arguments(tmp_path):
+    f = tmp_path / "r.parquet"
+    f.write_text("x")
+    with pytest.raises(Exception, match="is a file; it names a folder"):
+        sweep(SPEC16, f, workers=0)
+    with pytest.raises(Exception, match="workers = -1: need an integer >= 0"):
+        sweep(SPEC16, tmp_path / "a", workers=-1)
+    with pytest.raises(Exception, match="not both"):
+        sweep(SPEC16, tmp_path / "a", workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_unreachable_scheduler(tmp_path):
+    port = _free_port()  # nothing listens there
+    with pytest.raises(DdpPinError,
+                       match=f"cannot reach the Dask scheduler 'tcp://127.0.0.1:{port}'"):
+        sweep(SPEC16, tmp_path / "r", scheduler=f"tcp://127.0.0.1:{port}", timeout=0.5)
+
+
+# ------------------------------------------------------------------------- output, views
+
+
+def test_error_rows_are_data(tmp_path, monkeypatch):
+    """A row whose solve raises is written with status error and its message."""
+    import ddp_pin.sweep as sweep_module
+
+    sw = load_spec(SPEC16)
+    calls = []
+
+    def boom(problem, options=None, initial_guess=None):
+        calls.append(problem.duration)
+        raise RuntimeError("kaputt")
+
+    monkeypatch.setattr(sys.modules["ddp_pin.sweep"], "solve", boom)
+    assert sweep_module is not None
+    res = sweep(sw, tmp_path / "r.parquet", workers=0, progress=False)
+    assert res.counts == {"error": 16} and len(calls) == 16
+    row = res.table.to_pylist()[0]
+    assert row["error"] == "RuntimeError: kaputt" and row["cost"] is None
+    assert main(["sweep", str(_write(tmp_path, SPEC16)), "--out", str(tmp_path / "s"),
+                 "--workers", "0", "--no-progress"]) == 1
+
+
+def test_progress_bar_on_a_terminal_and_in_a_log():
+    class Tty(list):
+        def write(self, s):
+            self.append(s)
+
+        def flush(self):
+            pass
+
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    bar = _Progress(4, tty)
+    bar.update([{"status": "converged"}] * 3)
+    bar.update([{"status": "infeasible"}])
+    text = "".join(tty)
+    assert text.startswith("\r[") and text.endswith("\n")
+    assert "4/4 rows  1 failed" in text and "ETA 0:00" in text
+
+    class Log(Tty):
+        def isatty(self):
+            return False
+
+    log = Log()
+    bar = _Progress(20, log)
+    for _ in range(20):
+        bar.update([{"status": "converged"}])
+    lines = "".join(log).splitlines()
+    assert len(lines) == 10 and lines[-1].startswith("[" + "#" * 24 + "] 20/20 rows")
+
+
+def test_sweep_plots(tmp_path):
+    spec = """
+[[transfer]]
+robot = "cartesian"
+q0 = [0.1, 0.1, 0.1]
+q_end = { grid = [3, 3, 1], low = [0.3, 0.3, 0.9], high = [1.3, 1.3, 0.9] }
+duration = [0.4, 0.6]
+payload = [0.0, 2.0]
+"""
+    res = sweep(spec, tmp_path / "r.parquet", workers=0, progress=False)
+    assert res.counts["converged"] > 0 and res.counts.get("infeasible", 0) > 0
+    fig = sweep_plots(res.table)
+    ax1, ax2, ax3 = fig.axes[:3]
+    assert ax1.get_xlabel() == "duration [s]" and ax1.get_yscale() == "log"
+    legend = [t.get_text() for t in ax1.get_legend().get_texts()]
+    assert legend[0].startswith("0 kg (") and legend[1].startswith("2 kg (")
+    assert ax2.get_xlabel() == "q_end[0]" and ax2.get_ylabel() == "q_end[1]"
+    # the bars are the fraction of rows not converged, per duration and payload
+    rows = res.table.to_pylist()
+    heights = [b.get_height() for b in ax3.patches]
+    expected = [np.mean([r["status"] != "converged" for r in rows
+                         if r["payload"] == p and r["duration"] == d])
+                for p in (0.0, 2.0) for d in (0.4, 0.6)]
+    assert heights == pytest.approx(expected)
+    fig2 = sweep_plots(tmp_path / "r.parquet", heat=("q_end[1]", "q_end[0]"))
+    assert fig2.axes[1].get_xlabel() == "q_end[1]"
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    plt.close(fig2)
+
+
+def test_read_results_json_roundtrip(tmp_path):
+    res = sweep(SPEC16, tmp_path / "r.parquet", workers=0, progress=False)
+    rows = res.table.to_pylist()
+    assert json.loads(json.dumps(rows, default=str))[0]["id"] == rows[0]["id"]
+    assert res.table.schema.field("q0").type.value_type.bit_width == 64
+    assert os.path.basename(str(res.out)) == "r.parquet"
