@@ -123,3 +123,51 @@ def test_cli_min_duration(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["t_min"] == pytest.approx(0.36) and d["certified"] is True
     assert d["below"]["status"] == "infeasible" and d["result"]["status"] == "converged"
+
+
+def quintic_upper_bound(robot, q0, q_end, u_min, u_max, dt):
+    """Shortest duration [s] at which the rest-to-rest quintic along the straight joint-space
+    path needs torques inside the bounds (inverse dynamics by pin.rnea on a fine grid,
+    bisection on the duration): a feasible motion, so an upper bound on t_min."""
+    m = robot.model
+    data = m.createData()
+    q0, q_end = np.asarray(q0, float), np.asarray(q_end, float)
+    dq = q_end - q0
+    s = np.linspace(0.0, 1.0, 401)
+    p = 10 * s**3 - 15 * s**4 + 6 * s**5
+    dp = 30 * s**2 - 60 * s**3 + 30 * s**4
+    ddp = 60 * s - 180 * s**2 + 120 * s**3
+
+    def ok(T):
+        for k in range(s.size):
+            tau = pin.rnea(m, data, q0 + p[k] * dq, dp[k] * dq / T, ddp[k] * dq / T**2)
+            if np.any(tau > u_max) or np.any(tau < u_min):
+                return False
+        return True
+
+    lo, hi = dt, 1.0
+    while not ok(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+@pytest.mark.parametrize(
+    ("name", "q0", "q_end"),
+    [("ma23", [0.1] * 3, [0.5] * 3), ("ma23", [0.1, 0.2, 0.3], [-0.5, 0.8, -0.2]),
+     ("ur5", [0, -1.5, 1.5, 0, 0, 0], [0.5, -1.0, 1.0, 0.5, 0.5, 0.5])],
+    ids=["ma23-small", "ma23-mixed", "ur5"],
+)
+def test_min_duration_is_below_the_time_scaled_quintic(name, q0, q_end):
+    """On revolute arms: t_min cannot exceed the time-scaled straight-line quintic that the
+    bounds allow (a feasible motion, in continuous time: one period of slack for the
+    semi-implicit discretisation)."""
+    from ddp_pin import load_robot
+
+    robot = load_robot(name)
+    out = min_duration(robot, q0, q_end, 0.01, integrator="semi-implicit")
+    assert out.certified, out.message
+    bound = quintic_upper_bound(robot, q0, q_end, -robot.effort_limit, robot.effort_limit, 0.01)
+    assert out.t_min <= bound + 0.01, (out.t_min, bound)
