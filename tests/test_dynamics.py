@@ -152,6 +152,27 @@ def test_integrators_converge_to_each_other_as_T_shrinks(ma23):
     assert 1.7 < gaps[0] / gaps[1] < 2.3
 
 
+def test_rk4_step_is_fourth_order(ma23):
+    """One RK4 period against SciPy's DOP853 on the continuous MA23 (rtol 1e-13): the local
+    error of a fourth-order step falls as T^5, so halving T divides it by about 32 (measured
+    40 for this pair, 5e-7 at 10 ms); a stage at the wrong node or weight leaves a lower
+    order (its last stage at mid-period: a ratio of 4 and 2e-3)."""
+    from scipy.integrate import solve_ivp
+
+    m, d = ma23.model, ma23.model.createData()
+    x0 = np.array([0.1, 0.3, -0.4, 1.0, -2.0, 3.0])
+    u = np.array([5.0, 60.0, 20.0])
+
+    def rhs(_t, x):
+        return np.concatenate([x[3:], pin.aba(m, d, x[:3], x[3:], u)])
+
+    errors = []
+    for T in (0.02, 0.01):
+        exact = solve_ivp(rhs, (0.0, T), x0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+        errors.append(np.abs(DiscreteModel(m, T, "rk4").step(x0, u) - exact).max())
+    assert 20 < errors[0] / errors[1] < 64 and errors[1] < 1e-5, errors
+
+
 def test_bad_model_arguments(ma23):
     with pytest.raises(ProblemError, match="unknown integrator 'leapfrog'"):
         DiscreteModel(ma23.model, 0.01, "leapfrog")

@@ -98,6 +98,10 @@ BAD = {
         one_joint(limit='lower="-1" upper="1" effort="-10" velocity="1"'),
         r"joint 'j1' has limit effort=-10",
     ),
+    "velocity-negative": (
+        one_joint(limit='lower="-1" upper="1" effort="10" velocity="-1"'),
+        r"joint 'j1' has limit velocity=-1",
+    ),
     "limit-missing": (
         one_joint(limit='effort="10" velocity="1"'), r"joint 'j1'.*missing attribute 'upper'"
     ),
