@@ -148,6 +148,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler")
     p.add_argument("--method", choices=["default", "paper"], default="default")
     _add_limit_options(p)
+    p.add_argument("--with-min-duration", action="store_true",
+                   help="also show the same transfer at its minimum duration (translucent "
+                        "orange), beside the one asked for")
     p.add_argument("--loads", nargs="+", type=float, metavar="KG",
                    help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
                         "the last body with its load (default 2 6, nominal 4); elsewhere a "
@@ -415,10 +418,29 @@ def _cmd_play(args) -> int:
         result = solve(build_problem(args), SolverOptions(method=args.method))
     print(result.message)
     tracks = closed_loop_tracks(result, args.loads)
+    if args.with_min_duration:
+        tracks.append(_min_duration_track(result))
     out = play(tracks, html=args.html, port=args.port)
     if out is not None:
         print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+def _min_duration_track(result):
+    """A translucent track of the same transfer at its certified minimum duration."""
+    from .duration import min_duration
+    from .view import GHOST_OPACITY, Track
+
+    p = result.problem
+    found = min_duration(
+        p.robot, p.q0, p.q_end, p.dt, u_min=p.u_min, u_max=p.u_max, integrator=p.integrator,
+        position_limits=p.position_limits, velocity_limits=p.velocity_limits,
+    )
+    print(found.message)
+    if found.result is None:
+        raise DdpPinError(f"no minimum-duration transfer to show: {found.message}")
+    return Track(f"t_min {found.t_min:g} s", p.robot, found.result.t, found.result.q,
+                 color=(0.95, 0.55, 0.1), opacity=GHOST_OPACITY)
 
 
 COMMANDS = {

@@ -530,3 +530,19 @@ def test_perturbed_robots_elsewhere_add_a_payload_at_the_tool(ur5):
     for m, r in zip((1.0, 2.0), robots.values()):
         got = sum(r.model.inertias[i].mass for i in range(1, r.model.njoints))
         assert got == pytest.approx(total + m, rel=1e-12)
+
+
+def test_cli_play_shows_the_minimum_duration_transfer_beside(tmp_path, capsys):
+    """``play ... --with-min-duration``: the asked transfer (0.6 s) and the same one at its
+    certified minimum duration (0.36 s: the x axis, 8 kg at 100 N, bang-bang) in one page."""
+    from ddp_pin.cli import main
+
+    page = tmp_path / "p.html"
+    code = main(["play", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5",
+                 "0.5", "--duration", "0.6", "--loads", "6", "--with-min-duration",
+                 "--html", str(page)])
+    assert code == 0
+    assert "t_min = 0.36 s" in capsys.readouterr().out
+    cmds = _commands(page.read_text(encoding="utf-8"))
+    labels = {c["path"].split("/")[2] for c in cmds if c["path"].startswith("/ddp-pin/")}
+    assert {"nominal", "t_min 0.36 s"} <= labels
