@@ -189,3 +189,21 @@ def test_a_result_keeps_its_limits(cartesian, tmp_path):
 def test_bad_limits_are_refused(cartesian, kwargs, message):
     with pytest.raises(ProblemError, match=message):
         make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, **kwargs)
+
+
+def test_min_duration_and_tradeoff_on_a_user_urdf(arm2r, tmp_path):
+    """The 2R arm of a user's URDF: a certified minimum duration, a trade-off curve from it
+    whose energy falls from t_min on, and the CLI on the URDF path."""
+    from ddp_pin import min_duration, tradeoff
+    from ddp_pin.cli import main
+
+    out = min_duration(arm2r, Q0, Q_END, 0.01)
+    assert out.certified, out.message
+    assert out.below.status is Status.INFEASIBLE
+    curve = tradeoff(arm2r, Q0, Q_END, from_min=3)
+    assert curve.t_min == out.t_min
+    assert all(r.status == "converged" for r in curve.rows)
+    assert curve.rows[0].cost > curve.rows[-1].cost  # the fastest move costs the most
+    urdf = str(arm2r.urdf_path)
+    args = ["min-duration", urdf, "--q0", *map(str, Q0), "--q-end", *map(str, Q_END)]
+    assert main(args) == 0
