@@ -273,23 +273,29 @@ def print_summary(problem, res, file=None) -> None:
         )
 
 
-def _cmd_min_duration(args) -> int:
-    from .duration import min_duration
+def _robot_and_options(args):
+    """The robot and solver options of a command that sweeps durations (q0, q_end given)."""
     from .robot import load_robot
     from .solver import SolverOptions
 
-    missing = [f"--{n}" for n in ("q0", "qf") if getattr(args, n) is None]
+    missing = [f"--{n}" for n in ("q0", "q-end") if getattr(args, n.replace("-end", "f")) is None]
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
+    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
+                            max_iter=args.max_iter)
+    return load_robot(args.robot, joints=args.joints), options
+
+
+def _cmd_min_duration(args) -> int:
+    from .duration import min_duration
+
+    robot, options = _robot_and_options(args)
     if args.duration is not None:
         raise DdpPinError("--duration is what min-duration finds: leave it out")
     if args.out is not None:
         from .result import check_writable
 
         check_writable(args.out, (".json",))
-    robot = load_robot(args.robot, joints=args.joints)
-    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
-                            max_iter=args.max_iter)
 
     def show(s) -> None:
         print(f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
@@ -320,22 +326,15 @@ def _cmd_min_duration(args) -> int:
 
 
 def _cmd_tradeoff(args) -> int:
-    from .robot import load_robot
-    from .solver import SolverOptions
     from .tradeoff import tradeoff, write_tradeoff
 
-    missing = [f"--{n}" for n in ("q0", "qf") if getattr(args, n) is None]
-    if missing:
-        raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
+    robot, options = _robot_and_options(args)
     if args.duration is not None:
         raise DdpPinError("tradeoff takes --durations D1 D2 ... or --from-min K, not --duration")
     if args.durations is None and args.from_min is None:
         raise DdpPinError("give --durations D1 D2 ... or --from-min K")
     if args.out.exists() and not args.out.is_dir():
         raise DdpPinError(f"--out {args.out}: is a file, not a folder")
-    robot = load_robot(args.robot, joints=args.joints)
-    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
-                            max_iter=args.max_iter)
 
     def show(r) -> None:
         print(f"  {r.duration:8.4g} s: {r.status:<16s} L = {r.cost:.8g}, peak |u| = "
