@@ -278,7 +278,8 @@ def _robot_and_options(args):
     from .robot import load_robot
     from .solver import SolverOptions
 
-    missing = [f"--{n}" for n in ("q0", "q-end") if getattr(args, n.replace("-end", "f")) is None]
+    missing = [opt for opt, dest in (("--q0", "q0"), ("--q-end", "qf"))
+               if getattr(args, dest) is None]
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
     options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,

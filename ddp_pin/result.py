@@ -172,6 +172,15 @@ class SolveResult:
         return self.x[:, self.x.shape[1] - self.nv :]
 
     @property
+    def saturated_fraction(self) -> float:
+        """Share of the torques at a bound, within 1e-6 of the bound range (unit-free)."""
+        if self.u.size == 0:
+            return 0.0
+        lo, hi = np.asarray(self.problem.u_min), np.asarray(self.problem.u_max)
+        tol = 1e-6 * np.maximum(hi - lo, np.finfo(float).tiny)
+        return float(((self.u <= lo + tol) | (self.u >= hi - tol)).mean())
+
+    @property
     def bound_violation(self) -> float:
         """Largest excess of a torque over its bounds (0 when inside)."""
         lo, hi = self.problem.u_min, self.problem.u_max

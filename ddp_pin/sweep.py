@@ -101,8 +101,6 @@ SAMPLE_KEYS = ("grid", "random", "seed", "low", "high")
 MAX_ROWS = 1_000_000
 #: a warm start is taken from a solve whose (q0, q_end) is within this max-norm [m or rad].
 WARM_RADIUS = 0.3
-#: torque within this fraction of its range (u_max - u_min) from a bound counts as saturated.
-SATURATION_RTOL = 1e-6
 
 _INSTALL_HINT = "install it with: pip install 'ddp-pin[sweep]'"
 
@@ -501,14 +499,6 @@ def _worker_name() -> str:
         return f"local:{os.getpid()}"
 
 
-def _saturated_fraction(u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> float:
-    if u.size == 0:
-        return 0.0
-    tol = SATURATION_RTOL * np.maximum(u_max - u_min, 1.0)
-    at = (u <= u_min + tol) | (u >= u_max - tol)
-    return float(at.mean())
-
-
 def _warm_key(row: Mapping, N: int) -> tuple:
     return (row["robot"], json.dumps(row["joints_spec"]), row["payload"], row["dt"], N,
             row["integrator"], tuple(row["u_min"]), tuple(row["u_max"]),
@@ -573,11 +563,10 @@ def solve_row(
                 _WARM.setdefault(key, []).append((z, result))
                 del _WARM[key][:-16]
         if result is not None:
-            u_min, u_max = np.asarray(row["u_min"]), np.asarray(row["u_max"])
             rec.update(status=result.status.value, cost=result.cost,
                        terminal_error=result.terminal_error,
                        peak_torque=float(np.abs(result.u).max()) if result.u.size else 0.0,
-                       saturated_fraction=_saturated_fraction(result.u, u_min, u_max))
+                       saturated_fraction=result.saturated_fraction)
     except Exception as exc:  # noqa: BLE001 - a row's failure is data, not the sweep's end
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}")
         result = None

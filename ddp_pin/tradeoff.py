@@ -41,7 +41,7 @@ class TradeoffRow:
         cost: energy L [N^2 s or N^2 m^2 s, as the torques' units].
         status: the solve's status.
         peak_torque: largest |u| over joints and knots [N or N m].
-        saturated_fraction: share of torques at a bound (within 1e-9 of its range).
+        saturated_fraction: share of torques at a bound (`SolveResult.saturated_fraction`).
         active_limits: the path limits touched, ``"<limit> <side>"`` joined by ``; ``.
         iterations: DDP iterations of the solve.
         solve_time: wall time [s].
@@ -90,12 +90,9 @@ def durations_from_min(t_min: float, k: int, dt: float) -> list[float]:
 
 
 def _row(res: SolveResult, duration: float, N: int, warm: bool) -> TradeoffRow:
-    lo, hi = np.asarray(res.problem["u_min"]), np.asarray(res.problem["u_max"])
-    tol = 1e-9 * np.maximum(hi - lo, 1e-300)
-    at = (np.abs(res.u - hi) <= tol) | (np.abs(res.u - lo) <= tol)
     limits = "; ".join(f"{a['limit']} {a['bound']}" for a in res.active_limits)
     return TradeoffRow(duration, N, float(res.cost), res.status.value,
-                       float(np.abs(res.u).max()), float(at.mean()), limits,
+                       float(np.abs(res.u).max()), res.saturated_fraction, limits,
                        len(res.iterations), float(res.solve_time), warm)
 
 
