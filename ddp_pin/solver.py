@@ -130,6 +130,26 @@ class SolverOptions:
     multiplier_estimate: bool = False
 
     def __post_init__(self):
+        self._check_types_and_ranges()
+        # options of the other method are refused, not silently ignored
+        given = [f.name for f in dataclasses.fields(self)
+                 if f.name not in _COMMON_OPTIONS and getattr(self, f.name) != f.default]
+        if self.method == "paper":
+            foreign = [n for n in given if n not in _PAPER_OPTIONS]
+            valid = ", ".join(sorted(_COMMON_OPTIONS | _PAPER_OPTIONS))
+        else:
+            own = _PAPER_OPTIONS - {"penalty"} if self.terminal == "penalty" else _PAPER_OPTIONS
+            foreign = [n for n in given if n in own]
+            valid = "the fields of SolverOptions but " + ", ".join(sorted(own))
+        if foreign:
+            raise ProblemError(
+                f"option {foreign[0]} = {getattr(self, foreign[0])!r} does not apply to "
+                f"method={self.method!r}"
+                + (" with terminal='exact'" if foreign[0] == "penalty" else "")
+                + f"; valid for it: {valid}"
+            )
+
+    def _check_types_and_ranges(self):
         if self.terminal not in ("exact", "penalty"):
             raise ProblemError(f"unknown terminal {self.terminal!r}; valid: exact, penalty")
         if self.method not in METHODS:
@@ -170,6 +190,11 @@ class SolverOptions:
         if self.paper_c > 0 or not np.isfinite(self.paper_c):
             raise ProblemError(f"paper_c must be <= 0 (a decrease test), got {self.paper_c}")
 
+
+#: options that every method reads
+_COMMON_OPTIONS = frozenset({"method", "max_iter", "compiled"})
+#: options that only the paper's method reads (``penalty`` also ``terminal="penalty"``)
+_PAPER_OPTIONS = frozenset({"paper_c", "paper_tol", "penalty"})
 
 Logger = Callable[[IterationRecord], None]
 
@@ -561,7 +586,8 @@ class _BoxDdpSolver(_SolverBase):
         e_ref = np.inf  # W-norm of e at the last outer update
         message = ""
         while True:
-            outcome = self.inner(lam, P, c, final=phase == "penalty", budget=o.inner_max_iter,
+            outcome = self.inner(lam, P, c, final=phase in ("penalty", "least-squares"),
+                                 budget=o.inner_max_iter,
                                  min_iter=1 if polish is not None else 0)
             e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
@@ -579,6 +605,10 @@ class _BoxDdpSolver(_SolverBase):
                 )
                 break
             if phase == "least-squares":
+                if outcome == "budget":
+                    # evidence of infeasibility is a solved least-squares phase, never a
+                    # spent budget: keep at it (max_iter still bounds the whole solve)
+                    continue
                 if max(err, viol) > max(o.infeasible_tol, 1e-4 * self.move_scale()):
                     status = Status.INFEASIBLE
                     break
@@ -800,9 +830,10 @@ class _BoxDdpSolver(_SolverBase):
                 if gapped:
                     return True, a, merit_t
                 expected = -(a * dV1 + a * a * dV2)
-                if merit - merit_t >= o.line_search_fraction * expected:
-                    return True, a, merit_t
-                if expected <= roundoff and merit_t <= merit + roundoff:
+                if expected > roundoff:
+                    if merit - merit_t >= o.line_search_fraction * expected:
+                        return True, a, merit_t
+                elif merit_t <= merit + roundoff:
                     return True, a, merit_t
             a *= 0.5
         return False, a, merit

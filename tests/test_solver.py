@@ -32,14 +32,14 @@ def reachability(A, B, d, x0, x_end, N):
 
 
 def closed_form_exact(M, e):
-    """REFERENCE.md 4: u_k = B'(A')^(N-1-k) W^-1 e, W = sum M_k M_k'."""
+    """docs/closed_forms.md#exact-terminal-state: u_k = B'(A')^(N-1-k) W^-1 e, W = sum M_k M_k'."""
     W = np.einsum("kij,klj->il", M, M)
     nu = np.linalg.solve(W, e)
     return np.einsum("kji,j->ki", M, nu)
 
 
 def closed_form_penalty(M, e, p):
-    """REFERENCE.md 4: u_k = B'(A')^(N-1-k) (W + I/(2p))^-1 e."""
+    """docs/closed_forms.md#terminal-penalty: u_k = B'(A')^(N-1-k) (W + I/(2p))^-1 e."""
     W = np.einsum("kij,klj->il", M, M)
     nu = np.linalg.solve(W + np.eye(len(e)) / (2 * p), e)
     return np.einsum("kji,j->ki", M, nu)
@@ -135,7 +135,7 @@ def slsqp_reference(problem):
 
 
 def test_large_amplitude_equals_the_closed_form(cartesian):
-    """No bound active: the exact optimum is REFERENCE.md 4's closed form.
+    """No bound active: the exact optimum is docs/closed_forms.md#exact-terminal-state.
 
     Tolerance 1e-8 relative on L and torques. The cost error of a solution that misses
     the goal by |e| is about |lambda| |e| with lambda ~ W^-1 e ~ 1e6, so we ask for
@@ -150,7 +150,7 @@ def test_large_amplitude_equals_the_closed_form(cartesian):
     L_ref = 0.5 * np.sum(u_ref**2)
     assert abs(res.cost - L_ref) <= 1e-8 * L_ref
     assert np.abs(res.u - u_ref).max() <= 1e-8 * np.abs(u_ref).max() * 10
-    assert abs(L_ref - 171717.686) < 1e-3  # REFERENCE.md 2, to the printed digits
+    assert abs(L_ref - 171717.686) < 1e-3  # docs/findings.md#reference-costs
     assert res.terminal_error <= 1e-10
 
 
@@ -164,11 +164,11 @@ def test_penalty_on_the_linear_model_converges_in_one_iteration(cartesian):
     M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
     u_ref = closed_form_penalty(M, e, P)
     assert np.abs(res.u - u_ref).max() <= 1e-9 * np.abs(u_ref).max()
-    # the miss predicted by REFERENCE.md 4: -(I + 2 p W)^-1 e
+    # the miss of docs/closed_forms.md#terminal-penalty: -(I + 2 p W)^-1 e
     W = np.einsum("kij,klj->il", M, M)
     miss = -np.linalg.solve(np.eye(6) + 2 * P * W, e)
     assert np.allclose(p.model.state_difference(p.x_end, res.x[-1]), miss, atol=1e-9)
-    assert res.terminal_error > 0.1  # REFERENCE.md 2: a penalty misses at this scale
+    assert res.terminal_error > 0.1  # docs/findings.md#a-penalty-does-not-reach-the-goal
 
 
 def test_small_amplitude_equals_the_box_qp_optimum(cartesian):
@@ -181,7 +181,7 @@ def test_small_amplitude_equals_the_box_qp_optimum(cartesian):
     u_ref = box_qp_by_dual_newton(M, e, p.u_min, p.u_max)
     L_ref = 0.5 * np.sum(u_ref**2)
     assert abs(res.cost - L_ref) <= 1e-8 * L_ref
-    assert abs(L_ref - 205618.526) < 5e-3  # REFERENCE.md 2 (printed digits)
+    assert abs(L_ref - 205618.526) < 5e-3  # docs/findings.md#reference-costs
     assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
     assert np.isclose(np.abs(res.u[:, 0]).max(), 100.0)  # the bound is active
     assert res.terminal_error <= 1e-10
@@ -519,3 +519,35 @@ def test_bad_options_are_refused_by_name(cartesian, options, match):
             solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **options)
         else:
             SolverOptions(**options)
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (dict(method="paper", terminal_tol=1e-3), "terminal_tol = 0.001 does not apply to "
+                                                  "method='paper'"),
+        (dict(method="paper", penalty0=10.0), "penalty0 = 10.0 does not apply"),
+        (dict(penalty=1e6), "penalty = 1000000.0 does not apply to method='default' with "
+                            "terminal='exact'"),
+        (dict(paper_tol=1e-3), "paper_tol = 0.001 does not apply to method='default'"),
+    ],
+)
+def test_options_of_the_other_method_are_refused(options, match):
+    with pytest.raises(ProblemError, match=match):
+        SolverOptions(**options)
+
+
+def test_options_of_each_method_are_accepted():
+    assert SolverOptions(method="paper", penalty=1e4, paper_tol=1e-6, max_iter=3).penalty == 1e4
+    assert SolverOptions(terminal="penalty", penalty=1e6, penalty0=10.0).penalty == 1e6
+
+
+def test_cli_refuses_an_option_of_the_other_method(capsys):
+    from ddp_pin.cli import main
+
+    code = main(["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5",
+                 "--duration", "0.4", "--penalty", "1e6", "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "penalty = 1000000.0 does not apply to method='default'" in err
+    assert "Traceback" not in err
