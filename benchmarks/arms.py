@@ -38,10 +38,10 @@ checks that Crocoddyl's next state equals ddp-pin's step on every robot of the s
 (``compare_crocoddyl.check_same_dynamics``) and refuses to run otherwise. ddp-pin's first
 solve in the process (numba compilation) is a small untimed warm-up.
 
-How to read the output: one line per arm group (cases, ddp-pin converged, median and max
-iterations, total time; Crocoddyl within 1e-3 of the goal, iterations, time), the
-normalised costs of the 2R arm per scale, the costs of the bundled cases against the
-references, the list of cases ddp-pin did not solve, and last::
+How to read the output (also docs/benchmarks.md#armspy): one line per arm group (cases,
+ddp-pin converged, median and max iterations, total time; Crocoddyl within 1e-3 of the
+goal, iterations, time), the normalised costs of the 2R arm per scale, the costs of the
+bundled cases against the references, the list of cases ddp-pin did not solve, and last::
 
     arms: converged=A/B median_it=M max_it=X time_vs_crocoddyl=R
 
@@ -104,10 +104,11 @@ GOAL_TOL = 1e-3  # Crocoddyl "reaches the goal" when max |x_N - x_end| <= this
 SCALES = ((1.0, 1.0), (1e-3, 1e-2), (1e3, 10.0), (30.0, 1.0), (1e-1, 1e-2), (1e3, 1.0))
 QUICK_SCALES = ((1.0, 1.0), (1e-3, 1e-2), (1e3, 10.0))
 
-#: reference minimum costs per integrator: REFERENCE.md 2 (explicit Euler) for the Cartesian
-#: robot, SLSQP for the MA23 at 45 N m. For a rest-to-rest transfer of the Cartesian robot (a
-#: double integrator) both Euler schemes give the same constraint on u (v_0 = v_N = 0), so
-#: the same optimum; for the MA23 they do not: SLSQP (compare_crocoddyl.slsqp_solve, 200
+#: reference minimum costs per integrator: docs/findings.md#reference-costs (explicit Euler)
+#: for the Cartesian robot, SLSQP for the MA23 at 45 N m. For a rest-to-rest transfer of the
+#: Cartesian robot (a double integrator) both Euler schemes give the same constraint on u
+#: (v_0 = v_N = 0, docs/closed_forms.md#both-euler-schemes-rest-to-rest), so the same
+#: optimum; for the MA23 they do not: SLSQP (compare_crocoddyl.slsqp_solve, 200
 #: iterations, |x_N - x_end| < 1e-12) gives 52954.521 with Euler, 43812.113 semi-implicit.
 REFERENCES = {
     "euler": {

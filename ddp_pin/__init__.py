@@ -51,4 +51,27 @@ __all__ = [
     "sweep_plots",
     "tradeoff",
 ]
-__version__ = "0.1.0"
+
+
+def _version() -> str:
+    """The installed distribution's version; pyproject's in a source tree never installed.
+
+    The version is set in one place, ``pyproject.toml``.
+    """
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("ddp-pin")
+    except importlib.metadata.PackageNotFoundError:
+        import re
+        from pathlib import Path
+
+        pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+        try:
+            found = re.search(r'^version\s*=\s*"([^"]+)"', pyproject.read_text("utf-8"), re.M)
+        except OSError:
+            found = None
+        return found.group(1) if found else "0+unknown"
+
+
+__version__ = _version()

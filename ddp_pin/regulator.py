@@ -29,7 +29,7 @@ i.e. Kv T / m = 1, at the last step: a dead-beat gain).
 Worse, rows of ``beta`` on steps where a torque bound is active are zero (the box QP
 clamps them), so axis x has no feedback at all at the start and the end of the small
 transfer. The paper's finite penalty ``p`` keeps the gains finite and close to linear,
-but then the reference misses the goal (REFERENCE.md 2).
+but then the reference misses the goal (docs/findings.md#a-penalty-does-not-reach-the-goal).
 
 We keep the exact optimum as the reference and compute the gains separately, by a
 time-varying LQR (Riccati) pass along it (``gains="riccati"``, the default): the
@@ -112,7 +112,8 @@ class GainFit:
     ``K(tau) = K0 + (K1 - K0) tau`` with ``tau = t / t_sim``, fitted by least squares on
     the N samples ``tau_k = t_k / t_sim`` (k = 0 .. N-1). The gains are stacked as
     ``G = [Kp | Kv]``, shape (nv, 2nv) per sample. The paper's version (eqn 38 with the
-    names swapped back, REFERENCE.md 1) takes ``K0`` = first and ``K1`` = last sample.
+    names swapped back, docs/regulator.md#gain-fit) takes ``K0`` = first and ``K1`` = last
+    sample.
 
     Attributes:
         tau: sample instants in normalised time, shape (N,).

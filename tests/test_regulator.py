@@ -23,8 +23,9 @@ def cartesian_feedback(T, N, w):
     """The Cartesian arm's LQR feedback for a terminal weight w I, in closed form.
 
     For x+ = A x + B u, R = I, terminal cost only: ``K_k = B' A'^(N-1-k) (W^-1 + Gram_k)^-1
-    A^(N-k)`` with ``Gram_k = sum_{j>=k} A^(N-1-j) B B' A'^(N-1-j)`` (REFERENCE.md 4 written
-    as a feedback), shape (N, 3, 6): no Riccati recursion involved.
+    A^(N-k)`` with ``Gram_k = sum_{j>=k} A^(N-1-j) B B' A'^(N-1-j)``
+    (docs/closed_forms.md#lqr-feedback-of-the-linear-model), shape (N, 3, 6): no Riccati
+    recursion involved.
     """
     A = np.block([[np.eye(3), T * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
     B = np.vstack([np.zeros((3, 3)), T * np.diag([1 / 8, 1 / 6, 1 / 4])])
@@ -73,8 +74,9 @@ def test_riccati_matches_closed_form_of_linear_model(small):
     """Independent check: for x+ = A x + B u, terminal cost only, the feedback is
 
     ``K_k = R^-1 B' A'^(N-1-k) (W^-1 + Gram_k)^-1 A^(N-k)`` with
-    ``Gram_k = sum_{j>=k} A^(N-1-j) B R^-1 B' A'^(N-1-j)`` (REFERENCE.md 4 written as a
-    feedback). Rounding of matrix powers and an inverse: 1e-7 relative.
+    ``Gram_k = sum_{j>=k} A^(N-1-j) B R^-1 B' A'^(N-1-j)``
+    (docs/closed_forms.md#lqr-feedback-of-the-linear-model). Rounding of matrix powers and
+    an inverse: 1e-7 relative.
     """
     p, res = small
     reg = design_regulator(p, res, terminal_weight=2e5, diagonal=False)
