@@ -246,14 +246,14 @@ MUTANTS = (
        'e = run.tool_error if which == "position" else run.error_norm',
        "joint-space and tool error swapped", "test_plots.py"),
     # ----------------------------------------------------------------- view
-    _m("view-ghost-opaque", "view", "ddp_pin/view.py",
+    _m("view-ghost-opaque", "view", "ddp_pin/view/tracks.py",
        "color=color, opacity=GHOST_OPACITY))", "color=color, opacity=1.0))",
        "perturbed robots drawn opaque over the nominal", "test_view.py"),
-    _m("view-framerate", "view", "ddp_pin/view.py",
+    _m("view-framerate", "view", "ddp_pin/view/scene.py",
        "meshcat.animation.Animation(default_framerate=1.0 / dt)",
        "meshcat.animation.Animation(default_framerate=30)",
        "the animation plays at 30 fps whatever the sampling period", "test_view.py"),
-    _m("view-last-frame-dropped", "view", "ddp_pin/view.py",
+    _m("view-last-frame-dropped", "view", "ddp_pin/view/scene.py",
        "n_frames = max(n_frames, int(frames[-1]) + 1)", "n_frames = max(n_frames, int(frames[-1]))",
        "the animation stops one frame before the goal", "test_view.py"),
     # ----------------------------------------------------------------- reproduce / CLI

@@ -19,6 +19,7 @@ import dataclasses
 import importlib.util
 import io
 import sys
+import threading
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -134,11 +135,32 @@ class Robot:
         return pin.neutral(self.model)
 
     def tool_position(self, q: np.ndarray) -> np.ndarray:
-        """World position of the tool frame [m], shape (3,), for configuration q."""
-        data = self.model.createData()
-        fid = self.model.getFrameId(self.tool_frame)
+        """World position of the tool frame [m], shape (3,), for configuration q.
+
+        One ``pin.Data`` and the tool's frame id are made on the first call and reused
+        (one per thread), so a loop over a trajectory allocates only the results.
+        """
+        cache = self.__dict__.get("_tool_cache")
+        if cache is None:
+            cache = threading.local()
+            object.__setattr__(self, "_tool_cache", cache)  # not a field: frozen, eq alike
+        data = getattr(cache, "data", None)
+        if data is None:
+            data = cache.data = self.model.createData()
+            cache.fid = self.model.getFrameId(self.tool_frame)
         pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
-        return data.oMf[fid].translation.copy()
+        return data.oMf[cache.fid].translation.copy()
+
+    def __getstate__(self) -> dict:
+        """The fields only (for pickle and copy): the `tool_position` cache is remade."""
+        state = dict(self.__dict__)
+        state.pop("_tool_cache", None)
+        return state
+
+    def __repr__(self) -> str:
+        edits = f", edits={len(self.edits)}" if self.edits else ""
+        return (f"Robot({self.name!r}, joints={self.joint_names}, tool_frame="
+                f"{self.tool_frame!r}, urdf={self.urdf_path.name!r}{edits})")
 
     def with_body_mass(self, joint: str, mass: float) -> Robot:
         """A copy whose body moved by ``joint`` has ``mass`` [kg], inertia scaled alike.

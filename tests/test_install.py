@@ -42,7 +42,9 @@ def test_wheel_install_loads_cartesian_outside_the_repo(tmp_path):
         pytest.fail(f"pip wheel failed:\n{build.stdout}\n{build.stderr}")
     wheel = next(wheels.glob("ddp_pin-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())
-    sources = {f"ddp_pin/{p.name}" for p in (REPO / "ddp_pin").glob("*.py")}
+    # every module, subpackages included (ddp_pin/reproduce/, ddp_pin/view/)
+    sources = {p.relative_to(REPO).as_posix() for p in (REPO / "ddp_pin").rglob("*.py")
+               if "__pycache__" not in p.parts}
     robots = {f"ddp_pin/robots/{p.name}" for p in (REPO / "robots").iterdir()
               if p.suffix in (".urdf", ".md")}
     assert "ddp_pin/robots/cartesian.urdf" in robots and "ddp_pin/robots/ma23.urdf" in robots
@@ -65,7 +67,8 @@ def test_wheel_install_loads_cartesian_outside_the_repo(tmp_path):
         check=True, env=_env(),
     )
     code = (
-        "import ddp_pin, sys; r = ddp_pin.load_robot('cartesian'); "
+        "import ddp_pin, ddp_pin.reproduce, ddp_pin.view, sys; "
+        "r = ddp_pin.load_robot('cartesian'); "
         "print(ddp_pin.__file__); print(r.urdf_path); print(r.nv)"
     )
     out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path,

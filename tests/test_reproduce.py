@@ -8,16 +8,15 @@ import pytest
 
 from ddp_pin import plots
 from ddp_pin.cli import main
+from ddp_pin.metrics import monotone_decreasing
 from ddp_pin.reproduce import (
     FIGURES,
     FINDINGS,
     QUICK,
-    _write_playbacks,
-    monotone_decreasing,
     reproduce,
-    smoothness,
     unexpected,
 )
+from ddp_pin.reproduce.playback import write_playbacks
 
 #: claims that must be among the checks, each holding (beginnings of the claim): the
 #: experiments of the paper whose outcome this code is responsible for.
@@ -136,10 +135,10 @@ def test_summary_is_the_list_of_checks(quick_run):
         assert isinstance(c["value"], (int, float, str))
         assert isinstance(c["holds"], bool)
     # claims that do not depend on the reduced set: the default method meets its goal and
-    # bounds, the costs agree with REFERENCE.md's independent solvers
+    # bounds, the costs agree with the independent solvers' (docs/findings.md#reference-costs)
     by_claim = {c["claim"]: c for c in summary}
-    for key in ("every experiment reaches its goal", "equals REFERENCE.md's 205618.526",
-                "equals REFERENCE.md's 171717.686", "Default method: no torque outside"):
+    for key in ("every experiment reaches its goal", "equals docs/findings.md's 205618.526",
+                "equals docs/findings.md's 171717.686", "Default method: no torque outside"):
         match = [c for claim, c in by_claim.items() if key in claim]
         assert match and all(c["holds"] for c in match), key
 
@@ -197,21 +196,8 @@ def test_no_playback_without_html(quick_run):
 def test_playbacks_skip_with_a_note_when_view_is_missing(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ddp_pin.view", None)  # import raises ImportError
     notes = []
-    assert _write_playbacks(tmp_path, [("x.html", None, None, {})], notes.append) == []
+    assert write_playbacks(tmp_path, [("x.html", None, None, {})], notes.append) == []
     assert notes and "skipped" in notes[0]
-
-
-def test_smoothness_of_identical_and_shifted_trajectories():
-    import types
-
-    import numpy as np
-
-    t = np.linspace(0.0, 0.4, 41)
-    q = np.column_stack([0.1 + t, 0.1 + t, 0.1 + t])
-    a = types.SimpleNamespace(t=t, q=q)
-    b = types.SimpleNamespace(t=t[::4], q=q[::4] + 0.004)
-    assert smoothness(a, a, 2, 0.4) == 0.0
-    assert smoothness(a, b, 2, 0.4) == pytest.approx(0.01)  # 4 mm of 0.4 m
 
 
 def test_cli_reproduce_quick(tmp_path, capsys):
@@ -227,3 +213,25 @@ def test_cli_reproduce_quick(tmp_path, capsys):
 
 def test_quick_config_is_reduced():
     assert QUICK.quick and len(QUICK.periods) < 4 and len(QUICK.weights) <= 2
+
+
+def test_a_section_keeps_the_report_order_and_the_checks_in_the_order_made():
+    """summary.json lists the checks as they were made; report.md places them where the
+    experiment put them (a check made early may be shown after a later one)."""
+    import dataclasses
+
+    from ddp_pin.reproduce.report import SectionWriter
+
+    s = SectionWriter("T")
+    late = s.check("b", 2, True, place=False)
+    s.text("x", "")
+    s.check("a", float("nan"), False)
+    s.place(late)
+    section = s.section()
+    assert [c.claim for c in section.checks] == ["b", "a"]
+    assert section.notes == ("x",)
+    assert section.markdown_lines() == [
+        "## T", "", "x", "", "- **does not hold**: a: -", "- **holds**: b: 2"]
+    assert section.checks[1].as_dict() == {"claim": "a", "value": "nan", "holds": False}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        late.holds = False

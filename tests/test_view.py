@@ -168,11 +168,11 @@ def test_tracks_are_checked():
 
 
 def test_missing_meshcat_says_what_to_install(monkeypatch):
-    from ddp_pin import view
+    from ddp_pin.view._deps import import_meshcat
 
     monkeypatch.setitem(sys.modules, "meshcat", None)
     with pytest.raises(MissingDependencyError, match="pip install meshcat"):
-        view._meshcat()
+        import_meshcat()
 
 
 def test_jupyter_html_embeds_the_page_without_a_server(pages):

@@ -1,0 +1,54 @@
+"""Export: one self-contained page, or a notebook cell, of a scene (no server needed)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from .scene import Scene, build_scene
+from .tracks import Track
+
+
+def _as_scene(scene_or_tracks: Scene | Sequence[Track] | Track) -> Scene:
+    if isinstance(scene_or_tracks, Scene):
+        return scene_or_tracks
+    return build_scene(scene_or_tracks)
+
+
+def export_html(scene_or_tracks: Scene | Sequence[Track] | Track, path: str | Path) -> Path:
+    """Write one self-contained page: viewer JavaScript, scene, meshes and animation.
+
+    The page fetches nothing from the network and works from ``file://``.
+
+    Args:
+        scene_or_tracks: a `Scene`, or tracks to build one from (`build_scene`).
+        path: the ``.html`` file to write (parent folders are created).
+
+    Returns:
+        The path written.
+    """
+    scene = _as_scene(scene_or_tracks)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(scene.html(), encoding="utf-8")
+    return path
+
+
+def jupyter_html(scene_or_tracks: Scene | Sequence[Track] | Track, height: int = 480) -> str:
+    """HTML that embeds the scene in a notebook cell (an iframe with the page inline).
+
+    Works with no server and on a remote kernel, like meshcat's ``render_static``. A
+    `Scene` shown as the last expression of a cell renders the same way.
+
+    Args:
+        scene_or_tracks: a `Scene`, or tracks to build one from.
+        height: height of the cell's view [px].
+    """
+    page = _as_scene(scene_or_tracks).html()
+    srcdoc = page.replace("&", "&amp;").replace('"', "&quot;")
+    return (
+        f'<div style="height: {int(height)}px; width: 100%; overflow: hidden; resize: both">'
+        f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe>'
+        "</div>"
+    )
+
