@@ -131,6 +131,16 @@ class SolveResult:
     dual_residual: float = 0.0
     active_limits: list = dataclasses.field(default_factory=list)
 
+    def __repr__(self) -> str:
+        # the arrays (tens of kB) stay out: what a reader of a log wants is the verdict
+        p = self.problem
+        return (
+            f"SolveResult({p.robot.name!r}, N={p.N}, method={self.method!r}, "
+            f"status={self.status.value!r}, cost={self.cost:.10g}, "
+            f"terminal_error={self.terminal_error:.3g}, iterations={len(self.iterations)}, "
+            f"solve_time={self.solve_time:.3g} s)"
+        )
+
     def __post_init__(self):
         if not isinstance(self.problem, TransferProblem):
             if isinstance(self.problem, ProblemSummary) and self.problem.problem is not None:

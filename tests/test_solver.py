@@ -551,3 +551,12 @@ def test_cli_refuses_an_option_of_the_other_method(capsys):
     err = capsys.readouterr().err
     assert "penalty = 1000000.0 does not apply to method='default'" in err
     assert "Traceback" not in err
+
+
+def test_reprs_are_short_and_say_what_matters(cartesian):
+    problem = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(problem)
+    text = repr(res)
+    assert len(text) < 300, text
+    assert "'cartesian'" in text and "status='converged'" in text and "N=40" in text
+    assert len(repr(problem)) < 1000 and len(repr(cartesian)) < 300
