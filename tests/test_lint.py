@@ -1,0 +1,30 @@
+"""The tree passes the linter configured in pyproject.toml (``[tool.ruff]``).
+
+Run inside the suite, so that `.ci/run` (the README's test command) checks it too.
+"""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _ruff() -> list[str]:
+    try:
+        import ruff  # noqa: F401  (the test extra installs it)
+    except ImportError:
+        exe = shutil.which("ruff")
+        if exe is None:
+            pytest.fail("ruff is not installed: pip install -e '.[test]'")
+        return [exe]
+    return [sys.executable, "-m", "ruff"]
+
+
+def test_ruff_check_is_clean():
+    out = subprocess.run([*_ruff(), "check", "--no-cache", str(REPO)], capture_output=True,
+                         text=True, cwd=REPO)
+    assert out.returncode == 0, out.stdout + out.stderr
