@@ -93,6 +93,7 @@ import warnings
 
 import numpy as np
 
+from . import _core
 from .dynamics import DiscreteModel
 from .errors import ProblemError
 from .problem import TransferProblem
@@ -356,7 +357,8 @@ def riccati_gains(
 
     Minimises ``sum_k 1/2 du_k' R du_k + 1/2 dx_N' W dx_N`` subject to
     ``dx_{k+1} = Fx_k dx_k + Fu_k du_k``. Backward: ``K = (R + Fu' P Fu)^-1 Fu' P Fx``,
-    ``P <- Fx' P Fx - Fx' P Fu K``, from ``P_N = W``.
+    ``P <- Fx' P Fx - Fx' P Fu K``, from ``P_N = W``: `ddp_pin._core.backward_pass`, the
+    solver's own recursion, without bounds or running cost.
 
     Args:
         Fx: state Jacobians, shape (N, 2nv, 2nv).
@@ -368,16 +370,21 @@ def riccati_gains(
         K, shape (N, nv, 2nv).
     """
     N, ndx, nv = Fu.shape
-    K = np.empty((N, nv, ndx))
-    P = np.array(W, float)
-    for k in range(N - 1, -1, -1):
-        A, B = Fx[k], Fu[k]
-        PB = P @ B
-        Qux = PB.T @ A
-        K[k] = np.linalg.solve(R + B.T @ PB, Qux)
-        P = A.T @ P @ A - Qux.T @ K[k]
-        P = 0.5 * (P + P.T)
-    return K
+    # the solver's compiled LQ backward pass (one recursion for both): no torque box, no
+    # running cost, no regularisation, a nominal at rest (no gradient), terminal Hessian W
+    Fx = np.ascontiguousarray(Fx, dtype=float)
+    Fu = np.ascontiguousarray(Fu, dtype=float)
+    R = np.ascontiguousarray(R, dtype=float)
+    free = np.full(nv, np.inf)
+    kff, K = np.zeros((N, nv)), np.empty((N, nv, ndx))
+    zeros_x = np.zeros((N + 1, ndx))
+    _, _, ok = _core.backward_pass(
+        Fx, Fu, np.zeros((N, nv)), R, -free, free, np.zeros(ndx),
+        np.array(W, dtype=float), 0.0, kff, K, zeros_x, np.zeros((ndx, ndx)), zeros_x, zeros_x,
+    )
+    if not ok:
+        raise ProblemError("Riccati pass failed: R + Fu' P Fu is not positive definite")
+    return -K
 
 
 def _weight_matrix(w, ndx: int) -> np.ndarray:

@@ -126,3 +126,22 @@ def backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, 
         dV1 += kk @ Qu
         dV2 += 0.5 * kk @ Quu @ kk
     return dV1, dV2, True
+
+
+def riccati_gains_reference(Fx, Fu, R, W):
+    """Time-varying LQR gains for a terminal cost only (``du = -K dx``), in numpy.
+
+    The recursion `ddp_pin.regulator.riccati_gains` ran before it shared the solver's
+    compiled backward pass: ``K = (R + B' P B)^-1 B' P A``, ``P <- A' P A - A' P B K``.
+    """
+    N, ndx, nv = Fu.shape
+    K = np.empty((N, nv, ndx))
+    P = np.array(W, float)
+    for k in range(N - 1, -1, -1):
+        A, B = Fx[k], Fu[k]
+        PB = P @ B
+        Qux = PB.T @ A
+        K[k] = np.linalg.solve(R + B.T @ PB, Qux)
+        P = A.T @ P @ A - Qux.T @ K[k]
+        P = 0.5 * (P + P.T)
+    return K

@@ -366,3 +366,23 @@ def test_unstable_diagonal_hold_warns(pendulum):
         warnings.simplefilter("error")
         full = design_regulator(p, res, diagonal=False)
     assert full.hold_spectral_radius < 1.0
+
+
+def test_riccati_gains_equal_the_numpy_recursion_on_random_systems():
+    """The regulator's gains come from the solver's compiled LQ kernel; a plain numpy
+    Riccati recursion gives the same gains on random systems and weights."""
+    from reference import riccati_gains_reference
+
+    from ddp_pin.regulator import riccati_gains
+
+    rng = np.random.default_rng(11)
+    for N, ndx, nv in ((1, 2, 1), (40, 6, 3), (25, 14, 7)):
+        Fx = np.eye(ndx) + 0.05 * rng.standard_normal((N, ndx, ndx))
+        Fu = 0.1 * rng.standard_normal((N, ndx, nv))
+        L = rng.standard_normal((nv, nv))
+        R = L @ L.T + nv * np.eye(nv)
+        M = rng.standard_normal((ndx, ndx))
+        W = 1e3 * (M @ M.T)
+        K = riccati_gains(Fx, Fu, R, W)
+        K_ref = riccati_gains_reference(Fx, Fu, R, W)
+        assert np.abs(K - K_ref).max() <= 1e-10 * np.abs(K_ref).max()
