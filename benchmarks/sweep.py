@@ -12,11 +12,16 @@ start, 1 s), solved three ways in one process run:
    converged goal of the same N), to measure whether continuation pays.
 
 Figures: ``speedup_2_workers = T_serial / T_2``; ``overhead_per_row = (2 T_2 - sum of the
-workers' solve times) / rows``, the worker-seconds per row spent outside solves (Dask
-scheduling, serialisation, Parquet parts, idle time at the end), as a fraction of the
-median serial solve. Solves slowed by other load on the machine are not overhead: the
-ratio of the workers' solve times to the serial ones and the load average are printed
-beside it, so a speedup below 2 can be read as engine overhead or as contention.
+workers' row times) / rows``, the worker-seconds per row that Dask adds (scheduling,
+serialisation and transfer, the client's Parquet parts, progress and final table, idle
+time at the start and the end), as a fraction of the median serial solve. A row's time is
+its ``wall_time`` on its worker: the robot lookup, the problem build, the solve with its
+initial guess, the record; the serial sweep does the same work per row, so it is not
+overhead, but it is printed apart (serially and on the workers), with the older, stricter
+figure that also counts it: worker-seconds per row outside ``solve_time``. Solves slowed
+by other load on the machine are not overhead either: the ratio of the workers' solve
+times to the serial ones and the load average are printed beside it, so a speedup below 2
+can be read as engine overhead or as contention.
 Targets (issue 15): S >= 1.7 on 2 cores, O <= 5 %. Timings on the shared 2-core machines
 vary by up to 2x from one minute to the next; ``--repeat`` takes the best of a few runs.
 
@@ -24,6 +29,7 @@ Last line: ``sweep: speedup_2_workers=S overhead_per_row=O``.
 """
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -105,14 +111,18 @@ def main():
           "warm: another local optimum)")
 
     speedup = t_serial / t2
-    overhead = (2 * t2 - solve_sum) / n
+    row_sum = sum(r["wall_time"] for r in prow.values())
+    overhead = (2 * t2 - row_sum) / n  # what Dask adds: worker-s per row outside rows
+    outside = (2 * t2 - solve_sum) / n  # stricter: also a row's own work outside solve
+    own_serial = sum(r["wall_time"] - r["solve_time"] for r in rows) / n
     contention = solve_sum / sum(r["solve_time"] for r in rows)
-    import os
-
-    print(f"overhead: {overhead * 1e3:.2f} ms of worker time per row outside solves, "
-          f"{overhead / med:.1%} of the median solve ({med * 1e3:.1f} ms); solves on the "
-          f"workers took {contention:.2f} x their serial time (load average "
-          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    print(f"overhead: {overhead * 1e3:.2f} ms of worker time per row outside rows, "
+          f"{overhead / med:.1%} of the median solve ({med * 1e3:.1f} ms); a row's own work "
+          f"outside its solve (problem build, initial guess, record) {own_serial * 1e3:.2f} ms "
+          f"serially, {(row_sum - solve_sum) / n * 1e3:.2f} ms on the workers; all outside "
+          f"solves {outside * 1e3:.2f} ms ({outside / med:.1%}); solves on the workers took "
+          f"{contention:.2f} x their serial time (load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores)")
     print(f"sweep: speedup_2_workers={speedup:.2f} overhead_per_row={overhead / med:.1%}")
 
 

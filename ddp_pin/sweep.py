@@ -48,10 +48,13 @@ hash of the row's inputs) is already there. ``trajectories=DIR`` writes each res
 
 The engine
 ----------
-Rows go to Dask in batches (``batch_size``, default 16 batches per worker, 1 to 32 rows
-each). Workers receive plain dicts, load robots themselves and keep them (and the
-numba kernels) for the next rows; a worker lost mid-sweep has its batches re-run by the
-scheduler. ``workers=0`` runs every row in this process, without Dask.
+Rows go to Dask in batches, one task and one Parquet part each: ``batch_size`` rows, or
+by default batches that shrink as the rows run out, from up to `MAX_BATCH` rows down to
+single rows at the end (`batch_sizes`), so that few tasks carry most rows and no worker
+waits long for the last one. Workers receive plain dicts, load robots themselves and keep
+them (and the numba kernels) for the next rows; a worker lost mid-sweep has its batches
+re-run by the scheduler (a batch's rows are written only once it has finished, so none is
+written twice). ``workers=0`` runs every row in this process, without Dask.
 
 Warm starts: with ``warm_start = true`` a row starts from the torques of the converged
 solve of the same problem class (robot, payload, N, bounds) nearest in ``(q0, q_end)``
@@ -648,14 +651,15 @@ def read_results(out: str | Path):
     return table.sort_by([("block", "ascending"), ("index", "ascending")])
 
 
-def _write_part(out: Path, records: list[dict], token: str, n: int) -> Path:
+def _write_part(out: Path, records: list[dict], token: str, n: int):
+    """Write records as ``out/part-<token>-<n>.parquet`` (atomically); return the table."""
     pa, pq = _pa()
     table = pa.Table.from_pylist(records, schema=schema())
     final = out / f"part-{token}-{n:05d}.parquet"
     tmp = out / f".{final.name}.tmp"
     pq.write_table(table, tmp)
     os.replace(tmp, final)
-    return final
+    return table
 
 
 # ---------------------------------------------------------------------------- progress
@@ -709,7 +713,8 @@ class SweepResult:
 
     Attributes:
         out: the output folder.
-        table: every row now in ``out`` (``pyarrow.Table``, spec order).
+        table: every row in ``out`` (``pyarrow.Table``, spec order): those found there
+            at the start and those this call wrote, as written (not read back).
         counts: rows per status, over the whole table.
         new: rows solved by this call.
         skipped: rows already in ``out`` (``resume``).
@@ -774,8 +779,37 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
     return Client(cluster), cluster, True
 
 
-def _batches(rows: list[dict], size: int) -> list[list[dict]]:
-    return [rows[i:i + size] for i in range(0, len(rows), size)]
+#: largest number of rows in one default Dask task (what a lost worker makes re-run).
+MAX_BATCH = 32
+#: default chunking: each task takes 1/(CHUNKS_PER_WORKER * workers) of the rows left.
+CHUNKS_PER_WORKER = 2
+
+
+def batch_sizes(n_rows: int, n_workers: int, batch_size: int | None = None) -> list[int]:
+    """Rows per Dask task, in submission order; they sum to ``n_rows``.
+
+    With ``batch_size`` every task has that many rows (the last one fewer). By default
+    the sizes shrink as the rows run out (guided self-scheduling): each task takes
+    ``ceil(left / (CHUNKS_PER_WORKER * n_workers))`` of the ``left`` rows not yet in a
+    task, between 1 and `MAX_BATCH`. Large first tasks pay the per-task cost (a few ms of
+    scheduling, transfer and a Parquet part) on many rows; the last tasks are single rows,
+    so no worker idles at the end for longer than about one row while another one
+    finishes a large batch.
+
+    Example: 36 rows on 2 workers give ``[9, 7, 5, 4, 3, 2, 2, 1, 1, 1, 1]``.
+    """
+    if batch_size is not None:
+        return [min(batch_size, n_rows - i) for i in range(0, n_rows, batch_size)]
+    sizes, left, share = [], n_rows, CHUNKS_PER_WORKER * max(1, n_workers)
+    while left > 0:
+        sizes.append(min(MAX_BATCH, max(1, math.ceil(left / share))))
+        left -= sizes[-1]
+    return sizes
+
+
+def _batches(rows: list[dict], sizes: list[int]) -> list[list[dict]]:
+    starts = itertools.accumulate(sizes, initial=0)
+    return [rows[i:i + n] for i, n in zip(starts, sizes)]
 
 
 def sweep(
@@ -805,9 +839,9 @@ def sweep(
         resume: skip the rows already in ``out`` (by id); without it a non-empty ``out`` is
             refused.
         trajectories: folder where each result goes as ``<id>.npz``.
-        batch_size: rows per Dask task (default 16 tasks per worker, 1 to 32 rows each:
-            the last task of a worker leaves the others idle, so many small tasks
-            balance better; each task costs a few ms of scheduling).
+        batch_size: rows per Dask task (default: shrinking batches, see `batch_sizes`;
+            each task costs a few ms of scheduling, transfer and a Parquet part, and the
+            last task of a worker leaves the others idle).
         warm_start: override the spec's ``warm_start``.
         progress: draw the progress bar (on ``progress_file``, default stderr).
         progress_file: where the bar goes.
@@ -835,14 +869,14 @@ def sweep(
     if out.exists() and not out.is_dir():
         raise DdpPinError(f"--out {str(out)!r} is a file; it names a folder of Parquet part "
                           "files (e.g. results.parquet/)")
-    _pa()
-    done_ids: set[str] = set()
+    pa, _ = _pa()
+    before = None  # the rows already in out (resume)
     if _parts(out):
+        before = read_results(out)
         if not resume:
-            n = read_results(out).num_rows
-            raise DdpPinError(f"--out {str(out)!r} already holds {n} rows: give --resume to "
-                              "continue that sweep, or another --out")
-        done_ids = set(read_results(out).column("id").to_pylist())
+            raise DdpPinError(f"--out {str(out)!r} already holds {before.num_rows} rows: give "
+                              "--resume to continue that sweep, or another --out")
+    done_ids = set() if before is None else set(before.column("id").to_pylist())
     out.mkdir(parents=True, exist_ok=True)
     traj_dir = None if trajectories is None else Path(trajectories)
     if traj_dir is not None:
@@ -851,24 +885,21 @@ def sweep(
     skipped = len(sw.rows) - len(todo)
     bar = _Progress(len(todo), progress_file, progress)
     token = uuid.uuid4().hex[:8]
-    lost, workers_seen, n_part = 0, set(), 0
+    lost, workers_seen, written = 0, set(), []
 
     def finish(results: list[tuple[dict, SolveResult | None]]) -> None:
-        nonlocal n_part
         records = [rec for rec, _ in results]
         if traj_dir is not None:
             for rec, res in results:
                 if res is not None:
                     res.save(traj_dir / f"{rec['id']}.npz")
-        _write_part(out, records, token, n_part)
-        n_part += 1
+        written.append(_write_part(out, records, token, len(written)))
         workers_seen.update(r["worker"] for r in records)
         bar.update(records)
 
     keep = traj_dir is not None
     if todo and workers == 0:
-        size = batch_size or 8
-        for batch in _batches(todo, size):
+        for batch in _batches(todo, batch_sizes(len(todo), 1, batch_size or 8)):
             finish(run_batch(batch, keep, warm))
     elif todo:
         client, cluster, close = _client(workers, scheduler, timeout)
@@ -876,13 +907,13 @@ def sweep(
         bar.t0 = time.perf_counter()  # the rate and ETA count from the engine's start
         try:
             n_workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
-            size = batch_size or max(1, min(32, math.ceil(len(todo) / (16 * n_workers))))
-            batches = _batches(todo, size)
+            batches = _batches(todo, batch_sizes(len(todo), n_workers, batch_size))
             from dask.distributed import as_completed
 
-            futures = [client.submit(run_batch, batch, keep, warm, pure=False,
-                                     key=f"ddp-pin-sweep-{token}-{i:05d}")
-                       for i, batch in enumerate(batches)]
+            # one message to the scheduler; zero-padded keys run in submission order
+            futures = client.map(run_batch, batches, keep_results=keep, warm_start=warm,
+                                 pure=False, key=[f"ddp-pin-sweep-{token}-{i:05d}"
+                                                  for i in range(len(batches))])
             sizes = {f.key: len(b) for f, b in zip(futures, batches)}
             for fut in as_completed(futures):
                 try:
@@ -903,7 +934,10 @@ def sweep(
                 client.close()
             if cluster is not None:
                 cluster.close()
-    table = read_results(out)
+    # the rows found at the start and the parts written since, as written (not read back)
+    tables = ([] if before is None else [before]) + written
+    table = (pa.concat_tables(tables).sort_by([("block", "ascending"), ("index", "ascending")])
+             if tables else schema().empty_table())
     counts: dict[str, int] = {}
     for s in table.column("status").to_pylist():
         counts[s] = counts.get(s, 0) + 1
@@ -1078,7 +1112,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="skip the rows already in --out")
     p.add_argument("--trajectories", type=Path, metavar="DIR",
                    help="also write each result (x, u, gains) to DIR/<row id>.npz")
-    p.add_argument("--batch-size", type=int, metavar="N", help="rows per Dask task")
+    p.add_argument("--batch-size", type=int, metavar="N",
+                   help="rows per Dask task (default: batches shrinking to single rows)")
     p.add_argument("--warm-start", action="store_true",
                    help="start solves from a near solve of the same N (see ddp_pin.sweep)")
     p.add_argument("--plot", nargs="?", type=Path, const=True, metavar="FILE",

@@ -28,7 +28,15 @@ from ddp_pin import load_robot, make_problem, solve, sweep, sweep_plots  # noqa:
 from ddp_pin.cli import main  # noqa: E402
 from ddp_pin.errors import DdpPinError  # noqa: E402
 from ddp_pin.result import SolveResult  # noqa: E402
-from ddp_pin.sweep import SpecError, _Progress, load_spec, read_results  # noqa: E402
+from ddp_pin.sweep import (  # noqa: E402
+    CHUNKS_PER_WORKER,
+    MAX_BATCH,
+    SpecError,
+    _Progress,
+    batch_sizes,
+    load_spec,
+    read_results,
+)
 
 DASK = Path(sys.executable).with_name("dask")
 
@@ -163,6 +171,13 @@ def serial48(tmp_path_factory):
     return {r["id"]: r for r in sweep(SPEC48, out, workers=0, progress=False).table.to_pylist()}
 
 
+def _rows_in(out):
+    """Rows in the finished part files of out (each renamed into place whole)."""
+    import pyarrow.parquet as pq
+
+    return sum(pq.ParquetFile(p).metadata.num_rows for p in out.glob("part-*.parquet"))
+
+
 def _same_rows(rows, reference):
     """Each row as its serial twin: same status and iterations, cost to 1e-9."""
     assert {r["id"] for r in rows} == set(reference)
@@ -217,23 +232,41 @@ def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys)
             assert by[(q0, qe, 0.6, p)] < c
 
 
-def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48):
+def test_default_batches_run_every_row_once(cluster, tmp_path, serial48):
+    out = tmp_path / "r.parquet"
+    res = sweep(SPEC48, out, scheduler=cluster.address, progress=False)
+    import pyarrow.parquet as pq
+
+    # one part per task, of the default sizes: 12 tasks for 48 rows, not 48
+    parts = sorted(out.glob("part-*.parquet"))
+    assert sorted(pq.ParquetFile(p).metadata.num_rows for p in parts) == sorted(
+        batch_sizes(48, 2))
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 48 and sorted(r["index"] for r in rows) == list(range(48))
+    _same_rows(rows, serial48)
+    assert {r["worker"] for r in rows} == {"w0", "w1"}
+    # the returned table is the rows as written, equal to the folder read back
+    assert res.table.equals(read_results(out)) and res.new == 48 and res.lost == 0
+
+
+@pytest.mark.parametrize("batch_size", [1, None], ids=["single-rows", "default-batches"])
+def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48, batch_size):
     out = tmp_path / "r.parquet"
     box = {}
 
     def run():
         try:
-            box["result"] = sweep(SPEC48, out, scheduler=cluster.address, batch_size=1,
-                                  progress=False)
+            box["result"] = sweep(SPEC48, out, scheduler=cluster.address,
+                                  batch_size=batch_size, progress=False)
         except BaseException as exc:  # noqa: BLE001 - reported by the main thread
             box["error"] = exc
 
     t = threading.Thread(target=run)
     t.start()
-    parts = lambda: len(list(out.glob("part-*.parquet")))  # noqa: E731
-    _poll(lambda: parts() >= 4 or not t.is_alive(), 60, "four finished rows")
+    # with default batches the first part holds 12 rows: w1 is then inside its 9-row batch
+    _poll(lambda: _rows_in(out) >= 4 or not t.is_alive(), 60, "four finished rows")
     cluster.kill("w1")
-    done_at_kill = parts()
+    done_at_kill = _rows_in(out)
     assert done_at_kill < 48, "the sweep ended before the worker could be killed"
     print(f"killed w1 after {done_at_kill} of 48 rows")
     t.join(120)
@@ -249,15 +282,17 @@ def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48):
     assert sum(r["worker"] == "w0" for r in rows) >= 48 - done_at_kill
 
 
-def test_resume_after_a_killed_run(cluster, tmp_path, serial48, capsys):
+@pytest.mark.parametrize("batch", [["--batch-size", "1"], []],
+                         ids=["single-rows", "default-batches"])
+def test_resume_after_a_killed_run(cluster, tmp_path, serial48, capsys, batch):
     spec, out = _write(tmp_path, SPEC48), tmp_path / "r.parquet"
     args = ["sweep", str(spec), "--out", str(out), "--scheduler", cluster.address,
-            "--batch-size", "1", "--no-progress"]
+            *batch, "--no-progress"]
     proc = subprocess.Popen([sys.executable, "-m", "ddp_pin.cli", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        _poll(lambda: len(list(out.glob("part-*.parquet"))) >= 3 or proc.poll() is not None,
-              90, "three finished rows")
+        _poll(lambda: _rows_in(out) >= 3 or proc.poll() is not None, 90,
+              "three finished rows")
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait()
@@ -302,6 +337,30 @@ def test_default_local_cluster(tmp_path, capsys):
             assert r["t_min"] < 0.6 and r["status"] == "converged"
         else:
             assert r["t_min"] is None and r["duration"] == 0.6
+
+
+# ------------------------------------------------------------------------- batches
+
+
+@pytest.mark.parametrize("n, workers", [(1, 1), (7, 1), (36, 2), (48, 2), (1000, 2),
+                                        (5000, 64), (3, 8)])
+def test_default_batches_shrink_to_single_rows(n, workers):
+    sizes = batch_sizes(n, workers)
+    assert sum(sizes) == n and all(1 <= s <= MAX_BATCH for s in sizes)
+    assert sizes == sorted(sizes, reverse=True)
+    # once no more rows are left than CHUNKS_PER_WORKER per worker, every task is one
+    # row; the task before leaves at least one fewer
+    ones = len(sizes) - sizes.index(1)
+    assert sizes[-ones:] == [1] * ones
+    assert ones >= min(n, CHUNKS_PER_WORKER * workers - 1)
+    # far fewer tasks than rows when rows are many (at most MAX_BATCH rows a task)
+    assert len(sizes) <= n // MAX_BATCH + CHUNKS_PER_WORKER * workers * (1 + math.log(n))
+
+
+def test_batch_sizes_examples():
+    assert batch_sizes(36, 2) == [9, 7, 5, 4, 3, 2, 2, 1, 1, 1, 1]  # the docstring's
+    assert batch_sizes(10, 3, batch_size=4) == [4, 4, 2]
+    assert batch_sizes(0, 2) == [] and batch_sizes(0, 2, batch_size=3) == []
 
 
 # ------------------------------------------------------------------------- the spec
