@@ -1,8 +1,9 @@
 """Benchmark ddp-pin against Crocoddyl (and SciPy's SLSQP) on identical transfers.
 
 Issue 7. Run ``python benchmarks/compare_crocoddyl.py [--quick]`` in an environment with
-the ``bench`` extra (Crocoddyl 3.2.1 with pin 4.0.0: REFERENCE.md 2, a mismatched pair
-computes wrong dynamics without any error).
+the ``bench`` extra (Crocoddyl 3.2.1 with pin 4.0.0: a mismatched pair computes wrong
+dynamics without any error, docs/findings.md#crocoddyl-and-pinocchio). What it prints and
+how to read it: docs/benchmarks.md#compare_crocoddylpy.
 
 What is compared, and how the two problems are made the same:
 
@@ -33,16 +34,25 @@ ddp-pin's paper method is a different algorithm (frozen ``E``, multipliers on th
 bounds) and is not timed here. SLSQP is given the exact terminal state as an equality
 constraint with exact sensitivities, the bounds, and at most as many iterations.
 
-The last line printed is ``ratios: per_iteration=X hard_vs_penalty=Y scaling_1000_100=Z``:
+The last line printed is ``ratios: per_iteration=X per_iteration_rk4=V hard_vs_penalty=Y
+scaling_1000_100=Z threads_2=W``:
 
 - X: median over the named cases (Cartesian small and large, MA23, UR5, Panda) of
   ddp-pin's time per iteration over the faster of Crocoddyl's BoxDDP and BoxFDDP;
+- V: the same with RK4 on both sides (ddp-pin's ``rk4``, Crocoddyl's
+  ``IntegratedActionModelRK`` with ``RKType.four``, checked equal to 1e-10 on random
+  states like Euler);
 - Y: ddp-pin's default solve (exact terminal state) over the faster Crocoddyl solve of the
   penalty problem with p = 1e8, Cartesian small transfer;
 - Z: ddp-pin's time per iteration at N = 1000 over N = 100, on the scaling series: the
   Cartesian small transfer in a fixed 0.4 s with T = 0.4 s / N shrinking (the same
   physical problem sampled finer, so the bound stays active and the work per knot stays
-  the same; a growing duration at fixed T would make the problem easier as N grows).
+  the same; a growing duration at fixed T would make the problem easier as N grows);
+- W: two independent ddp-pin solves (UR5 N = 100, penalty) in two Python threads over the
+  same two in sequence (0.5: perfect use of two cores; the kernels release the GIL).
+
+Before it, a memory line: peak RSS per knot of ddp-pin's and Crocoddyl's solves (fresh
+processes at two horizons, the difference over the difference of N).
 """
 
 from __future__ import annotations
@@ -57,6 +67,7 @@ import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
@@ -69,7 +80,8 @@ from ddp_pin.dynamics import DiscreteModel  # noqa: E402
 from ddp_pin.problem import TransferProblem, make_problem  # noqa: E402
 from ddp_pin.solver import SolverOptions, initial_torques, solve  # noqa: E402
 
-#: The pair that computes right (REFERENCE.md 2); anything else is refused unless --force.
+#: The pair that computes right (docs/findings.md#crocoddyl-and-pinocchio); anything else
+#: is refused unless --force.
 CROCODDYL_VERSION = "3.2.1"
 PIN_VERSION = "4.0.0"
 INSTALL_HINT = (
@@ -106,23 +118,24 @@ def robot(name: str) -> ddp_pin.Robot:
     return _ROBOTS[name]
 
 
-def cartesian_small(N: int = 40) -> TransferProblem:
+def cartesian_small(N: int = 40, integrator: str = "semi-implicit") -> TransferProblem:
     """0.1 -> 0.5 m on every axis in 0.4 s, |u| <= 100 N; T = 0.4 s / N (10 ms at N = 40)."""
     return make_problem(
         robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4, dt=0.4 / N,
-        u_min=-100.0, u_max=100.0, integrator="semi-implicit",
+        u_min=-100.0, u_max=100.0, integrator=integrator,
     )
 
 
-def named_cases() -> list[Case]:
-    si = {"integrator": "semi-implicit"}
+def named_cases(integrator: str = "semi-implicit") -> list[Case]:
+    """The named cases, with ``semi-implicit`` Euler (Crocoddyl's Euler) or ``rk4``."""
+    si = {"integrator": integrator}
     ur5 = robot("ur5")
     q_ur5 = ur5.neutral()
     panda = robot("panda")
     # A comfortable Panda pose inside its limits (its neutral q = 0 violates joint 4's).
     q_panda = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
     return [
-        Case("cartesian small", cartesian_small(40)),
+        Case("cartesian small", cartesian_small(40, integrator)),
         Case("cartesian large", make_problem(
             robot("cartesian"), [0.1] * 3, [1.0] * 3, 0.8, dt=0.01,
             u_min=-75.0, u_max=75.0, **si)),
@@ -186,11 +199,22 @@ def crocoddyl_problem(crocoddyl, problem: TransferProblem, penalty: float):
     terminal_dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
         state, actuation, terminal_costs
     )
-    running = crocoddyl.IntegratedActionModelEuler(running_dam, dt)
-    terminal = crocoddyl.IntegratedActionModelEuler(terminal_dam, 0.0)
+    running = integrated_model(crocoddyl, running_dam, dt, problem.integrator)
+    terminal = crocoddyl.IntegratedActionModelEuler(terminal_dam, 0.0)  # no dynamics
     shooting = crocoddyl.ShootingProblem(problem.x0, [running] * problem.N, terminal)
     shooting.nthreads = 1
     return shooting
+
+
+def integrated_model(crocoddyl, dam, dt: float, integrator: str):
+    """Crocoddyl's model of ddp-pin's integrator: ``semi-implicit`` is its Euler, ``rk4`` its
+    ``IntegratedActionModelRK`` with ``RKType.four`` (stages ``q (+) c T v``, ``v + c T a``,
+    the torque held, the running cost integrated with weights summing to 1)."""
+    if integrator == "semi-implicit":
+        return crocoddyl.IntegratedActionModelEuler(dam, dt)
+    if integrator == "rk4":
+        return crocoddyl.IntegratedActionModelRK(dam, crocoddyl.RKType.four, dt)
+    raise BenchmarkError(f"Crocoddyl has no model of ddp-pin's {integrator!r} integrator")
 
 
 def path_bounds_cost(crocoddyl, state, problem: TransferProblem):
@@ -216,7 +240,7 @@ def check_same_dynamics(crocoddyl, problems: Sequence[TransferProblem], samples:
     worst = 0.0
     seen = set()
     for p in problems:
-        key = (p.robot.name, p.robot.joint_names, p.dt)
+        key = (p.robot.name, p.robot.joint_names, p.dt, p.integrator)
         if key in seen:
             continue
         seen.add(key)
@@ -226,9 +250,9 @@ def check_same_dynamics(crocoddyl, problems: Sequence[TransferProblem], samples:
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
             state, actuation, crocoddyl.CostModelSum(state, m.nv)
         )
-        iam = crocoddyl.IntegratedActionModelEuler(dam, p.dt)
+        iam = integrated_model(crocoddyl, dam, p.dt, p.integrator)
         data = iam.createData()
-        dm = DiscreteModel(m, p.dt, "semi-implicit")
+        dm = DiscreteModel(m, p.dt, p.integrator)
         lo, hi = p.robot.lower_limit, p.robot.upper_limit
         lo = np.where(np.isfinite(lo), lo, -np.pi)
         hi = np.where(np.isfinite(hi), hi, np.pi)
@@ -536,8 +560,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         crocoddyl = import_crocoddyl(args.force)
         named = named_cases()
+        named_rk4 = named_cases("rk4")
         scaling = scaling_cases(Ns)
         worst = check_same_dynamics(crocoddyl, [c.problem for c in named + scaling])
+        worst_rk4 = check_same_dynamics(crocoddyl, [c.problem for c in named_rk4])
     except (BenchmarkError, ddp_pin.DdpPinError) as exc:
         print(f"compare_crocoddyl: refusing to run: {exc}", file=sys.stderr)
         return 2
@@ -554,7 +580,11 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"at most {settings.max_iter} iterations; p = {settings.penalty:g}; "
           f"ddp-pin's first (untimed) solve took {warm_up:.2f} s")
     print(f"xnext check passed: Crocoddyl's IntegratedActionModelEuler equals ddp-pin's "
-          f"semi-implicit step, max relative difference {worst:.2e} (tolerance {XNEXT_TOL:g})")
+          f"semi-implicit step, max relative difference {worst:.2e} (tolerance {XNEXT_TOL:g}); "
+          f"its IntegratedActionModelRK (four) equals ddp-pin's rk4 step, {worst_rk4:.2e}")
+    paths = sorted({getattr(DiscreteModel(c.problem.robot.model, c.problem.dt),
+                            "derivatives_path", "pinocchio") for c in named})
+    print(f"ddp-pin's derivatives path on these cases: {', '.join(paths)}")
     print()
     print("Penalty problem min 1/2 sum|u|^2 + p|x_N - x_end|^2, u boxed; "
           "ratio = ddp-pin ms/iter over the row's")
@@ -606,6 +636,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
 
     print()
+    print("RK4: the named cases with ddp-pin's rk4 and Crocoddyl's IntegratedActionModelRK "
+          "(RKType.four); penalty problem, ratio = ddp-pin ms/iter over the row's")
+    print(HEADER)
+    per_iter_rk4: list[float] = []
+    for case in named_rk4:
+        p = case.problem
+        shooting = crocoddyl_problem(crocoddyl, p, settings.penalty)
+        us0 = initial_torques(p)
+        try:
+            check_same_cost(shooting, p, p.model.rollout(p.x0, us0), us0, settings.penalty)
+        except BenchmarkError as exc:
+            print(f"compare_crocoddyl: refusing to run: {exc}", file=sys.stderr)
+            return 2
+        pair = [CrocoddylRunner(crocoddyl, k, p, shooting, settings)
+                for k in ("BoxFDDP", "BoxDDP")]
+        runners = [ddp_pin_runner(p, settings, hard=False)] + [(c.kind, c) for c in pair]
+        ours, fddp, ddp = time_interleaved(runners, settings)
+        fddp.trials, ddp.trials = pair[0].trials(), pair[1].trials()
+        ratio = ours.per_iteration / min(fddp.per_iteration, ddp.per_iteration)
+        per_iter_rk4.append(ratio)
+        print(fmt_row(case.name, p.N, p.robot.nv, ours, ratio))
+        for r in (fddp, ddp):
+            print(fmt_row("", p.N, p.robot.nv, r, ours.per_iteration / r.per_iteration))
+        sys.stdout.flush()
+
+    print()
     print(f"Exact terminal state (ddp-pin default, SLSQP) against Crocoddyl's penalty "
           f"p = {settings.penalty:g}; ratio = time over the faster Crocoddyl solve")
     print(HEADER)
@@ -629,10 +685,110 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{r.trials:4.1f} rollouts per iteration), "
               f"x{r.per_iteration / base.per_iteration:.2f} of N = 100")
     z = scaling_runs[1000].per_iteration / base.per_iteration
+
+    print()
+    thread_case = next(c for c in named if c.name == THREADS_CASE)
+    w, seq, par = threads_ratio(thread_case.problem, settings)
+    print(f"Threads: two ddp-pin penalty solves of {THREADS_CASE} in two Python threads "
+          f"{par * 1e3:.1f} ms, the same two in sequence {seq * 1e3:.1f} ms (median of "
+          f"{THREADS_REPEATS}): x{w:.2f} ({os.cpu_count()} cores; 0.5 is perfect scaling)")
+    print("Memory: peak RSS per knot (fresh process, cartesian small solve at "
+          f"N = {MEMORY_NS[1]} minus N = {MEMORY_NS[0]}): " + ", ".join(
+              f"{who} {peak_rss_per_knot(who) / 1e3:.1f} kB" for who in ("ddp-pin", "crocoddyl")))
     x = statistics.median(per_iter_ratios)
-    print(f"ratios: per_iteration={x:.2f} hard_vs_penalty={y:.2f} scaling_1000_100={z:.2f}")
+    v = statistics.median(per_iter_rk4)
+    print(f"ratios: per_iteration={x:.2f} per_iteration_rk4={v:.2f} hard_vs_penalty={y:.2f} "
+          f"scaling_1000_100={z:.2f} threads_2={w:.2f}")
+    return 0
+
+
+# --------------------------------------------------------------------------- threads, memory
+THREADS_CASE = "ur5 N=100"
+THREADS_REPEATS = 5
+MEMORY_NS = (200, 2000)
+
+
+def threads_ratio(problem: TransferProblem, settings: Settings) -> tuple[float, float, float]:
+    """(two solves in two threads over the same two in sequence, sequence [s], threads [s]).
+
+    Penalty solves (``settings``); medians over THREADS_REPEATS, the two timings taken in
+    turn. The kernels release the GIL (numba ``nogil``), so the ratio falls towards 0.5 as
+    more of a solve runs in them and the machine has two free cores.
+    """
+    opts = penalty_options(settings.penalty, settings.max_iter)
+    solve(problem, opts)  # warm-up: kernels loaded
+    seq, par = [], []
+    for _ in range(THREADS_REPEATS):
+        t0 = time.perf_counter()
+        solve(problem, opts)
+        solve(problem, opts)
+        seq.append(time.perf_counter() - t0)
+        threads = [threading.Thread(target=solve, args=(problem, opts)) for _ in range(2)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        par.append(time.perf_counter() - t0)
+    s, p = statistics.median(seq), statistics.median(par)
+    return p / s, s, p
+
+
+def peak_rss_per_knot(who: str) -> float:
+    """Bytes of peak resident memory per knot of ``who``'s solve (ddp-pin or crocoddyl).
+
+    Two fresh processes (``--memory-child``) solve the Cartesian small transfer at the two
+    horizons of MEMORY_NS (10 iterations at most) and report the peak RSS of the solve
+    (problem built, solver data created and solved); the difference over the difference
+    of N is the memory a knot costs, imports and code left out.
+    """
+    import subprocess
+
+    peaks = []
+    for N in MEMORY_NS:
+        out = subprocess.run([sys.executable, __file__, "--memory-child", who, str(N)],
+                             capture_output=True, text=True, timeout=600, check=True).stdout
+        peaks.append(int(out.split()[-1]))
+    return (peaks[1] - peaks[0]) * 1024.0 / (MEMORY_NS[1] - MEMORY_NS[0])
+
+
+def _rss_kb(field: str) -> int:
+    """VmRSS or VmHWM (peak) of this process [kB], from /proc/self/status (Linux)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    raise BenchmarkError(f"no {field} in /proc/self/status")
+
+
+def memory_child(who: str, N: int) -> int:
+    """Peak RSS [kB] of solving the Cartesian small transfer at N knots, printed.
+
+    Imports, Crocoddyl's and ddp-pin's code and a small warm-up solve come first; then the
+    peak is reset (``5 > /proc/self/clear_refs``, Linux >= 4.0) so that it measures the
+    solve alone.
+    """
+    crocoddyl = import_crocoddyl(force=True) if who == "crocoddyl" else None
+
+    def run(n: int, max_iter: int) -> None:
+        p = cartesian_small(n)
+        if crocoddyl is None:
+            solve(p, penalty_options(PENALTY, max_iter))
+        else:
+            shooting = crocoddyl_problem(crocoddyl, p, PENALTY)
+            CrocoddylRunner(crocoddyl, "BoxFDDP", p, shooting,
+                            Settings(repeats=1, budget=0.0, max_iter=max_iter,
+                                     penalty=PENALTY))()
+
+    run(4, 2)
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    run(N, 10)
+    print(_rss_kb("VmHWM"))
     return 0
 
 
 if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--memory-child":
+        sys.exit(memory_child(sys.argv[2], int(sys.argv[3])))
     sys.exit(main())

@@ -1,14 +1,18 @@
-"""Where ddp-pin's solve spends its time, per iteration and per knot (issue 7).
+"""Where ddp-pin's solve spends its time, per iteration and per knot (issues 7, 14).
 
-``python benchmarks/profile_solver.py [--case NAME ...] [--penalty] [--cprofile ROWS]``
+``python benchmarks/profile_solver.py [--case NAME ...] [--integrator rk4] [--penalty]
+[--cprofile ROWS]``
 
 Two measurements, so that timing does not distort what it times:
 
-- coarse wall-clock wrappers, for one solve, around the functions called a few times per
-  iteration: the solver's ``rollout`` (every line-search trial, Jacobians included), the
-  batched ``jacobians_from_raw``, the backward pass (compiled, or the numpy reference) and
-  the numpy ``box_qp``; what is left is the per-iteration Python of the solve (merit,
-  cost, records, multiplier updates). Best of three solves.
+- wall-clock wrappers, for one solve, around the functions called a few times per
+  iteration or per knot, each timed exclusive of the wrapped functions it calls: the
+  solver's ``rollout`` (every line-search trial), the derivatives (``DiscreteModel.
+  linearize``, the batch after an accepted compiled trial, and ``DiscreteModel.
+  derivatives``, per knot in the Python rollouts), the backward pass (compiled, or the
+  numpy reference) and the numpy ``box_qp``; the rest is the per-iteration Python of the
+  solve (merit, cost, records, multiplier updates). Best of three solves. The split line
+  ``split: rollout=.. derivatives=.. backward=.. rest=.. ms/iter`` sums to the total.
 - ``timeit`` of the per-knot pieces of a rollout at a knot of the solution: Pinocchio's
   ``computeABADerivatives`` (binding included), ddp-pin's per-knot step method, the
   compiled feedback law; a rollout knot minus those is the loop's own Python.
@@ -51,12 +55,16 @@ from compare_crocoddyl import (  # noqa: E402
 
 
 class Timers:
-    """Patch attributes with timing wrappers; ``totals[name] = [calls, seconds]``."""
+    """Patch attributes with timing wrappers; ``totals[name] = [calls, seconds]``.
+
+    Times are exclusive: a wrapped call made inside another counts for itself only.
+    """
 
     def __init__(self):
         self.totals: dict[str, list] = {}
         self.missing: list[str] = []
         self._undo: list = []
+        self._stack: list[list[float]] = []  # time of the wrapped children of open calls
 
     def wrap(self, owner, attr: str, name: str) -> None:
         fn = getattr(owner, attr, None)
@@ -65,14 +73,20 @@ class Timers:
             return
         slot = self.totals.setdefault(name, [0, 0.0])
         clock = time.perf_counter
+        stack = self._stack
 
         def timed(*a, **k):
+            stack.append([0.0])
             t0 = clock()
             try:
                 return fn(*a, **k)
             finally:
+                elapsed = clock() - t0
+                children = stack.pop()[0]
+                if stack:
+                    stack[-1][0] += elapsed
                 slot[0] += 1
-                slot[1] += clock() - t0
+                slot[1] += elapsed - children
 
         setattr(owner, attr, timed)
         self._undo.append((owner, attr, fn))
@@ -93,8 +107,9 @@ _core = getattr(solver, "_core", None)
 #: (owner, attribute, key). What a ddp-pin version lacks is skipped.
 COARSE = [
     (solver._SolverBase, "rollout", "rollout"),
-    (dynamics.DiscreteModel, "jacobians_from_raw", "jacobians"),
-    (dynamics.DiscreteModel, "linearize", "jacobians"),
+    (dynamics.DiscreteModel, "jacobians_from_raw", "derivatives"),
+    (dynamics.DiscreteModel, "linearize", "derivatives"),
+    (dynamics.DiscreteModel, "derivatives", "derivatives"),
     (_core, "backward_pass", "backward"),
     (solver, "_backward_pass_numpy", "backward"),
     (solver, "box_qp", "box_qp"),
@@ -127,14 +142,27 @@ def per_knot_micro(problem, x: np.ndarray, u: np.ndarray) -> dict[str, float]:
 
     out["pinocchio computeABADerivatives"] = best(
         lambda: pin.computeABADerivatives(m, d, q, v, u))
+    path = getattr(dm, "derivatives_path", "pinocchio")
+    if path == "compiled":
+        from ddp_pin import _aba_derivatives as ad
+
+        cm = dm.compiled_model
+        dw = ad.make_derivatives_work(cm.njoints, nv, nq)
+        a, dq_, dv_, mi = np.zeros(nv), np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros((nv, nv))
+        out["compiled aba_derivatives (from Python)"] = best(
+            lambda: ad.aba_derivatives(*cm.dargs, q, v, u, a, dq_, dv_, mi, *dw))
+        xs1, us1 = np.tile(x, (N + 1, 1)), np.tile(u, (N, 1))
+        Fx1, Fu1 = np.zeros((N, 2 * nv, 2 * nv)), np.zeros((N, 2 * nv, nv))
+        out[f"DiscreteModel.linearize per knot ({dm.integrator}, batch of N)"] = best(
+            lambda: dm.linearize(xs1, us1, Fx1, Fu1), n=20) / N
     if hasattr(dm, "derivatives_raw"):
         raw = np.zeros((N, 3, nv, nv))
         out["DiscreteModel.derivatives_raw (all of it)"] = best(
             lambda: dm.derivatives_raw(0, q, v, u, x, xn, raw))
     else:
         Fx, Fu = np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nv))
-        out["DiscreteModel.derivatives (all of it)"] = best(
-            lambda: dm.derivatives(x, u, Fx, Fu, xnext=xn))
+        out[f"DiscreteModel.derivatives ({path}, all of it)"] = best(
+            lambda: dm.derivatives(x, u, Fx, Fu, xnext=xn), n=500)
     if _core is not None and hasattr(_core, "affine_control"):
         us = np.tile(u, (N, 1))
         kff, K = np.zeros((N, nv)), np.zeros((N, nv, 2 * nv))
@@ -197,11 +225,11 @@ def breakdown(name: str, problem, penalty: float | None, repeats: int = 3) -> st
     total = best_total
     N, iters = problem.N, max(len(res.iterations), 1)
     n_roll, n_bwd = counts.get("rollout", 0), counts.get("backward", 0)
+    path = getattr(problem.model, "derivatives_path", "pinocchio")
     kind = "exact terminal state" if penalty is None else f"penalty p = {penalty:g}"
     k = N // 2
     micro = per_knot_micro(problem, res.x[k].copy(), res.u[k].copy())
-    per_knot_roll = parts.get("rollout", 0.0) - parts.get("jacobians", 0.0)
-    per_knot_roll /= max(n_roll * N, 1)
+    per_knot_roll = parts.get("rollout", 0.0) / max(n_roll * N, 1)
 
     def row(label, secs, calls=None):
         tail = "" if calls is None else f" {calls:>7d} {secs / max(calls, 1) * 1e6:9.2f}"
@@ -212,34 +240,40 @@ def breakdown(name: str, problem, penalty: float | None, repeats: int = 3) -> st
         f"{name}, {kind}: N = {N}, nv = {problem.robot.nv}; {iters} iterations, {n_roll} "
         f"rollouts ({n_roll / iters:.2f} per iteration), {n_bwd} backward passes; "
         f"{total * 1e3:.1f} ms instrumented, {min(plain) * 1e3:.1f} ms plain (best of "
-        f"{repeats}), status {res.status.value}",
+        f"{repeats}), status {res.status.value}; {problem.integrator}, derivatives {path}",
         f"  {'':<46s} {'share':>6s} {'ms/iter':>8s} {'us/knot/iter':>13s} {'calls':>7s} "
         f"{'us/call':>9s}",
     ]
     accounted = 0.0
-    for key, label in (("rollout", "rollouts (all trials, Jacobians included)"),
-                       ("jacobians", "  of which Fx, Fu assembly (batched)"),
+    for key, label in (("rollout", "rollouts (all trials, derivatives excluded)"),
+                       ("derivatives", "derivatives (linearize, derivatives)"),
                        ("backward", "backward passes"),
-                       ("box_qp", "  of which box QPs (numpy)")):
+                       ("box_qp", "box QPs (numpy)")):
         if key in parts:
             lines.append(row(label, parts[key], counts[key]))
-            if not label.startswith("  "):
-                accounted += parts[key]
-    lines.append(row("rest: merit, cost, records, multiplier updates", total - accounted))
+            accounted += parts[key]
+    rest = total - accounted
+    lines.append(row("rest: merit, cost, records, multiplier updates", rest))
     lines.append(row("total", total))
-    lines.append(f"  one rollout knot: {per_knot_roll * 1e6:.2f} us, made of (timeit, "
-                 "same knot):")
+    split = {k: (parts.get(k, 0.0) + (parts.get("box_qp", 0.0) if k == "backward" else 0.0))
+             / iters * 1e3 for k in ("rollout", "derivatives", "backward")}
+    lines.append("  split: " + " ".join(f"{k}={v:.3f}" for k, v in split.items())
+                 + f" rest={rest / iters * 1e3:.3f} total={total / iters * 1e3:.3f} ms/iter")
+    lines.append(f"  one rollout knot (derivatives excluded): {per_knot_roll * 1e6:.2f} us; "
+                 "per-knot pieces (timeit, same knot):")
     for label, secs in micro.items():
         lines.append(f"    {label:<48s} {secs * 1e6:7.2f} us")
-    inner = sum(v for k_, v in micro.items() if "all of it" in k_ or "affine" in k_)
-    lines.append(f"    {'loop, slicing, clip (the rest)':<48s} "
-                 f"{(per_knot_roll - inner) * 1e6:7.2f} us")
     return "\n".join(lines)
 
 
-def all_cases() -> dict:
-    cases = {c.name: c.problem for c in named_cases()}
-    cases.update({c.name: c.problem for c in scaling_cases((100, 1000))})
+def all_cases(integrator: str = "semi-implicit") -> dict:
+    try:
+        named = named_cases(integrator)
+    except TypeError:  # a benchmark without the integrator argument: semi-implicit only
+        named = named_cases()
+    cases = {c.name: c.problem for c in named}
+    if integrator == "semi-implicit":
+        cases.update({c.name: c.problem for c in scaling_cases((100, 1000))})
     return cases
 
 
@@ -248,11 +282,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="time breakdown of ddp-pin's default solver")
     ap.add_argument("--case", action="append", choices=sorted(cases),
                     help="case to profile (repeatable); default cartesian small and ur5 N=100")
+    ap.add_argument("--integrator", choices=("semi-implicit", "rk4"), default="semi-implicit",
+                    help="integrator of the cases (default semi-implicit, Crocoddyl's Euler)")
     ap.add_argument("--penalty", action="store_true",
                     help=f"also the pure penalty problem (p = {PENALTY:g}) of the benchmark")
     ap.add_argument("--cprofile", type=int, default=0, metavar="ROWS",
                     help="also print cProfile's ROWS most expensive functions")
     args = ap.parse_args(argv)
+    cases = all_cases(args.integrator)
     print(f"timing wrapper overhead: {wrapper_overhead() * 1e6:.2f} us per wrapped call "
           "(only per-rollout and per-pass functions are wrapped)")
     for name in args.case or ["cartesian small", "ur5 N=100"]:

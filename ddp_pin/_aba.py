@@ -19,6 +19,11 @@ Usage::
     aba(*cm.args, q, v, tau, out_a, *work)   # from numba code, no allocation
     cost = rollout_euler(*cm.args, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
                          semi_implicit, T, R, xs_out, us_out)
+    cost = rollout(*cm.args, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
+                   scheme, T, R, gaps, xs_out, us_out)   # 0 Euler, 1 semi-implicit, 2 RK4
+    step(*cm.args, scheme, T, x, u, xn, a, sv, *work)  # one step, no allocation
+
+Analytical derivatives and the integrators' Jacobians: `ddp_pin._aba_derivatives`.
 """
 
 from __future__ import annotations
@@ -103,6 +108,14 @@ class CompiledModel:
         return (self.parents, self.jtype, self.axis, self.rot, self.trans, self.inertia6,
                 self.armature, self.gravity, self.idx_v, self.idx_q)
 
+    @property
+    def dargs(self) -> tuple:
+        """The model arguments of the derivative kernels (`ddp_pin._aba_derivatives`).
+
+        `args` followed by mass, com, inertia_com.
+        """
+        return self.args + (self.mass, self.com, self.inertia_com)
+
     def make_work(self) -> tuple[np.ndarray, ...]:
         """Work arrays of `aba`, in order (see `make_work`)."""
         return make_work(self.njoints)
@@ -122,14 +135,21 @@ def make_work(njoints: int) -> tuple[np.ndarray, ...]:
             np.zeros((2, njoints)), np.zeros((6, 3, 3)))
 
 
-def _spatial_inertia(m: float, c: np.ndarray, Ic: np.ndarray) -> np.ndarray:
-    """6x6 spatial inertia [linear; angular] about the frame origin."""
-    cx = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-    out = np.zeros((6, 6))
-    out[:3, :3] = m * np.eye(3)
-    out[:3, 3:] = -m * cx
-    out[3:, :3] = m * cx
-    out[3:, 3:] = Ic - m * cx @ cx
+def _spatial_inertia(m: np.ndarray, c: np.ndarray, Ic: np.ndarray) -> np.ndarray:
+    """6x6 spatial inertias [linear; angular] about the frame origins, shape (n, 6, 6).
+
+    m (n,), c (n, 3) centres of mass, Ic (n, 3, 3) rotational inertias about them.
+    """
+    n = m.shape[0]
+    cx = np.zeros((n, 3, 3))
+    cx[:, 0, 1], cx[:, 0, 2], cx[:, 1, 2] = -c[:, 2], c[:, 1], -c[:, 0]
+    cx[:, 1, 0], cx[:, 2, 0], cx[:, 2, 1] = c[:, 2], -c[:, 1], c[:, 0]
+    mcx = m[:, None, None] * cx
+    out = np.zeros((n, 6, 6))
+    out[:, :3, :3] = m[:, None, None] * np.eye(3)
+    out[:, :3, 3:] = -mcx
+    out[:, 3:, :3] = mcx
+    out[:, 3:, 3:] = Ic - mcx @ cx
     return out
 
 
@@ -178,7 +198,6 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
     mass = np.zeros(nj)
     com = np.zeros((nj, 3))
     inertia_com = np.zeros((nj, 3, 3))
-    inertia6 = np.zeros((nj, 6, 6))
     armature = np.zeros(nj)
     arm = np.asarray(model.armature, dtype=float)
     for i in range(nj):
@@ -189,9 +208,9 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
         mass[i] = Y.mass
         com[i] = Y.lever
         inertia_com[i] = Y.inertia
-        inertia6[i] = _spatial_inertia(mass[i], com[i], inertia_com[i])
         if i > 0:
             armature[i] = arm[idx_v[i]]
+    inertia6 = _spatial_inertia(mass, com, inertia_com)
     g = np.asarray(model.gravity.vector, dtype=float).copy()
     return CompiledModel(
         parents=np.asarray(model.parents, dtype=np.int64), jtype=jtype, axis=axis, rot=rot,
@@ -278,6 +297,22 @@ def _inertia_act_add(pose, i, IA, par, tmp):
             IA[par, 3 + a, 3 + b] += tmp[2, a, b] + tmp[4, a, b] + tmp[4, b, a] - tmp[5, a, b]
 
 
+
+@_inline
+def _axis_rotation(c, s, ex, ey, ez, out):
+    """Rotation by the angle (cos c, sin s) about the unit axis (ex, ey, ez), into out (3, 3)
+    (Rodrigues)."""
+    t = 1.0 - c
+    out[0, 0] = c + t * ex * ex
+    out[0, 1] = t * ex * ey - s * ez
+    out[0, 2] = t * ex * ez + s * ey
+    out[1, 0] = t * ex * ey + s * ez
+    out[1, 1] = c + t * ey * ey
+    out[1, 2] = t * ey * ez - s * ex
+    out[2, 0] = t * ex * ez - s * ey
+    out[2, 1] = t * ey * ez + s * ex
+    out[2, 2] = c + t * ez * ez
+
 @njit
 def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
         q, v, tau, out_a, IA, pose, wvec, wsc, tmp):
@@ -309,16 +344,7 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, id
                 c, s = qi, q[idx_q[i] + 1]
             else:
                 s, c = np.sin(qi), np.cos(qi)
-            t = 1.0 - c
-            tmp[0, 0, 0] = c + t * ex * ex
-            tmp[0, 0, 1] = t * ex * ey - s * ez
-            tmp[0, 0, 2] = t * ex * ez + s * ey
-            tmp[0, 1, 0] = t * ex * ey + s * ez
-            tmp[0, 1, 1] = c + t * ey * ey
-            tmp[0, 1, 2] = t * ey * ez - s * ex
-            tmp[0, 2, 0] = t * ex * ez - s * ey
-            tmp[0, 2, 1] = t * ey * ez + s * ex
-            tmp[0, 2, 2] = c + t * ez * ez
+            _axis_rotation(c, s, ex, ey, ez, tmp[0])
             for a in range(3):
                 for b in range(3):
                     pose[i, a, b] = (rot[i, a, 0] * tmp[0, 0, b] + rot[i, a, 1] * tmp[0, 1, b]
@@ -409,18 +435,99 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, id
             acc[i, a] += wvec[SS, i, a] * qdd
 
 
-@njit
-def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-                  x0, ubar, kff, K, xbar, alpha, u_min, u_max, semi_implicit, T, R,
-                  xs_out, us_out):
-    """Forward rollout under the clipped affine law, (semi-implicit) Euler; returns the cost.
+@_inline
+def _turn_q(jtype, idx_q, idx_v, q, dq, scale, out):
+    """Write q (+) scale dq into out: a continuous joint's (cos, sin) turned by its angle.
 
-    For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k (-) xbar[k]), u_min,
-    u_max)``, ``a = aba(q_k, v_k, u_k)``; explicit: ``q+ = q (+) T v, v+ = v + T a``;
-    semi-implicit: ``v+ = v + T a, q+ = q (+) T v+`` (``(+)``, ``(-)``: a continuous joint's
-    (cos, sin) turned by the angle, its angle difference). Shapes: x0 (nq+nv,), ubar, kff,
-    us_out (N, nv), K (N, nv, 2nv), xbar (N+1 or N, nq+nv), u_min, u_max (nv,), R (nv, nv),
-    xs_out (N+1, nq+nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``.
+    As Pinocchio's SO(2) integrate, the turned pair is renormalised to first order
+    (``(3 - |z|^2) / 2``): an unnormalised pair of norm > 1 would make ``pin.difference``
+    return 0 for small angles (its log takes a trace above 2 for 0).
+    """
+    for j in range(1, jtype.shape[0]):
+        iq = idx_q[j]
+        w = scale * dq[idx_v[j]]
+        if jtype[j] == 2:
+            c, s_ = q[iq], q[iq + 1]
+            cw, sw = np.cos(w), np.sin(w)
+            c2 = cw * c - sw * s_
+            s2 = sw * c + cw * s_
+            r = 0.5 * (3.0 - (c2 * c2 + s2 * s2))
+            out[iq] = c2 * r
+            out[iq + 1] = s2 * r
+        else:
+            out[iq] = q[iq] + w
+
+
+@njit
+def _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+          scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp):
+    """Write into xn one step of ``scheme`` (0 Euler, 1 semi-implicit, 2 RK4) from (x, u).
+
+    a (nv,) holds the last acceleration on return; sv (4, max(nq, nv)) scratch (RK4).
+    """
+    nv = u.shape[0]
+    nq = x.shape[0] - nv
+    q = x[:nq]
+    v = x[nq:]
+    if scheme != 2:
+        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+            q, v, u, a, IA, pose, wvec, wsc, tmp)
+        for i in range(nv):
+            xn[nq + i] = v[i] + T * a[i]
+        _turn_q(jtype, idx_q, idx_v, q, xn[nq:] if scheme == 1 else v, T, xn)
+        return
+    # RK4, stages q_i = q (+) c_i T v_(i-1), v_i = v + c_i T a_(i-1), torque held
+    qi = sv[0, :nq]
+    vi = sv[1, :nv]
+    vs = sv[2, :nv]
+    as_ = sv[3, :nv]
+    for i in range(nv):
+        vs[i] = 0.0
+        as_[i] = 0.0
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)
+        w = 1.0 if (st == 0 or st == 3) else 2.0
+        if st == 0:
+            for i in range(nq):
+                qi[i] = q[i]
+            for i in range(nv):
+                vi[i] = v[i]
+        else:
+            _turn_q(jtype, idx_q, idx_v, q, vi, c * T, qi)
+            for i in range(nv):
+                vi[i] = v[i] + c * T * a[i]
+        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+            qi, vi, u, a, IA, pose, wvec, wsc, tmp)
+        for i in range(nv):
+            vs[i] += w * vi[i]
+            as_[i] += w * a[i]
+    h = T / 6.0
+    for i in range(nv):
+        xn[nq + i] = v[i] + h * as_[i]
+    _turn_q(jtype, idx_q, idx_v, q, vs, h, xn)
+
+
+@njit
+def step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+         scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp):
+    """Write into xn (nq+nv,) one step of ``scheme`` (0 Euler, 1 semi-implicit, 2 RK4).
+
+    T [s]; a (nv,) receives the (last stage's) acceleration; sv (4, max(nq, nv)) scratch;
+    the other work arrays from `make_work`. No allocation.
+    """
+    _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+          scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp)
+
+
+@njit
+def rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+            x0, ubar, kff, K, xbar, alpha, u_min, u_max, scheme, T, R, gaps, xs_out, us_out):
+    """Forward rollout under the clipped affine law with the integrator ``scheme``.
+
+    As `rollout_euler`, with scheme 0 (explicit Euler), 1 (semi-implicit Euler) or 2 (RK4,
+    torque held over the period), and the multiple-shooting gaps of FDDP: with gaps of
+    shape (N+1, 2nv), ``x_(k+1) = f(x_k, u_k) (+) (-gaps[k+1])``; shape (0, 2nv): none.
+    Returns ``1/2 sum_k u_k' R u_k``.
     """
     N = ubar.shape[0]
     nv = ubar.shape[1]
@@ -433,6 +540,7 @@ def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
     wsc = np.zeros((2, nj))
     tmp = np.zeros((6, 3, 3))
     a = np.empty(nv)
+    sv = np.zeros((4, max(nq, nv)))
     dx = np.empty(2 * nv)
     for j in range(nx):
         xs_out[0, j] = x0[j]
@@ -462,19 +570,34 @@ def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
             for j in range(nv):
                 s += R[i, j] * u[j]
             cost += 0.5 * u[i] * s
-        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-            x[:nq], x[nq:], u, a, IA, pose, wvec, wsc, tmp)
         xn = xs_out[k + 1]
-        for i in range(nv):
-            xn[nq + i] = x[nq + i] + T * a[i]
-        for jj in range(1, nj):
-            iq, iv = idx_q[jj], idx_v[jj]
-            w = T * (xn[nq + iv] if semi_implicit else x[nq + iv])
-            if jtype[jj] == 2:
-                c, s_ = x[iq], x[iq + 1]
-                cw, sw = np.cos(w), np.sin(w)
-                xn[iq] = c * cw - s_ * sw
-                xn[iq + 1] = s_ * cw + c * sw
-            else:
-                xn[iq] = x[iq] + w
+        _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+              scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp)
+        if gaps.shape[0] > 0:
+            # x+ (+) (-gap): sv[0] holds a copy of the configuration part
+            for i in range(nq):
+                sv[0, i] = xn[i]
+            _turn_q(jtype, idx_q, idx_v, sv[0], gaps[k + 1], -1.0, xn)
+            for i in range(nv):
+                xn[nq + i] -= gaps[k + 1, nv + i]
     return cost
+
+
+@njit
+def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
+                  x0, ubar, kff, K, xbar, alpha, u_min, u_max, semi_implicit, T, R,
+                  xs_out, us_out):
+    """Forward rollout under the clipped affine law, (semi-implicit) Euler; returns the cost.
+
+    For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k (-) xbar[k]), u_min,
+    u_max)``, ``a = aba(q_k, v_k, u_k)``; explicit: ``q+ = q (+) T v, v+ = v + T a``;
+    semi-implicit: ``v+ = v + T a, q+ = q (+) T v+`` (``(+)``, ``(-)``: a continuous joint's
+    (cos, sin) turned by the angle, its angle difference). Shapes: x0 (nq+nv,), ubar, kff,
+    us_out (N, nv), K (N, nv, 2nv), xbar (N+1 or N, nq+nv), u_min, u_max (nv,), R (nv, nv),
+    xs_out (N+1, nq+nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``. (`rollout`
+    with scheme 0 or 1.)
+    """
+    return rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
+                   idx_q, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
+                   1 if semi_implicit else 0, T, R, np.zeros((0, 2 * ubar.shape[1])), xs_out,
+                   us_out)

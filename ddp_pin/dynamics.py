@@ -3,8 +3,16 @@
 State ``x = (q, q')`` with ``q`` of size ``nq`` and ``q'`` of size ``nv``; deviations ``dx``
 live in the tangent space, size ``2 nv`` (``dq = pin.difference(q_ref, q)``), so continuous
 joints (``nq != nv``) stay right. Jacobians are ``Fx = d x+ / d x`` (2nv x 2nv) and
-``Fu = d x+ / d u`` (2nv x nv), from ``pin.computeABADerivatives`` (``da/dq``, ``da/dq'``,
-``da/du = D^-1``) chained through ``pin.dIntegrate``.
+``Fu = d x+ / d u`` (2nv x nv).
+
+Two paths compute them (`DiscreteModel.derivatives_path`):
+
+- ``"compiled"``, whenever `ddp_pin._aba.compile_model` supports the model (one-dof
+  revolute, prismatic and continuous joints): the numba kernels of
+  `ddp_pin._aba_derivatives` (analytical RNEA/ABA derivatives, the integrators and their
+  Jacobians), one compiled call per knot (`derivatives`) or per trajectory (`linearize`);
+- ``"pinocchio"`` otherwise (or with ``compiled=False``): ``pin.computeABADerivatives``
+  (``da/dq``, ``da/dq'``, ``da/du = D^-1``) chained through ``pin.dIntegrate``.
 
 Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
 
@@ -18,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from . import _core
+from . import _aba, _core
+from . import _aba_derivatives as _ad
 from .errors import ProblemError
 
 INTEGRATORS = ("euler", "semi-implicit", "rk4")
@@ -35,9 +44,19 @@ class DiscreteModel:
         model: the Pinocchio model (fixed base).
         dt: sampling period T [s], > 0.
         integrator: one of ``euler``, ``semi-implicit``, ``rk4``.
+        compiled: use the compiled kernels when the model allows it (default); False
+            keeps Pinocchio for every step and Jacobian (the reference path).
+
+    Attributes:
+        derivatives_path: ``"compiled"`` when `step`, `derivatives` and `linearize` run the
+            numba kernels of `ddp_pin._aba_derivatives`, ``"pinocchio"`` when they call
+            Pinocchio (a joint the kernels do not cover, or ``compiled=False``).
+        compiled_model: the `ddp_pin._aba.CompiledModel` of the compiled path, else None.
+        scheme: the integrator's code in the kernels (0 euler, 1 semi-implicit, 2 rk4).
     """
 
-    def __init__(self, model: pin.Model, dt: float, integrator: str = "euler"):
+    def __init__(self, model: pin.Model, dt: float, integrator: str = "euler",
+                 compiled: bool = True):
         if integrator not in INTEGRATORS:
             valid = ", ".join(INTEGRATORS)
             raise ProblemError(f"unknown integrator {integrator!r}; valid: {valid}")
@@ -74,6 +93,15 @@ class DiscreteModel:
         self._xnext = np.zeros(self.nx)
         self._dI_dq = np.zeros((nv, nv))
         self._dI_dv = np.zeros((nv, nv))
+        self.scheme = _ad.SCHEMES[integrator]
+        self.compiled_model = _aba.compile_model(model) if compiled else None
+        self.derivatives_path = "pinocchio" if self.compiled_model is None else "compiled"
+        if self.compiled_model is not None:
+            cm = self.compiled_model
+            self._args, self._dargs = cm.args, cm.dargs
+            self._dw = _ad.make_derivatives_work(cm.njoints, nv, self.nq)
+            self._sw = (np.zeros(nv), np.zeros((4, max(self.nq, nv))), *cm.make_work())
+            self._xn_batch = np.zeros((0, self.nx))
 
     # ----------------------------------------------------------------- state helpers
     def integrate_q(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -120,6 +148,9 @@ class DiscreteModel:
         if out is None:
             out = np.empty(self.nx)
         T = self.dt
+        if self.compiled_model is not None:
+            _aba.step(*self._args, self.scheme, T, _f64(x), _f64(u), out, *self._sw)
+            return out
         if self.integrator == "euler":
             a = pin.aba(self.model, self.data, q, v, u)
             out[:nq] = self.integrate_q(q, T * v)
@@ -141,6 +172,17 @@ class DiscreteModel:
 
         If ``xnext`` (nq+nv,) is given, the next state is written there too (same cost).
         """
+        T = self.dt
+        if self.compiled_model is not None:
+            out = self._xnext if xnext is None else xnext
+            if _ad.step_derivatives(*self._dargs, self.scheme, T, _f64(x), _f64(u), Fx, Fu,
+                                    out, *self._dw):
+                return
+            # a mass matrix not positive definite: leave it to Pinocchio
+        self._derivatives_pinocchio(x, u, Fx, Fu, xnext)
+
+    def _derivatives_pinocchio(self, x, u, Fx, Fu, xnext):
+        """`derivatives` through Pinocchio (the reference path)."""
         nq, nv, T = self.nq, self.nv, self.dt
         q, v = x[:nq], x[nq:]
         m, d = self.model, self.data
@@ -186,17 +228,30 @@ class DiscreteModel:
                 xnext[:nq] = self.integrate_q(q, T * vn)
                 xnext[nq:] = vn
 
-    def linearize(self, xs: np.ndarray, us: np.ndarray, Fx: np.ndarray, Fu: np.ndarray) -> None:
+    def linearize(self, xs: np.ndarray, us: np.ndarray, Fx: np.ndarray, Fu: np.ndarray,
+                  xnext: np.ndarray | None = None) -> None:
         """Jacobians of `step` at every knot: Fx[k], Fu[k] at (xs[k], us[k]), k < N.
 
-        xs (N+1 or N, nq+nv), us (N, nv); Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) are written.
-        On `fast` models one Pinocchio call per knot (``computeABADerivatives``) and one
-        compiled assembly for all knots; otherwise `derivatives` knot by knot.
+        xs (N+1 or N, nq+nv), us (N, nv); Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) are written,
+        and with ``xnext`` (N, nq+nv) the next states ``f(xs[k], us[k])`` too (the gaps of a
+        multiple-shooting start, at no extra cost on the compiled path).
+        On the compiled path one kernel call for all knots (`ddp_pin._aba_derivatives`);
+        otherwise, on `fast` models, one Pinocchio call per knot (``computeABADerivatives``)
+        and one compiled assembly for all knots, and `derivatives` knot by knot on the rest.
         """
         N = us.shape[0]
-        if not self.fast:
+        if self.compiled_model is not None:
+            if xnext is None:
+                if self._xn_batch.shape[0] != N:
+                    self._xn_batch = np.zeros((N, self.nx))
+                xnext = self._xn_batch
+            if _ad.linearize(*self._dargs, self.scheme, self.dt, _f64(xs), _f64(us), Fx, Fu,
+                             xnext, *self._dw):
+                return
+        if not self.fast or xnext is not None:
             for k in range(N):
-                self.derivatives(xs[k], us[k], Fx[k], Fu[k])
+                self._derivatives_pinocchio(xs[k], us[k], Fx[k], Fu[k],
+                                            None if xnext is None else xnext[k])
             return
         if self._raw is None or self._raw.shape[0] != N:
             self._raw = np.zeros((N, 3, self.nv, self.nv))
@@ -287,6 +342,13 @@ class DiscreteModel:
         for k in range(N):
             self.step(xs[k], us[k], out=xs[k + 1])
         return xs
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    """The array as C-contiguous float64 (no copy when it already is)."""
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _sym(M: np.ndarray) -> np.ndarray:

@@ -5,6 +5,9 @@ import pytest
 from ddp_pin import DiscreteModel, ProblemError, load_robot
 from ddp_pin.dynamics import INTEGRATORS
 
+#: both paths of DiscreteModel: the compiled kernels and Pinocchio (the reference)
+PATHS = [True, False]
+
 
 def random_state(model, rng):
     """A state drawn from the numpy generator only (pin.randomConfiguration draws from libc's
@@ -67,9 +70,10 @@ def fd_jacobians(dm, x, u, eps=1e-6):
     return Fx, Fu
 
 
+@pytest.mark.parametrize("compiled", PATHS)
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize("name", ["ma23", "ur5", "double_pendulum"])
-def test_jacobians_against_central_differences(name, integrator):
+def test_jacobians_against_central_differences(name, integrator, compiled):
     """Analytic Fx, Fu equal central differences.
 
     The continuous-joint model is checked through its revolute twin
@@ -83,7 +87,8 @@ def test_jacobians_against_central_differences(name, integrator):
     still catching any missing term (which would be O(T) = 1e-2 or O(T^2) = 1e-4).
     """
     robot = load_robot(name)
-    dm = DiscreteModel(robot.model, 0.01, integrator)
+    dm = DiscreteModel(robot.model, 0.01, integrator, compiled=compiled)
+    assert dm.derivatives_path == ("compiled" if compiled else "pinocchio")
     rng = np.random.default_rng(3)
     Fx, Fu = np.zeros((dm.ndx, dm.ndx)), np.zeros((dm.ndx, dm.nv))
     xnext = np.zeros(dm.nx)
@@ -97,12 +102,14 @@ def test_jacobians_against_central_differences(name, integrator):
         assert np.abs(Fu - Fu_fd).max() < 1e-7
 
 
+@pytest.mark.parametrize("compiled", PATHS)
 @pytest.mark.parametrize("integrator", INTEGRATORS)
-def test_continuous_jacobians_equal_the_revolute_ones(integrator):
+def test_continuous_jacobians_equal_the_revolute_ones(integrator, compiled):
     """A continuous joint at angle th is the revolute joint at th: the same step and the same
     tangent-space Jacobians (1e-12: the two models run the same ABA on the same numbers)."""
     cont, rev = load_robot("double_pendulum_continuous"), load_robot("double_pendulum")
-    dc, dr = DiscreteModel(cont.model, 0.01, integrator), DiscreteModel(rev.model, 0.01, integrator)
+    dc = DiscreteModel(cont.model, 0.01, integrator, compiled=compiled)
+    dr = DiscreteModel(rev.model, 0.01, integrator, compiled=compiled)
     rng = np.random.default_rng(11)
     Fc, Gc = np.zeros((4, 4)), np.zeros((4, 2))
     Fr, Gr = np.zeros((4, 4)), np.zeros((4, 2))
@@ -117,6 +124,31 @@ def test_continuous_jacobians_equal_the_revolute_ones(integrator):
         q_next = dc.step(xc, u)[:4].reshape(2, 2)
         th_next = dr.step(xr, u)[:2]
         assert np.allclose(q_next, np.column_stack([np.cos(th_next), np.sin(th_next)]), atol=1e-12)
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("name", ["ur5", "double_pendulum_continuous"])
+def test_linearize_equals_derivatives_knot_by_knot(name, integrator, compiled):
+    """The batch call the solver uses gives each knot's Jacobians and next state (1e-12: the
+    Pinocchio path assembles Euler's in a compiled kernel, the same sums in another order)."""
+    robot = load_robot(name)
+    dm = DiscreteModel(robot.model, 0.01, integrator, compiled=compiled)
+    rng = np.random.default_rng(8)
+    N, nv = 5, dm.nv
+    xs = np.array([random_state(robot.model, rng) for _ in range(N + 1)])
+    us = rng.normal(scale=3.0, size=(N, nv))
+    Fx, Fu, xn = np.zeros((N, 2 * nv, 2 * nv)), np.zeros((N, 2 * nv, nv)), np.zeros((N, dm.nx))
+    dm.linearize(xs, us, Fx, Fu)
+    Gx, Gu = np.zeros_like(Fx), np.zeros_like(Fu)
+    dm.linearize(xs, us, Gx, Gu, xnext=xn)
+    assert np.array_equal(Fx, Gx) and np.array_equal(Fu, Gu)
+    A, B, x1 = np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nv)), np.zeros(dm.nx)
+    for k in range(N):
+        dm.derivatives(xs[k], us[k], A, B, xnext=x1)
+        assert np.abs(Fx[k] - A).max() <= 1e-12 * max(1.0, np.abs(A).max())
+        assert np.abs(Fu[k] - B).max() <= 1e-12 * max(1.0, np.abs(B).max())
+        assert np.allclose(xn[k], x1, atol=1e-14, rtol=0)
 
 
 def test_random_states_do_not_depend_on_libc_rand():
