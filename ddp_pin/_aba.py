@@ -300,8 +300,7 @@ def _inertia_act_add(pose, i, IA, par, tmp):
 
 @_inline
 def _axis_rotation(c, s, ex, ey, ez, out):
-    """Rotation by the angle (cos c, sin s) about the unit axis (ex, ey, ez), into out (3, 3)
-    (Rodrigues)."""
+    """Rodrigues: rotation by (cos c, sin s) about the unit axis (ex, ey, ez), into out."""
     t = 1.0 - c
     out[0, 0] = c + t * ex * ex
     out[0, 1] = t * ex * ey - s * ez
