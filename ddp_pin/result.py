@@ -112,6 +112,9 @@ class SolveResult:
             torque scale (the primal residual is ``terminal_error``).
         active_limits: the path bounds the solution touches (default method): one dict
             per bound, ``{limit, bound, value, knots, multiplier}``.
+        derivatives_path: how the dynamics and their Jacobians were computed:
+            ``compiled`` (the numba kernels of `ddp_pin._aba_derivatives`) or ``pinocchio``
+            (``pin.computeABADerivatives``, for models the kernels do not cover).
     """
 
     problem: TransferProblem
@@ -130,6 +133,7 @@ class SolveResult:
     terminal_multiplier: np.ndarray
     dual_residual: float = 0.0
     active_limits: list = dataclasses.field(default_factory=list)
+    derivatives_path: str = "pinocchio"
 
     def __repr__(self) -> str:
         # the arrays (tens of kB) stay out: what a reader of a log wants is the verdict
@@ -238,6 +242,7 @@ class SolveResult:
             "position_limit_violation": self.position_limit_violation,
             "solve_time": self.solve_time,
             "active_limits": self.active_limits,
+            "derivatives_path": self.derivatives_path,
             "iterations": [dataclasses.asdict(r) for r in self.iterations],
         }
         if arrays:
@@ -309,6 +314,7 @@ class SolveResult:
                 terminal_multiplier=np.asarray(d["terminal_multiplier"], float),
                 dual_residual=_float(d.get("dual_residual", 0.0)),
                 active_limits=list(d.get("active_limits", [])),
+                derivatives_path=str(d.get("derivatives_path", "pinocchio")),
             )
         except ProblemError:
             raise

@@ -21,6 +21,8 @@ Default method (``method="default"``), an outer loop around an inner DDP:
   update divides the error by about ``1 + c`` on a linear model); else ``c <- 10 c``.
   A fixed absolute penalty (the first release: mu = 1e4) is too weak for a heavy arm and
   too stiff for a light one.
+- **Path limits** by the same augmented Lagrangian (PHR), with the limits a step is
+  predicted to reach guessed active in the LQ model (`_BoxDdpSolver.guess_limits`).
 - **Infeasibility, with evidence.** When c reaches ``penalty_max`` and ``|e|`` still
   does not fall, a least-squares phase (``lam = 0``, energy weighing ``1/penalty_max``)
   finds the smallest terminal error the bounds allow; only if that is above
@@ -66,6 +68,10 @@ _BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_p
 FLOOR = 1e-2
 #: smallest non-zero state regularisation, relative to the terminal metric P
 REG_STEP = 1e-9
+#: backward passes at most that re-guess which limits the step reaches (`guess_limits`)
+LIMIT_GUESSES = 3
+#: largest error of a guessed limit's model at the nominal, over the expected decrease
+LIMIT_GUESS_ERROR = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,10 +206,14 @@ Logger = Callable[[IterationRecord], None]
 
 
 def print_log_header(file=None) -> None:
-    """Print the header of the iteration table (the paper's Table 1 plus diagnostics)."""
+    """Print the header of the iteration table (the paper's Table 1 plus diagnostics).
+
+    ``|x_N-x_end|`` and ``dual`` are the two KKT residuals the default method stops on:
+    the primal one and the projected gradient of the Lagrangian in u (unit-free).
+    """
     print(
         f"{'iter':>4} {'L(u)':>14} {'rho':>7} {'decrease':>11} {'|x_N-x_end|':>11} "
-        f"{'bound viol':>10} {'reg':>8} {'penalty':>8}",
+        f"{'dual':>9} {'bound viol':>10} {'reg':>8} {'penalty':>8}",
         file=file,
         flush=True,
     )
@@ -213,7 +223,7 @@ def print_log_row(rec: IterationRecord, file=None) -> None:
     """Print one row of the iteration table."""
     print(
         f"{rec.iteration:>4d} {rec.cost:>14.6f} {rec.rho:>7.4g} {rec.decrease:>11.4e} "
-        f"{rec.terminal_error:>11.3e} {rec.bound_violation:>10.3e} "
+        f"{rec.terminal_error:>11.3e} {rec.dual_residual:>9.2e} {rec.bound_violation:>10.3e} "
         f"{rec.regularization:>8.1e} {rec.penalty:>8.1e}",
         file=file,
         flush=True,
@@ -310,6 +320,7 @@ def solve(
     except TypeError as exc:  # an unknown option name
         fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
         raise ProblemError(f"{exc}; valid options: {fields}") from None
+    t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
     if initial_guess is None:
         if options.method == "default":
@@ -327,8 +338,8 @@ def solve(
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
     if options.method == "paper":
-        return _PaperSolver(problem, options, log).run(us0)
-    solver = _BoxDdpSolver(problem, options, log)
+        return _PaperSolver(problem, options, log, t_start).run(us0)
+    solver = _BoxDdpSolver(problem, options, log, t_start)
     if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
         if initial_guess.method == "default" and options.terminal == "exact":
             # warm start the terminal multiplier and its penalty too
@@ -369,17 +380,20 @@ class _Workspace:
 
 
 class _SolverBase:
-    def __init__(self, problem: TransferProblem, options: SolverOptions, log: Logger | None):
+    def __init__(self, problem: TransferProblem, options: SolverOptions, log: Logger | None,
+                 t_start: float | None = None):
         self.p = problem
         self.o = options
         self.log = log
         # a model of its own (Pinocchio Data included): solves of one problem from several
         # threads do not share scratch memory
-        self.dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator)
+        self.dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator,
+                                compiled=options.compiled)
         self.w = _Workspace(problem)
         self.Rinv = np.linalg.inv(problem.R)
         self.reg = options.reg0
         self.dual = 0.0
+        self.model_excess = 0.0
         self.stall_reason = ""
         # gaps[k+1] = f(x_k, u_k) (-) x_{k+1} of the nominal (multiple shooting), and of
         # the trial
@@ -392,18 +406,20 @@ class _SolverBase:
         self.nv = problem.robot.nv
         self.euclidean = self.dm.euclidean
         # compiled forward dynamics for the trials, where the model allows it
-        fast = options.compiled and self.dm.fast and options.method == "default"
-        self.cm = _aba.compile_model(self.dm.model) if fast else None
+        fast = self.dm.derivatives_path == "compiled" and options.method == "default"
+        self.cm = self.dm.compiled_model if fast else None
+        self._no_gaps = np.zeros((0, self.dm.ndx))
         self._zero_K = np.zeros_like(self.w.K)
-        self._t0 = time.perf_counter()
+        self._t0 = time.perf_counter() if t_start is None else t_start
 
     def rollout(
         self, us_src: np.ndarray, alpha: float, with_feedback: bool, clip: bool = True
     ) -> None:
         """Trial rollout ``u = clip(ubar + alpha k + K dx)`` into the trial trajectory.
 
-        Compiled (`ddp_pin._aba`) for vector-space models with Euler steps, Jacobians
-        left to `accept`; otherwise a Python loop with Pinocchio, Jacobians along. The
+        Compiled (`ddp_pin._aba.rollout`, every integrator, gaps included) when the model
+        compiles, Jacobians left to `accept`; otherwise a Python loop with Pinocchio,
+        Jacobians along. The
         paper's method rolls out without clipping (``clip=False``): it relaxes the bounds
         by multipliers.
         """
@@ -412,7 +428,7 @@ class _SolverBase:
         w.trial.xs[0] = p.x0
         gapped = self.has_gaps and with_feedback and alpha < 1.0
         self.gaps_t[:] = (1.0 - alpha) * self.gaps if gapped else 0.0
-        if self.cm is not None and clip and not gapped:
+        if self.cm is not None and clip:
             # the whole trial in one compiled call (forward dynamics of `_aba`); its
             # Jacobians are computed by `accept` only if the line search takes it
             # without feedback, xbar is the trial itself: dx = 0 whatever the nominal holds
@@ -420,9 +436,9 @@ class _SolverBase:
                 a, K, xbar = alpha, w.K, w.nom.xs
             else:
                 a, K, xbar = 0.0, self._zero_K, w.trial.xs
-            _aba.rollout_euler(
-                *self.cm.args, p.x0, us_src, w.k, K, xbar, a, lo, hi, dm.semi_implicit, dm.dt,
-                p.R, w.trial.xs, w.trial.us,
+            _aba.rollout(
+                *self.cm.args, p.x0, us_src, w.k, K, xbar, a, lo, hi, dm.scheme, dm.dt, p.R,
+                self.gaps_t if gapped else self._no_gaps, w.trial.xs, w.trial.us,
             )
             w.trial.linearized = False
             return
@@ -515,6 +531,7 @@ class _SolverBase:
             terminal_multiplier=np.asarray(lam, float).copy(),
             dual_residual=float(self.dual),
             active_limits=self.active_limits(xs) if hasattr(self, "lim") else [],
+            derivatives_path=self.dm.derivatives_path,
         )
 
     def shortfall_message(self, xN: np.ndarray) -> str:
@@ -735,14 +752,34 @@ class _BoxDdpSolver(_SolverBase):
                 w.nom.Fx, w.nom.Fu, w.nom.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K,
                 self.gaps, self.Sreg, self.lx, self.lxx,
             )
+            self.model_excess = 0.0
+            if ok:
+                # the stopping tests read this pass: the Gauss-Newton model of the nominal's
+                # own active limits; the re-guessed model below only steers the step, once
+                # a first subproblem is solved (before, the steps are long and the guesses
+                # mostly wrong)
+                expected = -(dV1 + dV2)
+                self.dual = self.dual_residual(Vx)
+            if ok and self.lim.it.size and not self.has_gaps and self.updates:
+                for _ in range(LIMIT_GUESSES):
+                    if not self.guess_limits(expected):
+                        break
+                    Vx[:] = g_N if J is None else J.T @ g_N
+                    Vxx[:] = self.Sreg
+                    Vx += self.lx[-1]
+                    Vxx[np.diag_indices(ndx)] += self.lxx[-1]
+                    dV1, dV2, ok = backward(
+                        w.nom.Fx, w.nom.Fu, w.nom.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg,
+                        w.k, w.K, self.gaps, self.Sreg, self.lx, self.lxx,
+                    )
+                    if not ok:
+                        break
             if not ok:
                 self.reg = max(self.reg * 10, REG_STEP)
                 if self.reg > o.reg_max:
                     self.stall_reason = "backward pass failed at maximum regularisation"
                     return "stalled"
                 continue
-            expected = -(dV1 + dV2)
-            self.dual = self.dual_residual(Vx)
             at_goal = err <= o.terminal_tol and p.limit_violation(w.nom.xs) <= o.terminal_tol
             better = self.best is None or p.cost(w.nom.us) < self.best[0]
             if at_goal and better and not self.has_gaps:
@@ -829,7 +866,9 @@ class _BoxDdpSolver(_SolverBase):
             if np.isfinite(merit_t) and np.all(np.isfinite(w.trial.xs)):
                 if gapped:
                     return True, a, merit_t
-                expected = -(a * dV1 + a * a * dV2)
+                # the guessed limits add model_excess to the model at the nominal, not to
+                # the merit
+                expected = max(-(a * dV1 + a * a * dV2) - self.model_excess, 0.0)
                 if expected > roundoff:
                     if merit - merit_t >= o.line_search_fraction * expected:
                         return True, a, merit_t
@@ -909,6 +948,49 @@ class _BoxDdpSolver(_SolverBase):
             self.lx[1:, it] = up - down
             self.lxx[1:, it] = self.rho * ((up > 0) | (down > 0))
         return value
+
+    def guess_limits(self, expected: float) -> bool:
+        """Add to the LQ model the limits the step is predicted to reach; True if any.
+
+        The limits' Gauss-Newton model holds only the knots where a limit is active at
+        the nominal. An iterate that converges onto a limit sits at the kink of
+        ``max(0, mu + rho g)``, where the model is flat: the next step crosses it, meets a
+        penalty ``rho/2 dg^2`` the model did not see, and the line search cuts it to
+        ``2^-9``, iteration after iteration. So the step's linear prediction
+        ``dx+ = Fx dx + Fu clip(k + K dx) + gap`` is rolled forward, and each limit it
+        crosses joins the model as active, ``(mu + rho g)^2 / (2 rho)`` with its gradient
+        and curvature (an active-set guess, as semismooth Newton takes), if the error this
+        makes at the nominal, ``(mu + rho g)^2 / (2 rho)`` where the true term is flat, is
+        at most `LIMIT_GUESS_ERROR` of the step's expected decrease: a knot far inside
+        its range would otherwise pull the joint towards the limit. ``model_excess`` sums
+        those errors; the line search discounts it.
+        """
+        p, w, b = self.p, self.w, self.lim
+        it = b.it
+        lo, hi = p.u_min - w.nom.us, p.u_max - w.nom.us
+        dx = np.zeros(self.dm.ndx)
+        pred = np.empty((p.N, it.size))
+        for k in range(p.N):
+            du = np.clip(w.k[k] + w.K[k] @ dx, lo[k], hi[k])
+            dx = w.nom.Fx[k] @ dx + w.nom.Fu[k] @ du + self.gaps[k + 1]
+            pred[k] = dx[it]
+        z = w.nom.xs[1:, b.ix]
+        up_now = self.mu_up + self.rho * (z - b.upper)
+        lo_now = self.mu_lo + self.rho * (b.lower - z)
+        up_next = up_now + self.rho * pred > 0
+        lo_next = lo_now - self.rho * pred > 0
+        new = (up_next | lo_next) & ~(self.lxx[1:, it] > 0)
+        grown = False
+        for k, j in zip(*np.nonzero(new)):
+            g = up_now[k, j] if up_next[k, j] else lo_now[k, j]
+            error = g * g / (2.0 * self.rho[j])
+            if error > LIMIT_GUESS_ERROR * max(expected, 0.0):
+                continue
+            self.lx[k + 1, it[j]] = g if up_next[k, j] else -g
+            self.lxx[k + 1, it[j]] = self.rho[j]
+            self.model_excess += error
+            grown = True
+        return grown
 
     def limit_penalty(self, xs: np.ndarray) -> float:
         """``sum rho max(0, g)^2``: the limits' share of what an outer update is about."""

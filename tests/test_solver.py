@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from ddp_pin import ProblemError, load_robot
+from ddp_pin import ProblemError, load_result, load_robot
 from ddp_pin.problem import make_problem
 from ddp_pin.result import SolveResult, Status
 from ddp_pin.solver import SolverOptions, solve
@@ -560,3 +560,15 @@ def test_reprs_are_short_and_say_what_matters(cartesian):
     assert len(text) < 300, text
     assert "'cartesian'" in text and "status='converged'" in text and "N=40" in text
     assert len(repr(problem)) < 1000 and len(repr(cartesian)) < 300
+
+
+def test_a_result_says_which_derivatives_it_used(cartesian, tmp_path):
+    problem = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(problem)
+    assert res.derivatives_path == "compiled"
+    slow = solve(problem, compiled=False)
+    assert slow.derivatives_path == "pinocchio"
+    assert abs(slow.cost - res.cost) <= 1e-9 * res.cost
+    path = tmp_path / "r.json"
+    res.save(path)
+    assert load_result(path).derivatives_path == "compiled"
