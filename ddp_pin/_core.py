@@ -466,6 +466,50 @@ def projected_gradient(Fx, Fu, us, R, Rinv, u_min, u_max, pN, lx):
 
 
 @njit
+def predict_step(Fx, Fu, us, kff, K, gaps, u_min, u_max, it, out):
+    """The full step's linear prediction of the states, at the entries ``it`` of each knot.
+
+    ``dx_0 = 0``, ``du_k = clip(kff_k + K_k dx_k, u_min - u_k, u_max - u_k)``,
+    ``dx_(k+1) = Fx_k dx_k + Fu_k du_k + gaps[k+1]``; ``out[k] = dx_(k+1)[it]``.
+
+    Args:
+        Fx: state Jacobians, (N, ndx, ndx).
+        Fu: torque Jacobians, (N, ndx, nv).
+        us: nominal torques, (N, nv).
+        kff: feedforward, (N, nv).
+        K: feedback gains, (N, nv, ndx).
+        gaps: defects at index k+1, (N+1, ndx).
+        u_min: lower bounds, (nv,).
+        u_max: upper bounds, (nv,).
+        it: tangent indices of the predicted entries, (nb,).
+        out: the prediction, (N, nb), written.
+    """
+    N, ndx, nv = Fu.shape
+    dx = np.zeros(ndx)
+    nxt = np.empty(ndx)
+    du = np.empty(nv)
+    for k in range(N):
+        for i in range(nv):
+            s = kff[k, i]
+            for j in range(ndx):
+                s += K[k, i, j] * dx[j]
+            lo = u_min[i] - us[k, i]
+            hi = u_max[i] - us[k, i]
+            du[i] = lo if s < lo else (hi if s > hi else s)
+        for i in range(ndx):
+            s = gaps[k + 1, i]
+            for j in range(ndx):
+                s += Fx[k, i, j] * dx[j]
+            for j in range(nv):
+                s += Fu[k, i, j] * du[j]
+            nxt[i] = s
+        for i in range(ndx):
+            dx[i] = nxt[i]
+        for b in range(it.size):
+            out[k, b] = dx[it[b]]
+
+
+@njit
 def reachability_gramian(Fx, Fu, Rinv, W):
     """``W = sum_k Phi(N, k+1) Fu_k R^-1 Fu_k' Phi(N, k+1)'`` of the LTV model, into W.
 

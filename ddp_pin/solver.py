@@ -967,13 +967,9 @@ class _BoxDdpSolver(_SolverBase):
         """
         p, w, b = self.p, self.w, self.lim
         it = b.it
-        lo, hi = p.u_min - w.nom.us, p.u_max - w.nom.us
-        dx = np.zeros(self.dm.ndx)
         pred = np.empty((p.N, it.size))
-        for k in range(p.N):
-            du = np.clip(w.k[k] + w.K[k] @ dx, lo[k], hi[k])
-            dx = w.nom.Fx[k] @ dx + w.nom.Fu[k] @ du + self.gaps[k + 1]
-            pred[k] = dx[it]
+        _core.predict_step(w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max,
+                           it, pred)
         z = w.nom.xs[1:, b.ix]
         up_now = self.mu_up + self.rho * (z - b.upper)
         lo_now = self.mu_lo + self.rho * (b.lower - z)

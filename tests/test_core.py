@@ -112,3 +112,30 @@ def test_linearize_on_continuous_joints_equals_derivatives():
     for k in range(N):
         dm.derivatives(xs[k], us[k], Fx_ref, Fu_ref)
         assert np.allclose(Fx[k], Fx_ref, atol=1e-12) and np.allclose(Fu[k], Fu_ref, atol=1e-12)
+
+
+def test_predict_step_equals_the_linear_rollout_in_numpy():
+    """The limits' step prediction: the clipped affine law on the LQ model, as numpy does it."""
+    from ddp_pin import _core
+
+    rng = np.random.default_rng(3)
+    N, ndx, nv = 30, 6, 3
+    Fx = np.eye(ndx) + 0.1 * rng.standard_normal((N, ndx, ndx))
+    Fu = 0.2 * rng.standard_normal((N, ndx, nv))
+    us = rng.standard_normal((N, nv))
+    kff = 2.0 * rng.standard_normal((N, nv))
+    K = 0.5 * rng.standard_normal((N, nv, ndx))
+    gaps = 0.01 * rng.standard_normal((N + 1, ndx))
+    u_min, u_max = -np.ones(nv), np.ones(nv)
+    it = np.array([0, 2, 4])
+    out = np.empty((N, it.size))
+    _core.predict_step(Fx, Fu, us, kff, K, gaps, u_min, u_max, it, out)
+    dx, ref, clipped = np.zeros(ndx), np.empty((N, it.size)), 0
+    for k in range(N):
+        free = kff[k] + K[k] @ dx
+        du = np.clip(free, u_min - us[k], u_max - us[k])
+        clipped += int(np.any(du != free))
+        dx = Fx[k] @ dx + Fu[k] @ du + gaps[k + 1]
+        ref[k] = dx[it]
+    assert clipped > 0  # the clipped branch is exercised
+    assert np.allclose(out, ref, rtol=1e-13, atol=1e-13)
