@@ -43,7 +43,8 @@ scaling_1000_100=Z threads_2=W``:
   ``IntegratedActionModelRK`` with ``RKType.four``, checked equal to 1e-10 on random
   states like Euler);
 - Y: ddp-pin's default solve (exact terminal state) over the faster Crocoddyl solve of the
-  penalty problem with p = 1e8, Cartesian small transfer;
+  penalty problem with p = 1e8, the worst over all the cases (UR5 and Panda included; the
+  median is printed above it);
 - Z: ddp-pin's time per iteration at N = 1000 over N = 100, on the scaling series: the
   Cartesian small transfer in a fixed 0.4 s with T = 0.4 s / N shrinking (the same
   physical problem sampled finer, so the bound stays active and the work per knot stays
@@ -665,16 +666,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"Exact terminal state (ddp-pin default, SLSQP) against Crocoddyl's penalty "
           f"p = {settings.penalty:g}; ratio = time over the faster Crocoddyl solve")
     print(HEADER)
-    y = float("nan")
+    hard_ratios = []
     for case, (fddp, ddp, hard, *slsqp) in hard_rows:
         p = case.problem
         best = min(fddp.time, ddp.time)
         print(fmt_row(case.name, p.N, p.robot.nv, hard, hard.time / best))
         for r in (fddp, ddp, *slsqp):
             print(fmt_row("", p.N, p.robot.nv, r, r.time / best))
-        if case.name == "cartesian small":
-            y = hard.time / best
+        hard_ratios.append(hard.time / best)
         sys.stdout.flush()
+    # over all the cases (issue 10): the worst one, the median beside it
+    y = max(hard_ratios) if hard_ratios else float("nan")
+    if hard_ratios:
+        print(f"  exact terminal state over penalty: worst {y:.2f}, median "
+              f"{statistics.median(hard_ratios):.2f} over {len(hard_ratios)} cases")
 
     print()
     print("Scaling: Cartesian small transfer in 0.4 s, T = 0.4 s / N; ddp-pin penalty solve")
