@@ -19,6 +19,9 @@ from pathlib import Path
 
 import pytest
 
+#: executing the notebooks takes a minute or more: `-m "not slow"` skips them
+pytestmark = pytest.mark.slow
+
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 EXPECTED = ("01_paper_cartesian.ipynb", "02_ma23.ipynb", "03_your_robot.ipynb")

@@ -281,6 +281,7 @@ def _with_script(page: Path, out: Path, js: str) -> Path:
     return out
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_browser_renders_the_robot_and_its_motion(pages, tmp_path):
     scene, page = pages["cartesian"]
@@ -331,6 +332,7 @@ def _page_requests(netlog: Path) -> list[str]:
     return urls
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_browser_page_makes_no_network_request(pages, tmp_path):
     _, page = pages["ur5"]
@@ -395,6 +397,7 @@ async def _scene_over_websocket(port: int) -> list[str]:
         conn.close()
 
 
+@pytest.mark.slow
 def test_live_server_is_loopback_only_and_leaves_nothing(tmp_path):
     import asyncio
 
@@ -452,6 +455,7 @@ def _readline(stream, timeout: float) -> str:
         pool.shutdown(wait=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
 def test_serve_leaves_no_process_when_stopped(sig):
     proc = subprocess.Popen(
