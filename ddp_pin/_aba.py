@@ -44,6 +44,13 @@ else:  # pragma: no cover
 
 REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
 
+_A = np.ndarray
+#: `CompiledModel.args`: the ten model arrays that begin every kernel's arguments. Tuples of
+#: a fixed length, so that mypy can count the arguments of a call ``kernel(*args, ...)``.
+ModelArgs = tuple[_A, _A, _A, _A, _A, _A, _A, _A, _A, _A]
+#: `CompiledModel.dargs`: `ModelArgs`, then mass, com and inertia_com.
+DerivativeArgs = tuple[_A, _A, _A, _A, _A, _A, _A, _A, _A, _A, _A, _A, _A]
+
 _PRINCIPAL = {
     "JointModelRX": (REVOLUTE, (1.0, 0.0, 0.0)),
     "JointModelRY": (REVOLUTE, (0.0, 1.0, 0.0)),
@@ -103,13 +110,13 @@ class CompiledModel:
         return self.parents.shape[0]
 
     @property
-    def args(self) -> tuple:
+    def args(self) -> ModelArgs:
         """The model arguments of `aba` and `rollout_euler`, in order."""
         return (self.parents, self.jtype, self.axis, self.rot, self.trans, self.inertia6,
                 self.armature, self.gravity, self.idx_v, self.idx_q)
 
     @property
-    def dargs(self) -> tuple:
+    def dargs(self) -> DerivativeArgs:
         """The model arguments of the derivative kernels (`ddp_pin._aba_derivatives`).
 
         `args` followed by mass, com, inertia_com.
@@ -178,17 +185,17 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
             axis[i] = ax
         elif name in _UNALIGNED:
             jtype[i] = _UNALIGNED[name]
-            ax = getattr(jm.extract(), "axis", None)
-            if ax is None:  # RevoluteUnboundedUnaligned has no .axis in the bindings
+            given = getattr(jm.extract(), "axis", None)
+            if given is None:  # RevoluteUnboundedUnaligned has no .axis in the bindings
                 jd = jm.createData()
                 jm.calc(jd, pin.neutral(model))
                 S = np.asarray(jd.S, dtype=float).ravel()  # (linear, angular)
-                ax = S[:3] if jtype[i] == PRISMATIC else S[3:]
-            ax = np.asarray(ax, dtype=float)
-            n = np.linalg.norm(ax)
+                given = S[:3] if jtype[i] == PRISMATIC else S[3:]
+            direction = np.asarray(given, dtype=float)
+            n = np.linalg.norm(direction)
             if not n > 0:
                 return None
-            axis[i] = ax / n
+            axis[i] = direction / n
         else:
             return None
         idx_v[i] = jm.idx_v

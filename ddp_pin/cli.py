@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .dynamics import INTEGRATORS
 from .errors import DdpPinError
+from .solver import METHODS
 from .sweep import add_parser as _add_sweep_parser
 from .sweep import run_cli as _run_sweep
 
@@ -48,9 +50,9 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
                         "give a large value)")
     p.add_argument("--umax", nargs="+", type=float, metavar="U",
                    help="upper torque bounds (default: URDF effort limit)")
-    p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler",
+    p.add_argument("--integrator", choices=INTEGRATORS, default="euler",
                    help="discretisation (default euler, the paper's)")
-    p.add_argument("--method", choices=["default", "paper"], default="default",
+    p.add_argument("--method", choices=METHODS, default="default",
                    help="default: exact terminal state and bounds; paper: Bestaoui 1991")
     p.add_argument("--penalty", type=float, default=1e8,
                    help="terminal penalty p of the paper method (default 1e8)")
@@ -145,8 +147,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=0.01, metavar="S")
     p.add_argument("--umin", nargs="+", type=float, metavar="U")
     p.add_argument("--umax", nargs="+", type=float, metavar="U")
-    p.add_argument("--integrator", choices=["euler", "semi-implicit", "rk4"], default="euler")
-    p.add_argument("--method", choices=["default", "paper"], default="default")
+    p.add_argument("--integrator", choices=INTEGRATORS, default="euler")
+    p.add_argument("--method", choices=METHODS, default="default")
     _add_limit_options(p)
     p.add_argument("--with-min-duration", action="store_true",
                    help="also show the same transfer at its minimum duration (translucent "

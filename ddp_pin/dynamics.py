@@ -23,6 +23,8 @@ Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 import numpy as np
 import pinocchio as pin
 
@@ -30,7 +32,10 @@ from . import _aba, _core
 from . import _aba_derivatives as _ad
 from .errors import ProblemError
 
-INTEGRATORS = ("euler", "semi-implicit", "rk4")
+#: The discretisations (see the module docstring).
+Integrator = Literal["euler", "semi-implicit", "rk4"]
+#: Their names, for messages and argparse ``choices``.
+INTEGRATORS: tuple[Integrator, ...] = get_args(Integrator)
 
 
 class DiscreteModel:
@@ -55,7 +60,7 @@ class DiscreteModel:
         scheme: the integrator's code in the kernels (0 euler, 1 semi-implicit, 2 rk4).
     """
 
-    def __init__(self, model: pin.Model, dt: float, integrator: str = "euler",
+    def __init__(self, model: pin.Model, dt: float, integrator: Integrator = "euler",
                  compiled: bool = True):
         if integrator not in INTEGRATORS:
             valid = ", ".join(INTEGRATORS)
@@ -89,7 +94,8 @@ class DiscreteModel:
         q = pin.neutral(model)
         pin.computeABADerivatives(model, d, q, np.zeros(nv), np.zeros(nv))
         self._minv_full = bool(np.allclose(d.Minv, d.Minv.T))
-        self._raw = None  # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
+        # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
+        self._raw: np.ndarray | None = None
         self._xnext = np.zeros(self.nx)
         self._dI_dq = np.zeros((nv, nv))
         self._dI_dv = np.zeros((nv, nv))
@@ -282,9 +288,11 @@ class DiscreteModel:
         m, d, T, nv = self.model, self.data, self.dt, self.nv
         cs = (0.0, 0.5, 0.5, 1.0)
         ws = (1.0, 2.0, 2.0, 1.0)
-        vs, as_ = [], []
+        vs: list[np.ndarray] = []
+        as_: list[np.ndarray] = []
         # tangent Jacobians of (q_i, v_i, a_i) w.r.t. (dx, du): shape (nv, 2nv + nv)
-        Jv_list, Ja_list = [], []
+        Jv_list: list[np.ndarray] = []
+        Ja_list: list[np.ndarray] = []
         if jac is not None:
             Jq0 = np.zeros((nv, 3 * nv))
             Jq0[:, :nv] = self._I
@@ -315,14 +323,15 @@ class DiscreteModel:
                 Ja_list.append(Ja)
             vs.append(vi)
             as_.append(ai)
-        vbar = sum(w * vv for w, vv in zip(ws, vs)) / 6.0
-        abar = sum(w * aa for w, aa in zip(ws, as_)) / 6.0
+        # the sums start from exact zeros (arrays, not the int 0: same values, typed)
+        vbar = sum((w * vv for w, vv in zip(ws, vs)), np.zeros(nv)) / 6.0
+        abar = sum((w * aa for w, aa in zip(ws, as_)), np.zeros(nv)) / 6.0
         out[: self.nq] = self.integrate_q(q, T * vbar)
         out[self.nq :] = v + T * abar
         if jac is not None:
             Fx, Fu = jac
-            Jvbar = sum(w * J for w, J in zip(ws, Jv_list)) / 6.0
-            Jabar = sum(w * J for w, J in zip(ws, Ja_list)) / 6.0
+            Jvbar = sum((w * J for w, J in zip(ws, Jv_list)), np.zeros((nv, 3 * nv))) / 6.0
+            Jabar = sum((w * J for w, J in zip(ws, Ja_list)), np.zeros((nv, 3 * nv))) / 6.0
             if self.euclidean:
                 Jqn = Jq0 + T * Jvbar
             else:

@@ -102,7 +102,7 @@ def _label_unit(quantity: str, units: Sequence[str]) -> str:
 
 def _axes(ax: Axes | None, figsize=FIGSIZE) -> tuple[Figure, Axes]:
     if ax is not None:
-        return ax.figure, ax
+        return ax.figure.figure, ax  # the Figure (of an Axes in a SubFigure too)
     fig, ax = plt.subplots(figsize=figsize, layout="constrained")
     return fig, ax
 
@@ -141,7 +141,7 @@ def _bounds_of(traj: Any) -> tuple[np.ndarray, np.ndarray] | None:
     """Torque bounds of a `SolveResult` (``problem``) or a `ClosedLoopResult`."""
     if hasattr(traj, "u_min") and hasattr(traj, "u_max"):
         return np.asarray(traj.u_min, float), np.asarray(traj.u_max, float)
-    problem = getattr(traj, "problem", None)
+    problem: Any = getattr(traj, "problem", None)
     if hasattr(problem, "u_min") and hasattr(problem, "u_max"):  # a TransferProblem
         return np.asarray(problem.u_min, float), np.asarray(problem.u_max, float)
     if isinstance(problem, Mapping) and "u_min" in problem:
@@ -228,8 +228,9 @@ def plot_joint(
                     label=label)
     if quantity == "torque":
         lim = bounds
-        if lim is None and _bounds_of(items[0]) is not None:
-            lo, hi = _bounds_of(items[0])
+        found = _bounds_of(items[0]) if lim is None else None
+        if found is not None:
+            lo, hi = found
             lim = (lo[joint], hi[joint])
         if lim is not None:
             for b, text in zip(lim, ("lower bound", "upper bound")):

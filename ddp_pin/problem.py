@@ -11,14 +11,20 @@ import dataclasses
 import functools
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .dynamics import INTEGRATORS, DiscreteModel
+from .dynamics import INTEGRATORS, DiscreteModel, Integrator
 from .errors import ProblemError, RobotError
 from .robot import Robot
+
+#: The default of a `TransferProblem` field that `TransferProblem.__post_init__` replaces
+#: (zeros, the effort limits, the identity): the field's annotation is what it holds after.
+_FILLED_IN: Any = None
 
 #: Version of the saved problem (and result) layout. 1: the robot by name or path, q in
 #: Pinocchio's form; 2: the robot's recipe (URDF path, locked joints, mass changes) and
@@ -163,21 +169,43 @@ class TransferProblem:
             none), or one value per joint (``inf`` for none).
     """
 
+    # The fields as validated (arrays of floats, Pinocchio's form); the types accepted are
+    # those of __init__ below.
     robot: Robot
     q0: np.ndarray
     q_end: np.ndarray
     duration: float
     dt: float = 0.01
-    v0: np.ndarray | None = None
-    v_end: np.ndarray | None = None
-    u_min: np.ndarray | float | None = None
-    u_max: np.ndarray | float | None = None
-    integrator: str = "euler"
-    R: np.ndarray | None = None
+    v0: np.ndarray = _FILLED_IN
+    v_end: np.ndarray = _FILLED_IN
+    u_min: np.ndarray = _FILLED_IN
+    u_max: np.ndarray = _FILLED_IN
+    integrator: Integrator = "euler"
+    R: np.ndarray = _FILLED_IN
     position_limits: bool = True
-    velocity_limits: str | np.ndarray | Sequence[float] | None = None
+    velocity_limits: np.ndarray | None = None
 
-    def __post_init__(self):
+    if TYPE_CHECKING:
+        # What the generated __init__ accepts (__post_init__ converts and checks it); the
+        # same fields, in the same order (tests/test_types.py checks).
+        def __init__(
+            self,
+            robot: Robot | str | Path,
+            q0: ArrayLike,
+            q_end: ArrayLike,
+            duration: float,
+            dt: float = 0.01,
+            v0: ArrayLike | None = None,
+            v_end: ArrayLike | None = None,
+            u_min: ArrayLike | None = None,
+            u_max: ArrayLike | None = None,
+            integrator: Integrator = "euler",
+            R: ArrayLike | None = None,
+            position_limits: bool = True,
+            velocity_limits: Literal["urdf"] | ArrayLike | None = None,
+        ) -> None: ...
+
+    def __post_init__(self) -> None:
         setf = functools.partial(object.__setattr__, self)
         if isinstance(self.robot, (str, Path)):
             from .robot import load_robot
@@ -221,13 +249,13 @@ class TransferProblem:
         setf("v_end", v_end)
         lo, hi = r.lower_limit, r.upper_limit
         for label, q in (("q0", self.q0), ("q_end", self.q_end)):
-            bad = [
+            outside = [
                 i for i in range(nq)
                 if np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]
                 and not lo[i] - 1e-12 <= q[i] <= hi[i] + 1e-12
             ]
-            if bad:
-                i = bad[0]
+            if outside:
+                i = outside[0]
                 raise ProblemError(
                     f"{label}[{i}] = {q[i]:g} ({_qname(r, i)}) is outside the joint limits "
                     f"[{lo[i]:g}, {hi[i]:g}]"
@@ -258,7 +286,7 @@ class TransferProblem:
             raise ProblemError(
                 f"position_limits must be True or False, got {self.position_limits!r}"
             )
-        vl = self.velocity_limits
+        vl: Any = self.velocity_limits  # as given: "urdf", one value per joint, or None
         if vl is not None:
             if isinstance(vl, str):
                 if vl != "urdf":
@@ -460,10 +488,10 @@ def _qname(robot: Robot, iq: int) -> str:
 
 def make_problem(
     robot: Robot | str | Path,
-    q0: Sequence[float],
-    q_end: Sequence[float],
+    q0: ArrayLike,
+    q_end: ArrayLike,
     duration: float,
-    **kwargs,
+    **kwargs: Any,
 ) -> TransferProblem:
     """Shorthand for `TransferProblem` (same arguments; ``robot`` may be a name or path)."""
     return TransferProblem(robot, q0, q_end, duration, **kwargs)
@@ -511,8 +539,9 @@ def problem_from_summary(summary: Mapping, where: str = "summary") -> TransferPr
                     )
                 raise ProblemError(message)
         else:
-            name, urdf = str(summary["robot"]), summary.get("urdf")
-            spec = urdf if urdf is not None and Path(str(urdf)).is_file() else name
+            name, saved_urdf = str(summary["robot"]), summary.get("urdf")
+            spec = (saved_urdf if saved_urdf is not None and Path(str(saved_urdf)).is_file()
+                    else name)
             if spec == name:
                 resolve_spec(name)  # a clear error for a name that is not a robot
             robot = load_robot(spec, joints=summary.get("joints"))

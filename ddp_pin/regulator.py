@@ -90,6 +90,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -102,7 +103,9 @@ from .result import SolveResult
 #: Default terminal weight of the Riccati design: W = 2e7 I (the paper's penalty p = 1e7).
 DEFAULT_TERMINAL_WEIGHT = 2.0e7
 
-GAIN_SOURCES = ("riccati", "ddp")
+#: Where `design_regulator` takes the transfer's gains from (its ``gains``).
+GainSource = Literal["riccati", "ddp"]
+GAIN_SOURCES: tuple[GainSource, ...] = get_args(GainSource)
 
 
 # --------------------------------------------------------------------------- linear fit
@@ -461,7 +464,7 @@ def design_regulator(
     *,
     terminal_weight: float | np.ndarray = DEFAULT_TERMINAL_WEIGHT,
     diagonal: bool = True,
-    gains: str = "riccati",
+    gains: GainSource = "riccati",
     use_fit: bool = False,
     hold_horizon: float | None = None,
 ) -> Regulator:

@@ -11,6 +11,7 @@ import zipfile
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -265,7 +266,9 @@ class SolveResult:
             else:
                 arrays = {k: np.asarray(getattr(self, k), float) for k in _ARRAYS}
                 meta = np.asarray(json.dumps(self._to_dict(arrays=False), allow_nan=False))
-                np.savez_compressed(path, meta=meta, **arrays)
+                # mypy matches **arrays against the stub's allow_pickle: bool (numpy >= 2.1);
+                # the keys are _ARRAYS, none of them allow_pickle
+                np.savez_compressed(path, meta=meta, **arrays)  # type: ignore[arg-type]
         except OSError as exc:
             raise DdpPinError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
         return path
@@ -413,7 +416,8 @@ def _first_line(exc: BaseException) -> str:
 
 def _record(r: Mapping) -> IterationRecord:
     """An `IterationRecord` from its saved dict (null floats back to NaN)."""
-    return IterationRecord(**{k: (math.nan if v is None else v) for k, v in r.items()})
+    fields: dict[str, Any] = {k: (math.nan if v is None else v) for k, v in r.items()}
+    return IterationRecord(**fields)
 
 
 def _strict(obj):

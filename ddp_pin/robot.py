@@ -509,8 +509,8 @@ def _check_elements(path: Path, root: ET.Element) -> None:
                 raise RobotError(f"{path}: a <{tag}> has no name attribute")
     for j in root.findall("joint"):
         for role in ("parent", "child"):
-            el = j.find(role)
-            if el is None or not el.get("link"):
+            ref = j.find(role)
+            if ref is None or not ref.get("link"):
                 raise RobotError(
                     f"{path}: joint {j.get('name')!r} has no <{role} link=\"...\"/>"
                 )
@@ -700,7 +700,7 @@ def _check_inertial(path: Path, link: yourdfpy.Link, raw: ET.Element) -> None:
     """Mass and inertia of one link (their presence is checked by `_check_elements`)."""
     inertial = link.inertial
     where = f"{path}: link {link.name!r}"
-    text = raw.find("inertial/mass").get("value")  # type: ignore[union-attr]
+    text = raw.find("inertial/mass").get("value", "")  # type: ignore[union-attr]
     m = inertial.mass
     if not (np.isfinite(m) and m >= 0):
         shown = f"{text!r}" if text.strip() == f"{m:g}" else f"{text!r} ({m:g})"
@@ -899,7 +899,7 @@ def robot_from_recipe(recipe: Mapping) -> Robot:
 
 
 def _check_joint_list(
-    name: str, joints: Sequence[str], all_joints: list[str], mimic: Mapping[str, object]
+    name: str, joints: Sequence[str], all_joints: list[str], mimic: Mapping[str, yourdfpy.Mimic]
 ) -> list[str]:
     """The controlled joints: known, distinct, in tree order, none coupled by a mimic."""
     if isinstance(joints, str):
@@ -919,10 +919,10 @@ def _check_joint_list(
     if unknown:
         raise RobotError(f"unknown joint(s) {unknown} on {name!r}; its joints are {all_joints}")
     for j, m in mimic.items():
-        for asked in (j, m.joint):  # type: ignore[attr-defined]
+        for asked in (j, m.joint):
             if asked in joints:
                 raise RobotError(
-                    f"joint {j!r} mimics joint {m.joint!r} on {name!r}; "  # type: ignore[attr-defined]
+                    f"joint {j!r} mimics joint {m.joint!r} on {name!r}; "
                     f"mimic joints are not supported, so {asked!r} cannot be controlled: "
                     "leave both out of joints and they stay locked"
                 )
@@ -939,7 +939,7 @@ def _place_mimic_joints(
     model: pin.Model,
     name: str,
     q: np.ndarray,
-    mimic: Mapping[str, object],
+    mimic: Mapping[str, yourdfpy.Mimic],
     locked: Mapping[str, float] | np.ndarray | None,
 ) -> None:
     """Set each locked mimic joint of ``q`` from the joint it mimics, in place.
@@ -950,19 +950,19 @@ def _place_mimic_joints(
     """
     for jname, m in mimic.items():
         j = model.joints[model.getJointId(jname)]
-        p = model.joints[model.getJointId(m.joint)]  # type: ignore[attr-defined]
+        p = model.joints[model.getJointId(m.joint)]
         if j.nq != 1 or p.nq != 1:
             raise RobotError(
-                f"joint {jname!r} on {name!r} mimics {m.joint!r} and one of them is "  # type: ignore[attr-defined]
+                f"joint {jname!r} on {name!r} mimics {m.joint!r} and one of them is "
                 "continuous; mimic joints are supported locked, on one-dof joints only"
             )
-        value = m.multiplier * q[p.idx_q] + m.offset  # type: ignore[attr-defined]
+        value = m.multiplier * q[p.idx_q] + m.offset
         given = locked is not None and (not isinstance(locked, Mapping) or jname in locked)
         if given and abs(q[j.idx_q] - value) > 1e-9 * (1.0 + abs(value)):
             raise RobotError(
                 f"locked_configuration puts joint {jname!r} at {q[j.idx_q]:g}, but it mimics "
-                f"{m.joint!r} at {q[p.idx_q]:g}: it must be "  # type: ignore[attr-defined]
-                f"{m.multiplier:g} * {q[p.idx_q]:g} + {m.offset:g} = {value:g}"  # type: ignore[attr-defined]
+                f"{m.joint!r} at {q[p.idx_q]:g}: it must be "
+                f"{m.multiplier:g} * {q[p.idx_q]:g} + {m.offset:g} = {value:g}"
             )
         q[j.idx_q] = value
 

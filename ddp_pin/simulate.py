@@ -24,6 +24,7 @@ against the goal after it.
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -32,7 +33,9 @@ from .errors import ProblemError, SimulationError
 from .regulator import Regulator
 from .robot import Robot
 
-SIM_METHODS = ("rk4", "solve_ivp")
+#: The integrators of the real robot in `simulate_closed_loop` (module docstring).
+SimMethod = Literal["rk4", "solve_ivp"]
+SIM_METHODS: tuple[SimMethod, ...] = get_args(SimMethod)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -156,7 +159,7 @@ class _Plant:
         a = pin.aba(self.model, self.data, self.q_of(q0, y[:nv]), v, u)
         return np.concatenate([v, a])
 
-    def period(self, x: np.ndarray, u: np.ndarray, T: float, method: str, substeps: int):
+    def period(self, x: np.ndarray, u: np.ndarray, T: float, method: SimMethod, substeps: int):
         nq, nv = self.nq, self.nv
         q0 = x[:nq]
         y = np.concatenate([np.zeros(nv), x[nq:]])
@@ -186,7 +189,7 @@ def simulate_closed_loop(
     real_robot: Robot,
     *,
     settle_time: float = 0.5,
-    method: str = "rk4",
+    method: SimMethod = "rk4",
     substeps: int = 20,
     x0: np.ndarray | None = None,
 ) -> ClosedLoopResult:

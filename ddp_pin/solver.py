@@ -49,6 +49,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import Literal, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -59,7 +60,12 @@ from .errors import ProblemError
 from .problem import TransferProblem
 from .result import IterationRecord, SolveResult, Status
 
-METHODS = ("default", "paper")
+#: The methods of `solve` (`SolverOptions.method`).
+Method = Literal["default", "paper"]
+METHODS: tuple[Method, ...] = get_args(Method)
+#: The terminal conditions of the default method (`SolverOptions.terminal`).
+Terminal = Literal["exact", "penalty"]
+TERMINALS: tuple[Terminal, ...] = get_args(Terminal)
 
 #: the backward pass interpreted by Python (``compiled=False``): the same code, no numba
 _BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_pass)
@@ -113,8 +119,8 @@ class SolverOptions:
             Python and the rollouts through Pinocchio's bindings (slow; for debugging).
     """
 
-    method: str = "default"
-    terminal: str = "exact"
+    method: Method = "default"
+    terminal: Terminal = "exact"
     terminal_tol: float = 1e-8
     dual_tol: float = 1e-7
     stationarity_tol: float = 1e-10
@@ -156,8 +162,10 @@ class SolverOptions:
             )
 
     def _check_types_and_ranges(self):
-        if self.terminal not in ("exact", "penalty"):
-            raise ProblemError(f"unknown terminal {self.terminal!r}; valid: exact, penalty")
+        if self.terminal not in TERMINALS:
+            raise ProblemError(
+                f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}"
+            )
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
         for name in ("max_iter", "inner_max_iter"):
@@ -400,7 +408,7 @@ class _SolverBase:
         self.gaps = np.zeros((problem.N + 1, self.dm.ndx))
         self.gaps_t = np.zeros_like(self.gaps)
         self.has_gaps = False
-        self._floor = None
+        self._floor: np.ndarray | None = None
         self.history: list[IterationRecord] = []
         self.x_end = problem.x_end
         self.nv = problem.robot.nv
@@ -468,10 +476,10 @@ class _SolverBase:
         w, dm = self.w, self.dm
         w.nom.xs[:] = xs0
         w.nom.xs[0] = self.p.x0
-        xnext = np.empty(dm.nx)
+        xnext = np.empty((self.p.N, dm.nx))
+        dm.linearize(w.nom.xs, w.nom.us, w.nom.Fx, w.nom.Fu, xnext=xnext)  # one batch call
         for k in range(self.p.N):
-            dm.derivatives(w.nom.xs[k], w.nom.us[k], w.nom.Fx[k], w.nom.Fu[k], xnext=xnext)
-            self.gaps[k + 1] = dm.state_difference(w.nom.xs[k + 1], xnext)
+            self.gaps[k + 1] = dm.state_difference(w.nom.xs[k + 1], xnext[k])
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
 
@@ -515,7 +523,7 @@ class _SolverBase:
     def make_result(self, xs, us, status: Status, message: str, lam: np.ndarray) -> SolveResult:
         e = self.terminal_error_vec(xs[-1])
         return SolveResult(
-            problem=self.p.summary(),
+            problem=self.p,
             method=self.o.method,
             t=self.p.times,
             x=xs.copy(),
@@ -530,9 +538,13 @@ class _SolverBase:
             solve_time=time.perf_counter() - self._t0,
             terminal_multiplier=np.asarray(lam, float).copy(),
             dual_residual=float(self.dual),
-            active_limits=self.active_limits(xs) if hasattr(self, "lim") else [],
+            active_limits=self.active_limits(xs),
             derivatives_path=self.dm.derivatives_path,
         )
+
+    def active_limits(self, xs: np.ndarray) -> list[dict]:
+        """The path bounds the states xs touch: none (the paper's method has none)."""
+        return []
 
     def shortfall_message(self, xN: np.ndarray) -> str:
         """Which joints miss the goal and by how much (for an infeasible transfer)."""
@@ -596,7 +608,8 @@ class _BoxDdpSolver(_SolverBase):
             if lam0 is None and o.multiplier_estimate:
                 lam = self.least_squares_multiplier(Winv)
         self.updates = 0
-        self.best = None  # (cost, xs, us, lam) of the cheapest iterate at the goal
+        # (cost, xs, us, lam) of the cheapest iterate at the goal
+        self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         phase = "penalty" if penalty_only else "al"
         restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate

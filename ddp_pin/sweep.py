@@ -81,16 +81,19 @@ import time
 import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .duration import min_duration
 from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
-from .problem import make_problem
+from .problem import TransferProblem, make_problem
 from .result import SolveResult, Status
 from .robot import Robot, known_robot_names, load_robot
 from .solver import SolverOptions, solve
+
+if TYPE_CHECKING:
+    from matplotlib.collections import Collection
 
 #: keys allowed at the top level of a spec.
 TOP_KEYS = ("dt", "integrator", "u_min", "u_max", "position_limits", "velocity_limits",
@@ -365,7 +368,10 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
         SpecError: one line naming the block (``top level`` or ``[[transfer]] i``, from
             1), the key and the value, and what would be valid.
     """
-    import tomllib
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # Python 3.10: the same parser as the tomli package (a dependency there)
+        import tomli as tomllib
 
     base_dir: Path | None = None
     source = "<dict>"
@@ -411,9 +417,9 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
         q_ends = _configurations(where, "q_end", block["q_end"], robot)
         for key, configs in (("q0", q0s), ("q_end", q_ends)):
             for i, q in enumerate(configs):
-                ends = (q, probe.q0) if key == "q0" else (probe.q0, q)
+                start, goal = (q, probe.q0) if key == "q0" else (probe.q0, q)
                 try:
-                    make_problem(robot, *ends, s["dt"], dt=s["dt"])
+                    make_problem(robot, start, goal, s["dt"], dt=s["dt"])
                 except ProblemError as exc:
                     label = key if len(configs) == 1 else f"{key}[{i}]"
                     raise _fail(where, label, q, str(exc)) from None
@@ -463,7 +469,7 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
     return SweepSpec(tuple(rows), bool(defaults["warm_start"]), source, duplicates)
 
 
-def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping):
+def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> TransferProblem:
     """Check dt, integrator, bounds and limits on a one-period problem; return it."""
     lo, hi = robot.lower_limit, robot.upper_limit
     q = robot.neutral()
@@ -473,7 +479,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping):
     steps = (("dt", ("dt",)), ("integrator", ("integrator",)), ("u_min", ("u_min", "u_max")),
              ("position_limits", ("position_limits",)),
              ("velocity_limits", ("velocity_limits",)))
-    probe = None
+    probe: TransferProblem | None = None
     for key, names in steps:
         for name in names:
             if s[name] is not None:
@@ -484,6 +490,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping):
         except ProblemError as exc:
             label = "u_max" if key == "u_min" and str(exc).startswith("u_max") else key
             raise _fail(where, label, s[label], str(exc)) from None
+    assert probe is not None  # made at every step
     return probe
 
 
@@ -885,7 +892,9 @@ def sweep(
     skipped = len(sw.rows) - len(todo)
     bar = _Progress(len(todo), progress_file, progress)
     token = uuid.uuid4().hex[:8]
-    lost, workers_seen, written = 0, set(), []
+    lost = 0
+    workers_seen: set[str] = set()
+    written: list[Any] = []  # pyarrow Tables, one a part
 
     def finish(results: list[tuple[dict, SolveResult | None]]) -> None:
         records = [rec for rec, _ in results]
@@ -1023,7 +1032,7 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
         label = f"{p:g} kg ({len(full)} transfers)"
         if common.any():
             med = [np.median(cost[common & (duration == d)]) for d in ds]
-            ax1.plot(ds, med, "-o", ms=3, color=pts.get_facecolor()[0][:3], label=label)
+            ax1.plot(ds, med, "-o", ms=3, color=np.asarray(pts.get_facecolor())[0, :3], label=label)
         else:
             pts.set_label(f"{p:g} kg (none at every duration)")
     ax1.set_xlabel("duration [s]")
@@ -1056,6 +1065,7 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
                 sel = ok & light & (xs == x) & (ys == y) & np.isfinite(vals)
                 if sel.any():
                     grid[j, i] = np.median(vals[sel])
+        im: Collection  # a QuadMesh or a PathCollection
         if ux.size > 1 and uy.size > 1 and ux.size * uy.size <= 4 * len(xs):
             im = ax2.pcolormesh(_edges(ux), _edges(uy), np.ma.masked_invalid(grid),
                                 shading="flat")

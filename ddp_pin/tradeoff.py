@@ -138,6 +138,7 @@ def tradeoff(
         if not math.isfinite(found.t_min):
             raise ProblemError(f"no feasible duration to start from: {found.message}")
         durations = durations_from_min(found.t_min, from_min, dt)
+    assert durations is not None  # given, or made from from_min (one of them: checked above)
     durations = sorted(float(d) for d in durations)
     if not durations or not all(math.isfinite(d) and d > 0 for d in durations):
         raise ProblemError(f"durations = {durations}: need positive numbers of seconds")

@@ -49,6 +49,7 @@ def test_wheel_install_loads_cartesian_outside_the_repo(tmp_path):
               if p.suffix in (".urdf", ".md")}
     assert "ddp_pin/robots/cartesian.urdf" in robots and "ddp_pin/robots/ma23.urdf" in robots
     assert sources | robots <= names, sorted((sources | robots) - names)
+    assert "ddp_pin/py.typed" in names  # the package is typed (PEP 561)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True,
                    env=_env())

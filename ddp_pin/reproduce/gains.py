@@ -46,8 +46,8 @@ def run(ctx: Context, pair: Pair):
         The section, the default regulator and the paper-like one.
     """
     problem, res = pair.problem, pair.default
-    reg = design_regulator(problem, res)
-    paper_like = design_regulator(problem, res, terminal_weight=PAPER_LIKE_WEIGHT)
+    reg = design_regulator(res)
+    paper_like = design_regulator(res, terminal_weight=PAPER_LIKE_WEIGHT)
     s = SectionWriter("Regulator gains (Figs. 6, 7) and alpha (Fig. 8)")
     s.text(
         "> Figs. 6 and 7 give the evolution of the regulator gains against the time for "

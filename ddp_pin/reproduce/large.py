@@ -7,6 +7,8 @@ import numpy as np
 from .. import plots
 from ..problem import make_problem
 from ..regulator import design_regulator
+from ..result import SolveResult
+from ..simulate import ClosedLoopResult
 from .config import Q0, Q_LARGE, REFERENCE_COSTS, Z
 from .context import Context, Pair
 from .loads import run_table, static_checks, static_rows
@@ -21,10 +23,10 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
     """
     problem = make_problem(ctx.cart, Q0, Q_LARGE, 0.8, u_min=-75.0, u_max=75.0)
     pair = ctx.solve_pair("large amplitude, T = 10 ms", problem)
-    reg = design_regulator(problem, pair.default)
+    reg = design_regulator(pair.default)
     runs = ctx.load_runs(reg, ctx.cart)
     t_max = problem.duration + 0.5
-    curves = {"optimum (reference)": pair.default}
+    curves: dict[str, SolveResult | ClosedLoopResult] = {"optimum (reference)": pair.default}
     curves.update({f"closed loop, real {m:g} kg": r for m, r in runs.items()})
     name = "z (third joint)"
     s = SectionWriter("Large amplitude (Figs. 10-12)")

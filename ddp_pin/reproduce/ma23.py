@@ -20,8 +20,8 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
     """
     problem = ctx.small(ctx.ma23)
     pair = ctx.solve_pair("MA23, T = 10 ms", problem)
-    reg = design_regulator(problem, pair.default)
-    paper_like = design_regulator(problem, pair.default, terminal_weight=PAPER_LIKE_WEIGHT)
+    reg = design_regulator(pair.default)
+    paper_like = design_regulator(pair.default, terminal_weight=PAPER_LIKE_WEIGHT)
     s = SectionWriter("MA23 (Figs. 13, 14)")
     s.text(
         "> Figs. 13 and 14 show, respectively, the evolution of the proportional and "

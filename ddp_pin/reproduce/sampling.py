@@ -47,7 +47,7 @@ def run(ctx: Context) -> tuple[Section, dict[float, Pair]]:
     # exact-model closed loop at each period: the discretisation error of the plan
     exact_err = {}
     for dt, pair in pairs.items():
-        reg = design_regulator(pair.problem, pair.default)
+        reg = design_regulator(pair.default)
         exact_err[dt] = simulate_closed_loop(reg, ctx.cart, settle_time=0.0).max_tracking_error
     s_q = {dt: smoothness(pairs[finest].default, pairs[dt].default, Z, 0.4) for dt in pairs}
     s_u = {dt: torque_step(pairs[dt].default, Z) for dt in pairs}

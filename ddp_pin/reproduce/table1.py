@@ -77,21 +77,22 @@ def run(ctx: Context, pair: Pair) -> Section:
         "depending on the desired precision.",
         "",
     )
-    rows, miss = [], {}
+    penalty_rows: list[list[object]] = []
+    miss = {}
     for p in ctx.cfg.penalties:
         r = solve(problem, method="paper", penalty=p)
         miss[p] = position_miss(problem, r)
         Ls = [x.cost for x in r.iterations[1:]]
-        rows.append([f"paper, p = {w(p)}", r.cost, miss[p], r.terminal_error,
+        penalty_rows.append([f"paper, p = {w(p)}", r.cost, miss[p], r.terminal_error,
                      r.bound_violation, len(r.iterations) - 1, monotone_decreasing(Ls),
                      float(r.q[:, Z].min())])
     d = pair.default
-    rows.append(["default (exact terminal state)", d.cost, position_miss(problem, d),
+    penalty_rows.append(["default (exact terminal state)", d.cost, position_miss(problem, d),
                  d.terminal_error, d.bound_violation, len(d.iterations), "-",
                  float(d.q[:, Z].min())])
     s.table(["method", "L(u)", "max|q_N - q_end| [m]", "max|x_N - x_end|",
              "bound violation [N]", "iterations", "L decreasing after row 1",
-             "lowest q_z [m]"], rows)
+             "lowest q_z [m]"], penalty_rows)
     s.text(
         "",
         f"p = {w(PAPER_PENALTY)} is used for Table 1 and for the comparison of methods: it "

@@ -16,14 +16,16 @@ from .report import Section, SectionWriter, w
 
 def run(ctx: Context, pair: Pair) -> Section:
     """Design the regulator of test 1 with each weight of the set; run it on 2 and 6 kg."""
-    problem, res = pair.problem, pair.default
+    res = pair.default
     light, heavy = LOADS
     real = loaded_robots(ctx.cart, LOADS)
     regs, rows = {}, []
-    series = {k: [] for k in ("kp", "kv", "e2", "e6", "end2", "end6", "fb", "static6")}
-    for W in ctx.cfg.weights:
-        reg = design_regulator(problem, res, terminal_weight=W)
-        regs[f"W = {w(W)} I"] = reg
+    series: dict[str, list[float]] = {
+        k: [] for k in ("kp", "kv", "e2", "e6", "end2", "end6", "fb", "static6")
+    }
+    for weight in ctx.cfg.weights:
+        reg = design_regulator(res, terminal_weight=weight)
+        regs[f"W = {w(weight)} I"] = reg
         runs = regulated_runs(reg, real, settle_time=0.0)
         run2, run6 = runs[light], runs[heavy]
         summary = reg.summary()
@@ -39,7 +41,7 @@ def run(ctx: Context, pair: Pair) -> Section:
         }
         for k, v in vals.items():
             series[k].append(v)
-        rows.append([w(W), vals["kp"], vals["kv"], r2p[Z], r2v[Z], vals["e2"],
+        rows.append([w(weight), vals["kp"], vals["kv"], r2p[Z], r2v[Z], vals["e2"],
                      vals["e6"], vals["end2"], vals["end6"], vals["fb"],
                      max(run2.max_torque.max(), run6.max_torque.max()),
                      summary["kp_hold"][Z], vals["static6"]])

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import DdpPinError
 from ._deps import import_meshcat, import_trimesh
@@ -224,6 +225,7 @@ def _view_direction(path_extent: np.ndarray) -> np.ndarray:
         score = np.linalg.norm(np.cross(path_extent, v)) - 0.05 * size * abs(offset)
         if score > best_score + 1e-12:
             best, best_score = v, score
+    assert best is not None  # the first direction has a finite score
     return best
 
 
@@ -352,10 +354,10 @@ def build_scene(
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     center = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
-    start = paths[0][0] if start is None else np.asarray(start, float)
-    goal = paths[0][-1] if goal is None else np.asarray(goal, float)
+    start_at = paths[0][0] if start is None else np.asarray(start, float)
+    goal_at = paths[0][-1] if goal is None else np.asarray(goal, float)
     mark = max(0.012 * radius, 0.005)
-    for name, where, rgb in (("start", start, START_COLOR), ("goal", goal, GOAL_COLOR)):
+    for name, where, rgb in (("start", start_at, START_COLOR), ("goal", goal_at, GOAL_COLOR)):
         root[name].set_object(mg.Sphere(mark), _material(rgb, 1.0))
         root[name].set_transform(_translation(where))
 
@@ -374,7 +376,7 @@ def build_scene(
     return Scene(vis, animation, tracks, dt, n_frames, center, camera, radius)
 
 
-def _translation(p: Sequence[float]) -> np.ndarray:
+def _translation(p: ArrayLike) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = np.asarray(p, float)
     return T

@@ -21,7 +21,7 @@ import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from ..errors import DdpPinError
 from ..robot import Robot
@@ -77,7 +77,7 @@ class _ServerWindow:
         import zmq
 
         self.zmq_url, self.web_url = zmq_url, web_url
-        self._socket = zmq.Context.instance().socket(zmq.REQ)
+        self._socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.setsockopt(zmq.RCVTIMEO, int(timeout * 1000))
         self._socket.connect(zmq_url)
@@ -135,7 +135,7 @@ class MeshcatServer:
         self.zmq_url: str | None = None
         self.process: subprocess.Popen | None = None
         self._windows: list[_ServerWindow] = []
-        self._stderr = None
+        self._stderr: IO[bytes] | None = None
 
     @property
     def pid(self) -> int | None:
@@ -152,30 +152,31 @@ class MeshcatServer:
             "m(sys.argv[1:])"
         )
         args = [sys.executable, "-u", "-c", code, str(self.port or ""), str(os.getpid())]
-        self._stderr = tempfile.TemporaryFile()
+        self._stderr = stderr = tempfile.TemporaryFile()
         env = dict(os.environ)
         here = str(Path(__file__).resolve().parents[2])  # the folder holding ddp_pin
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [here, env.get("PYTHONPATH")]))
-        self.process = subprocess.Popen(
+        self.process = process = subprocess.Popen(
             args,
             bufsize=0,  # unbuffered, so that select() sees every line still unread
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
-            stderr=self._stderr,
+            stderr=stderr,
             env=env,
             start_new_session=True,  # Ctrl-C in the terminal reaches us, not it
         )
         try:
-            self.zmq_url = self._read_line("zmq_url=")
-            self.url = self._read_line("web_url=")
+            self.zmq_url = self._read_line(process, stderr, "zmq_url=")
+            self.url = self._read_line(process, stderr, "web_url=")
         except BaseException:
             self.close()
             raise
         return self
 
-    def _read_line(self, prefix: str) -> str:
+    def _read_line(self, process: subprocess.Popen, stderr: IO[bytes], prefix: str) -> str:
         deadline = time.monotonic() + self.timeout
-        out = self.process.stdout
+        out = process.stdout
+        assert out is not None  # stdout=PIPE
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -184,11 +185,11 @@ class MeshcatServer:
             if not ready:
                 continue
             line = out.readline().decode("utf-8", "replace").strip()
-            if not line and self.process.poll() is not None:
-                self._stderr.seek(0)
-                err = self._stderr.read().decode("utf-8", "replace").strip().splitlines()
+            if not line and process.poll() is not None:
+                stderr.seek(0)
+                err = stderr.read().decode("utf-8", "replace").strip().splitlines()
                 raise ServerError(
-                    f"meshcat server exited with code {self.process.returncode}: "
+                    f"meshcat server exited with code {process.returncode}: "
                     f"{err[-1] if err else 'no message'}"
                     + (f" (is port {self.port} in use?)" if self.port else "")
                 )
@@ -200,6 +201,7 @@ class MeshcatServer:
         meshcat = import_meshcat()
         if self.process is None:
             self.start()
+        assert self.zmq_url is not None and self.url is not None  # read by start
         window = _ServerWindow(self.zmq_url, self.url, self.timeout)
         self._windows.append(window)
         return meshcat.Visualizer(window=window)
@@ -294,9 +296,11 @@ def serve(
         try:
             with serving(tracks, port=port, **scene_options) as server:
                 print(f"meshcat viewer: {server.url}  (Ctrl-C to stop)", file=file, flush=True)
-                while server.process.poll() is None:
+                process = server.process
+                assert process is not None  # started by serving
+                while process.poll() is None:
                     time.sleep(0.2)
-                raise ServerError(f"meshcat server stopped (exit code {server.process.returncode})")
+                raise ServerError(f"meshcat server stopped (exit code {process.returncode})")
         except KeyboardInterrupt:
             print("meshcat server stopped", file=file, flush=True)
 
