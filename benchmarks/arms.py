@@ -216,8 +216,8 @@ def random_transfer(r: ddp_pin.Robot, rng: np.random.Generator) -> tuple[np.ndar
             q0[iq], q_end[iq] = start, start + move
         elif j.nq == 2 and j.nv == 1:  # continuous revolute: (cos, sin)
             start = rng.uniform(-WIDE, WIDE)
-            q0[iq:iq + 2] = np.cos(start), np.sin(start)
-            q_end[iq:iq + 2] = np.cos(start + move), np.sin(start + move)
+            q0[iq : iq + 2] = np.cos(start), np.sin(start)
+            q_end[iq : iq + 2] = np.cos(start + move), np.sin(start + move)
         else:
             raise BenchmarkError(f"{r.name}: joint {model.names[jid]} is not a 1-dof joint")
     return q0, q_end
@@ -235,8 +235,9 @@ def erd_cases(name: str, n: int, integrator: str) -> list[Case]:
     cases = []
     for i, (q0, q_end) in enumerate(erd_transfers(name, n)):
         for duration in DURATIONS:
-            p = make_problem(r, q0, q_end, duration, dt=DT, integrator=integrator,
-                             **effort_bounds(r))
+            p = make_problem(
+                r, q0, q_end, duration, dt=DT, integrator=integrator, **effort_bounds(r)
+            )
             cases.append(Case(name, f"transfer {i} in {duration:g} s", p))
     return cases
 
@@ -245,12 +246,27 @@ def cartesian_cases(integrator: str) -> list[Case]:
     """Group 2: the Cartesian robot's small (bound active) and large amplitude transfers."""
     r = robot("cartesian")
     return [
-        Case("cartesian", "0.1->0.5 m 0.4 s 100 N", make_problem(
-            r, [0.1] * 3, [0.5] * 3, 0.4, dt=DT, u_min=-100.0, u_max=100.0,
-            integrator=integrator)),
-        Case("cartesian", "0.1->1.0 m 0.8 s 75 N", make_problem(
-            r, [0.1] * 3, [1.0] * 3, 0.8, dt=DT, u_min=-75.0, u_max=75.0,
-            integrator=integrator)),
+        Case(
+            "cartesian",
+            "0.1->0.5 m 0.4 s 100 N",
+            make_problem(
+                r,
+                [0.1] * 3,
+                [0.5] * 3,
+                0.4,
+                dt=DT,
+                u_min=-100.0,
+                u_max=100.0,
+                integrator=integrator,
+            ),
+        ),
+        Case(
+            "cartesian",
+            "0.1->1.0 m 0.8 s 75 N",
+            make_problem(
+                r, [0.1] * 3, [1.0] * 3, 0.8, dt=DT, u_min=-75.0, u_max=75.0, integrator=integrator
+            ),
+        ),
     ]
 
 
@@ -258,11 +274,18 @@ def ma23_cases(integrator: str) -> list[Case]:
     """Group 2: the MA23 at its URDF bounds (100 N m) and at 45 N m (feasible, tight)."""
     r = robot("ma23")
     return [
-        Case("ma23", "0.1->0.5 rad 0.4 s", make_problem(
-            r, [0.1] * 3, [0.5] * 3, 0.4, dt=DT, integrator=integrator)),
-        Case("ma23", "0.1->0.5 rad 0.4 s 45 N m", make_problem(
-            r, [0.1] * 3, [0.5] * 3, 0.4, dt=DT, u_min=-45.0, u_max=45.0,
-            integrator=integrator)),
+        Case(
+            "ma23",
+            "0.1->0.5 rad 0.4 s",
+            make_problem(r, [0.1] * 3, [0.5] * 3, 0.4, dt=DT, integrator=integrator),
+        ),
+        Case(
+            "ma23",
+            "0.1->0.5 rad 0.4 s 45 N m",
+            make_problem(
+                r, [0.1] * 3, [0.5] * 3, 0.4, dt=DT, u_min=-45.0, u_max=45.0, integrator=integrator
+            ),
+        ),
     ]
 
 
@@ -271,15 +294,25 @@ def long_cases(integrator: str, quick: bool) -> list[Case]:
     ma23 = robot("ma23")
     durations = LONG_DURATIONS[:1] if quick else LONG_DURATIONS
     cases = [
-        Case("long", f"ma23 0.1->0.5 rad {d:g} s", make_problem(
-            ma23, [0.1] * 3, [0.5] * 3, d, dt=DT, integrator=integrator))
+        Case(
+            "long",
+            f"ma23 0.1->0.5 rad {d:g} s",
+            make_problem(ma23, [0.1] * 3, [0.5] * 3, d, dt=DT, integrator=integrator),
+        )
         for d in durations
     ]
     if not quick:
         ur5 = robot("ur5")
         q0, q_end = erd_transfers("ur5", 1)[0]
-        cases.append(Case("long", "ur5 transfer 0 in 3 s", make_problem(
-            ur5, q0, q_end, 3.0, dt=DT, integrator=integrator, **effort_bounds(ur5))))
+        cases.append(
+            Case(
+                "long",
+                "ur5 transfer 0 in 3 s",
+                make_problem(
+                    ur5, q0, q_end, 3.0, dt=DT, integrator=integrator, **effort_bounds(ur5)
+                ),
+            )
+        )
     return cases
 
 
@@ -321,8 +354,9 @@ def planar2r_urdf(s_m: float, s_l: float) -> str:
     )
 
 
-def planar2r_cases(folder: Path, scales: Sequence[tuple[float, float]],
-                   integrator: str) -> list[Case]:
+def planar2r_cases(
+    folder: Path, scales: Sequence[tuple[float, float]], integrator: str
+) -> list[Case]:
     """Group 4: (0.3, 0.4) -> (0.8, -0.2) rad in 0.6 s, dt 10 ms, at each (s_m, s_l).
 
     Time scales by sqrt(s_l) (duration and dt; N = 60 always), torques and bounds by
@@ -377,14 +411,26 @@ def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outco
             elapsed = time.perf_counter() - t0
             where = traceback.extract_tb(exc.__traceback__)[-1]
             text = (str(exc).splitlines() or [""])[0][:160]
-            return Outcome(f"error ({type(exc).__name__})", 0, elapsed, math.nan, math.nan,
-                           f"{text} (at {Path(where.filename).name}:{where.lineno})")
+            return Outcome(
+                f"error ({type(exc).__name__})",
+                0,
+                elapsed,
+                math.nan,
+                math.nan,
+                f"{text} (at {Path(where.filename).name}:{where.lineno})",
+            )
         elapsed = time.perf_counter() - t0
     message = res.message
     if caught:
         message += f" [{len(caught)} {caught[0].category.__name__}: {caught[0].message}]"
-    return Outcome(res.status.value, len(res.iterations), elapsed, float(res.cost),
-                   float(res.terminal_error), message)
+    return Outcome(
+        res.status.value,
+        len(res.iterations),
+        elapsed,
+        float(res.cost),
+        float(res.terminal_error),
+        message,
+    )
 
 
 def gravity_guess(problem: ddp_pin.TransferProblem) -> np.ndarray:
@@ -411,8 +457,9 @@ class Crocoddyl:
         elapsed = time.perf_counter() - t0
         xs, us = np.array(solver.xs), np.array(solver.us)
         err = float(np.abs(problem.model.state_difference(problem.x_end, xs[-1])).max())
-        return Outcome("converged" if ok else "not converged", int(solver.iter), elapsed,
-                       problem.cost(us), err)
+        return Outcome(
+            "converged" if ok else "not converged", int(solver.iter), elapsed, problem.cost(us), err
+        )
 
 
 def load_crocoddyl(max_iter: int) -> tuple[Crocoddyl | None, str]:
@@ -426,9 +473,11 @@ def load_crocoddyl(max_iter: int) -> tuple[Crocoddyl | None, str]:
         crocoddyl = compare.import_crocoddyl()
     except compare.BenchmarkError as exc:
         return None, str(exc)
-    return (Crocoddyl(crocoddyl, compare, max_iter),
-            f"crocoddyl {crocoddyl.__version__} BoxFDDP, p = {PENALTY:g}, at most "
-            f"{max_iter} iterations, one thread")
+    return (
+        Crocoddyl(crocoddyl, compare, max_iter),
+        f"crocoddyl {crocoddyl.__version__} BoxFDDP, p = {PENALTY:g}, at most "
+        f"{max_iter} iterations, one thread",
+    )
 
 
 # --------------------------------------------------------------------------- output
@@ -449,8 +498,9 @@ def case_line(case: Case, ours: Outcome, theirs: Outcome | None) -> str:
     return line
 
 
-def table(rows: list[tuple[str, list[tuple[Case, Outcome, Outcome | None]]]],
-          with_croc: bool) -> list[str]:
+def table(
+    rows: list[tuple[str, list[tuple[Case, Outcome, Outcome | None]]]], with_croc: bool
+) -> list[str]:
     head = f"{'group':<10s} {'cases':>5s} {'conv':>5s} {'med_it':>6s} {'max_it':>6s} {'time':>8s}"
     if with_croc:
         head += f" | {'croc<1e-3':>9s} {'med_it':>6s} {'max_it':>6s} {'time':>8s} {'ratio':>6s}"
@@ -482,7 +532,10 @@ def ddp_pin_revision() -> str:
     try:
         rev = subprocess.run(
             ["git", "-C", str(where), "describe", "--always", "--dirty"],
-            capture_output=True, text=True, timeout=10, check=True,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         rev = "not a git checkout"
@@ -493,16 +546,32 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         description="ddp-pin's convergence on many arms, beside Crocoddyl's BoxFDDP",
     )
-    ap.add_argument("--quick", action="store_true",
-                    help="one random transfer per arm and duration, 3 scales of the 2R arm, "
-                    "one long horizon")
-    ap.add_argument("--arms", nargs="+", choices=GROUPS, default=list(GROUPS),
-                    metavar="GROUP", help=f"groups to run (default all): {' '.join(GROUPS)}")
-    ap.add_argument("--max-iter", type=int, default=None,
-                    help="passed to solve(problem, max_iter=...) (default: the solver's own) "
-                    f"and to Crocoddyl (default {CROCODDYL_MAX_ITER})")
-    ap.add_argument("--integrator", default="semi-implicit", choices=ddp_pin.INTEGRATORS,
-                    help="ddp-pin's integrator; Crocoddyl runs only with semi-implicit")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="one random transfer per arm and duration, 3 scales of the 2R arm, one long horizon",
+    )
+    ap.add_argument(
+        "--arms",
+        nargs="+",
+        choices=GROUPS,
+        default=list(GROUPS),
+        metavar="GROUP",
+        help=f"groups to run (default all): {' '.join(GROUPS)}",
+    )
+    ap.add_argument(
+        "--max-iter",
+        type=int,
+        default=None,
+        help="passed to solve(problem, max_iter=...) (default: the solver's own) "
+        f"and to Crocoddyl (default {CROCODDYL_MAX_ITER})",
+    )
+    ap.add_argument(
+        "--integrator",
+        default="semi-implicit",
+        choices=ddp_pin.INTEGRATORS,
+        help="ddp-pin's integrator; Crocoddyl runs only with semi-implicit",
+    )
     ap.add_argument("--no-crocoddyl", action="store_true", help="run ddp-pin only")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     return ap.parse_args(argv)
@@ -513,8 +582,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     croc, croc_note = None, "not run (--no-crocoddyl)"
     if not args.no_crocoddyl:
         if args.integrator != "semi-implicit":
-            croc_note = (f"not run: Crocoddyl integrates by semi-implicit Euler, ddp-pin by "
-                         f"{args.integrator}")
+            croc_note = (
+                f"not run: Crocoddyl integrates by semi-implicit Euler, ddp-pin by "
+                f"{args.integrator}"
+            )
         else:
             croc, croc_note = load_crocoddyl(args.max_iter or CROCODDYL_MAX_ITER)
     with tempfile.TemporaryDirectory(prefix="ddp_pin_arms_") as tmp:
@@ -522,8 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cases = build_cases(args.arms, args.quick, args.integrator, Path(tmp))
             worst = None
             if croc is not None:
-                worst = croc.compare.check_same_dynamics(croc.crocoddyl,
-                                                         [c.problem for c in cases])
+                worst = croc.compare.check_same_dynamics(croc.crocoddyl, [c.problem for c in cases])
         except (BenchmarkError, ddp_pin.DdpPinError) as exc:
             print(f"arms: refusing to run: {exc}", file=sys.stderr)
             return 2
@@ -535,26 +605,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_suite(args, cases, croc, croc_note, worst)
 
 
-def run_suite(args: argparse.Namespace, cases: list[Case], croc: Crocoddyl | None,
-              croc_note: str, worst: float | None) -> int:
+def run_suite(
+    args: argparse.Namespace,
+    cases: list[Case],
+    croc: Crocoddyl | None,
+    croc_note: str,
+    worst: float | None,
+) -> int:
     # The first solve in a process compiles (or loads) ddp-pin's numba kernels: not timed.
     t0 = time.perf_counter()
-    warm = make_problem(robot("cartesian"), [0.1] * 3, [0.2] * 3, 0.04, dt=DT,
-                        integrator=args.integrator)
+    warm = make_problem(
+        robot("cartesian"), [0.1] * 3, [0.2] * 3, 0.04, dt=DT, integrator=args.integrator
+    )
     warm_out = run_ddp_pin(warm, 3)
     warm_up = time.perf_counter() - t0
-    print(f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}; pin {pin.__version__}, "
-          f"numpy {np.__version__}; integrator {args.integrator}; max_iter "
-          f"{args.max_iter if args.max_iter is not None else 'solver default'}; "
-          f"untimed warm-up {warm_up:.2f} s")
+    print(
+        f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}; pin {pin.__version__}, "
+        f"numpy {np.__version__}; integrator {args.integrator}; max_iter "
+        f"{args.max_iter if args.max_iter is not None else 'solver default'}; "
+        f"untimed warm-up {warm_up:.2f} s"
+    )
     if warm_out.status.startswith("error"):
         print(f"ddp-pin's warm-up solve failed: {warm_out.status}: {warm_out.message}")
     print(f"Crocoddyl: {croc_note}")
     if worst is not None:
-        print(f"xnext check passed on every robot of the suite: Crocoddyl's step equals "
-              f"ddp-pin's, max relative difference {worst:.2e}")
-    print(f"{len(cases)} cases; time = wall time of the solve call; "
-          f"Crocoddyl reaches the goal when max|x_N - x_end| <= {GOAL_TOL:g}")
+        print(
+            f"xnext check passed on every robot of the suite: Crocoddyl's step equals "
+            f"ddp-pin's, max relative difference {worst:.2e}"
+        )
+    print(
+        f"{len(cases)} cases; time = wall time of the solve call; "
+        f"Crocoddyl reaches the goal when max|x_N - x_end| <= {GOAL_TOL:g}"
+    )
     sys.stdout.flush()
 
     results: dict[str, list[tuple[Case, Outcome, Outcome | None]]] = {}
@@ -572,28 +654,40 @@ def run_suite(args: argparse.Namespace, cases: list[Case], croc: Crocoddyl | Non
                 print(case_line(case, ours, theirs), flush=True)
         if not args.verbose:
             ok = sum(o.converged for _, o, _ in runs)
-            print(f"  {group}: {ok}/{len(runs)} converged "
-                  f"({time.perf_counter() - t_group:.1f} s)", flush=True)
+            print(
+                f"  {group}: {ok}/{len(runs)} converged ({time.perf_counter() - t_group:.1f} s)",
+                flush=True,
+            )
 
     print()
-    print("Per group: ddp-pin converged cases, iterations, total solve time"
-          + ("; Crocoddyl BoxFDDP within 1e-3 of the goal, iterations, time, "
-             "ratio = ddp-pin time / Crocoddyl time" if croc is not None else ""))
+    print(
+        "Per group: ddp-pin converged cases, iterations, total solve time"
+        + (
+            "; Crocoddyl BoxFDDP within 1e-3 of the goal, iterations, time, "
+            "ratio = ddp-pin time / Crocoddyl time"
+            if croc is not None
+            else ""
+        )
+    )
     for line in table(list(results.items()), croc is not None):
         print(line)
 
     scaled = results.get("planar2r", [])
     if scaled:
         print()
-        print("Planar 2R arm in other units: normalised cost L / (s_m s_l)^2 "
-              "(the same problem at every scale)")
+        print(
+            "Planar 2R arm in other units: normalised cost L / (s_m s_l)^2 "
+            "(the same problem at every scale)"
+        )
         norms, croc_norms = [], []
         for case, ours, theirs in scaled:
             s_m, s_l = case.scale
             n = ours.cost / (s_m * s_l) ** 2
             norms.append(n)
-            line = (f"  s_m={s_m:<6g} s_l={s_l:<5g}: {n:14.8g}  ({ours.status}, "
-                    f"{ours.iterations} it, err {ours.terminal_error:.2e})")
+            line = (
+                f"  s_m={s_m:<6g} s_l={s_l:<5g}: {n:14.8g}  ({ours.status}, "
+                f"{ours.iterations} it, err {ours.terminal_error:.2e})"
+            )
             if theirs is not None:
                 cn = theirs.cost / (s_m * s_l) ** 2
                 croc_norms.append(cn)
@@ -605,15 +699,21 @@ def run_suite(args: argparse.Namespace, cases: list[Case], croc: Crocoddyl | Non
                 print(f"  {label}: max/min - 1 = {max(vals) / min(vals) - 1:.2e}")
 
     references = REFERENCES.get(args.integrator, {})
-    refs = [(c, o, t) for runs in results.values() for c, o, t in runs
-            if (c.group, c.name) in references]
+    refs = [
+        (c, o, t)
+        for runs in results.values()
+        for c, o, t in runs
+        if (c.group, c.name) in references
+    ]
     if refs:
         print()
         print(f"Bundled arms: L against the reference minimum (integrator {args.integrator})")
         for case, ours, theirs in refs:
             ref = references[case.group, case.name]
-            line = (f"  {case.group:<9s} {case.name:<26s} L = {ours.cost:14.8g} "
-                    f"(reference {ref:.9g}, {ours.cost / ref - 1:+.2e}; {ours.status})")
+            line = (
+                f"  {case.group:<9s} {case.name:<26s} L = {ours.cost:14.8g} "
+                f"(reference {ref:.9g}, {ours.cost / ref - 1:+.2e}; {ours.status})"
+            )
             if theirs is not None:
                 line += f"  crocoddyl L = {theirs.cost:.8g}, err {theirs.terminal_error:.1e}"
             print(line)
@@ -624,16 +724,20 @@ def run_suite(args: argparse.Namespace, cases: list[Case], croc: Crocoddyl | Non
         print()
         print(f"Not converged ({len(failed)}):")
         for case, ours in failed:
-            print(f"  {case.group} {case.name}: {ours.status}, {ours.iterations} it, "
-                  f"err {ours.terminal_error:.2e}, L {ours.cost:.6g}: {ours.message}")
+            print(
+                f"  {case.group} {case.name}: {ours.status}, {ours.iterations} it, "
+                f"err {ours.terminal_error:.2e}, L {ours.cost:.6g}: {ours.message}"
+            )
     if croc is not None:
         missed = [(c, t) for c, _, t in everything if not t.reached]
         if missed:
             print()
             print(f"Crocoddyl not within {GOAL_TOL:g} of the goal ({len(missed)}):")
             for case, theirs in missed:
-                print(f"  {case.group} {case.name}: {theirs.status}, {theirs.iterations} it, "
-                      f"err {theirs.terminal_error:.2e}, L {theirs.cost:.6g}")
+                print(
+                    f"  {case.group} {case.name}: {theirs.status}, {theirs.iterations} it, "
+                    f"err {theirs.terminal_error:.2e}, L {theirs.cost:.6g}"
+                )
 
     its = [o.iterations for _, o, _ in everything]
     conv = sum(o.converged for _, o, _ in everything)
@@ -643,10 +747,14 @@ def run_suite(args: argparse.Namespace, cases: list[Case], croc: Crocoddyl | Non
     erd = [o for c, o, _ in everything if c.group in ERD_ARMS]
     print()
     if erd:
-        print(f"example-robot-data random transfers: ddp-pin converged "
-              f"{sum(o.converged for o in erd)}/{len(erd)}")
-    print(f"arms: converged={conv}/{len(everything)} median_it={_g(statistics.median(its))} "
-          f"max_it={max(its)} time_vs_crocoddyl={ratio:.2f}")
+        print(
+            f"example-robot-data random transfers: ddp-pin converged "
+            f"{sum(o.converged for o in erd)}/{len(erd)}"
+        )
+    print(
+        f"arms: converged={conv}/{len(everything)} median_it={_g(statistics.median(its))} "
+        f"max_it={max(its)} time_vs_crocoddyl={ratio:.2f}"
+    )
     return 0
 
 

@@ -122,8 +122,14 @@ def robot(name: str) -> ddp_pin.Robot:
 def cartesian_small(N: int = 40, integrator: str = "semi-implicit") -> TransferProblem:
     """0.1 -> 0.5 m on every axis in 0.4 s, |u| <= 100 N; T = 0.4 s / N (10 ms at N = 40)."""
     return make_problem(
-        robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4, dt=0.4 / N,
-        u_min=-100.0, u_max=100.0, integrator=integrator,
+        robot("cartesian"),
+        [0.1] * 3,
+        [0.5] * 3,
+        0.4,
+        dt=0.4 / N,
+        u_min=-100.0,
+        u_max=100.0,
+        integrator=integrator,
     )
 
 
@@ -137,13 +143,22 @@ def named_cases(integrator: str = "semi-implicit") -> list[Case]:
     q_panda = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
     return [
         Case("cartesian small", cartesian_small(40, integrator)),
-        Case("cartesian large", make_problem(
-            robot("cartesian"), [0.1] * 3, [1.0] * 3, 0.8, dt=0.01,
-            u_min=-75.0, u_max=75.0, **si)),
+        Case(
+            "cartesian large",
+            make_problem(
+                robot("cartesian"),
+                [0.1] * 3,
+                [1.0] * 3,
+                0.8,
+                dt=0.01,
+                u_min=-75.0,
+                u_max=75.0,
+                **si,
+            ),
+        ),
         Case("ma23", make_problem(robot("ma23"), [0.1] * 3, [0.5] * 3, 0.4, dt=0.01, **si)),
         Case("ur5 N=100", make_problem(ur5, q_ur5 + 0.1, q_ur5 + 0.5, 1.0, dt=0.01, **si)),
-        Case("panda N=100", make_problem(
-            panda, q_panda, q_panda + 0.4, 1.0, dt=0.01, **si)),
+        Case("panda N=100", make_problem(panda, q_panda, q_panda + 0.4, 1.0, dt=0.01, **si)),
     ]
 
 
@@ -234,8 +249,9 @@ def path_bounds_cost(crocoddyl, state, problem: TransferProblem):
     return crocoddyl.CostModelResidual(state, activation, residual)
 
 
-def check_same_dynamics(crocoddyl, problems: Sequence[TransferProblem], samples: int = 20,
-                        seed: int = 0) -> float:
+def check_same_dynamics(
+    crocoddyl, problems: Sequence[TransferProblem], samples: int = 20, seed: int = 0
+) -> float:
     """Max |xnext_crocoddyl - step_ddp_pin| over random states and torques; raise if > tol."""
     rng = np.random.default_rng(seed)
     worst = 0.0
@@ -277,8 +293,9 @@ def check_same_dynamics(crocoddyl, problems: Sequence[TransferProblem], samples:
     return worst
 
 
-def check_same_cost(shooting, problem: TransferProblem, xs: np.ndarray, us: np.ndarray,
-                    penalty: float) -> None:
+def check_same_cost(
+    shooting, problem: TransferProblem, xs: np.ndarray, us: np.ndarray, penalty: float
+) -> None:
     """Crocoddyl's total cost of (xs, us) must be ddp-pin's ``L + p |e|^2``."""
     croc = shooting.calc(list(xs), list(us))
     e = problem.model.state_difference(problem.x_end, xs[-1])
@@ -366,8 +383,9 @@ def penalty_options(penalty: float, max_iter: int = MAX_ITER) -> SolverOptions:
     # Older ddp-pin: the augmented Lagrangian with mu fixed at 2p (mu/2 |e|^2 = p |e|^2)
     # and terminal_tol = inf, so the first stationary subproblem ends the solve with the
     # multiplier still 0.
-    return SolverOptions(mu0=2.0 * penalty, mu_max=2.0 * penalty, terminal_tol=np.inf,
-                         max_iter=max_iter)
+    return SolverOptions(
+        mu0=2.0 * penalty, mu_max=2.0 * penalty, terminal_tol=np.inf, max_iter=max_iter
+    )
 
 
 def ddp_pin_revision() -> str:
@@ -379,7 +397,10 @@ def ddp_pin_revision() -> str:
     try:
         rev = subprocess.run(
             ["git", "-C", str(where), "describe", "--always", "--dirty"],
-            capture_output=True, text=True, timeout=10, check=True,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         rev = "not a git checkout"
@@ -397,8 +418,13 @@ def ddp_pin_runner(problem: TransferProblem, settings: Settings, hard: bool) -> 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             res = solve(problem, opts)
-        return (len(res.iterations), res.cost, res.terminal_error,
-                res.status.value + _warned(caught), ddp_pin_trials(res.iterations))
+        return (
+            len(res.iterations),
+            res.cost,
+            res.terminal_error,
+            res.status.value + _warned(caught),
+            ddp_pin_trials(res.iterations),
+        )
 
     return label, once
 
@@ -406,8 +432,9 @@ def ddp_pin_runner(problem: TransferProblem, settings: Settings, hard: bool) -> 
 class CrocoddylRunner:
     """Crocoddyl's BoxFDDP or BoxDDP from ddp-pin's initial guess (a feasible rollout)."""
 
-    def __init__(self, crocoddyl, kind: str, problem: TransferProblem, shooting,
-                 settings: Settings):
+    def __init__(
+        self, crocoddyl, kind: str, problem: TransferProblem, shooting, settings: Settings
+    ):
         self.crocoddyl, self.kind, self.problem = crocoddyl, kind, problem
         self.settings = settings
         self.solver = getattr(crocoddyl, f"Solver{kind}")(shooting)
@@ -470,7 +497,7 @@ def slsqp_solve(problem: TransferProblem, max_iter: int = 500):
             J = np.empty((ndx, N * nv))
             P = np.eye(ndx)
             for k in range(N - 1, -1, -1):
-                J[:, k * nv:(k + 1) * nv] = P @ Fu[k]
+                J[:, k * nv : (k + 1) * nv] = P @ Fu[k]
                 P = P @ Fx[k]
             cache.update(key=key, e=xs[-1] - problem.x_end, J=J)
         return cache
@@ -485,8 +512,9 @@ def slsqp_solve(problem: TransferProblem, max_iter: int = 500):
             jac=lambda z: (z.reshape(N, nv) @ R.T).ravel(),
             method="SLSQP",
             bounds=Bounds(np.tile(problem.u_min, N), np.tile(problem.u_max, N)),
-            constraints=[{"type": "eq", "fun": lambda z: rollout(z)["e"],
-                          "jac": lambda z: rollout(z)["J"]}],
+            constraints=[
+                {"type": "eq", "fun": lambda z: rollout(z)["e"], "jac": lambda z: rollout(z)["J"]}
+            ],
             options={"maxiter": max_iter, "ftol": 1e-14},
         )
     us = res.x.reshape(N, nv)
@@ -530,19 +558,37 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         description="ddp-pin against Crocoddyl (BoxDDP, BoxFDDP) and SciPy SLSQP",
     )
-    ap.add_argument("--quick", action="store_true",
-                    help="3 repeats, 60 iterations at most, scaling N = 40, 100, 1000 and "
-                    "SLSQP on the small cases only (a few minutes on 2 cores)")
-    ap.add_argument("--repeats", type=int, default=None,
-                    help="solves per timing at most (default 3 with --quick, 7 otherwise)")
-    ap.add_argument("--budget", type=float, default=None,
-                    help="seconds per timing after which no more repeats start "
-                    "(default 10 with --quick, 60 otherwise)")
-    ap.add_argument("--penalty", type=float, default=PENALTY,
-                    help="terminal penalty p of the penalty problem, J = L + p|e|^2")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="3 repeats, 60 iterations at most, scaling N = 40, 100, 1000 and "
+        "SLSQP on the small cases only (a few minutes on 2 cores)",
+    )
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="solves per timing at most (default 3 with --quick, 7 otherwise)",
+    )
+    ap.add_argument(
+        "--budget",
+        type=float,
+        default=None,
+        help="seconds per timing after which no more repeats start "
+        "(default 10 with --quick, 60 otherwise)",
+    )
+    ap.add_argument(
+        "--penalty",
+        type=float,
+        default=PENALTY,
+        help="terminal penalty p of the penalty problem, J = L + p|e|^2",
+    )
     ap.add_argument("--no-slsqp", action="store_true", help="skip the SciPy baseline")
-    ap.add_argument("--force", action="store_true",
-                    help="run with other Crocoddyl/pin versions if the xnext check passes")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="run with other Crocoddyl/pin versions if the xnext check passes",
+    )
     return ap.parse_args(argv)
 
 
@@ -575,20 +621,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     for opts in (SolverOptions(max_iter=3), penalty_options(settings.penalty, 3)):
         solve(cartesian_small(4), opts)
     warm_up = time.perf_counter() - t0
-    print(f"crocoddyl {crocoddyl.__version__}, pin {pin.__version__}, numpy {np.__version__}, "
-          f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}")
-    print(f"one thread; at most {settings.repeats} solves or {settings.budget:g} s per timing; "
-          f"at most {settings.max_iter} iterations; p = {settings.penalty:g}; "
-          f"ddp-pin's first (untimed) solve took {warm_up:.2f} s")
-    print(f"xnext check passed: Crocoddyl's IntegratedActionModelEuler equals ddp-pin's "
-          f"semi-implicit step, max relative difference {worst:.2e} (tolerance {XNEXT_TOL:g}); "
-          f"its IntegratedActionModelRK (four) equals ddp-pin's rk4 step, {worst_rk4:.2e}")
-    paths = sorted({getattr(DiscreteModel(c.problem.robot.model, c.problem.dt),
-                            "derivatives_path", "pinocchio") for c in named})
+    print(
+        f"crocoddyl {crocoddyl.__version__}, pin {pin.__version__}, numpy {np.__version__}, "
+        f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}"
+    )
+    print(
+        f"one thread; at most {settings.repeats} solves or {settings.budget:g} s per timing; "
+        f"at most {settings.max_iter} iterations; p = {settings.penalty:g}; "
+        f"ddp-pin's first (untimed) solve took {warm_up:.2f} s"
+    )
+    print(
+        f"xnext check passed: Crocoddyl's IntegratedActionModelEuler equals ddp-pin's "
+        f"semi-implicit step, max relative difference {worst:.2e} (tolerance {XNEXT_TOL:g}); "
+        f"its IntegratedActionModelRK (four) equals ddp-pin's rk4 step, {worst_rk4:.2e}"
+    )
+    paths = sorted(
+        {
+            getattr(
+                DiscreteModel(c.problem.robot.model, c.problem.dt), "derivatives_path", "pinocchio"
+            )
+            for c in named
+        }
+    )
     print(f"ddp-pin's derivatives path on these cases: {', '.join(paths)}")
     print()
-    print("Penalty problem min 1/2 sum|u|^2 + p|x_N - x_end|^2, u boxed; "
-          "ratio = ddp-pin ms/iter over the row's")
+    print(
+        "Penalty problem min 1/2 sum|u|^2 + p|x_N - x_end|^2, u boxed; "
+        "ratio = ddp-pin ms/iter over the row's"
+    )
     print(LEGEND)
     print(HEADER)
     per_iter_ratios: list[float] = []
@@ -608,16 +668,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             except BenchmarkError as exc:
                 print(f"compare_crocoddyl: refusing to run: {exc}", file=sys.stderr)
                 return 2
-            pair = [CrocoddylRunner(crocoddyl, k, p, shooting, settings)
-                    for k in ("BoxFDDP", "BoxDDP")]
+            pair = [
+                CrocoddylRunner(crocoddyl, k, p, shooting, settings) for k in ("BoxFDDP", "BoxDDP")
+            ]
             crocs += pair
             runners += [ddp_pin_runner(p, settings, hard=False)] + [(c.kind, c) for c in pair]
             if case.named:
                 runners.append(ddp_pin_runner(p, settings, hard=True))
                 if not args.no_slsqp and case.name in slsqp_cases:
-                    runners.append(
-                        ("scipy SLSQP", lambda p=p: slsqp_solve(p, settings.max_iter))
-                    )
+                    runners.append(("scipy SLSQP", lambda p=p: slsqp_solve(p, settings.max_iter)))
         runs = iter(time_interleaved(runners, settings))
         crocs_it = iter(crocs)
         for case in group:
@@ -637,8 +696,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
 
     print()
-    print("RK4: the named cases with ddp-pin's rk4 and Crocoddyl's IntegratedActionModelRK "
-          "(RKType.four); penalty problem, ratio = ddp-pin ms/iter over the row's")
+    print(
+        "RK4: the named cases with ddp-pin's rk4 and Crocoddyl's IntegratedActionModelRK "
+        "(RKType.four); penalty problem, ratio = ddp-pin ms/iter over the row's"
+    )
     print(HEADER)
     per_iter_rk4: list[float] = []
     for case in named_rk4:
@@ -650,8 +711,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BenchmarkError as exc:
             print(f"compare_crocoddyl: refusing to run: {exc}", file=sys.stderr)
             return 2
-        pair = [CrocoddylRunner(crocoddyl, k, p, shooting, settings)
-                for k in ("BoxFDDP", "BoxDDP")]
+        pair = [CrocoddylRunner(crocoddyl, k, p, shooting, settings) for k in ("BoxFDDP", "BoxDDP")]
         runners = [ddp_pin_runner(p, settings, hard=False)] + [(c.kind, c) for c in pair]
         ours, fddp, ddp = time_interleaved(runners, settings)
         fddp.trials, ddp.trials = pair[0].trials(), pair[1].trials()
@@ -663,8 +723,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
 
     print()
-    print(f"Exact terminal state (ddp-pin default, SLSQP) against Crocoddyl's penalty "
-          f"p = {settings.penalty:g}; ratio = time over the faster Crocoddyl solve")
+    print(
+        f"Exact terminal state (ddp-pin default, SLSQP) against Crocoddyl's penalty "
+        f"p = {settings.penalty:g}; ratio = time over the faster Crocoddyl solve"
+    )
     print(HEADER)
     hard_ratios = []
     for case, (fddp, ddp, hard, *slsqp) in hard_rows:
@@ -678,32 +740,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     # over all the cases (issue 10): the worst one, the median beside it
     y = max(hard_ratios) if hard_ratios else float("nan")
     if hard_ratios:
-        print(f"  exact terminal state over penalty: worst {y:.2f}, median "
-              f"{statistics.median(hard_ratios):.2f} over {len(hard_ratios)} cases")
+        print(
+            f"  exact terminal state over penalty: worst {y:.2f}, median "
+            f"{statistics.median(hard_ratios):.2f} over {len(hard_ratios)} cases"
+        )
 
     print()
     print("Scaling: Cartesian small transfer in 0.4 s, T = 0.4 s / N; ddp-pin penalty solve")
     base = scaling_runs[100]
     for N, r in sorted(scaling_runs.items()):
-        print(f"  N = {N:>5d}: {r.per_iteration * 1e3:9.3f} ms/iter "
-              f"({r.per_iteration / N * 1e6:7.1f} us per knot and iteration, "
-              f"{r.trials:4.1f} rollouts per iteration), "
-              f"x{r.per_iteration / base.per_iteration:.2f} of N = 100")
+        print(
+            f"  N = {N:>5d}: {r.per_iteration * 1e3:9.3f} ms/iter "
+            f"({r.per_iteration / N * 1e6:7.1f} us per knot and iteration, "
+            f"{r.trials:4.1f} rollouts per iteration), "
+            f"x{r.per_iteration / base.per_iteration:.2f} of N = 100"
+        )
     z = scaling_runs[1000].per_iteration / base.per_iteration
 
     print()
     thread_case = next(c for c in named if c.name == THREADS_CASE)
     w, seq, par = threads_ratio(thread_case.problem, settings)
-    print(f"Threads: two ddp-pin penalty solves of {THREADS_CASE} in two Python threads "
-          f"{par * 1e3:.1f} ms, the same two in sequence {seq * 1e3:.1f} ms (median of "
-          f"{THREADS_REPEATS}): x{w:.2f} ({os.cpu_count()} cores; 0.5 is perfect scaling)")
-    print("Memory: peak RSS per knot (fresh process, cartesian small solve at "
-          f"N = {MEMORY_NS[1]} minus N = {MEMORY_NS[0]}): " + ", ".join(
-              f"{who} {peak_rss_per_knot(who) / 1e3:.1f} kB" for who in ("ddp-pin", "crocoddyl")))
+    print(
+        f"Threads: two ddp-pin penalty solves of {THREADS_CASE} in two Python threads "
+        f"{par * 1e3:.1f} ms, the same two in sequence {seq * 1e3:.1f} ms (median of "
+        f"{THREADS_REPEATS}): x{w:.2f} ({os.cpu_count()} cores; 0.5 is perfect scaling)"
+    )
+    print(
+        "Memory: peak RSS per knot (fresh process, cartesian small solve at "
+        f"N = {MEMORY_NS[1]} minus N = {MEMORY_NS[0]}): "
+        + ", ".join(
+            f"{who} {peak_rss_per_knot(who) / 1e3:.1f} kB" for who in ("ddp-pin", "crocoddyl")
+        )
+    )
     x = statistics.median(per_iter_ratios)
     v = statistics.median(per_iter_rk4)
-    print(f"ratios: per_iteration={x:.2f} per_iteration_rk4={v:.2f} hard_vs_penalty={y:.2f} "
-          f"scaling_1000_100={z:.2f} threads_2={w:.2f}")
+    print(
+        f"ratios: per_iteration={x:.2f} per_iteration_rk4={v:.2f} hard_vs_penalty={y:.2f} "
+        f"scaling_1000_100={z:.2f} threads_2={w:.2f}"
+    )
     return 0
 
 
@@ -751,8 +825,13 @@ def peak_rss_per_knot(who: str) -> float:
 
     peaks = []
     for N in MEMORY_NS:
-        out = subprocess.run([sys.executable, __file__, "--memory-child", who, str(N)],
-                             capture_output=True, text=True, timeout=600, check=True).stdout
+        out = subprocess.run(
+            [sys.executable, __file__, "--memory-child", who, str(N)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=True,
+        ).stdout
         peaks.append(int(out.split()[-1]))
     return (peaks[1] - peaks[0]) * 1024.0 / (MEMORY_NS[1] - MEMORY_NS[0])
 
@@ -781,9 +860,13 @@ def memory_child(who: str, N: int) -> int:
             solve(p, penalty_options(PENALTY, max_iter))
         else:
             shooting = crocoddyl_problem(crocoddyl, p, PENALTY)
-            CrocoddylRunner(crocoddyl, "BoxFDDP", p, shooting,
-                            Settings(repeats=1, budget=0.0, max_iter=max_iter,
-                                     penalty=PENALTY))()
+            CrocoddylRunner(
+                crocoddyl,
+                "BoxFDDP",
+                p,
+                shooting,
+                Settings(repeats=1, budget=0.0, max_iter=max_iter, penalty=PENALTY),
+            )()
 
     run(4, 2)
     with open("/proc/self/clear_refs", "w") as f:

@@ -44,20 +44,40 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: the fast suite, in the order it runs after a mutant's own hint files.
 FAST_TESTS = (
-    "tests/test_mutants.py", "tests/test_errors_table.py", "tests/test_core.py",
-    "tests/test_aba.py", "tests/test_dynamics.py", "tests/test_solver.py",
-    "tests/test_limits.py", "tests/test_regulator.py", "tests/test_simulate.py",
-    "tests/test_plots.py", "tests/test_robot.py", "tests/test_urdf_checks.py",
-    "tests/test_cli.py", "tests/test_duration.py", "tests/test_tradeoff.py",
-    "tests/test_view.py", "tests/test_reproduce.py",
+    "tests/test_mutants.py",
+    "tests/test_errors_table.py",
+    "tests/test_core.py",
+    "tests/test_aba.py",
+    "tests/test_dynamics.py",
+    "tests/test_solver.py",
+    "tests/test_limits.py",
+    "tests/test_regulator.py",
+    "tests/test_simulate.py",
+    "tests/test_plots.py",
+    "tests/test_robot.py",
+    "tests/test_urdf_checks.py",
+    "tests/test_cli.py",
+    "tests/test_duration.py",
+    "tests/test_tradeoff.py",
+    "tests/test_view.py",
+    "tests/test_reproduce.py",
 )
 #: left out of the fast suite: seconds to a minute each, or a browser.
 EXCLUDE = "not browser and not serve_leaves and not live_server"
 
 #: what is not copied: build products, environments, caches, outputs.
 NOT_SOURCES = shutil.ignore_patterns(
-    ".git", ".venv*", "build", "dist", "*.egg-info", ".pytest_cache", ".ruff_cache",
-    "reproduction", ".ipynb_checkpoints", "docs", "notebooks",
+    ".git",
+    ".venv*",
+    "build",
+    "dist",
+    "*.egg-info",
+    ".pytest_cache",
+    ".ruff_cache",
+    "reproduction",
+    ".ipynb_checkpoints",
+    "docs",
+    "notebooks",
 )
 
 
@@ -80,186 +100,439 @@ def _m(id, area, path, old, new, why, *tests):
 
 MUTANTS = (
     # ----------------------------------------------------------------- solver
-    _m("solver-paper-stop-or", "solver", "ddp_pin/solver.py",
-       "if decrease <= tol and abs(J_upd - J_new) <= tol:",
-       "if decrease <= tol or abs(J_upd - J_new) <= tol:",
-       "the paper method stops when either test holds (issue 16 item 2)",
-       "test_mutants.py", "test_solver.py"),
-    _m("solver-multiplier-sign", "solver", "ddp_pin/solver.py",
-       "lam = lam + P @ e\n                self.update_limit_multipliers(w.nom.xs)\n"
-       "                e_ref",
-       "lam = lam - P @ e\n                self.update_limit_multipliers(w.nom.xs)\n"
-       "                e_ref",
-       "the augmented Lagrangian's multiplier update with the wrong sign", "test_solver.py"),
-    _m("solver-no-penalty-growth", "solver", "ddp_pin/solver.py",
-       "c = min(c * o.penalty_growth, o.penalty_max)", "c = min(c, o.penalty_max)",
-       "the penalty never grows when the terminal error stalls", "test_solver.py"),
-    _m("solver-feasible-ignores-limits", "solver", "ddp_pin/solver.py",
-       "feasible = err <= o.terminal_tol and viol <= o.terminal_tol",
-       "feasible = err <= o.terminal_tol",
-       "a path that leaves the joint limits counts as feasible", "test_limits.py"),
-    _m("solver-armijo-any-decrease", "solver", "ddp_pin/solver.py",
-       "if merit - merit_t >= o.line_search_fraction * expected:",
-       "if merit - merit_t >= -abs(expected):",
-       "the line search accepts steps that increase the merit", "test_solver.py"),
-    _m("solver-best-iterate-worse", "solver", "ddp_pin/solver.py",
-       "better = self.best is None or p.cost(w.nom.us) < self.best[0]",
-       "better = self.best is None or p.cost(w.nom.us) > self.best[0]",
-       "the kept 'best' iterate at the goal is the most expensive one", "test_solver.py"),
+    _m(
+        "solver-paper-stop-or",
+        "solver",
+        "ddp_pin/solver.py",
+        "if decrease <= tol and abs(J_upd - J_new) <= tol:",
+        "if decrease <= tol or abs(J_upd - J_new) <= tol:",
+        "the paper method stops when either test holds (issue 16 item 2)",
+        "test_mutants.py",
+        "test_solver.py",
+    ),
+    _m(
+        "solver-multiplier-sign",
+        "solver",
+        "ddp_pin/solver.py",
+        "lam = lam + P @ e\n                self.update_limit_multipliers(w.nom.xs)\n"
+        "                e_ref",
+        "lam = lam - P @ e\n                self.update_limit_multipliers(w.nom.xs)\n"
+        "                e_ref",
+        "the augmented Lagrangian's multiplier update with the wrong sign",
+        "test_solver.py",
+    ),
+    _m(
+        "solver-no-penalty-growth",
+        "solver",
+        "ddp_pin/solver.py",
+        "c = min(c * o.penalty_growth, o.penalty_max)",
+        "c = min(c, o.penalty_max)",
+        "the penalty never grows when the terminal error stalls",
+        "test_solver.py",
+    ),
+    _m(
+        "solver-feasible-ignores-limits",
+        "solver",
+        "ddp_pin/solver.py",
+        "feasible = err <= o.terminal_tol and viol <= o.terminal_tol",
+        "feasible = err <= o.terminal_tol",
+        "a path that leaves the joint limits counts as feasible",
+        "test_limits.py",
+    ),
+    _m(
+        "solver-armijo-any-decrease",
+        "solver",
+        "ddp_pin/solver.py",
+        "if merit - merit_t >= o.line_search_fraction * expected:",
+        "if merit - merit_t >= -abs(expected):",
+        "the line search accepts steps that increase the merit",
+        "test_solver.py",
+    ),
+    _m(
+        "solver-best-iterate-worse",
+        "solver",
+        "ddp_pin/solver.py",
+        "better = self.best is None or p.cost(w.nom.us) < self.best[0]",
+        "better = self.best is None or p.cost(w.nom.us) > self.best[0]",
+        "the kept 'best' iterate at the goal is the most expensive one",
+        "test_solver.py",
+    ),
     # ----------------------------------------------------------------- kernels (numba)
-    _m("core-quu-half-r", "kernels", "ddp_pin/_core.py",
-       "Quu[i, j] += R[i, j]", "Quu[i, j] += 0.5 * R[i, j]",
-       "backward pass: the control Hessian has half the energy weight", "test_core.py",
-       "test_solver.py"),
-    _m("core-upper-never-clamped", "kernels", "ddp_pin/_core.py",
-       "clamped = (x[i] <= lo[i] and grad[i] > 0.0) or (x[i] >= hi[i] and grad[i] < 0.0)",
-       "clamped = x[i] <= lo[i] and grad[i] > 0.0",
-       "box QP: an entry at its upper bound is never clamped", "test_core.py",
-       "test_solver.py"),
-    _m("core-gap-sign", "kernels", "ddp_pin/_core.py",
-       "s += Vxx[i, j] * gaps[k + 1, j]", "s -= Vxx[i, j] * gaps[k + 1, j]",
-       "multiple shooting: the value gradient at a defect with the wrong sign",
-       "test_solver.py"),
-    _m("core-dv2-factor", "kernels", "ddp_pin/_core.py",
-       "dV2 += 0.5 * kk[a] * qk", "dV2 += kk[a] * qk",
-       "the expected decrease's quadratic term twice too large", "test_solver.py"),
-    _m("core-upper-bound-offset", "kernels", "ddp_pin/_core.py",
-       "hi[i] = u_max[i] - u[i]", "hi[i] = u_max[i] + u[i]",
-       "backward pass: the step's upper bound measured from the wrong side", "test_core.py",
-       "test_solver.py"),
-    _m("core-gramian-no-transport", "kernels", "ddp_pin/_core.py",
-       "s += T1[i, p] * A[j, p]", "s += T1[i, p] * (i == j and p == j)",
-       "reachability Gramian: W not transported by Fx (W <- Fx W, not Fx W Fx')",
-       "test_solver.py"),
-    _m("aba-gravity-sign", "kernels", "ddp_pin/_aba.py",
-       "wvec[ACC, 0, k] = -gravity[k]", "wvec[ACC, 0, k] = gravity[k]",
-       "compiled forward dynamics: gravity with the wrong sign", "test_aba.py"),
-    _m("aba-inertia-update-sign", "kernels", "ddp_pin/_aba.py",
-       "IA[i, a, b] -= wvec[UU, i, a] * wvec[UU, i, b] * invd",
-       "IA[i, a, b] += wvec[UU, i, a] * wvec[UU, i, b] * invd",
-       "compiled forward dynamics: articulated inertia update with the wrong sign",
-       "test_aba.py"),
+    _m(
+        "core-quu-half-r",
+        "kernels",
+        "ddp_pin/_core.py",
+        "Quu[i, j] += R[i, j]",
+        "Quu[i, j] += 0.5 * R[i, j]",
+        "backward pass: the control Hessian has half the energy weight",
+        "test_core.py",
+        "test_solver.py",
+    ),
+    _m(
+        "core-upper-never-clamped",
+        "kernels",
+        "ddp_pin/_core.py",
+        "clamped = (x[i] <= lo[i] and grad[i] > 0.0) or (x[i] >= hi[i] and grad[i] < 0.0)",
+        "clamped = x[i] <= lo[i] and grad[i] > 0.0",
+        "box QP: an entry at its upper bound is never clamped",
+        "test_core.py",
+        "test_solver.py",
+    ),
+    _m(
+        "core-gap-sign",
+        "kernels",
+        "ddp_pin/_core.py",
+        "s += Vxx[i, j] * gaps[k + 1, j]",
+        "s -= Vxx[i, j] * gaps[k + 1, j]",
+        "multiple shooting: the value gradient at a defect with the wrong sign",
+        "test_solver.py",
+    ),
+    _m(
+        "core-dv2-factor",
+        "kernels",
+        "ddp_pin/_core.py",
+        "dV2 += 0.5 * kk[a] * qk",
+        "dV2 += kk[a] * qk",
+        "the expected decrease's quadratic term twice too large",
+        "test_solver.py",
+    ),
+    _m(
+        "core-upper-bound-offset",
+        "kernels",
+        "ddp_pin/_core.py",
+        "hi[i] = u_max[i] - u[i]",
+        "hi[i] = u_max[i] + u[i]",
+        "backward pass: the step's upper bound measured from the wrong side",
+        "test_core.py",
+        "test_solver.py",
+    ),
+    _m(
+        "core-gramian-no-transport",
+        "kernels",
+        "ddp_pin/_core.py",
+        "s += T1[i, p] * A[j, p]",
+        "s += T1[i, p] * (i == j and p == j)",
+        "reachability Gramian: W not transported by Fx (W <- Fx W, not Fx W Fx')",
+        "test_solver.py",
+    ),
+    _m(
+        "aba-gravity-sign",
+        "kernels",
+        "ddp_pin/_aba.py",
+        "wvec[ACC, 0, k] = -gravity[k]",
+        "wvec[ACC, 0, k] = gravity[k]",
+        "compiled forward dynamics: gravity with the wrong sign",
+        "test_aba.py",
+    ),
+    _m(
+        "aba-inertia-update-sign",
+        "kernels",
+        "ddp_pin/_aba.py",
+        "IA[i, a, b] -= wvec[UU, i, a] * wvec[UU, i, b] * invd",
+        "IA[i, a, b] += wvec[UU, i, a] * wvec[UU, i, b] * invd",
+        "compiled forward dynamics: articulated inertia update with the wrong sign",
+        "test_aba.py",
+    ),
     # ----------------------------------------------------------------- dynamics
-    _m("dyn-semi-implicit-old-velocity", "dynamics", "ddp_pin/dynamics.py",
-       "            vn = v + T * a\n            out[:nq] = self.integrate_q(q, T * vn)",
-       "            vn = v + T * a\n            out[:nq] = self.integrate_q(q, T * v)",
-       "semi-implicit Euler integrates q with the old velocity (= explicit Euler)",
-       "test_dynamics.py"),
-    _m("dyn-semi-implicit-jacobian", "dynamics", "ddp_pin/dynamics.py",
-       "Fx[:nv, nv:] = T * Fx[nv:, nv:]", "Fx[:nv, nv:] = T * self._I",
-       "semi-implicit Jacobian: dq+/dv misses T^2 da/dv", "test_dynamics.py"),
-    _m("dyn-rk4-weights", "dynamics", "ddp_pin/dynamics.py",
-       "ws = (1.0, 2.0, 2.0, 1.0)", "ws = (1.0, 2.0, 2.0, 2.0)",
-       "RK4 step with a wrong weight on the last stage", "test_dynamics.py"),
-    _m("dyn-rk4-nodes", "dynamics", "ddp_pin/dynamics.py",
-       "cs = (0.0, 0.5, 0.5, 1.0)", "cs = (0.0, 0.5, 0.5, 0.5)",
-       "RK4 step evaluates its last stage at mid-period", "test_dynamics.py"),
+    _m(
+        "dyn-semi-implicit-old-velocity",
+        "dynamics",
+        "ddp_pin/dynamics.py",
+        "            vn = v + T * a\n            out[:nq] = self.integrate_q(q, T * vn)",
+        "            vn = v + T * a\n            out[:nq] = self.integrate_q(q, T * v)",
+        "semi-implicit Euler integrates q with the old velocity (= explicit Euler)",
+        "test_dynamics.py",
+    ),
+    _m(
+        "dyn-semi-implicit-jacobian",
+        "dynamics",
+        "ddp_pin/dynamics.py",
+        "Fx[:nv, nv:] = T * Fx[nv:, nv:]",
+        "Fx[:nv, nv:] = T * self._I",
+        "semi-implicit Jacobian: dq+/dv misses T^2 da/dv",
+        "test_dynamics.py",
+    ),
+    _m(
+        "dyn-rk4-weights",
+        "dynamics",
+        "ddp_pin/dynamics.py",
+        "ws = (1.0, 2.0, 2.0, 1.0)",
+        "ws = (1.0, 2.0, 2.0, 2.0)",
+        "RK4 step with a wrong weight on the last stage",
+        "test_dynamics.py",
+    ),
+    _m(
+        "dyn-rk4-nodes",
+        "dynamics",
+        "ddp_pin/dynamics.py",
+        "cs = (0.0, 0.5, 0.5, 1.0)",
+        "cs = (0.0, 0.5, 0.5, 0.5)",
+        "RK4 step evaluates its last stage at mid-period",
+        "test_dynamics.py",
+    ),
     # ----------------------------------------------------------------- problem
-    _m("problem-horizon-floor", "problem", "ddp_pin/problem.py",
-       "return int(round(self.duration / self.dt))", "return int(self.duration / self.dt)",
-       "the horizon rounded down (0.6 s at 25 ms gives N = 23; issue 16 item 2)",
-       "test_mutants.py"),
-    _m("problem-R-not-checked", "problem", "ddp_pin/problem.py",
-       "or np.linalg.eigvalsh(R).min() <= 0", "or np.linalg.eigvalsh(R).min() < -np.inf",
-       "R's positive definiteness is not checked (issue 16 item 2)", "test_mutants.py"),
+    _m(
+        "problem-horizon-floor",
+        "problem",
+        "ddp_pin/problem.py",
+        "return int(round(self.duration / self.dt))",
+        "return int(self.duration / self.dt)",
+        "the horizon rounded down (0.6 s at 25 ms gives N = 23; issue 16 item 2)",
+        "test_mutants.py",
+    ),
+    _m(
+        "problem-R-not-checked",
+        "problem",
+        "ddp_pin/problem.py",
+        "or np.linalg.eigvalsh(R).min() <= 0",
+        "or np.linalg.eigvalsh(R).min() < -np.inf",
+        "R's positive definiteness is not checked (issue 16 item 2)",
+        "test_mutants.py",
+    ),
     # ----------------------------------------------------------------- robot checks
-    _m("robot-planar-accepted", "robot checks", "ddp_pin/robot.py",
-       'if j.type in ("floating", "planar"):', 'if j.type in ("floating",):',
-       "a planar joint is loaded (issue 16 item 2)", "test_mutants.py"),
-    _m("robot-root-tag", "robot checks", "ddp_pin/robot.py",
-       'if root.tag != "robot":', 'if root.tag == "":',
-       "a file whose root is not <robot> is not refused", "test_errors_table.py",
-       "test_urdf_checks.py"),
-    _m("robot-negative-velocity-limit", "robot checks", "ddp_pin/robot.py",
-       '(key in ("effort", "velocity") and value < 0)', '(key in ("effort",) and value < 0)',
-       "a negative velocity limit is accepted", "test_urdf_checks.py"),
-    _m("robot-body-mass-zero", "robot checks", "ddp_pin/robot.py",
-       "if not (mass > 0 and np.isfinite(mass)):", "if not np.isfinite(mass):",
-       "with_body_mass accepts a zero or negative mass", "test_errors_table.py",
-       "test_robot.py"),
-    _m("robot-mimic-undefined", "robot checks", "ddp_pin/robot.py",
-       "if j.mimic.joint not in names:", "if False:",
-       "a joint that mimics an undefined joint is not refused", "test_urdf_checks.py"),
+    _m(
+        "robot-planar-accepted",
+        "robot checks",
+        "ddp_pin/robot.py",
+        'if j.type in ("floating", "planar"):',
+        'if j.type in ("floating",):',
+        "a planar joint is loaded (issue 16 item 2)",
+        "test_mutants.py",
+    ),
+    _m(
+        "robot-root-tag",
+        "robot checks",
+        "ddp_pin/robot.py",
+        'if root.tag != "robot":',
+        'if root.tag == "":',
+        "a file whose root is not <robot> is not refused",
+        "test_errors_table.py",
+        "test_urdf_checks.py",
+    ),
+    _m(
+        "robot-negative-velocity-limit",
+        "robot checks",
+        "ddp_pin/robot.py",
+        '(key in ("effort", "velocity") and value < 0)',
+        '(key in ("effort",) and value < 0)',
+        "a negative velocity limit is accepted",
+        "test_urdf_checks.py",
+    ),
+    _m(
+        "robot-body-mass-zero",
+        "robot checks",
+        "ddp_pin/robot.py",
+        "if not (mass > 0 and np.isfinite(mass)):",
+        "if not np.isfinite(mass):",
+        "with_body_mass accepts a zero or negative mass",
+        "test_errors_table.py",
+        "test_robot.py",
+    ),
+    _m(
+        "robot-mimic-undefined",
+        "robot checks",
+        "ddp_pin/robot.py",
+        "if j.mimic.joint not in names:",
+        "if False:",
+        "a joint that mimics an undefined joint is not refused",
+        "test_urdf_checks.py",
+    ),
     # ----------------------------------------------------------------- results
-    _m("result-multiplier-not-loaded", "results", "ddp_pin/result.py",
-       'terminal_multiplier=np.asarray(d["terminal_multiplier"], float),',
-       'terminal_multiplier=0.0 * np.asarray(d["terminal_multiplier"], float),',
-       "load drops the terminal multiplier (issue 16 item 2)", "test_mutants.py"),
-    _m("result-npz-float32", "results", "ddp_pin/result.py",
-       "arrays = {k: np.asarray(getattr(self, k), float) for k in _ARRAYS}",
-       "arrays = {k: np.asarray(getattr(self, k), np.float32) for k in _ARRAYS}",
-       ".npz results stored in single precision", "test_mutants.py"),
-    _m("result-load-any-suffix", "results", "ddp_pin/result.py",
-       'if path.suffix not in (".json", ".npz"):\n            raise DdpPinError(f"cannot load',
-       'if path.suffix in (".txt",):\n            raise DdpPinError(f"cannot load',
-       "load accepts a file with another suffix", "test_errors_table.py"),
+    _m(
+        "result-multiplier-not-loaded",
+        "results",
+        "ddp_pin/result.py",
+        'terminal_multiplier=np.asarray(d["terminal_multiplier"], float),',
+        'terminal_multiplier=0.0 * np.asarray(d["terminal_multiplier"], float),',
+        "load drops the terminal multiplier (issue 16 item 2)",
+        "test_mutants.py",
+    ),
+    _m(
+        "result-npz-float32",
+        "results",
+        "ddp_pin/result.py",
+        "arrays = {k: np.asarray(getattr(self, k), float) for k in _ARRAYS}",
+        "arrays = {k: np.asarray(getattr(self, k), np.float32) for k in _ARRAYS}",
+        ".npz results stored in single precision",
+        "test_mutants.py",
+    ),
+    _m(
+        "result-load-any-suffix",
+        "results",
+        "ddp_pin/result.py",
+        'if path.suffix not in (".json", ".npz"):\n            raise DdpPinError(f"cannot load',
+        'if path.suffix in (".txt",):\n            raise DdpPinError(f"cannot load',
+        "load accepts a file with another suffix",
+        "test_errors_table.py",
+    ),
     # ----------------------------------------------------------------- regulator
-    _m("reg-no-saturation", "regulator", "ddp_pin/regulator.py",
-       "return np.clip(u, self.u_min, self.u_max) if saturate else u", "return u",
-       "the regulator's torque is not saturated", "test_regulator.py"),
-    _m("reg-damping-sign", "regulator", "ddp_pin/regulator.py",
-       "u = ur - Kp @ dq - Kv @ (x[nq:] - xr[nq:])", "u = ur - Kp @ dq + Kv @ (x[nq:] - xr[nq:])",
-       "the derivative term pushes the velocity error up", "test_regulator.py"),
-    _m("reg-riccati-no-p-update", "regulator", "ddp_pin/regulator.py",
-       "P = A.T @ P @ A - Qux.T @ K[k]", "P = A.T @ P @ A",
-       "Riccati: the cost-to-go forgets what the later controls can do", "test_regulator.py"),
-    _m("reg-fit-off-by-one", "regulator", "ddp_pin/regulator.py",
-       "return self.fit.gains(self.t[k] / self.t_sim)",
-       "return self.fit.gains(self.t[k + 1] / self.t_sim)",
-       "use_fit reads the line one period late", "test_regulator.py"),
-    _m("reg-other-problem-accepted", "regulator", "ddp_pin/regulator.py",
-       "if problem is not None and not own.same_as(problem):", "if False:",
-       "a result solved for another problem (dt) is accepted (issue 16 item 2)",
-       "test_mutants.py", "test_regulator.py"),
-    _m("reg-hold-full-kv", "regulator", "ddp_pin/regulator.py",
-       "        Kv_hold = np.diag(np.diag(Kv_hold))\n", "",
-       "diagonal=True keeps the full hold damping matrix", "test_regulator.py"),
+    _m(
+        "reg-no-saturation",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "return np.clip(u, self.u_min, self.u_max) if saturate else u",
+        "return u",
+        "the regulator's torque is not saturated",
+        "test_regulator.py",
+    ),
+    _m(
+        "reg-damping-sign",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "u = ur - Kp @ dq - Kv @ (x[nq:] - xr[nq:])",
+        "u = ur - Kp @ dq + Kv @ (x[nq:] - xr[nq:])",
+        "the derivative term pushes the velocity error up",
+        "test_regulator.py",
+    ),
+    _m(
+        "reg-riccati-no-p-update",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "P = A.T @ P @ A - Qux.T @ K[k]",
+        "P = A.T @ P @ A",
+        "Riccati: the cost-to-go forgets what the later controls can do",
+        "test_regulator.py",
+    ),
+    _m(
+        "reg-fit-off-by-one",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "return self.fit.gains(self.t[k] / self.t_sim)",
+        "return self.fit.gains(self.t[k + 1] / self.t_sim)",
+        "use_fit reads the line one period late",
+        "test_regulator.py",
+    ),
+    _m(
+        "reg-other-problem-accepted",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "if problem is not None and not own.same_as(problem):",
+        "if False:",
+        "a result solved for another problem (dt) is accepted (issue 16 item 2)",
+        "test_mutants.py",
+        "test_regulator.py",
+    ),
+    _m(
+        "reg-hold-full-kv",
+        "regulator",
+        "ddp_pin/regulator.py",
+        "        Kv_hold = np.diag(np.diag(Kv_hold))\n",
+        "",
+        "diagonal=True keeps the full hold damping matrix",
+        "test_regulator.py",
+    ),
     # ----------------------------------------------------------------- simulation
-    _m("sim-rk4-stage", "simulation", "ddp_pin/simulate.py",
-       "k4 = self.rhs(q0, y + h * k3, u)", "k4 = self.rhs(q0, y + h * k2, u)",
-       "the plant's RK4 takes its last stage from the wrong slope", "test_simulate.py"),
-    _m("sim-no-clip", "simulation", "ddp_pin/simulate.py",
-       "u[k] = np.clip(u_req[k], regulator.u_min, regulator.u_max)", "u[k] = u_req[k]",
-       "the simulated actuators deliver any torque", "test_simulate.py"),
-    _m("sim-static-error-sign", "simulation", "ddp_pin/simulate.py",
-       "F = g - regulator.u_hold + Kp @ e", "F = g - regulator.u_hold - Kp @ e",
-       "predicted static error with the hold stiffness's sign flipped", "test_simulate.py"),
-    _m("sim-saturated-upper-only", "simulation", "ddp_pin/simulate.py",
-       "clipped = (self.u_requested > self.u_max) | (self.u_requested < self.u_min)",
-       "clipped = self.u_requested > self.u_max",
-       "saturated_fraction counts the upper bound only", "test_simulate.py"),
+    _m(
+        "sim-rk4-stage",
+        "simulation",
+        "ddp_pin/simulate.py",
+        "k4 = self.rhs(q0, y + h * k3, u)",
+        "k4 = self.rhs(q0, y + h * k2, u)",
+        "the plant's RK4 takes its last stage from the wrong slope",
+        "test_simulate.py",
+    ),
+    _m(
+        "sim-no-clip",
+        "simulation",
+        "ddp_pin/simulate.py",
+        "u[k] = np.clip(u_req[k], regulator.u_min, regulator.u_max)",
+        "u[k] = u_req[k]",
+        "the simulated actuators deliver any torque",
+        "test_simulate.py",
+    ),
+    _m(
+        "sim-static-error-sign",
+        "simulation",
+        "ddp_pin/simulate.py",
+        "F = g - regulator.u_hold + Kp @ e",
+        "F = g - regulator.u_hold - Kp @ e",
+        "predicted static error with the hold stiffness's sign flipped",
+        "test_simulate.py",
+    ),
+    _m(
+        "sim-saturated-upper-only",
+        "simulation",
+        "ddp_pin/simulate.py",
+        "clipped = (self.u_requested > self.u_max) | (self.u_requested < self.u_min)",
+        "clipped = self.u_requested > self.u_max",
+        "saturated_fraction counts the upper bound only",
+        "test_simulate.py",
+    ),
     # ----------------------------------------------------------------- plots
-    _m("plots-position-velocity-swap", "plots", "ddp_pin/plots.py",
-       'y = q[:, joint] if quantity == "position" else v[:, joint]',
-       'y = v[:, joint] if quantity == "position" else q[:, joint]',
-       "position and velocity swapped in a figure (issue 16 item 3)", "test_plots.py"),
-    _m("plots-torque-step-end", "plots", "ddp_pin/plots.py",
-       "return t[: n + 1], np.append(values, values[-1])",
-       "return t[: n + 1], np.append(values[1:], [values[-1], values[-1]])",
-       "torque steps drawn one period early", "test_plots.py"),
-    _m("plots-fit-in-seconds", "plots", "ddp_pin/plots.py",
-       "line = g.K0[j, offset + j] + (g.K1[j, offset + j] - g.K0[j, offset + j]) * tau",
-       "line = g.K0[j, offset + j] + (g.K1[j, offset + j] - g.K0[j, offset + j]) * t",
-       "the gain fit drawn against t instead of tau = t / t_sim", "test_plots.py"),
-    _m("plots-tool-position-swap", "plots", "ddp_pin/plots.py",
-       'e = run.error_norm if which == "position" else run.tool_error',
-       'e = run.tool_error if which == "position" else run.error_norm',
-       "joint-space and tool error swapped", "test_plots.py"),
+    _m(
+        "plots-position-velocity-swap",
+        "plots",
+        "ddp_pin/plots.py",
+        'y = q[:, joint] if quantity == "position" else v[:, joint]',
+        'y = v[:, joint] if quantity == "position" else q[:, joint]',
+        "position and velocity swapped in a figure (issue 16 item 3)",
+        "test_plots.py",
+    ),
+    _m(
+        "plots-torque-step-end",
+        "plots",
+        "ddp_pin/plots.py",
+        "return t[: n + 1], np.append(values, values[-1])",
+        "return t[: n + 1], np.append(values[1:], [values[-1], values[-1]])",
+        "torque steps drawn one period early",
+        "test_plots.py",
+    ),
+    _m(
+        "plots-fit-in-seconds",
+        "plots",
+        "ddp_pin/plots.py",
+        "line = g.K0[j, offset + j] + (g.K1[j, offset + j] - g.K0[j, offset + j]) * tau",
+        "line = g.K0[j, offset + j] + (g.K1[j, offset + j] - g.K0[j, offset + j]) * t",
+        "the gain fit drawn against t instead of tau = t / t_sim",
+        "test_plots.py",
+    ),
+    _m(
+        "plots-tool-position-swap",
+        "plots",
+        "ddp_pin/plots.py",
+        'e = run.error_norm if which == "position" else run.tool_error',
+        'e = run.tool_error if which == "position" else run.error_norm',
+        "joint-space and tool error swapped",
+        "test_plots.py",
+    ),
     # ----------------------------------------------------------------- view
-    _m("view-ghost-opaque", "view", "ddp_pin/view/tracks.py",
-       "color=color, opacity=GHOST_OPACITY))", "color=color, opacity=1.0))",
-       "perturbed robots drawn opaque over the nominal", "test_view.py"),
-    _m("view-framerate", "view", "ddp_pin/view/scene.py",
-       "meshcat.animation.Animation(default_framerate=1.0 / dt)",
-       "meshcat.animation.Animation(default_framerate=30)",
-       "the animation plays at 30 fps whatever the sampling period", "test_view.py"),
-    _m("view-last-frame-dropped", "view", "ddp_pin/view/scene.py",
-       "n_frames = max(n_frames, int(frames[-1]) + 1)", "n_frames = max(n_frames, int(frames[-1]))",
-       "the animation stops one frame before the goal", "test_view.py"),
+    _m(
+        "view-ghost-opaque",
+        "view",
+        "ddp_pin/view/tracks.py",
+        "color=color, opacity=GHOST_OPACITY))",
+        "color=color, opacity=1.0))",
+        "perturbed robots drawn opaque over the nominal",
+        "test_view.py",
+    ),
+    _m(
+        "view-framerate",
+        "view",
+        "ddp_pin/view/scene.py",
+        "meshcat.animation.Animation(default_framerate=1.0 / dt)",
+        "meshcat.animation.Animation(default_framerate=30)",
+        "the animation plays at 30 fps whatever the sampling period",
+        "test_view.py",
+    ),
+    _m(
+        "view-last-frame-dropped",
+        "view",
+        "ddp_pin/view/scene.py",
+        "n_frames = max(n_frames, int(frames[-1]) + 1)",
+        "n_frames = max(n_frames, int(frames[-1]))",
+        "the animation stops one frame before the goal",
+        "test_view.py",
+    ),
     # ----------------------------------------------------------------- reproduce / CLI
-    _m("cli-strict-ignored", "cli", "ddp_pin/cli.py",
-       "if args.strict and wrong:", "if False:",
-       "reproduce --strict exits 0 whatever holds (issue 16 item 3)", "test_reproduce.py"),
+    _m(
+        "cli-strict-ignored",
+        "cli",
+        "ddp_pin/cli.py",
+        "if args.strict and wrong:",
+        "if False:",
+        "reproduce --strict exits 0 whatever holds (issue 16 item 3)",
+        "test_reproduce.py",
+    ),
 )
 
 
@@ -282,16 +555,33 @@ def _env(root: Path, no_jit: bool) -> dict:
 def _pytest(root: Path, files, deselect, timeout: float, no_jit: bool, stop_first: bool):
     """Run pytest in ``root``; returns (returncode or None on timeout, failed ids, seconds)."""
     junit = root / ".mutation-junit.xml"
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-k", EXCLUDE,
-           f"--junitxml={junit}", *files]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "-k",
+        EXCLUDE,
+        f"--junitxml={junit}",
+        *files,
+    ]
     if stop_first:
         cmd.append("-x")
     for d in deselect:
         cmd += ["--deselect", d]
     start = time.perf_counter()
     try:
-        proc = subprocess.run(cmd, cwd=root, env=_env(root, no_jit), capture_output=True,
-                              text=True, timeout=timeout, start_new_session=True)
+        proc = subprocess.run(
+            cmd,
+            cwd=root,
+            env=_env(root, no_jit),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            start_new_session=True,
+        )
     except subprocess.TimeoutExpired:
         return None, [], time.perf_counter() - start
     failed = []
@@ -352,8 +642,12 @@ def check_mutants(mutants) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2, help="mutants run at once (default 2)")
-    ap.add_argument("--timeout", type=float, default=600.0,
-                    help="seconds per mutant before it counts as killed (default 600)")
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=600.0,
+        help="seconds per mutant before it counts as killed (default 600)",
+    )
     ap.add_argument("--only", nargs="+", metavar="ID", help="run these mutants only")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--no-jit", action="store_true", help="NUMBA_DISABLE_JIT=1 everywhere")
@@ -375,8 +669,9 @@ def main(argv=None) -> int:
         work = Path(tmp)
         base = _copy_tree(work / "base")
         print(f"baseline: the fast suite on an unmutated copy ({base}) ...", flush=True)
-        rc, failed, secs = _pytest(base, FAST_TESTS, [], 3 * args.timeout, args.no_jit,
-                                   stop_first=False)
+        rc, failed, secs = _pytest(
+            base, FAST_TESTS, [], 3 * args.timeout, args.no_jit, stop_first=False
+        )
         if rc is None:
             print(f"baseline timed out after {secs:.0f} s")
             return 2
@@ -384,22 +679,32 @@ def main(argv=None) -> int:
         if len(deselect) != len(failed):
             print("baseline could not run:", *failed, sep="\n  ")
             return 2
-        print(f"baseline: {secs:.0f} s, {len(deselect)} failing tests deselected"
-              + "".join(f"\n  {f}" for f in deselect), flush=True)
+        print(
+            f"baseline: {secs:.0f} s, {len(deselect)} failing tests deselected"
+            + "".join(f"\n  {f}" for f in deselect),
+            flush=True,
+        )
         results = {}
         with concurrent.futures.ThreadPoolExecutor(max(1, args.jobs)) as pool:
-            jobs = {pool.submit(run_mutant, m, base, work, deselect, args.timeout,
-                                args.no_jit): m for m in mutants}
+            jobs = {
+                pool.submit(run_mutant, m, base, work, deselect, args.timeout, args.no_jit): m
+                for m in mutants
+            }
             for i, job in enumerate(concurrent.futures.as_completed(jobs), 1):
                 m = jobs[job]
                 verdict, detail, secs = job.result()
                 results[m.id] = (verdict, detail)
-                print(f"[{i:2d}/{len(mutants)}] {m.id:34s} {verdict:8s} {secs:6.1f} s"
-                      + (f"  {detail}" if detail else ""), flush=True)
+                print(
+                    f"[{i:2d}/{len(mutants)}] {m.id:34s} {verdict:8s} {secs:6.1f} s"
+                    + (f"  {detail}" if detail else ""),
+                    flush=True,
+                )
     killed = sum(v == "killed" for v, _ in results.values())
     survivors = [m for m in mutants if results[m.id][0] == "survived"]
-    print(f"mutation: killed={killed}/{len(mutants)}"
-          + (f" ({100 * killed / len(mutants):.0f} %)" if mutants else ""))
+    print(
+        f"mutation: killed={killed}/{len(mutants)}"
+        + (f" ({100 * killed / len(mutants):.0f} %)" if mutants else "")
+    )
     for m in survivors:
         print(f"  survived: {m.id} ({m.path}): {m.why}")
     return 0

@@ -140,8 +140,7 @@ def per_knot_micro(problem, x: np.ndarray, u: np.ndarray) -> dict[str, float]:
     def best(fn, n=2000):
         return min(timeit.repeat(fn, number=n, repeat=5)) / n
 
-    out["pinocchio computeABADerivatives"] = best(
-        lambda: pin.computeABADerivatives(m, d, q, v, u))
+    out["pinocchio computeABADerivatives"] = best(lambda: pin.computeABADerivatives(m, d, q, v, u))
     path = getattr(dm, "derivatives_path", "pinocchio")
     if path == "compiled":
         from ddp_pin import _aba_derivatives as ad
@@ -150,26 +149,33 @@ def per_knot_micro(problem, x: np.ndarray, u: np.ndarray) -> dict[str, float]:
         dw = ad.make_derivatives_work(cm.njoints, nv, nq)
         a, dq_, dv_, mi = np.zeros(nv), np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros((nv, nv))
         out["compiled aba_derivatives (from Python)"] = best(
-            lambda: ad.aba_derivatives(*cm.dargs, q, v, u, a, dq_, dv_, mi, *dw))
+            lambda: ad.aba_derivatives(*cm.dargs, q, v, u, a, dq_, dv_, mi, *dw)
+        )
         xs1, us1 = np.tile(x, (N + 1, 1)), np.tile(u, (N, 1))
         Fx1, Fu1 = np.zeros((N, 2 * nv, 2 * nv)), np.zeros((N, 2 * nv, nv))
-        out[f"DiscreteModel.linearize per knot ({dm.integrator}, batch of N)"] = best(
-            lambda: dm.linearize(xs1, us1, Fx1, Fu1), n=20) / N
+        out[f"DiscreteModel.linearize per knot ({dm.integrator}, batch of N)"] = (
+            best(lambda: dm.linearize(xs1, us1, Fx1, Fu1), n=20) / N
+        )
     if hasattr(dm, "derivatives_raw"):
         raw = np.zeros((N, 3, nv, nv))
         out["DiscreteModel.derivatives_raw (all of it)"] = best(
-            lambda: dm.derivatives_raw(0, q, v, u, x, xn, raw))
+            lambda: dm.derivatives_raw(0, q, v, u, x, xn, raw)
+        )
     else:
         Fx, Fu = np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nv))
         out[f"DiscreteModel.derivatives ({path}, all of it)"] = best(
-            lambda: dm.derivatives(x, u, Fx, Fu, xnext=xn), n=500)
+            lambda: dm.derivatives(x, u, Fx, Fu, xnext=xn), n=500
+        )
     if _core is not None and hasattr(_core, "affine_control"):
         us = np.tile(u, (N, 1))
         kff, K = np.zeros((N, nv)), np.zeros((N, nv, 2 * nv))
         xs = np.tile(x, (N + 1, 1))
         res = np.empty((N, nv))
-        out["affine_control (compiled)"] = best(lambda: _core.affine_control(
-            0, us, kff, K, x, xs, 0.5, problem.u_min, problem.u_max, res))
+        out["affine_control (compiled)"] = best(
+            lambda: _core.affine_control(
+                0, us, kff, K, x, xs, 0.5, problem.u_min, problem.u_max, res
+            )
+        )
     out["pin.aba (for comparison: no derivatives)"] = best(lambda: pin.aba(m, d, q, v, u))
     return out
 
@@ -233,8 +239,10 @@ def breakdown(name: str, problem, penalty: float | None, repeats: int = 3) -> st
 
     def row(label, secs, calls=None):
         tail = "" if calls is None else f" {calls:>7d} {secs / max(calls, 1) * 1e6:9.2f}"
-        return (f"  {label:<46s} {secs / total * 100:5.1f}% {secs / iters * 1e3:8.3f} "
-                f"{secs / iters / N * 1e6:13.2f}{tail}")
+        return (
+            f"  {label:<46s} {secs / total * 100:5.1f}% {secs / iters * 1e3:8.3f} "
+            f"{secs / iters / N * 1e6:13.2f}{tail}"
+        )
 
     lines = [
         f"{name}, {kind}: N = {N}, nv = {problem.robot.nv}; {iters} iterations, {n_roll} "
@@ -245,22 +253,33 @@ def breakdown(name: str, problem, penalty: float | None, repeats: int = 3) -> st
         f"{'us/call':>9s}",
     ]
     accounted = 0.0
-    for key, label in (("rollout", "rollouts (all trials, derivatives excluded)"),
-                       ("derivatives", "derivatives (linearize, derivatives)"),
-                       ("backward", "backward passes"),
-                       ("box_qp", "box QPs (numpy)")):
+    for key, label in (
+        ("rollout", "rollouts (all trials, derivatives excluded)"),
+        ("derivatives", "derivatives (linearize, derivatives)"),
+        ("backward", "backward passes"),
+        ("box_qp", "box QPs (numpy)"),
+    ):
         if key in parts:
             lines.append(row(label, parts[key], counts[key]))
             accounted += parts[key]
     rest = total - accounted
     lines.append(row("rest: merit, cost, records, multiplier updates", rest))
     lines.append(row("total", total))
-    split = {k: (parts.get(k, 0.0) + (parts.get("box_qp", 0.0) if k == "backward" else 0.0))
-             / iters * 1e3 for k in ("rollout", "derivatives", "backward")}
-    lines.append("  split: " + " ".join(f"{k}={v:.3f}" for k, v in split.items())
-                 + f" rest={rest / iters * 1e3:.3f} total={total / iters * 1e3:.3f} ms/iter")
-    lines.append(f"  one rollout knot (derivatives excluded): {per_knot_roll * 1e6:.2f} us; "
-                 "per-knot pieces (timeit, same knot):")
+    split = {
+        k: (parts.get(k, 0.0) + (parts.get("box_qp", 0.0) if k == "backward" else 0.0))
+        / iters
+        * 1e3
+        for k in ("rollout", "derivatives", "backward")
+    }
+    lines.append(
+        "  split: "
+        + " ".join(f"{k}={v:.3f}" for k, v in split.items())
+        + f" rest={rest / iters * 1e3:.3f} total={total / iters * 1e3:.3f} ms/iter"
+    )
+    lines.append(
+        f"  one rollout knot (derivatives excluded): {per_knot_roll * 1e6:.2f} us; "
+        "per-knot pieces (timeit, same knot):"
+    )
     for label, secs in micro.items():
         lines.append(f"    {label:<48s} {secs * 1e6:7.2f} us")
     return "\n".join(lines)
@@ -280,18 +299,36 @@ def all_cases(integrator: str = "semi-implicit") -> dict:
 def main(argv: Sequence[str] | None = None) -> int:
     cases = all_cases()
     ap = argparse.ArgumentParser(description="time breakdown of ddp-pin's default solver")
-    ap.add_argument("--case", action="append", choices=sorted(cases),
-                    help="case to profile (repeatable); default cartesian small and ur5 N=100")
-    ap.add_argument("--integrator", choices=("semi-implicit", "rk4"), default="semi-implicit",
-                    help="integrator of the cases (default semi-implicit, Crocoddyl's Euler)")
-    ap.add_argument("--penalty", action="store_true",
-                    help=f"also the pure penalty problem (p = {PENALTY:g}) of the benchmark")
-    ap.add_argument("--cprofile", type=int, default=0, metavar="ROWS",
-                    help="also print cProfile's ROWS most expensive functions")
+    ap.add_argument(
+        "--case",
+        action="append",
+        choices=sorted(cases),
+        help="case to profile (repeatable); default cartesian small and ur5 N=100",
+    )
+    ap.add_argument(
+        "--integrator",
+        choices=("semi-implicit", "rk4"),
+        default="semi-implicit",
+        help="integrator of the cases (default semi-implicit, Crocoddyl's Euler)",
+    )
+    ap.add_argument(
+        "--penalty",
+        action="store_true",
+        help=f"also the pure penalty problem (p = {PENALTY:g}) of the benchmark",
+    )
+    ap.add_argument(
+        "--cprofile",
+        type=int,
+        default=0,
+        metavar="ROWS",
+        help="also print cProfile's ROWS most expensive functions",
+    )
     args = ap.parse_args(argv)
     cases = all_cases(args.integrator)
-    print(f"timing wrapper overhead: {wrapper_overhead() * 1e6:.2f} us per wrapped call "
-          "(only per-rollout and per-pass functions are wrapped)")
+    print(
+        f"timing wrapper overhead: {wrapper_overhead() * 1e6:.2f} us per wrapped call "
+        "(only per-rollout and per-pass functions are wrapped)"
+    )
     for name in args.case or ["cartesian small", "ur5 N=100"]:
         p = cases[name]
         for pen in [None] + ([PENALTY] if args.penalty else []):

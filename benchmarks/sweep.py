@@ -67,8 +67,9 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="ddp-pin-bench-sweep-"))
     _warm_up()
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=40)
+    cluster = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
+    )
     client = Client(cluster)
     client.run(_warm_up)
     t_start = time.perf_counter() - t0
@@ -76,8 +77,11 @@ def main():
     best = {}
     try:
         for i in range(args.repeat):
-            for tag, kw in (("serial", {"workers": 0}), ("dask2", {"scheduler": client}),
-                            ("warm", {"workers": 0, "warm_start": True})):
+            for tag, kw in (
+                ("serial", {"workers": 0}),
+                ("dask2", {"scheduler": client}),
+                ("warm", {"workers": 0, "warm_start": True}),
+            ):
                 t0 = time.perf_counter()
                 r = sweep(spec, tmp / f"{tag}-{i}.parquet", progress=False, **kw)
                 dt = time.perf_counter() - t0
@@ -89,26 +93,32 @@ def main():
     (t_serial, serial), (t2, par), (t_warm, warm) = best["serial"], best["dask2"], best["warm"]
     rows = serial.table.to_pylist()
     med = float(np.median([r["solve_time"] for r in rows]))
-    print(f"serial: {n} rows in {t_serial:.2f} s, median solve {med * 1e3:.1f} ms, "
-          f"{sum(r['iterations'] for r in rows)} iterations, {serial.counts}")
+    print(
+        f"serial: {n} rows in {t_serial:.2f} s, median solve {med * 1e3:.1f} ms, "
+        f"{sum(r['iterations'] for r in rows)} iterations, {serial.counts}"
+    )
     prow = {r["id"]: r for r in par.table.to_pylist()}
     same = all(prow[r["id"]]["cost"] == r["cost"] for r in rows)
     workers = sorted({r["worker"] for r in prow.values()})
     solve_sum = sum(r["solve_time"] for r in prow.values())
-    print(f"dask, 2 local workers: {n} rows in {t2:.2f} s (cluster start and warm-up "
-          f"{t_start:.2f} s, not counted), workers {workers}, solves {solve_sum:.2f} "
-          f"worker-s against {sum(r['solve_time'] for r in rows):.2f} s serial, costs "
-          f"equal to serial: {same}")
+    print(
+        f"dask, 2 local workers: {n} rows in {t2:.2f} s (cluster start and warm-up "
+        f"{t_start:.2f} s, not counted), workers {workers}, solves {solve_sum:.2f} "
+        f"worker-s against {sum(r['solve_time'] for r in rows):.2f} s serial, costs "
+        f"equal to serial: {same}"
+    )
     wrows = {r["id"]: r for r in warm.table.to_pylist()}
     it_cold = sum(r["iterations"] for r in rows)
     it_warm = sum(r["iterations"] for r in wrows.values())
     dcost = max(abs(wrows[r["id"]]["cost"] - r["cost"]) / r["cost"] for r in rows)
     lower = sum(wrows[r["id"]]["cost"] < r["cost"] * (1 - 1e-9) for r in rows)
-    print(f"warm start (serial): {sum(r['warm_start'] for r in wrows.values())} of {n} rows "
-          f"warm, {it_warm} iterations against {it_cold} cold ({it_warm / it_cold - 1:+.0%}), "
-          f"{t_warm:.2f} s against {t_serial:.2f} s ({t_warm / t_serial - 1:+.0%}), "
-          f"{warm.counts}; largest cost difference {dcost:.2e} relative ({lower} rows lower "
-          "warm: another local optimum)")
+    print(
+        f"warm start (serial): {sum(r['warm_start'] for r in wrows.values())} of {n} rows "
+        f"warm, {it_warm} iterations against {it_cold} cold ({it_warm / it_cold - 1:+.0%}), "
+        f"{t_warm:.2f} s against {t_serial:.2f} s ({t_warm / t_serial - 1:+.0%}), "
+        f"{warm.counts}; largest cost difference {dcost:.2e} relative ({lower} rows lower "
+        "warm: another local optimum)"
+    )
 
     speedup = t_serial / t2
     row_sum = sum(r["wall_time"] for r in prow.values())
@@ -116,13 +126,15 @@ def main():
     outside = (2 * t2 - solve_sum) / n  # stricter: also a row's own work outside solve
     own_serial = sum(r["wall_time"] - r["solve_time"] for r in rows) / n
     contention = solve_sum / sum(r["solve_time"] for r in rows)
-    print(f"overhead: {overhead * 1e3:.2f} ms of worker time per row outside rows, "
-          f"{overhead / med:.1%} of the median solve ({med * 1e3:.1f} ms); a row's own work "
-          f"outside its solve (problem build, initial guess, record) {own_serial * 1e3:.2f} ms "
-          f"serially, {(row_sum - solve_sum) / n * 1e3:.2f} ms on the workers; all outside "
-          f"solves {outside * 1e3:.2f} ms ({outside / med:.1%}); solves on the workers took "
-          f"{contention:.2f} x their serial time (load average {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores)")
+    print(
+        f"overhead: {overhead * 1e3:.2f} ms of worker time per row outside rows, "
+        f"{overhead / med:.1%} of the median solve ({med * 1e3:.1f} ms); a row's own work "
+        f"outside its solve (problem build, initial guess, record) {own_serial * 1e3:.2f} ms "
+        f"serially, {(row_sum - solve_sum) / n * 1e3:.2f} ms on the workers; all outside "
+        f"solves {outside * 1e3:.2f} ms ({outside / med:.1%}); solves on the workers took "
+        f"{contention:.2f} x their serial time (load average {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} cores)"
+    )
     print(f"sweep: speedup_2_workers={speedup:.2f} overhead_per_row={overhead / med:.1%}")
 
 

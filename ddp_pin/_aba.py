@@ -59,8 +59,11 @@ _PRINCIPAL = {
     "JointModelPY": (PRISMATIC, (0.0, 1.0, 0.0)),
     "JointModelPZ": (PRISMATIC, (0.0, 0.0, 1.0)),
 }
-_UNALIGNED = {"JointModelRevoluteUnaligned": REVOLUTE, "JointModelPrismaticUnaligned": PRISMATIC,
-              "JointModelRevoluteUnboundedUnaligned": CONTINUOUS}
+_UNALIGNED = {
+    "JointModelRevoluteUnaligned": REVOLUTE,
+    "JointModelPrismaticUnaligned": PRISMATIC,
+    "JointModelRevoluteUnboundedUnaligned": CONTINUOUS,
+}
 # continuous joints (nq = 2: cos, sin) about a principal axis
 _CONTINUOUS = {
     "JointModelRUBX": (1.0, 0.0, 0.0),
@@ -112,8 +115,18 @@ class CompiledModel:
     @property
     def args(self) -> ModelArgs:
         """The model arguments of `aba` and `rollout_euler`, in order."""
-        return (self.parents, self.jtype, self.axis, self.rot, self.trans, self.inertia6,
-                self.armature, self.gravity, self.idx_v, self.idx_q)
+        return (
+            self.parents,
+            self.jtype,
+            self.axis,
+            self.rot,
+            self.trans,
+            self.inertia6,
+            self.armature,
+            self.gravity,
+            self.idx_v,
+            self.idx_q,
+        )
 
     @property
     def dargs(self) -> DerivativeArgs:
@@ -131,15 +144,26 @@ class CompiledModel:
         """Joint accelerations, shape (nv,) (allocates; for tests and one-off calls)."""
         out = np.empty(self.nv)
         f = np.ascontiguousarray
-        aba(*self.args, f(q, dtype=float), f(v, dtype=float), f(tau, dtype=float), out,
-            *self.make_work())
+        aba(
+            *self.args,
+            f(q, dtype=float),
+            f(v, dtype=float),
+            f(tau, dtype=float),
+            out,
+            *self.make_work(),
+        )
         return out
 
 
 def make_work(njoints: int) -> tuple[np.ndarray, ...]:
     """Work arrays of `aba` for a model of njoints joints (universe included), in order."""
-    return (np.zeros((njoints, 6, 6)), np.zeros((njoints, 4, 3)), np.zeros((6, njoints, 6)),
-            np.zeros((2, njoints)), np.zeros((6, 3, 3)))
+    return (
+        np.zeros((njoints, 6, 6)),
+        np.zeros((njoints, 4, 3)),
+        np.zeros((6, njoints, 6)),
+        np.zeros((2, njoints)),
+        np.zeros((6, 3, 3)),
+    )
 
 
 def _spatial_inertia(m: np.ndarray, c: np.ndarray, Ic: np.ndarray) -> np.ndarray:
@@ -220,9 +244,20 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
     inertia6 = _spatial_inertia(mass, com, inertia_com)
     g = np.asarray(model.gravity.vector, dtype=float).copy()
     return CompiledModel(
-        parents=np.asarray(model.parents, dtype=np.int64), jtype=jtype, axis=axis, rot=rot,
-        trans=trans, mass=mass, com=com, inertia_com=inertia_com, inertia6=inertia6,
-        armature=armature, gravity=g, idx_v=idx_v, idx_q=idx_q, nv=int(model.nv),
+        parents=np.asarray(model.parents, dtype=np.int64),
+        jtype=jtype,
+        axis=axis,
+        rot=rot,
+        trans=trans,
+        mass=mass,
+        com=com,
+        inertia_com=inertia_com,
+        inertia6=inertia6,
+        armature=armature,
+        gravity=g,
+        idx_v=idx_v,
+        idx_q=idx_q,
+        nv=int(model.nv),
         nq=int(model.nq),
     )
 
@@ -258,8 +293,9 @@ def _force_act_add(pose, i, f, jf, out, jo):
     out[jo, 4] += p2 * g0 - p0 * g2
     out[jo, 5] += p0 * g1 - p1 * g0
     for a in range(3):
-        out[jo, 3 + a] += (pose[i, a, 0] * f[jf, 3] + pose[i, a, 1] * f[jf, 4]
-                           + pose[i, a, 2] * f[jf, 5])
+        out[jo, 3 + a] += (
+            pose[i, a, 0] * f[jf, 3] + pose[i, a, 1] * f[jf, 4] + pose[i, a, 2] * f[jf, 5]
+        )
 
 
 @_inline
@@ -276,13 +312,18 @@ def _inertia_act_add(pose, i, IA, par, tmp):
         c0 = 0 if blk == 0 else 3
         for a in range(3):
             for b in range(3):
-                tmp[5, a, b] = (IA[i, r0 + a, c0] * pose[i, b, 0]
-                                + IA[i, r0 + a, c0 + 1] * pose[i, b, 1]
-                                + IA[i, r0 + a, c0 + 2] * pose[i, b, 2])
+                tmp[5, a, b] = (
+                    IA[i, r0 + a, c0] * pose[i, b, 0]
+                    + IA[i, r0 + a, c0 + 1] * pose[i, b, 1]
+                    + IA[i, r0 + a, c0 + 2] * pose[i, b, 2]
+                )
         for a in range(3):
             for b in range(3):
-                tmp[blk, a, b] = (pose[i, a, 0] * tmp[5, 0, b] + pose[i, a, 1] * tmp[5, 1, b]
-                                  + pose[i, a, 2] * tmp[5, 2, b])
+                tmp[blk, a, b] = (
+                    pose[i, a, 0] * tmp[5, 0, b]
+                    + pose[i, a, 1] * tmp[5, 1, b]
+                    + pose[i, a, 2] * tmp[5, 2, b]
+                )
     p0, p1, p2 = pose[i, 3, 0], pose[i, 3, 1], pose[i, 3, 2]
     # tmp[3] = P A', tmp[4] = P B'
     for k in range(2):
@@ -304,7 +345,6 @@ def _inertia_act_add(pose, i, IA, par, tmp):
             IA[par, 3 + a, 3 + b] += tmp[2, a, b] + tmp[4, a, b] + tmp[4, b, a] - tmp[5, a, b]
 
 
-
 @_inline
 def _axis_rotation(c, s, ex, ey, ez, out):
     """Rodrigues: rotation by (cos c, sin s) about the unit axis (ex, ey, ez), into out."""
@@ -319,9 +359,29 @@ def _axis_rotation(c, s, ex, ey, ez, out):
     out[2, 1] = t * ey * ez + s * ex
     out[2, 2] = c + t * ez * ez
 
+
 @njit
-def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-        q, v, tau, out_a, IA, pose, wvec, wsc, tmp):
+def aba(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    q,
+    v,
+    tau,
+    out_a,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
     """Forward dynamics ``out_a = M(q)^-1 (tau - b(q, v))`` of a compiled model, no allocation.
 
     Model arguments as `CompiledModel.args`; q (nq,); v, tau, out_a: (nv,); work arrays from
@@ -353,8 +413,11 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, id
             _axis_rotation(c, s, ex, ey, ez, tmp[0])
             for a in range(3):
                 for b in range(3):
-                    pose[i, a, b] = (rot[i, a, 0] * tmp[0, 0, b] + rot[i, a, 1] * tmp[0, 1, b]
-                                     + rot[i, a, 2] * tmp[0, 2, b])
+                    pose[i, a, b] = (
+                        rot[i, a, 0] * tmp[0, 0, b]
+                        + rot[i, a, 1] * tmp[0, 1, b]
+                        + rot[i, a, 2] * tmp[0, 2, b]
+                    )
                 pose[i, 3, a] = trans[i, a]
                 wvec[SS, i, a] = 0.0
                 wvec[SS, i, 3 + a] = axis[i, a]
@@ -363,8 +426,9 @@ def aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, id
             for a in range(3):
                 for b in range(3):
                     pose[i, a, b] = rot[i, a, b]
-                pose[i, 3, a] = trans[i, a] + qi * (rot[i, a, 0] * ex + rot[i, a, 1] * ey
-                                                    + rot[i, a, 2] * ez)
+                pose[i, 3, a] = trans[i, a] + qi * (
+                    rot[i, a, 0] * ex + rot[i, a, 1] * ey + rot[i, a, 2] * ez
+                )
                 wvec[SS, i, a] = axis[i, a]
                 wvec[SS, i, 3 + a] = 0.0
         # v_i = X v_parent + S qd ; c_i = v_i x S qd ; pA = v_i x* (I v_i)
@@ -465,8 +529,30 @@ def _turn_q(jtype, idx_q, idx_v, q, dq, scale, out):
 
 
 @njit
-def _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-          scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp):
+def _step(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    scheme,
+    T,
+    x,
+    u,
+    xn,
+    a,
+    sv,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
     """Write into xn one step of ``scheme`` (0 Euler, 1 semi-implicit, 2 RK4) from (x, u).
 
     a (nv,) holds the last acceleration on return; sv (4, max(nq, nv)) scratch (RK4).
@@ -476,8 +562,27 @@ def _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, 
     q = x[:nq]
     v = x[nq:]
     if scheme != 2:
-        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-            q, v, u, a, IA, pose, wvec, wsc, tmp)
+        aba(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            q,
+            v,
+            u,
+            a,
+            IA,
+            pose,
+            wvec,
+            wsc,
+            tmp,
+        )
         for i in range(nv):
             xn[nq + i] = v[i] + T * a[i]
         _turn_q(jtype, idx_q, idx_v, q, xn[nq:] if scheme == 1 else v, T, xn)
@@ -502,8 +607,27 @@ def _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, 
             _turn_q(jtype, idx_q, idx_v, q, vi, c * T, qi)
             for i in range(nv):
                 vi[i] = v[i] + c * T * a[i]
-        aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-            qi, vi, u, a, IA, pose, wvec, wsc, tmp)
+        aba(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            qi,
+            vi,
+            u,
+            a,
+            IA,
+            pose,
+            wvec,
+            wsc,
+            tmp,
+        )
         for i in range(nv):
             vs[i] += w * vi[i]
             as_[i] += w * a[i]
@@ -514,20 +638,88 @@ def _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, 
 
 
 @njit
-def step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-         scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp):
+def step(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    scheme,
+    T,
+    x,
+    u,
+    xn,
+    a,
+    sv,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
     """Write into xn (nq+nv,) one step of ``scheme`` (0 Euler, 1 semi-implicit, 2 RK4).
 
     T [s]; a (nv,) receives the (last stage's) acceleration; sv (4, max(nq, nv)) scratch;
     the other work arrays from `make_work`. No allocation.
     """
-    _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-          scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp)
+    _step(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        scheme,
+        T,
+        x,
+        u,
+        xn,
+        a,
+        sv,
+        IA,
+        pose,
+        wvec,
+        wsc,
+        tmp,
+    )
 
 
 @njit
-def rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-            x0, ubar, kff, K, xbar, alpha, u_min, u_max, scheme, T, R, gaps, xs_out, us_out):
+def rollout(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    x0,
+    ubar,
+    kff,
+    K,
+    xbar,
+    alpha,
+    u_min,
+    u_max,
+    scheme,
+    T,
+    R,
+    gaps,
+    xs_out,
+    us_out,
+):
     """Forward rollout under the clipped affine law with the integrator ``scheme``.
 
     As `rollout_euler`, with scheme 0 (explicit Euler), 1 (semi-implicit Euler) or 2 (RK4,
@@ -577,8 +769,30 @@ def rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v
                 s += R[i, j] * u[j]
             cost += 0.5 * u[i] * s
         xn = xs_out[k + 1]
-        _step(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-              scheme, T, x, u, xn, a, sv, IA, pose, wvec, wsc, tmp)
+        _step(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            scheme,
+            T,
+            x,
+            u,
+            xn,
+            a,
+            sv,
+            IA,
+            pose,
+            wvec,
+            wsc,
+            tmp,
+        )
         if gaps.shape[0] > 0:
             # x+ (+) (-gap): sv[0] holds a copy of the configuration part
             for i in range(nq):
@@ -590,9 +804,31 @@ def rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v
 
 
 @njit
-def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-                  x0, ubar, kff, K, xbar, alpha, u_min, u_max, semi_implicit, T, R,
-                  xs_out, us_out):
+def rollout_euler(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    x0,
+    ubar,
+    kff,
+    K,
+    xbar,
+    alpha,
+    u_min,
+    u_max,
+    semi_implicit,
+    T,
+    R,
+    xs_out,
+    us_out,
+):
     """Forward rollout under the clipped affine law, (semi-implicit) Euler; returns the cost.
 
     For k = 0..N-1: ``u_k = clip(ubar[k] + alpha kff[k] + K[k] (x_k (-) xbar[k]), u_min,
@@ -603,7 +839,29 @@ def rollout_euler(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
     xs_out (N+1, nq+nv) with xs_out[0] = x0. Returns ``1/2 sum_k u_k' R u_k``. (`rollout`
     with scheme 0 or 1.)
     """
-    return rollout(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
-                   idx_q, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
-                   1 if semi_implicit else 0, T, R, np.zeros((0, 2 * ubar.shape[1])), xs_out,
-                   us_out)
+    return rollout(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        x0,
+        ubar,
+        kff,
+        K,
+        xbar,
+        alpha,
+        u_min,
+        u_max,
+        1 if semi_implicit else 0,
+        T,
+        R,
+        np.zeros((0, 2 * ubar.shape[1])),
+        xs_out,
+        us_out,
+    )

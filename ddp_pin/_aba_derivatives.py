@@ -99,11 +99,19 @@ def make_derivatives_work(njoints: int, nv: int, nq: int) -> tuple[np.ndarray, .
     states; then the five work arrays of `ddp_pin._aba.aba`.)
     """
     n = max(nq, nv)
-    return (np.zeros((njoints, 4, 3)), np.zeros((2, njoints, 6, 6)),
-            np.zeros((NVEC, njoints, 6)), np.zeros((9, nv, nv)), np.zeros((6, nv, 3 * nv)),
-            np.zeros((8, n)),
-            np.zeros((njoints, 6, 6)), np.zeros((njoints, 4, 3)), np.zeros((6, njoints, 6)),
-            np.zeros((2, njoints)), np.zeros((6, 3, 3)))
+    return (
+        np.zeros((njoints, 4, 3)),
+        np.zeros((2, njoints, 6, 6)),
+        np.zeros((NVEC, njoints, 6)),
+        np.zeros((9, nv, nv)),
+        np.zeros((6, nv, 3 * nv)),
+        np.zeros((8, n)),
+        np.zeros((njoints, 6, 6)),
+        np.zeros((njoints, 4, 3)),
+        np.zeros((6, njoints, 6)),
+        np.zeros((2, njoints)),
+        np.zeros((6, 3, 3)),
+    )
 
 
 @_inline
@@ -144,14 +152,50 @@ def _matvec_add(Mt, i, x, jx, out, jo, scale):
 
 @_inline
 def _dot6(x, i, y, j):
-    return (x[i, 0] * y[j, 0] + x[i, 1] * y[j, 1] + x[i, 2] * y[j, 2] + x[i, 3] * y[j, 3]
-            + x[i, 4] * y[j, 4] + x[i, 5] * y[j, 5])
+    return (
+        x[i, 0] * y[j, 0]
+        + x[i, 1] * y[j, 1]
+        + x[i, 2] * y[j, 2]
+        + x[i, 3] * y[j, 3]
+        + x[i, 4] * y[j, 4]
+        + x[i, 5] * y[j, 5]
+    )
 
 
 @njit
-def aba_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
-                    idx_q, mass, com, inertia_com, q, v, tau, out_a, da_dq, da_dv, minv,
-                    pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc, tmp):
+def aba_derivatives(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    q,
+    v,
+    tau,
+    out_a,
+    da_dq,
+    da_dv,
+    minv,
+    pose,
+    mats,
+    vecs,
+    nmat,
+    jac,
+    xv,
+    IA,
+    lpose,
+    wvec,
+    wsc,
+    tmp,
+):
     """Forward dynamics and its derivatives at (q, v, tau), no allocation.
 
     Writes out_a = aba(q, v, tau) (nv,), da_dq, da_dv (nv, nv) (tangent space) and
@@ -159,25 +203,95 @@ def aba_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravit
     `CompiledModel.dargs`; work arrays from `make_derivatives_work`. Returns False if M
     was not positive definite (then the outputs are not valid).
     """
-    aba(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-        q, v, tau, out_a, IA, lpose, wvec, wsc, tmp)
-    return _rnea_derivatives(parents, jtype, axis, rot, trans, armature, gravity, idx_v,
-                             idx_q, mass, com, inertia_com, q, v, out_a, da_dq, da_dv, minv,
-                             pose, mats, vecs, nmat, tmp)
+    aba(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        q,
+        v,
+        tau,
+        out_a,
+        IA,
+        lpose,
+        wvec,
+        wsc,
+        tmp,
+    )
+    return _rnea_derivatives(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        mass,
+        com,
+        inertia_com,
+        q,
+        v,
+        out_a,
+        da_dq,
+        da_dv,
+        minv,
+        pose,
+        mats,
+        vecs,
+        nmat,
+        tmp,
+    )
 
 
 @njit
-def _rnea_derivatives(parents, jtype, axis, rot, trans, armature, gravity, idx_v, idx_q,
-                      mass, com, inertia_com, q, v, a, da_dq, da_dv, minv, pose, mats, vecs,
-                      nmat, tmp):
+def _rnea_derivatives(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    q,
+    v,
+    a,
+    da_dq,
+    da_dv,
+    minv,
+    pose,
+    mats,
+    vecs,
+    nmat,
+    tmp,
+):
     """dtau/dq, dtau/dv and M at (q, v, a), then the ABA derivatives (see the module)."""
     nj = parents.shape[0]
     nv = v.shape[0]
     Yc = mats[0]
     dY = mats[1]
     S, V, A, H, F = vecs[_S], vecs[_V], vecs[_A], vecs[_H], vecs[_F]
-    DV, DA, RY, RB, Q, W, C = (vecs[_DV], vecs[_DA], vecs[_RY], vecs[_RB], vecs[_Q],
-                               vecs[_W], vecs[_C])
+    DV, DA, RY, RB, Q, W, C = (
+        vecs[_DV],
+        vecs[_DA],
+        vecs[_RY],
+        vecs[_RB],
+        vecs[_Q],
+        vecs[_W],
+        vecs[_C],
+    )
     # DV: world velocities v_k, DA: world accelerations a_k (index 0: the universe)
     for k in range(6):
         DV[0, k] = 0.0
@@ -201,24 +315,33 @@ def _rnea_derivatives(parents, jtype, axis, rot, trans, armature, gravity, idx_v
             _axis_rotation(c, s, ex, ey, ez, tmp[2])
             for a_ in range(3):
                 for b in range(3):
-                    tmp[0, a_, b] = (rot[i, a_, 0] * tmp[2, 0, b] + rot[i, a_, 1] * tmp[2, 1, b]
-                                     + rot[i, a_, 2] * tmp[2, 2, b])
+                    tmp[0, a_, b] = (
+                        rot[i, a_, 0] * tmp[2, 0, b]
+                        + rot[i, a_, 1] * tmp[2, 1, b]
+                        + rot[i, a_, 2] * tmp[2, 2, b]
+                    )
                 tmp[1, 0, a_] = trans[i, a_]
         else:
             qi = q[idx_q[i]]
             for a_ in range(3):
                 for b in range(3):
                     tmp[0, a_, b] = rot[i, a_, b]
-                tmp[1, 0, a_] = trans[i, a_] + qi * (rot[i, a_, 0] * ex + rot[i, a_, 1] * ey
-                                                     + rot[i, a_, 2] * ez)
+                tmp[1, 0, a_] = trans[i, a_] + qi * (
+                    rot[i, a_, 0] * ex + rot[i, a_, 1] * ey + rot[i, a_, 2] * ez
+                )
         # world placement oMi = oMpar liMi
         for a_ in range(3):
             for b in range(3):
-                pose[i, a_, b] = (pose[par, a_, 0] * tmp[0, 0, b] + pose[par, a_, 1] * tmp[0, 1, b]
-                                  + pose[par, a_, 2] * tmp[0, 2, b])
-            pose[i, 3, a_] = pose[par, 3, a_] + (pose[par, a_, 0] * tmp[1, 0, 0]
-                                                 + pose[par, a_, 1] * tmp[1, 0, 1]
-                                                 + pose[par, a_, 2] * tmp[1, 0, 2])
+                pose[i, a_, b] = (
+                    pose[par, a_, 0] * tmp[0, 0, b]
+                    + pose[par, a_, 1] * tmp[0, 1, b]
+                    + pose[par, a_, 2] * tmp[0, 2, b]
+                )
+            pose[i, 3, a_] = pose[par, 3, a_] + (
+                pose[par, a_, 0] * tmp[1, 0, 0]
+                + pose[par, a_, 1] * tmp[1, 0, 1]
+                + pose[par, a_, 2] * tmp[1, 0, 2]
+            )
         # world axis s_i
         o0 = pose[i, 0, 0] * ex + pose[i, 0, 1] * ey + pose[i, 0, 2] * ez
         o1 = pose[i, 1, 0] * ex + pose[i, 1, 1] * ey + pose[i, 1, 2] * ez
@@ -250,13 +373,18 @@ def _rnea_derivatives(parents, jtype, axis, rot, trans, armature, gravity, idx_v
         c2 = pose[i, 3, 2] + pose[i, 2, 0] * cl0 + pose[i, 2, 1] * cl1 + pose[i, 2, 2] * cl2
         for a_ in range(3):
             for b in range(3):
-                tmp[2, a_, b] = (inertia_com[i, a_, 0] * pose[i, b, 0]
-                                 + inertia_com[i, a_, 1] * pose[i, b, 1]
-                                 + inertia_com[i, a_, 2] * pose[i, b, 2])
+                tmp[2, a_, b] = (
+                    inertia_com[i, a_, 0] * pose[i, b, 0]
+                    + inertia_com[i, a_, 1] * pose[i, b, 1]
+                    + inertia_com[i, a_, 2] * pose[i, b, 2]
+                )
         for a_ in range(3):
             for b in range(3):
-                tmp[3, a_, b] = (pose[i, a_, 0] * tmp[2, 0, b] + pose[i, a_, 1] * tmp[2, 1, b]
-                                 + pose[i, a_, 2] * tmp[2, 2, b])
+                tmp[3, a_, b] = (
+                    pose[i, a_, 0] * tmp[2, 0, b]
+                    + pose[i, a_, 1] * tmp[2, 1, b]
+                    + pose[i, a_, 2] * tmp[2, 2, b]
+                )
         # [c]x and I - m [c]x [c]x = I + m (|c|^2 1 - c c')
         cc = c0 * c0 + c1 * c1 + c2 * c2
         mc0, mc1, mc2 = m * c0, m * c1, m * c2
@@ -416,9 +544,39 @@ def _euler_jacobians(semi, T, nv, da_dq, da_dv, minv, Fx, Fu):
 
 
 @njit
-def _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
-                      idx_q, mass, com, inertia_com, scheme, T, x, u, Fx, Fu, xnext,
-                      pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc, tmp):
+def _step_derivatives(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    scheme,
+    T,
+    x,
+    u,
+    Fx,
+    Fu,
+    xnext,
+    pose,
+    mats,
+    vecs,
+    nmat,
+    jac,
+    xv,
+    IA,
+    lpose,
+    wvec,
+    wsc,
+    tmp,
+):
     nv = u.shape[0]
     nq = x.shape[0] - nv
     q = x[:nq]
@@ -428,9 +586,39 @@ def _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, grav
     da_dv = nmat[5]
     minv = nmat[6]
     if scheme != 2:
-        ok = aba_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
-                             idx_v, idx_q, mass, com, inertia_com, q, v, u, a, da_dq, da_dv,
-                             minv, pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc, tmp)
+        ok = aba_derivatives(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            mass,
+            com,
+            inertia_com,
+            q,
+            v,
+            u,
+            a,
+            da_dq,
+            da_dv,
+            minv,
+            pose,
+            mats,
+            vecs,
+            nmat,
+            jac,
+            xv,
+            IA,
+            lpose,
+            wvec,
+            wsc,
+            tmp,
+        )
         _euler_jacobians(scheme == 1, T, nv, da_dq, da_dv, minv, Fx, Fu)
         for i in range(nv):
             xnext[nq + i] = v[i] + T * a[i]
@@ -470,10 +658,42 @@ def _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, grav
                     Jv[i, j] = c * T * Ja[i, j]
                 Jq[i, i] += 1.0
                 Jv[i, nv + i] += 1.0
-        ok = aba_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
-                             idx_v, idx_q, mass, com, inertia_com, qi, vi, u, a, da_dq, da_dv,
-                             minv, pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec,
-                             wsc, tmp) and ok
+        ok = (
+            aba_derivatives(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                inertia6,
+                armature,
+                gravity,
+                idx_v,
+                idx_q,
+                mass,
+                com,
+                inertia_com,
+                qi,
+                vi,
+                u,
+                a,
+                da_dq,
+                da_dv,
+                minv,
+                pose,
+                mats,
+                vecs,
+                nmat,
+                jac,
+                xv,
+                IA,
+                lpose,
+                wvec,
+                wsc,
+                tmp,
+            )
+            and ok
+        )
         if st == 0:
             for i in range(nv):
                 for j in range(3 * nv):
@@ -516,24 +736,113 @@ def _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, grav
 
 
 @njit
-def step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v,
-                     idx_q, mass, com, inertia_com, scheme, T, x, u, Fx, Fu, xnext,
-                     pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc, tmp):
+def step_derivatives(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    scheme,
+    T,
+    x,
+    u,
+    Fx,
+    Fu,
+    xnext,
+    pose,
+    mats,
+    vecs,
+    nmat,
+    jac,
+    xv,
+    IA,
+    lpose,
+    wvec,
+    wsc,
+    tmp,
+):
     """One step of the integrator ``scheme`` from (x, u): xnext (nq+nv,) and Fx, Fu.
 
     scheme: 0 explicit Euler, 1 semi-implicit Euler, 2 RK4; T [s]. Returns False if a mass
     matrix was not positive definite.
     """
-    return _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
-                             idx_v, idx_q, mass, com, inertia_com, scheme, T, x, u, Fx, Fu,
-                             xnext, pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc,
-                             tmp)
+    return _step_derivatives(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        mass,
+        com,
+        inertia_com,
+        scheme,
+        T,
+        x,
+        u,
+        Fx,
+        Fu,
+        xnext,
+        pose,
+        mats,
+        vecs,
+        nmat,
+        jac,
+        xv,
+        IA,
+        lpose,
+        wvec,
+        wsc,
+        tmp,
+    )
 
 
 @njit
-def linearize(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx_v, idx_q,
-              mass, com, inertia_com, scheme, T, xs, us, Fx, Fu, xnext,
-              pose, mats, vecs, nmat, jac, xv, IA, lpose, wvec, wsc, tmp):
+def linearize(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    scheme,
+    T,
+    xs,
+    us,
+    Fx,
+    Fu,
+    xnext,
+    pose,
+    mats,
+    vecs,
+    nmat,
+    jac,
+    xv,
+    IA,
+    lpose,
+    wvec,
+    wsc,
+    tmp,
+):
     """Fx[k], Fu[k] and xnext[k] = f(xs[k], us[k]) for k < N = us.shape[0], one call.
 
     xs (N+1 or N, nq+nv), us (N, nv), Fx (N, 2nv, 2nv), Fu (N, 2nv, nv), xnext (N, nq+nv).
@@ -541,8 +850,40 @@ def linearize(parents, jtype, axis, rot, trans, inertia6, armature, gravity, idx
     """
     ok = True
     for k in range(us.shape[0]):
-        ok = _step_derivatives(parents, jtype, axis, rot, trans, inertia6, armature, gravity,
-                               idx_v, idx_q, mass, com, inertia_com, scheme, T, xs[k], us[k],
-                               Fx[k], Fu[k], xnext[k], pose, mats, vecs, nmat, jac, xv, IA,
-                               lpose, wvec, wsc, tmp) and ok
+        ok = (
+            _step_derivatives(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                inertia6,
+                armature,
+                gravity,
+                idx_v,
+                idx_q,
+                mass,
+                com,
+                inertia_com,
+                scheme,
+                T,
+                xs[k],
+                us[k],
+                Fx[k],
+                Fu[k],
+                xnext[k],
+                pose,
+                mats,
+                vecs,
+                nmat,
+                jac,
+                xv,
+                IA,
+                lpose,
+                wvec,
+                wsc,
+                tmp,
+            )
+            and ok
+        )
     return ok

@@ -30,45 +30,104 @@ EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
 def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> None:
     """Options that define a transfer (shared by ``solve`` and ``play``)."""
-    p.add_argument("robot", help="bundled name (cartesian, ma23), example-robot-data name "
-                   "(ur5, panda, ...) or path to a URDF file")
-    p.add_argument("--joints", nargs="+", metavar="NAME",
-                   help="joints to control (the others are locked at neutral)")
-    p.add_argument("--q0", nargs="+", type=float, required=required, metavar="Q",
-                   help="start configuration [m or rad], one value per joint (one angle "
-                        "for a continuous joint)")
-    p.add_argument("--q-end", "--qf", dest="qf", nargs="+", type=float, required=required,
-                   metavar="Q",
-                   help="goal configuration [m or rad], one value per joint")
-    p.add_argument("--duration", type=float, required=required, metavar="S",
-                   help="transfer time [s], a whole number of periods")
-    p.add_argument("--dt", type=float, default=0.01, metavar="S",
-                   help="sampling period [s] (default 0.01)")
-    p.add_argument("--umin", nargs="+", type=float, metavar="U",
-                   help="lower torque bounds [N or N m]: one value for all joints or one "
-                        "per joint (default: -URDF effort limit); finite (-inf is refused: "
-                        "give a large value)")
-    p.add_argument("--umax", nargs="+", type=float, metavar="U",
-                   help="upper torque bounds (default: URDF effort limit)")
-    p.add_argument("--integrator", choices=INTEGRATORS, default="euler",
-                   help="discretisation (default euler, the paper's)")
-    p.add_argument("--method", choices=METHODS, default="default",
-                   help="default: exact terminal state and bounds; paper: Bestaoui 1991")
-    p.add_argument("--penalty", type=float, default=1e8,
-                   help="terminal penalty p of the paper method (default 1e8)")
-    p.add_argument("--terminal-tol", type=float, default=1e-8,
-                   help="max |x_N - x_end| of the default method (default 1e-8)")
+    p.add_argument(
+        "robot",
+        help="bundled name (cartesian, ma23), example-robot-data name "
+        "(ur5, panda, ...) or path to a URDF file",
+    )
+    p.add_argument(
+        "--joints",
+        nargs="+",
+        metavar="NAME",
+        help="joints to control (the others are locked at neutral)",
+    )
+    p.add_argument(
+        "--q0",
+        nargs="+",
+        type=float,
+        required=required,
+        metavar="Q",
+        help="start configuration [m or rad], one value per joint (one angle "
+        "for a continuous joint)",
+    )
+    p.add_argument(
+        "--q-end",
+        "--qf",
+        dest="qf",
+        nargs="+",
+        type=float,
+        required=required,
+        metavar="Q",
+        help="goal configuration [m or rad], one value per joint",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        required=required,
+        metavar="S",
+        help="transfer time [s], a whole number of periods",
+    )
+    p.add_argument(
+        "--dt", type=float, default=0.01, metavar="S", help="sampling period [s] (default 0.01)"
+    )
+    p.add_argument(
+        "--umin",
+        nargs="+",
+        type=float,
+        metavar="U",
+        help="lower torque bounds [N or N m]: one value for all joints or one "
+        "per joint (default: -URDF effort limit); finite (-inf is refused: "
+        "give a large value)",
+    )
+    p.add_argument(
+        "--umax",
+        nargs="+",
+        type=float,
+        metavar="U",
+        help="upper torque bounds (default: URDF effort limit)",
+    )
+    p.add_argument(
+        "--integrator",
+        choices=INTEGRATORS,
+        default="euler",
+        help="discretisation (default euler, the paper's)",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="default",
+        help="default: exact terminal state and bounds; paper: Bestaoui 1991",
+    )
+    p.add_argument(
+        "--penalty",
+        type=float,
+        default=1e8,
+        help="terminal penalty p of the paper method (default 1e8)",
+    )
+    p.add_argument(
+        "--terminal-tol",
+        type=float,
+        default=1e-8,
+        help="max |x_N - x_end| of the default method (default 1e-8)",
+    )
     p.add_argument("--max-iter", type=int, default=500, help="iterations at most (default 500)")
     _add_limit_options(p)
 
 
 def _add_limit_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--ignore-position-limits", action="store_true",
-                   help="let the path leave the URDF joint limits (the paper's problem as "
-                        "stated; default: held at every knot)")
-    p.add_argument("--velocity-limits", nargs="+", metavar="V",
-                   help="bound |q'| at every knot: 'urdf' (the URDF's limits) or one value "
-                        "per joint [m/s or rad/s] (default: none, as in the paper)")
+    p.add_argument(
+        "--ignore-position-limits",
+        action="store_true",
+        help="let the path leave the URDF joint limits (the paper's problem as "
+        "stated; default: held at every knot)",
+    )
+    p.add_argument(
+        "--velocity-limits",
+        nargs="+",
+        metavar="V",
+        help="bound |q'| at every knot: 'urdf' (the URDF's limits) or one value "
+        "per joint [m/s or rad/s] (default: none, as in the paper)",
+    )
 
 
 def _velocity_limits(values: list[str] | None):
@@ -98,8 +157,12 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("robots", help="list the robots known by name")
 
     p = sub.add_parser("info", help="load robots and print their models")
-    p.add_argument("robots", nargs="*", default=["cartesian", "ma23"],
-                   help="robots to describe (default: the bundled ones)")
+    p.add_argument(
+        "robots",
+        nargs="*",
+        default=["cartesian", "ma23"],
+        help="robots to describe (default: the bundled ones)",
+    )
     p.add_argument("--joints", nargs="+", metavar="NAME", help="joints to control")
 
     p = sub.add_parser("solve", help="solve a minimum-energy transfer")
@@ -109,8 +172,12 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("min-duration", help="the shortest feasible duration of a transfer")
     _add_transfer_options(p, required=False)
-    p.add_argument("--max-duration", type=float, metavar="S",
-                   help="give up above this (default: 100 x a lower estimate, >= 10 s)")
+    p.add_argument(
+        "--max-duration",
+        type=float,
+        metavar="S",
+        help="give up above this (default: 100 x a lower estimate, >= 10 s)",
+    )
     p.add_argument("--out", type=Path, metavar="FILE", help="write the search (.json)")
 
     _add_sweep_parser(sub)
@@ -118,25 +185,51 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tradeoff", help="energy against duration for one transfer")
     _add_transfer_options(p, required=False)
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--durations", nargs="+", type=float, metavar="S",
-                       help="the durations [s], whole numbers of --dt")
-    group.add_argument("--from-min", type=int, metavar="K",
-                       help="K durations from the minimum duration to 4 times it")
-    p.add_argument("--warm-start", action="store_true",
-                   help="start each solve from the previous duration's torques (default: "
-                        "the solver's own start, which measured cheaper)")
-    p.add_argument("--out", type=Path, default=Path("tradeoff"), metavar="DIR",
-                   help="folder for tradeoff.csv, .json, .png (default ./tradeoff)")
+    group.add_argument(
+        "--durations",
+        nargs="+",
+        type=float,
+        metavar="S",
+        help="the durations [s], whole numbers of --dt",
+    )
+    group.add_argument(
+        "--from-min",
+        type=int,
+        metavar="K",
+        help="K durations from the minimum duration to 4 times it",
+    )
+    p.add_argument(
+        "--warm-start",
+        action="store_true",
+        help="start each solve from the previous duration's torques (default: "
+        "the solver's own start, which measured cheaper)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("tradeoff"),
+        metavar="DIR",
+        help="folder for tradeoff.csv, .json, .png (default ./tradeoff)",
+    )
 
     p = sub.add_parser("reproduce", help="run every experiment of the paper")
-    p.add_argument("--out", type=Path, default=Path("reproduction"), metavar="DIR",
-                   help="output folder (default ./reproduction)")
-    p.add_argument("--quick", action="store_true",
-                   help="a reduced, fast set of experiments (for tests)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("reproduction"),
+        metavar="DIR",
+        help="output folder (default ./reproduction)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="a reduced, fast set of experiments (for tests)"
+    )
     p.add_argument("--no-html", action="store_true", help="skip the meshcat playback pages")
-    p.add_argument("--strict", action="store_true",
-                   help="exit 1 when a check's verdict is not the documented one (a check "
-                        "that does not hold, other than the paper's claims it refutes)")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when a check's verdict is not the documented one (a check "
+        "that does not hold, other than the paper's claims it refutes)",
+    )
 
     p = sub.add_parser("play", help="meshcat playback of a transfer and its perturbed loads")
     p.add_argument("robot", help="robot name or URDF, or a RESULT.json written by solve")
@@ -150,17 +243,33 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=INTEGRATORS, default="euler")
     p.add_argument("--method", choices=METHODS, default="default")
     _add_limit_options(p)
-    p.add_argument("--with-min-duration", action="store_true",
-                   help="also show the same transfer at its minimum duration (translucent "
-                        "orange), beside the one asked for")
-    p.add_argument("--loads", nargs="+", type=float, metavar="KG",
-                   help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
-                        "the last body with its load (default 2 6, nominal 4); elsewhere a "
-                        "payload added at the tool (default 1 2 kg)")
-    p.add_argument("--html", type=Path, metavar="FILE",
-                   help="write a self-contained page and exit (default: serve until Ctrl-C)")
-    p.add_argument("--port", type=int, default=None,
-                   help="port of the live server, 1..65535 (default: the first free from 7000)")
+    p.add_argument(
+        "--with-min-duration",
+        action="store_true",
+        help="also show the same transfer at its minimum duration (translucent "
+        "orange), beside the one asked for",
+    )
+    p.add_argument(
+        "--loads",
+        nargs="+",
+        type=float,
+        metavar="KG",
+        help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
+        "the last body with its load (default 2 6, nominal 4); elsewhere a "
+        "payload added at the tool (default 1 2 kg)",
+    )
+    p.add_argument(
+        "--html",
+        type=Path,
+        metavar="FILE",
+        help="write a self-contained page and exit (default: serve until Ctrl-C)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help="port of the live server, 1..65535 (default: the first free from 7000)",
+    )
     _numbers_are_values(parser)
     return parser
 
@@ -196,8 +305,14 @@ def build_problem(args: argparse.Namespace):
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer of {args.robot!r}")
     return make_problem(
-        robot, args.q0, args.qf, args.duration, dt=args.dt,
-        u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
+        robot,
+        args.q0,
+        args.qf,
+        args.duration,
+        dt=args.dt,
+        u_min=_bounds(args.umin),
+        u_max=_bounds(args.umax),
+        integrator=args.integrator,
         position_limits=not getattr(args, "ignore_position_limits", False),
         velocity_limits=_velocity_limits(getattr(args, "velocity_limits", None)),
     )
@@ -228,7 +343,9 @@ def _cmd_solve(args) -> int:
         check_writable(args.out, (".json", ".npz"))  # before a solve that may take minutes
     problem = build_problem(args)
     options = SolverOptions(
-        method=args.method, penalty=args.penalty, terminal_tol=args.terminal_tol,
+        method=args.method,
+        penalty=args.penalty,
+        terminal_tol=args.terminal_tol,
         max_iter=args.max_iter,
     )
     print(
@@ -280,12 +397,14 @@ def _robot_and_options(args):
     from .robot import load_robot
     from .solver import SolverOptions
 
-    missing = [opt for opt, dest in (("--q0", "q0"), ("--q-end", "qf"))
-               if getattr(args, dest) is None]
+    missing = [
+        opt for opt, dest in (("--q0", "q0"), ("--q-end", "qf")) if getattr(args, dest) is None
+    ]
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
-    options = SolverOptions(method=args.method, terminal_tol=args.terminal_tol,
-                            max_iter=args.max_iter)
+    options = SolverOptions(
+        method=args.method, terminal_tol=args.terminal_tol, max_iter=args.max_iter
+    )
     return load_robot(args.robot, joints=args.joints), options
 
 
@@ -301,16 +420,26 @@ def _cmd_min_duration(args) -> int:
         check_writable(args.out, (".json",))
 
     def show(s) -> None:
-        print(f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
-              f"{s.terminal_error:.3g}, {s.iterations} iterations, {s.solve_time:.2f} s"
-              f"{' (warm start)' if s.warm else ''}", flush=True)
+        print(
+            f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
+            f"{s.terminal_error:.3g}, {s.iterations} iterations, {s.solve_time:.2f} s"
+            f"{' (warm start)' if s.warm else ''}",
+            flush=True,
+        )
 
-    print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, "
-          f"{args.integrator}")
+    print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, {args.integrator}")
     out = min_duration(
-        robot, args.q0, args.qf, args.dt, max_duration=args.max_duration, options=options,
-        progress=show, u_min=_bounds(args.umin), u_max=_bounds(args.umax),
-        integrator=args.integrator, position_limits=not args.ignore_position_limits,
+        robot,
+        args.q0,
+        args.qf,
+        args.dt,
+        max_duration=args.max_duration,
+        options=options,
+        progress=show,
+        u_min=_bounds(args.umin),
+        u_max=_bounds(args.umax),
+        integrator=args.integrator,
+        position_limits=not args.ignore_position_limits,
         velocity_limits=_velocity_limits(args.velocity_limits),
     )
     if args.out is not None:
@@ -340,14 +469,26 @@ def _cmd_tradeoff(args) -> int:
         raise DdpPinError(f"--out {args.out}: is a file, not a folder")
 
     def show(r) -> None:
-        print(f"  {r.duration:8.4g} s: {r.status:<16s} L = {r.cost:.8g}, peak |u| = "
-              f"{r.peak_torque:.4g}, {100 * r.saturated_fraction:.0f} % at a bound, "
-              f"{r.iterations} iterations{' (warm)' if r.warm else ''}", flush=True)
+        print(
+            f"  {r.duration:8.4g} s: {r.status:<16s} L = {r.cost:.8g}, peak |u| = "
+            f"{r.peak_torque:.4g}, {100 * r.saturated_fraction:.0f} % at a bound, "
+            f"{r.iterations} iterations{' (warm)' if r.warm else ''}",
+            flush=True,
+        )
 
     out = tradeoff(
-        robot, args.q0, args.qf, args.durations, from_min=args.from_min, dt=args.dt,
-        options=options, warm_start=args.warm_start, progress=show,
-        u_min=_bounds(args.umin), u_max=_bounds(args.umax), integrator=args.integrator,
+        robot,
+        args.q0,
+        args.qf,
+        args.durations,
+        from_min=args.from_min,
+        dt=args.dt,
+        options=options,
+        warm_start=args.warm_start,
+        progress=show,
+        u_min=_bounds(args.umin),
+        u_max=_bounds(args.umax),
+        integrator=args.integrator,
         position_limits=not args.ignore_position_limits,
         velocity_limits=_velocity_limits(args.velocity_limits),
     )
@@ -374,8 +515,11 @@ def _cmd_reproduce(args) -> int:
         verdict = "holds, but is documented not to" if c["holds"] else "does not hold"
         print(f"  unexpected: {verdict}: {c['claim']}")
     if args.strict and wrong:
-        print(f"ddp-pin: --strict: {len(wrong)} checks not as documented (see "
-              "ddp_pin.reproduce.FINDINGS)", file=sys.stderr)
+        print(
+            f"ddp-pin: --strict: {len(wrong)} checks not as documented (see "
+            "ddp_pin.reproduce.FINDINGS)",
+            file=sys.stderr,
+        )
         return EXIT_NOT_CONVERGED
     return EXIT_OK
 
@@ -408,8 +552,9 @@ def _cmd_play(args) -> int:
     if args.html is not None:
         check_writable(args.html, (".html", ".htm"))
     if Path(args.robot).suffix in (".json", ".npz"):
-        given = [f"--{n.replace('_', '-')}" for n in _TRANSFER_OPTIONS
-                 if getattr(args, n) is not None]
+        given = [
+            f"--{n.replace('_', '-')}" for n in _TRANSFER_OPTIONS if getattr(args, n) is not None
+        ]
         given += ["--ignore-position-limits"] * args.ignore_position_limits
         if given:
             raise DdpPinError(
@@ -435,14 +580,27 @@ def _min_duration_track(result):
 
     p = result.problem
     found = min_duration(
-        p.robot, p.q0, p.q_end, p.dt, u_min=p.u_min, u_max=p.u_max, integrator=p.integrator,
-        position_limits=p.position_limits, velocity_limits=p.velocity_limits,
+        p.robot,
+        p.q0,
+        p.q_end,
+        p.dt,
+        u_min=p.u_min,
+        u_max=p.u_max,
+        integrator=p.integrator,
+        position_limits=p.position_limits,
+        velocity_limits=p.velocity_limits,
     )
     print(found.message)
     if found.result is None:
         raise DdpPinError(f"no minimum-duration transfer to show: {found.message}")
-    return Track(f"t_min {found.t_min:g} s", p.robot, found.result.t, found.result.q,
-                 color=(0.95, 0.55, 0.1), opacity=GHOST_OPACITY)
+    return Track(
+        f"t_min {found.t_min:g} s",
+        p.robot,
+        found.result.t,
+        found.result.q,
+        color=(0.95, 0.55, 0.1),
+        opacity=GHOST_OPACITY,
+    )
 
 
 COMMANDS = {

@@ -79,7 +79,9 @@ class MinDurationResult:
             "elapsed": self.elapsed,
             "solves": [dataclasses.asdict(s) for s in self.solves],
             "result": None if self.result is None else self.result.to_dict(),
-            "below": None if self.below is None else {
+            "below": None
+            if self.below is None
+            else {
                 "status": self.below.status.value,
                 "terminal_error": self.below.terminal_error,
                 "message": self.below.message,
@@ -87,8 +89,9 @@ class MinDurationResult:
         }
 
 
-def lower_estimate(robot: Robot, q0: np.ndarray, q_end: np.ndarray, u_min: np.ndarray,
-                   u_max: np.ndarray) -> float:
+def lower_estimate(
+    robot: Robot, q0: np.ndarray, q_end: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
+) -> float:
     """A guess of t_min [s]: each joint alone, as a double integrator at q0, bang-bang.
 
     With the inertia ``D_ii(q0)`` and gravity ``g_i(q0)`` frozen, joint i accelerates at
@@ -166,8 +169,7 @@ def min_duration(
     def run(N: int) -> SolveResult:
         if N in results:
             return results[N]
-        problem: TransferProblem = make_problem(robot, q0, q_end, N * dt, dt=dt,
-                                                **problem_kwargs)
+        problem: TransferProblem = make_problem(robot, q0, q_end, N * dt, dt=dt, **problem_kwargs)
         feasible = [n for n, r in results.items() if r.status is Status.CONVERGED]
         guess_u = None
         if warm_start and feasible:
@@ -176,8 +178,15 @@ def min_duration(
             guess_u = np.clip(guess_u, problem.u_min, problem.u_max)
         res = solve(problem, options, initial_guess=guess_u)
         results[N] = res
-        rec = DurationSolve(N, N * dt, res.status.value, res.terminal_error,
-                            len(res.iterations), res.solve_time, guess_u is not None)
+        rec = DurationSolve(
+            N,
+            N * dt,
+            res.status.value,
+            res.terminal_error,
+            len(res.iterations),
+            res.solve_time,
+            guess_u is not None,
+        )
         solves.append(rec)
         if progress is not None:
             progress(rec)
@@ -218,7 +227,14 @@ def min_duration(
     if hi is None:
         best = min(results.values(), key=lambda r: r.terminal_error)
         return MinDurationResult(
-            math.nan, 0, dt, False, None, None, solves, elapsed,
+            math.nan,
+            0,
+            dt,
+            False,
+            None,
+            None,
+            solves,
+            elapsed,
             f"no feasible duration up to {N_max * dt:g} s ({len(solves)} solves); the "
             f"closest came within {best.terminal_error:.3g} of the goal",
         )
@@ -235,15 +251,18 @@ def min_duration(
         certified, why = True, "one period suffices"
     elif below is not None and below.status is Status.INFEASIBLE:
         certified = True
-        why = (f"{(hi - 1) * dt:g} s is infeasible: its least-squares phase ends at "
-               f"max|x_N - x_end| = {below.terminal_error:.3g}")
+        why = (
+            f"{(hi - 1) * dt:g} s is infeasible: its least-squares phase ends at "
+            f"max|x_N - x_end| = {below.terminal_error:.3g}"
+        )
     else:
         status = below.status.value if below is not None else "not solved"
         certified = False
         why = f"{(hi - 1) * dt:g} s ended {status}, not a proof of infeasibility"
     elapsed = time.perf_counter() - t0
     certificate = "certified" if certified else "NOT certified"
-    message = (f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; {certificate}: {why}); "
-               f"{len(solves)} solves in {elapsed:.2f} s")
-    return MinDurationResult(hi * dt, hi, dt, certified, result, below, solves, elapsed,
-                             message)
+    message = (
+        f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; {certificate}: {why}); "
+        f"{len(solves)} solves in {elapsed:.2f} s"
+    )
+    return MinDurationResult(hi * dt, hi, dt, certified, result, below, solves, elapsed, message)

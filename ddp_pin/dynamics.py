@@ -60,8 +60,9 @@ class DiscreteModel:
         scheme: the integrator's code in the kernels (0 euler, 1 semi-implicit, 2 rk4).
     """
 
-    def __init__(self, model: pin.Model, dt: float, integrator: Integrator = "euler",
-                 compiled: bool = True):
+    def __init__(
+        self, model: pin.Model, dt: float, integrator: Integrator = "euler", compiled: bool = True
+    ):
         if integrator not in INTEGRATORS:
             valid = ", ".join(INTEGRATORS)
             raise ProblemError(f"unknown integrator {integrator!r}; valid: {valid}")
@@ -171,7 +172,11 @@ class DiscreteModel:
         return out
 
     def derivatives(
-        self, x: np.ndarray, u: np.ndarray, Fx: np.ndarray, Fu: np.ndarray,
+        self,
+        x: np.ndarray,
+        u: np.ndarray,
+        Fx: np.ndarray,
+        Fu: np.ndarray,
         xnext: np.ndarray | None = None,
     ) -> None:
         """Jacobians of `step` at (x, u), written into Fx (2nv, 2nv) and Fu (2nv, nv).
@@ -181,8 +186,9 @@ class DiscreteModel:
         T = self.dt
         if self.compiled_model is not None:
             out = self._xnext if xnext is None else xnext
-            if _ad.step_derivatives(*self._dargs, self.scheme, T, _f64(x), _f64(u), Fx, Fu,
-                                    out, *self._dw):
+            if _ad.step_derivatives(
+                *self._dargs, self.scheme, T, _f64(x), _f64(u), Fx, Fu, out, *self._dw
+            ):
                 return
             # a mass matrix not positive definite: leave it to Pinocchio
         self._derivatives_pinocchio(x, u, Fx, Fu, xnext)
@@ -234,8 +240,14 @@ class DiscreteModel:
                 xnext[:nq] = self.integrate_q(q, T * vn)
                 xnext[nq:] = vn
 
-    def linearize(self, xs: np.ndarray, us: np.ndarray, Fx: np.ndarray, Fu: np.ndarray,
-                  xnext: np.ndarray | None = None) -> None:
+    def linearize(
+        self,
+        xs: np.ndarray,
+        us: np.ndarray,
+        Fx: np.ndarray,
+        Fu: np.ndarray,
+        xnext: np.ndarray | None = None,
+    ) -> None:
         """Jacobians of `step` at every knot: Fx[k], Fu[k] at (xs[k], us[k]), k < N.
 
         xs (N+1 or N, nq+nv), us (N, nv); Fx (N, 2nv, 2nv) and Fu (N, 2nv, nv) are written,
@@ -251,13 +263,15 @@ class DiscreteModel:
                 if self._xn_batch.shape[0] != N:
                     self._xn_batch = np.zeros((N, self.nx))
                 xnext = self._xn_batch
-            if _ad.linearize(*self._dargs, self.scheme, self.dt, _f64(xs), _f64(us), Fx, Fu,
-                             xnext, *self._dw):
+            if _ad.linearize(
+                *self._dargs, self.scheme, self.dt, _f64(xs), _f64(us), Fx, Fu, xnext, *self._dw
+            ):
                 return
         if not self.fast or xnext is not None:
             for k in range(N):
-                self._derivatives_pinocchio(xs[k], us[k], Fx[k], Fu[k],
-                                            None if xnext is None else xnext[k])
+                self._derivatives_pinocchio(
+                    xs[k], us[k], Fx[k], Fu[k], None if xnext is None else xnext[k]
+                )
             return
         if self._raw is None or self._raw.shape[0] != N:
             self._raw = np.zeros((N, 3, self.nv, self.nv))
@@ -267,8 +281,18 @@ class DiscreteModel:
         for k, (x, u) in enumerate(zip(xs, us)):
             pin.computeABADerivatives(m, d, x[:nq], x[nq:], u)
             # the kernel's next state (scratch) is a vector space's; only raw[k] is kept
-            store(k, semi, T, x, d.ddq, d.ddq_dq, d.ddq_dv, d.Minv if full else _sym(d.Minv),
-                  raw, scratch)
+            store(
+                k,
+                semi,
+                T,
+                x,
+                d.ddq,
+                d.ddq_dq,
+                d.ddq_dv,
+                d.Minv if full else _sym(d.Minv),
+                raw,
+                scratch,
+            )
         _core.assemble_euler_jacobians(semi, T, raw, Fx, Fu)
 
     # ----------------------------------------------------------------- internals

@@ -162,8 +162,14 @@ def _clip_time(t: np.ndarray, y: np.ndarray, t_max: float | None):
     return t[keep], y[keep]
 
 
-def _finish(ax: Axes, title: str | None, *, ylabel: str | None = None,
-            xlabel: str | None = "time t [s]", logy: bool = False) -> None:
+def _finish(
+    ax: Axes,
+    title: str | None,
+    *,
+    ylabel: str | None = None,
+    xlabel: str | None = "time t [s]",
+    logy: bool = False,
+) -> None:
     """Labels, title, log scale, grid and legend of a finished axes."""
     if logy:
         ax.set_yscale("log")
@@ -224,8 +230,9 @@ def plot_joint(
             ax.plot(ts, ys, style, drawstyle="steps-post", label=label)
         else:
             y = q[:, joint] if quantity == "position" else v[:, joint]
-            ax.plot(*_clip_time(t, y, t_max), style, marker="." if len(t) <= 20 else None,
-                    label=label)
+            ax.plot(
+                *_clip_time(t, y, t_max), style, marker="." if len(t) <= 20 else None, label=label
+            )
     if quantity == "torque":
         lim = bounds
         found = _bounds_of(items[0]) if lim is None else None
@@ -234,9 +241,15 @@ def plot_joint(
             lim = (lo[joint], hi[joint])
         if lim is not None:
             for b, text in zip(lim, ("lower bound", "upper bound")):
-                ax.axhline(b, color="k", linestyle="--", linewidth=1.0,
-                           label=f"torque bound ±{abs(b):g} {unit('torque', dof_unit)}"
-                           if text == "upper bound" else None)
+                ax.axhline(
+                    b,
+                    color="k",
+                    linestyle="--",
+                    linewidth=1.0,
+                    label=f"torque bound ±{abs(b):g} {unit('torque', dof_unit)}"
+                    if text == "upper bound"
+                    else None,
+                )
     _finish(ax, title, ylabel=f"{name} {quantity} [{unit(quantity, dof_unit)}]")
     return fig
 
@@ -292,11 +305,16 @@ def plot_gains(
             if fit:
                 g = reg.fit
                 line = g.K0[j, offset + j] + (g.K1[j, offset + j] - g.K0[j, offset + j]) * tau
-                ax.plot(t, line, "--", color=color, linewidth=1.0,
-                        label=f"{prefix}linear fit, R² = {g.r2[j, offset + j]:.3f}")
+                ax.plot(
+                    t,
+                    line,
+                    "--",
+                    color=color,
+                    linewidth=1.0,
+                    label=f"{prefix}linear fit, R² = {g.r2[j, offset + j]:.3f}",
+                )
     word = "proportional gain Kp" if kind == "kp" else "derivative gain Kv"
-    _finish(ax, title, ylabel=f"{word} [{_label_unit(kind, [dofs[j] for j in joints])}]",
-            logy=logy)
+    _finish(ax, title, ylabel=f"{word} [{_label_unit(kind, [dofs[j] for j in joints])}]", logy=logy)
     return fig
 
 
@@ -331,8 +349,14 @@ def plot_alpha(
         for j in range(nv):
             ts, ys = _steps(t, alpha[:, j])
             prefix = f"{label}: " if len(items) > 1 else ""
-            ax.plot(ts, ys, LINESTYLES[i % len(LINESTYLES)], color=colors[j % len(colors)],
-                    drawstyle="steps-post", label=f"{prefix}{names[j]}")
+            ax.plot(
+                ts,
+                ys,
+                LINESTYLES[i % len(LINESTYLES)],
+                color=colors[j % len(colors)],
+                drawstyle="steps-post",
+                label=f"{prefix}{names[j]}",
+            )
     _finish(ax, title, ylabel=f"alpha [{_label_unit('alpha', _unit_list(units, nv))}]")
     return fig
 
@@ -367,11 +391,19 @@ def plot_error_norm(
     fig, ax = _axes(ax)
     for i, (run, label) in enumerate(zip(items, labels)):
         e = run.error_norm if which == "position" else run.tool_error
-        ax.plot(*_clip_time(np.asarray(run.t), np.asarray(e), t_max),
-                LINESTYLES[i % len(LINESTYLES)], label=label)
+        ax.plot(
+            *_clip_time(np.asarray(run.t), np.asarray(e), t_max),
+            LINESTYLES[i % len(LINESTYLES)],
+            label=label,
+        )
     t_sim = float(items[0].t[items[0].n_transfer])
-    ax.axvline(t_sim, color="grey", linestyle=":", linewidth=1.0,
-               label=f"end of transfer t_sim = {t_sim:g} s")
+    ax.axvline(
+        t_sim,
+        color="grey",
+        linestyle=":",
+        linewidth=1.0,
+        label=f"end of transfer t_sim = {t_sim:g} s",
+    )
     what = "position error norm |q - q*|" if which == "position" else "tool position error"
     _finish(ax, title, ylabel=f"{what} [{'m' if which == 'tool' else unit_label}]", logy=logy)
     return fig
@@ -413,8 +445,7 @@ def plot_sweep(
 
 def panels(n: int, *, width: float = 5.6, height: float = 4.0) -> tuple[Figure, list[Axes]]:
     """A figure with ``n`` axes side by side, for composing the functions above."""
-    fig, axes = plt.subplots(1, n, figsize=(width * n, height), layout="constrained",
-                             squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(width * n, height), layout="constrained", squeeze=False)
     return fig, list(axes[0])
 
 

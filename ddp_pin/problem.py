@@ -89,7 +89,8 @@ def _vector(name: str, value, size: int, what: str) -> np.ndarray:
         hint = (
             "; torque bounds must be finite: for a joint with no practical bound give a large "
             "value (e.g. 1e6)"
-            if name in ("u_min", "u_max") and not np.any(np.isnan(arr)) else ""
+            if name in ("u_min", "u_max") and not np.any(np.isnan(arr))
+            else ""
         )
         raise ProblemError(f"{name} = {arr.tolist()} has non-finite entries{hint}")
     return arr
@@ -250,8 +251,11 @@ class TransferProblem:
         lo, hi = r.lower_limit, r.upper_limit
         for label, q in (("q0", self.q0), ("q_end", self.q_end)):
             outside = [
-                i for i in range(nq)
-                if np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]
+                i
+                for i in range(nq)
+                if np.isfinite(lo[i])
+                and np.isfinite(hi[i])
+                and lo[i] < hi[i]
                 and not lo[i] - 1e-12 <= q[i] <= hi[i] + 1e-12
             ]
             if outside:
@@ -365,8 +369,11 @@ class TransferProblem:
                 hi.append(self.velocity_limits[i])
                 labels.append(f"{r.joint_names[i]} velocity")
         return PathBounds(
-            np.array(it, dtype=int), np.array(ix, dtype=int), np.array(lo, dtype=float),
-            np.array(hi, dtype=float), tuple(labels),
+            np.array(it, dtype=int),
+            np.array(ix, dtype=int),
+            np.array(lo, dtype=float),
+            np.array(hi, dtype=float),
+            tuple(labels),
         )
 
     def limit_violation(self, xs: np.ndarray) -> float:
@@ -394,33 +401,36 @@ class TransferProblem:
         (`Robot.fingerprint`). The dict also carries the problem itself, as its
         ``problem`` attribute (not saved).
         """
-        out = ProblemSummary({
-            "format": FORMAT_VERSION,
-            "robot": self.robot.name,
-            "urdf": str(self.robot.urdf_path),
-            "joints": list(self.robot.joint_names),
-            "robot_recipe": self.robot.recipe(),
-            "fingerprint": self.robot.fingerprint(),
-            "body_masses": self.robot.body_masses(),
-            "q0": self.robot.angles_from_q(self.q0).tolist(),
-            "q_end": self.robot.angles_from_q(self.q_end).tolist(),
-            "v0": self.v0.tolist(),
-            "v_end": self.v_end.tolist(),
-            "duration": self.duration,
-            "dt": self.dt,
-            "N": self.N,
-            "u_min": self.u_min.tolist(),
-            "u_max": self.u_max.tolist(),
-            "q_lower": self.robot.lower_limit.tolist(),
-            "q_upper": self.robot.upper_limit.tolist(),
-            "integrator": self.integrator,
-            "R": self.R.tolist(),
-            "position_limits": bool(self.position_limits),
-            "velocity_limits": (
-                None if self.velocity_limits is None
-                else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
-            ),
-        })
+        out = ProblemSummary(
+            {
+                "format": FORMAT_VERSION,
+                "robot": self.robot.name,
+                "urdf": str(self.robot.urdf_path),
+                "joints": list(self.robot.joint_names),
+                "robot_recipe": self.robot.recipe(),
+                "fingerprint": self.robot.fingerprint(),
+                "body_masses": self.robot.body_masses(),
+                "q0": self.robot.angles_from_q(self.q0).tolist(),
+                "q_end": self.robot.angles_from_q(self.q_end).tolist(),
+                "v0": self.v0.tolist(),
+                "v_end": self.v_end.tolist(),
+                "duration": self.duration,
+                "dt": self.dt,
+                "N": self.N,
+                "u_min": self.u_min.tolist(),
+                "u_max": self.u_max.tolist(),
+                "q_lower": self.robot.lower_limit.tolist(),
+                "q_upper": self.robot.upper_limit.tolist(),
+                "integrator": self.integrator,
+                "R": self.R.tolist(),
+                "position_limits": bool(self.position_limits),
+                "velocity_limits": (
+                    None
+                    if self.velocity_limits is None
+                    else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
+                ),
+            }
+        )
         out.problem = self
         return out
 
@@ -540,8 +550,9 @@ def problem_from_summary(summary: Mapping, where: str = "summary") -> TransferPr
                 raise ProblemError(message)
         else:
             name, saved_urdf = str(summary["robot"]), summary.get("urdf")
-            spec = (saved_urdf if saved_urdf is not None and Path(str(saved_urdf)).is_file()
-                    else name)
+            spec = (
+                saved_urdf if saved_urdf is not None and Path(str(saved_urdf)).is_file() else name
+            )
             if spec == name:
                 resolve_spec(name)  # a clear error for a name that is not a robot
             robot = load_robot(spec, joints=summary.get("joints"))

@@ -266,9 +266,17 @@ class Regulator:
     def __post_init__(self):
         N, nv, nx = len(self.u_ref), self.model.nv, self.model.nx
         expected = {
-            "t": (N + 1,), "x_ref": (N + 1, nx), "u_ref": (N, nv), "Kp": (N, nv, nv),
-            "Kv": (N, nv, nv), "u_min": (nv,), "u_max": (nv,), "x_goal": (nx,),
-            "u_hold": (nv,), "Kp_hold": (nv, nv), "Kv_hold": (nv, nv),
+            "t": (N + 1,),
+            "x_ref": (N + 1, nx),
+            "u_ref": (N, nv),
+            "Kp": (N, nv, nv),
+            "Kv": (N, nv, nv),
+            "u_min": (nv,),
+            "u_max": (nv,),
+            "x_goal": (nx,),
+            "u_hold": (nv,),
+            "Kp_hold": (nv, nv),
+            "Kv_hold": (nv, nv),
         }
         for name, shape in expected.items():
             got = np.shape(getattr(self, name))
@@ -353,9 +361,7 @@ class Regulator:
         }
 
 
-def riccati_gains(
-    Fx: np.ndarray, Fu: np.ndarray, R: np.ndarray, W: np.ndarray
-) -> np.ndarray:
+def riccati_gains(Fx: np.ndarray, Fu: np.ndarray, R: np.ndarray, W: np.ndarray) -> np.ndarray:
     """Time-varying LQR gains ``K_k`` (``du_k = -K_k dx_k``) for a terminal cost only.
 
     Minimises ``sum_k 1/2 du_k' R du_k + 1/2 dx_N' W dx_N`` subject to
@@ -382,8 +388,21 @@ def riccati_gains(
     kff, K = np.zeros((N, nv)), np.empty((N, nv, ndx))
     zeros_x = np.zeros((N + 1, ndx))
     _, _, ok = _core.backward_pass(
-        Fx, Fu, np.zeros((N, nv)), R, -free, free, np.zeros(ndx),
-        np.array(W, dtype=float), 0.0, kff, K, zeros_x, np.zeros((ndx, ndx)), zeros_x, zeros_x,
+        Fx,
+        Fu,
+        np.zeros((N, nv)),
+        R,
+        -free,
+        free,
+        np.zeros(ndx),
+        np.array(W, dtype=float),
+        0.0,
+        kff,
+        K,
+        zeros_x,
+        np.zeros((ndx, ndx)),
+        zeros_x,
+        zeros_x,
     )
     if not ok:
         raise ProblemError("Riccati pass failed: R + Fu' P Fu is not positive definite")
@@ -528,8 +547,10 @@ def design_regulator(
     A, B = np.zeros((ndx, ndx)), np.zeros((ndx, nv))
     dm.derivatives(x_goal, u_hold, A, B)
     K_hold = riccati_gains(
-        np.broadcast_to(A, (n_hold, ndx, ndx)), np.broadcast_to(B, (n_hold, ndx, nv)),
-        problem.R, W,
+        np.broadcast_to(A, (n_hold, ndx, ndx)),
+        np.broadcast_to(B, (n_hold, ndx, nv)),
+        problem.R,
+        W,
     )[0]
     Kp_hold, Kv_hold = K_hold[:, :nv].copy(), K_hold[:, nv:].copy()
 
@@ -544,8 +565,12 @@ def design_regulator(
         warnings.warn(
             f"the hold gains do not stabilise the nominal model at the goal (spectral radius "
             f"{rho:.4g} >= 1)"
-            + (": the diagonal gains (eqn 36) drop a coupling that matters here, try "
-               "diagonal=False" if diagonal else ": try another hold_horizon")
+            + (
+                ": the diagonal gains (eqn 36) drop a coupling that matters here, try "
+                "diagonal=False"
+                if diagonal
+                else ": try another hold_horizon"
+            )
             + f"; hold Kp diagonal {np.round(np.diag(Kp_hold), 4).tolist()}",
             RuntimeWarning,
             stacklevel=2,

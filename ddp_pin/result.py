@@ -32,8 +32,17 @@ except importlib.metadata.PackageNotFoundError:  # pragma: no cover (run from a 
 BOUND_RTOL = 1e-3
 
 _ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
-_REQUIRED = ("problem", "method", *_ARRAYS, "cost", "terminal_error", "status", "message",
-             "iterations", "solve_time")
+_REQUIRED = (
+    "problem",
+    "method",
+    *_ARRAYS,
+    "cost",
+    "terminal_error",
+    "status",
+    "message",
+    "iterations",
+    "solve_time",
+)
 
 
 class Status(str, enum.Enum):
@@ -155,8 +164,9 @@ class SolveResult:
         if not isinstance(self.status, Status):
             self.status = Status(self.status)
         if self.status is Status.CONVERGED and self.u.size:
-            scale = max(1.0, float(np.max(np.abs(np.concatenate(
-                [self.problem.u_min, self.problem.u_max])))))
+            scale = max(
+                1.0, float(np.max(np.abs(np.concatenate([self.problem.u_min, self.problem.u_max]))))
+            )
             viol = self.bound_violation
             if not viol <= BOUND_RTOL * scale:
                 self.status = Status.STALLED

@@ -53,9 +53,33 @@ EXAMPLE_ROBOTS: dict[str, str] = {
 
 #: example-robot-data robots with a floating base: refused, the paper is about fixed arms.
 FLOATING_BASE_ROBOTS = (
-    "a1", "anymal", "anymal_c", "b1", "bolt", "cassie", "g1", "go1", "go2", "hector", "hyq",
-    "icub", "iris", "laikago", "romeo", "simple_humanoid", "solo", "solo12", "talos",
-    "tiago", "tiago_pro", "borinot", "centauro", "alex", "alexander", "human", "quadruped",
+    "a1",
+    "anymal",
+    "anymal_c",
+    "b1",
+    "bolt",
+    "cassie",
+    "g1",
+    "go1",
+    "go2",
+    "hector",
+    "hyq",
+    "icub",
+    "iris",
+    "laikago",
+    "romeo",
+    "simple_humanoid",
+    "solo",
+    "solo12",
+    "talos",
+    "tiago",
+    "tiago_pro",
+    "borinot",
+    "centauro",
+    "alex",
+    "alexander",
+    "human",
+    "quadruped",
 )
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
@@ -159,8 +183,10 @@ class Robot:
 
     def __repr__(self) -> str:
         edits = f", edits={len(self.edits)}" if self.edits else ""
-        return (f"Robot({self.name!r}, joints={self.joint_names}, tool_frame="
-                f"{self.tool_frame!r}, urdf={self.urdf_path.name!r}{edits})")
+        return (
+            f"Robot({self.name!r}, joints={self.joint_names}, tool_frame="
+            f"{self.tool_frame!r}, urdf={self.urdf_path.name!r}{edits})"
+        )
 
     def with_body_mass(self, joint: str, mass: float) -> Robot:
         """A copy whose body moved by ``joint`` has ``mass`` [kg], inertia scaled alike.
@@ -329,8 +355,13 @@ class Robot:
             j.calc(jd, q)
             inertia = m.inertias[i]
             parts += [
-                m.names[i], j.shortname(), np.asarray(jd.S), m.jointPlacements[i].homogeneous,
-                np.array([inertia.mass]), np.asarray(inertia.lever), np.asarray(inertia.inertia),
+                m.names[i],
+                j.shortname(),
+                np.asarray(jd.S),
+                m.jointPlacements[i].homogeneous,
+                np.array([inertia.mass]),
+                np.asarray(inertia.lever),
+                np.asarray(inertia.inertia),
             ]
         parts += [self.lower_limit, self.upper_limit, self.velocity_limit, self.effort_limit]
         h = hashlib.sha256()
@@ -511,9 +542,7 @@ def _check_elements(path: Path, root: ET.Element) -> None:
         for role in ("parent", "child"):
             ref = j.find(role)
             if ref is None or not ref.get("link"):
-                raise RobotError(
-                    f"{path}: joint {j.get('name')!r} has no <{role} link=\"...\"/>"
-                )
+                raise RobotError(f'{path}: joint {j.get("name")!r} has no <{role} link="..."/>')
     for ln in root.findall("link"):
         inertial = ln.find("inertial")
         if inertial is None:
@@ -521,7 +550,7 @@ def _check_elements(path: Path, root: ET.Element) -> None:
         where = f"{path}: link {ln.get('name')!r} has an <inertial>"
         mass = inertial.find("mass")
         if mass is None or mass.get("value") is None:
-            raise RobotError(f"{where} with no <mass value=\"...\"/> [kg]")
+            raise RobotError(f'{where} with no <mass value="..."/> [kg]')
         inertia = inertial.find("inertia")
         if inertia is None:
             raise RobotError(
@@ -676,7 +705,8 @@ def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
                 )
         if (
             j.type in ("revolute", "prismatic")
-            and lim.lower is not None and lim.upper is not None
+            and lim.lower is not None
+            and lim.upper is not None
             and lim.lower > lim.upper
         ):
             raise RobotError(
@@ -687,8 +717,7 @@ def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
         names = [k.name for k in robot.joints]
         if j.mimic.joint not in names:
             raise RobotError(
-                f"{where} mimics joint {j.mimic.joint!r}, which is not defined "
-                f"(joints: {names})"
+                f"{where} mimics joint {j.mimic.joint!r}, which is not defined (joints: {names})"
             )
         for key in ("multiplier", "offset"):
             value = getattr(j.mimic, key)
@@ -912,9 +941,7 @@ def _check_joint_list(
         raise RobotError(f"empty joint list for {name!r}; its joints are {all_joints}")
     for j in dict.fromkeys(joints):
         if joints.count(j) > 1:
-            raise RobotError(
-                f"duplicate joint {j!r} in joints {joints}; name each joint once"
-            )
+            raise RobotError(f"duplicate joint {j!r} in joints {joints}; name each joint once")
     unknown = [j for j in joints if j not in all_joints]
     if unknown:
         raise RobotError(f"unknown joint(s) {unknown} on {name!r}; its joints are {all_joints}")
@@ -1012,8 +1039,7 @@ def _locked_configuration(
             arr = np.asarray(locked, dtype=float).ravel()
         except (TypeError, ValueError):
             raise RobotError(
-                f"locked_configuration must be numbers or a mapping joint -> value, got "
-                f"{locked!r}"
+                f"locked_configuration must be numbers or a mapping joint -> value, got {locked!r}"
             ) from None
         if arr.shape != (model.nq,):
             raise RobotError(

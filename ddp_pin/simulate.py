@@ -175,8 +175,12 @@ class _Plant:
             from scipy.integrate import solve_ivp
 
             sol = solve_ivp(
-                lambda _t, yy: self.rhs(q0, yy, u), (0.0, T), y, method="DOP853",
-                rtol=1e-10, atol=1e-12,
+                lambda _t, yy: self.rhs(q0, yy, u),
+                (0.0, T),
+                y,
+                method="DOP853",
+                rtol=1e-10,
+                atol=1e-12,
             )
             if not sol.success:
                 raise SimulationError(f"solve_ivp failed over a period: {sol.message}")
@@ -245,8 +249,9 @@ def simulate_closed_loop(
     verr = x[:, nq:] - x_ref[:, nq:]
     tool = np.array(
         [
-            np.linalg.norm(real_robot.tool_position(x[k, :nq]) - real_robot.tool_position(
-                x_ref[k, :nq]))
+            np.linalg.norm(
+                real_robot.tool_position(x[k, :nq]) - real_robot.tool_position(x_ref[k, :nq])
+            )
             for k in range(K + 1)
         ]
     )

@@ -144,8 +144,11 @@ class SolverOptions:
     def __post_init__(self):
         self._check_types_and_ranges()
         # options of the other method are refused, not silently ignored
-        given = [f.name for f in dataclasses.fields(self)
-                 if f.name not in _COMMON_OPTIONS and getattr(self, f.name) != f.default]
+        given = [
+            f.name
+            for f in dataclasses.fields(self)
+            if f.name not in _COMMON_OPTIONS and getattr(self, f.name) != f.default
+        ]
         if self.method == "paper":
             foreign = [n for n in given if n not in _PAPER_OPTIONS]
             valid = ", ".join(sorted(_COMMON_OPTIONS | _PAPER_OPTIONS))
@@ -163,19 +166,32 @@ class SolverOptions:
 
     def _check_types_and_ranges(self):
         if self.terminal not in TERMINALS:
-            raise ProblemError(
-                f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}"
-            )
+            raise ProblemError(f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
         for name in ("max_iter", "inner_max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ProblemError(f"{name} must be an integer >= 1, got {v!r}")
-        positive = ("terminal_tol", "dual_tol", "stationarity_tol", "penalty0", "penalty_max",
-                    "penalty", "paper_tol", "subproblem_tol", "infeasible_tol", "reg_max")
-        for name in positive + ("reg0", "paper_c", "penalty_growth", "line_search_fraction",
-                                "min_step"):
+        positive = (
+            "terminal_tol",
+            "dual_tol",
+            "stationarity_tol",
+            "penalty0",
+            "penalty_max",
+            "penalty",
+            "paper_tol",
+            "subproblem_tol",
+            "infeasible_tol",
+            "reg_max",
+        )
+        for name in positive + (
+            "reg0",
+            "paper_c",
+            "penalty_growth",
+            "line_search_fraction",
+            "min_step",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
                 raise ProblemError(f"{name} must be a number, got {v!r}")
@@ -252,15 +268,27 @@ def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     the end velocity (times the duration); values, first and second derivatives in s.
     """
     s = np.asarray(s, float)
-    h1 = np.array([s - 6 * s**3 + 8 * s**4 - 3 * s**5,
-                   10 * s**3 - 15 * s**4 + 6 * s**5,
-                   -4 * s**3 + 7 * s**4 - 3 * s**5])
-    d1 = np.array([1 - 18 * s**2 + 32 * s**3 - 15 * s**4,
-                   30 * s**2 - 60 * s**3 + 30 * s**4,
-                   -12 * s**2 + 28 * s**3 - 15 * s**4])
-    d2 = np.array([-36 * s + 96 * s**2 - 60 * s**3,
-                   60 * s - 180 * s**2 + 120 * s**3,
-                   -24 * s + 84 * s**2 - 60 * s**3])
+    h1 = np.array(
+        [
+            s - 6 * s**3 + 8 * s**4 - 3 * s**5,
+            10 * s**3 - 15 * s**4 + 6 * s**5,
+            -4 * s**3 + 7 * s**4 - 3 * s**5,
+        ]
+    )
+    d1 = np.array(
+        [
+            1 - 18 * s**2 + 32 * s**3 - 15 * s**4,
+            30 * s**2 - 60 * s**3 + 30 * s**4,
+            -12 * s**2 + 28 * s**3 - 15 * s**4,
+        ]
+    )
+    d2 = np.array(
+        [
+            -36 * s + 96 * s**2 - 60 * s**3,
+            60 * s - 180 * s**2 + 120 * s**3,
+            -24 * s + 84 * s**2 - 60 * s**3,
+        ]
+    )
     return h1, d1, d2
 
 
@@ -280,13 +308,13 @@ def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray
     dq = pin.difference(model, problem.q0, problem.q_end)
     h, d1, _ = quintic(np.arange(N + 1) / N)
     ps = np.outer(h[0], D * problem.v0) + np.outer(h[1], dq) + np.outer(h[2], D * problem.v_end)
-    vs = (np.outer(d1[0], D * problem.v0) + np.outer(d1[1], dq)
-          + np.outer(d1[2], D * problem.v_end)) / D
+    vs = (
+        np.outer(d1[0], D * problem.v0) + np.outer(d1[1], dq) + np.outer(d1[2], D * problem.v_end)
+    ) / D
     qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
     qs[-1], vs[0], vs[-1] = problem.q_end, problem.v0, problem.v_end
     data = model.createData()
-    us = np.array([pin.rnea(model, data, qs[k], vs[k], (vs[k + 1] - vs[k]) / T)
-                   for k in range(N)])
+    us = np.array([pin.rnea(model, data, qs[k], vs[k], (vs[k + 1] - vs[k]) / T) for k in range(N)])
     np.clip(us, problem.u_min, problem.u_max, out=us)
     return np.hstack([qs, vs]), us
 
@@ -388,15 +416,21 @@ class _Workspace:
 
 
 class _SolverBase:
-    def __init__(self, problem: TransferProblem, options: SolverOptions, log: Logger | None,
-                 t_start: float | None = None):
+    def __init__(
+        self,
+        problem: TransferProblem,
+        options: SolverOptions,
+        log: Logger | None,
+        t_start: float | None = None,
+    ):
         self.p = problem
         self.o = options
         self.log = log
         # a model of its own (Pinocchio Data included): solves of one problem from several
         # threads do not share scratch memory
-        self.dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator,
-                                compiled=options.compiled)
+        self.dm = DiscreteModel(
+            problem.robot.model, problem.dt, problem.integrator, compiled=options.compiled
+        )
         self.w = _Workspace(problem)
         self.Rinv = np.linalg.inv(problem.R)
         self.reg = options.reg0
@@ -445,8 +479,21 @@ class _SolverBase:
             else:
                 a, K, xbar = 0.0, self._zero_K, w.trial.xs
             _aba.rollout(
-                *self.cm.args, p.x0, us_src, w.k, K, xbar, a, lo, hi, dm.scheme, dm.dt, p.R,
-                self.gaps_t if gapped else self._no_gaps, w.trial.xs, w.trial.us,
+                *self.cm.args,
+                p.x0,
+                us_src,
+                w.k,
+                K,
+                xbar,
+                a,
+                lo,
+                hi,
+                dm.scheme,
+                dm.dt,
+                p.R,
+                self.gaps_t if gapped else self._no_gaps,
+                w.trial.xs,
+                w.trial.us,
             )
             w.trial.linearized = False
             return
@@ -460,8 +507,9 @@ class _SolverBase:
             else:
                 w.trial.us[k] = u
             trial = w.trial
-            dm.derivatives(trial.xs[k], trial.us[k], trial.Fx[k], trial.Fu[k],
-                           xnext=trial.xs[k + 1])
+            dm.derivatives(
+                trial.xs[k], trial.us[k], trial.Fx[k], trial.Fu[k], xnext=trial.xs[k + 1]
+            )
             if gapped:
                 # FDDP: the trial keeps the fraction 1 - alpha of each gap
                 w.trial.xs[k + 1] = dm.state_integrate(w.trial.xs[k + 1], -self.gaps_t[k + 1])
@@ -583,7 +631,10 @@ class _BoxDdpSolver(_SolverBase):
     """
 
     def run(
-        self, us0: np.ndarray, xs0: np.ndarray | None = None, lam0: np.ndarray | None = None,
+        self,
+        us0: np.ndarray,
+        xs0: np.ndarray | None = None,
+        lam0: np.ndarray | None = None,
         c0: float | None = None,
     ) -> SolveResult:
         o, p, w = self.o, self.p, self.w
@@ -616,9 +667,14 @@ class _BoxDdpSolver(_SolverBase):
         e_ref = np.inf  # W-norm of e at the last outer update
         message = ""
         while True:
-            outcome = self.inner(lam, P, c, final=phase in ("penalty", "least-squares"),
-                                 budget=o.inner_max_iter,
-                                 min_iter=1 if polish is not None else 0)
+            outcome = self.inner(
+                lam,
+                P,
+                c,
+                final=phase in ("penalty", "least-squares"),
+                budget=o.inner_max_iter,
+                min_iter=1 if polish is not None else 0,
+            )
             e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
             viol = p.limit_violation(w.nom.xs)
@@ -695,7 +751,8 @@ class _BoxDdpSolver(_SolverBase):
         xs, us = w.nom.xs, w.nom.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if polish is not None and not (
-            status is Status.CONVERGED and err <= polish[0]
+            status is Status.CONVERGED
+            and err <= polish[0]
             and p.limit_violation(xs) <= o.terminal_tol
         ):
             err, xs, us, lam, _ = polish
@@ -703,7 +760,8 @@ class _BoxDdpSolver(_SolverBase):
         if status is Status.CONVERGED and phase != "penalty":
             message = f"converged: L = {p.cost(us):.10g}, max|x_N - x_end| = {err:.2e}"
         if (
-            status is not Status.CONVERGED and self.best is not None
+            status is not Status.CONVERGED
+            and self.best is not None
             and max(err, p.limit_violation(xs)) > o.terminal_tol
         ):
             # keep the best iterate at the goal: a solve never returns a worse one
@@ -730,7 +788,12 @@ class _BoxDdpSolver(_SolverBase):
 
     # ------------------------------------------------------------------ inner DDP
     def inner(
-        self, lam: np.ndarray, P: np.ndarray, c: float, final: bool, budget: int,
+        self,
+        lam: np.ndarray,
+        P: np.ndarray,
+        c: float,
+        final: bool,
+        budget: int,
         min_iter: int = 0,
     ) -> str:
         """DDP iterations on ``L + lam' e + 1/2 e' P e``; returns why they stopped.
@@ -762,8 +825,21 @@ class _BoxDdpSolver(_SolverBase):
             Vx += self.lx[-1]
             Vxx[np.diag_indices(ndx)] += self.lxx[-1]
             dV1, dV2, ok = backward(
-                w.nom.Fx, w.nom.Fu, w.nom.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg, w.k, w.K,
-                self.gaps, self.Sreg, self.lx, self.lxx,
+                w.nom.Fx,
+                w.nom.Fu,
+                w.nom.us,
+                R,
+                p.u_min,
+                p.u_max,
+                Vx,
+                Vxx,
+                self.reg,
+                w.k,
+                w.K,
+                self.gaps,
+                self.Sreg,
+                self.lx,
+                self.lxx,
             )
             self.model_excess = 0.0
             if ok:
@@ -782,8 +858,21 @@ class _BoxDdpSolver(_SolverBase):
                     Vx += self.lx[-1]
                     Vxx[np.diag_indices(ndx)] += self.lxx[-1]
                     dV1, dV2, ok = backward(
-                        w.nom.Fx, w.nom.Fu, w.nom.us, R, p.u_min, p.u_max, Vx, Vxx, self.reg,
-                        w.k, w.K, self.gaps, self.Sreg, self.lx, self.lxx,
+                        w.nom.Fx,
+                        w.nom.Fu,
+                        w.nom.us,
+                        R,
+                        p.u_min,
+                        p.u_max,
+                        Vx,
+                        Vxx,
+                        self.reg,
+                        w.k,
+                        w.K,
+                        self.gaps,
+                        self.Sreg,
+                        self.lx,
+                        self.lxx,
                     )
                     if not ok:
                         break
@@ -799,9 +888,7 @@ class _BoxDdpSolver(_SolverBase):
                 self.best = (p.cost(w.nom.us), w.nom.xs.copy(), w.nom.us.copy(), lam.copy())
             if not self.has_gaps:
                 if final or at_goal:
-                    solved = (
-                        expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
-                    )
+                    solved = expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
                 else:
                     solved = expected <= o.subproblem_tol * (
                         float(e @ P @ e) + self.limit_penalty(w.nom.xs)
@@ -828,12 +915,17 @@ class _BoxDdpSolver(_SolverBase):
                 self.reg = max(self.reg * 10.0, REG_STEP)
             e = self.terminal_error_vec(w.nom.xs[-1])
             self.record(
-                cost=p.cost(w.nom.us), merit=merit_t if accepted else merit,
-                rho=a if accepted else 0.0, decrease=decrease,
+                cost=p.cost(w.nom.us),
+                merit=merit_t if accepted else merit,
+                rho=a if accepted else 0.0,
+                decrease=decrease,
                 terminal_error=float(np.abs(e).max()),
                 bound_violation=self.bound_violation(w.nom.us),
-                regularization=self.reg, penalty=c, step=float(np.abs(w.k).max()),
-                updates=self.updates, dual_residual=self.dual,
+                regularization=self.reg,
+                penalty=c,
+                step=float(np.abs(w.k).max()),
+                updates=self.updates,
+                dual_residual=self.dual,
                 gap=float(np.abs(self.gaps).max()),
             )
             if not accepted and self.reg > o.reg_max:
@@ -901,7 +993,11 @@ class _BoxDdpSolver(_SolverBase):
 
     # ------------------------------------------------------------------ merit
     def merit(
-        self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray, P: np.ndarray,
+        self,
+        xs: np.ndarray,
+        us: np.ndarray,
+        lam: np.ndarray,
+        P: np.ndarray,
         derivatives: bool = False,
     ) -> float:
         """``L + lam' e + 1/2 e' P e`` plus the limits' augmented Lagrangian, of (xs, us).
@@ -911,7 +1007,9 @@ class _BoxDdpSolver(_SolverBase):
         """
         e = self.terminal_error_vec(xs[-1])
         return (
-            self.p.cost(us) + float(lam @ e) + 0.5 * float(e @ P @ e)
+            self.p.cost(us)
+            + float(lam @ e)
+            + 0.5 * float(e @ P @ e)
             + self.limit_terms(xs, derivatives)
         )
 
@@ -981,8 +1079,9 @@ class _BoxDdpSolver(_SolverBase):
         p, w, b = self.p, self.w, self.lim
         it = b.it
         pred = np.empty((p.N, it.size))
-        _core.predict_step(w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max,
-                           it, pred)
+        _core.predict_step(
+            w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max, it, pred
+        )
         z = w.nom.xs[1:, b.ix]
         up_now = self.mu_up + self.rho * (z - b.upper)
         lo_now = self.mu_lo + self.rho * (b.lower - z)
@@ -1027,15 +1126,22 @@ class _BoxDdpSolver(_SolverBase):
         lim = self.lim
         out = []
         for b in range(lim.it.size):
-            for side, mu, value in (("upper", self.mu_up, lim.upper), ("lower", self.mu_lo,
-                                                                      lim.lower)):
+            for side, mu, value in (
+                ("upper", self.mu_up, lim.upper),
+                ("lower", self.mu_lo, lim.lower),
+            ):
                 near = np.abs(xs[1:, lim.ix[b]] - value[b]) <= max(self.o.terminal_tol, 1e-12)
                 knots = np.flatnonzero((mu[:, b] > 0) | near) + 1
                 if knots.size:
-                    out.append({
-                        "limit": lim.labels[b], "bound": side, "value": float(value[b]),
-                        "knots": knots.tolist(), "multiplier": float(mu[:, b].max()),
-                    })
+                    out.append(
+                        {
+                            "limit": lim.labels[b],
+                            "bound": side,
+                            "value": float(value[b]),
+                            "knots": knots.tolist(),
+                            "multiplier": float(mu[:, b].max()),
+                        }
+                    )
         return out
 
     # ------------------------------------------------------------------ helpers
@@ -1161,9 +1267,15 @@ class _PaperSolver(_SolverBase):
         w.swap()
         J_old = merit_of(w.nom.us, w.nom.xs[-1])
         self.record(
-            cost=p.cost(w.nom.us), merit=J_old, rho=1.0, decrease=float("nan"),
+            cost=p.cost(w.nom.us),
+            merit=J_old,
+            rho=1.0,
+            decrease=float("nan"),
             terminal_error=float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max()),
-            bound_violation=self.bound_violation(w.nom.us), regularization=0.0, penalty=P, step=0.0,
+            bound_violation=self.bound_violation(w.nom.us),
+            regularization=0.0,
+            penalty=P,
+            step=0.0,
         )
         status, message = Status.ITERATION_LIMIT, ""
         c = np.empty(ndx)
@@ -1208,9 +1320,14 @@ class _PaperSolver(_SolverBase):
             np.maximum(0.0, v2 + (w.nom.us - p.u_max), out=v2)
             J_upd = merit_of(w.nom.us, w.nom.xs[-1])
             self.record(
-                cost=p.cost(w.nom.us), merit=J_new, rho=rho, decrease=decrease,
+                cost=p.cost(w.nom.us),
+                merit=J_new,
+                rho=rho,
+                decrease=decrease,
                 terminal_error=float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max()),
-                bound_violation=self.bound_violation(w.nom.us), regularization=0.0, penalty=P,
+                bound_violation=self.bound_violation(w.nom.us),
+                regularization=0.0,
+                penalty=P,
                 step=float(np.abs(w.k).max()),
             )
             tol = o.paper_tol * abs(J_new)

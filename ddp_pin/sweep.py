@@ -96,11 +96,30 @@ if TYPE_CHECKING:
     from matplotlib.collections import Collection
 
 #: keys allowed at the top level of a spec.
-TOP_KEYS = ("dt", "integrator", "u_min", "u_max", "position_limits", "velocity_limits",
-            "method", "max_iter", "terminal_tol", "max_duration", "warm_start")
+TOP_KEYS = (
+    "dt",
+    "integrator",
+    "u_min",
+    "u_max",
+    "position_limits",
+    "velocity_limits",
+    "method",
+    "max_iter",
+    "terminal_tol",
+    "max_duration",
+    "warm_start",
+)
 #: keys allowed in a ``[[transfer]]`` block.
-BLOCK_KEYS = ("robot", "joints", "name", "q0", "q_end", "duration", "payload",
-              *[k for k in TOP_KEYS if k != "warm_start"])
+BLOCK_KEYS = (
+    "robot",
+    "joints",
+    "name",
+    "q0",
+    "q_end",
+    "duration",
+    "payload",
+    *[k for k in TOP_KEYS if k != "warm_start"],
+)
 #: keys of a grid or random sample of configurations.
 SAMPLE_KEYS = ("grid", "random", "seed", "low", "high")
 #: largest number of rows a spec may expand to.
@@ -155,8 +174,12 @@ def _velocity_value(where: str, v: Any) -> str | list[float]:
         return v
     if isinstance(v, list) and v and all(_is_number(x) for x in v):
         return [float(x) for x in v]
-    raise _fail(where, "velocity_limits", v,
-                'need "urdf" or one value per joint [m/s or rad/s] (inf for none)')
+    raise _fail(
+        where,
+        "velocity_limits",
+        v,
+        'need "urdf" or one value per joint [m/s or rad/s] (inf for none)',
+    )
 
 
 def _settings(where: str, table: Mapping[str, Any], base: Mapping[str, Any]) -> dict:
@@ -190,9 +213,19 @@ def _settings(where: str, table: Mapping[str, Any], base: Mapping[str, Any]) -> 
     return out
 
 
-_DEFAULTS = {"dt": 0.01, "integrator": "euler", "u_min": None, "u_max": None,
-             "position_limits": True, "velocity_limits": None, "method": "default",
-             "max_iter": 500, "terminal_tol": 1e-8, "max_duration": None, "warm_start": False}
+_DEFAULTS = {
+    "dt": 0.01,
+    "integrator": "euler",
+    "u_min": None,
+    "u_max": None,
+    "position_limits": True,
+    "velocity_limits": None,
+    "method": "default",
+    "max_iter": 500,
+    "terminal_tol": 1e-8,
+    "max_duration": None,
+    "warm_start": False,
+}
 
 
 def _unknown_keys(where: str, table: Mapping[str, Any], valid: tuple[str, ...]) -> None:
@@ -224,8 +257,12 @@ class _RobotCache:
 
 def _robot_spec(where: str, v: Any, base_dir: Path | None) -> str:
     if not isinstance(v, str) or not v:
-        raise _fail(where, "robot", v, "need a robot name or a URDF path (a string); names: "
-                    + ", ".join(known_robot_names()))
+        raise _fail(
+            where,
+            "robot",
+            v,
+            "need a robot name or a URDF path (a string); names: " + ", ".join(known_robot_names()),
+        )
     path = Path(v).expanduser()
     looks_like_path = path.suffix.lower() in (".urdf", ".xml") or "/" in v
     if v in known_robot_names() or base_dir is None or not looks_like_path:
@@ -258,8 +295,13 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
         raise _fail(where, key, v, "give exactly one of grid = [n, ...] or random = n")
     nq = robot.nq
     if robot.nq != robot.nv:
-        raise _fail(where, key, v, f"grids and random samples need one-dof joints; robot "
-                    f"{robot.name!r} has nq = {nq} != nv = {robot.nv}: list configurations")
+        raise _fail(
+            where,
+            key,
+            v,
+            f"grids and random samples need one-dof joints; robot "
+            f"{robot.name!r} has nq = {nq} != nv = {robot.nv}: list configurations",
+        )
     joints = ", ".join(robot.joint_names)
     box = {}
     for side, default in (("low", robot.lower_limit), ("high", robot.upper_limit)):
@@ -268,8 +310,13 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
             raise _fail(where, f"{key}.{side}", b, f"need {nq} numbers, one per joint of {joints}")
         b = np.asarray(b, float)
         if not np.all(np.isfinite(b)):
-            raise _fail(where, f"{key}.{side}", b.tolist(), "joint limits are not finite: give "
-                        f"finite {side} values, one per joint of {joints}")
+            raise _fail(
+                where,
+                f"{key}.{side}",
+                b.tolist(),
+                "joint limits are not finite: give "
+                f"finite {side} values, one per joint of {joints}",
+            )
         box[side] = b
     lo, hi = box["low"], box["high"]
     for side, b in box.items():
@@ -277,26 +324,42 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
             below = b[i] < robot.lower_limit[i] - 1e-12
             if below or b[i] > robot.upper_limit[i] + 1e-12:
                 limit = robot.lower_limit[i] if below else robot.upper_limit[i]
-                raise _fail(where, f"{key}.{side}", v.get(side), f"{side}[{i}] = {b[i]:g} is "
-                            f"{'below' if below else 'above'} the joint limit {limit:g} of "
-                            f"joint {robot.joint_names[i]!r}")
+                raise _fail(
+                    where,
+                    f"{key}.{side}",
+                    v.get(side),
+                    f"{side}[{i}] = {b[i]:g} is "
+                    f"{'below' if below else 'above'} the joint limit {limit:g} of "
+                    f"joint {robot.joint_names[i]!r}",
+                )
     bad = np.flatnonzero(lo > hi)
     if bad.size:
-        raise _fail(where, f"{key}.low", lo.tolist(), f"low[{bad[0]}] = {lo[bad[0]]:g} > "
-                    f"high[{bad[0]}] = {hi[bad[0]]:g}")
+        raise _fail(
+            where,
+            f"{key}.low",
+            lo.tolist(),
+            f"low[{bad[0]}] = {lo[bad[0]]:g} > high[{bad[0]}] = {hi[bad[0]]:g}",
+        )
     if "grid" in v:
         n = v["grid"]
         counts = [n] * nq if isinstance(n, int) and not isinstance(n, bool) else n
-        if not (isinstance(counts, list) and len(counts) == nq
-                and all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
-                        for c in counts)):
-            raise _fail(where, f"{key}.grid", n, f"need an integer >= 1 or {nq} of them, one "
-                        f"per joint of {joints}")
+        if not (
+            isinstance(counts, list)
+            and len(counts) == nq
+            and all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in counts)
+        ):
+            raise _fail(
+                where,
+                f"{key}.grid",
+                n,
+                f"need an integer >= 1 or {nq} of them, one per joint of {joints}",
+            )
         if math.prod(counts) > MAX_ROWS:
-            raise _fail(where, f"{key}.grid", n, f"{math.prod(counts)} points; at most "
-                        f"{MAX_ROWS}")
-        axes = [np.linspace(a, b, c) if c > 1 else np.array([(a + b) / 2])
-                for a, b, c in zip(lo, hi, counts)]
+            raise _fail(where, f"{key}.grid", n, f"{math.prod(counts)} points; at most {MAX_ROWS}")
+        axes = [
+            np.linspace(a, b, c) if c > 1 else np.array([(a + b) / 2])
+            for a, b, c in zip(lo, hi, counts)
+        ]
         return [list(map(float, p)) for p in itertools.product(*axes)]
     n, seed = v["random"], v.get("seed", 0)
     if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_ROWS):
@@ -316,14 +379,24 @@ def _configurations(where: str, key: str, v: Any, robot: Robot) -> list[list[flo
     elif isinstance(v, list) and v and all(isinstance(c, list) for c in v):
         configs = v
     else:
-        raise _fail(where, key, v, "need a configuration [m or rad], a list of them, or a "
-                    "table { grid = [...] } / { random = n }")
+        raise _fail(
+            where,
+            key,
+            v,
+            "need a configuration [m or rad], a list of them, or a "
+            "table { grid = [...] } / { random = n }",
+        )
     out = []
     for i, c in enumerate(configs):
         label = key if len(configs) == 1 else f"{key}[{i}]"
         if not (all(_is_number(x) for x in c) and len(c) == robot.nq):
-            raise _fail(where, label, c, f"need {robot.nq} numbers, one per configuration "
-                        f"entry of {robot.name!r} (joints {', '.join(robot.joint_names)})")
+            raise _fail(
+                where,
+                label,
+                c,
+                f"need {robot.nq} numbers, one per configuration "
+                f"entry of {robot.name!r} (joints {', '.join(robot.joint_names)})",
+            )
         out.append([float(x) for x in c])
     return out
 
@@ -351,9 +424,24 @@ class SweepSpec:
 
 def row_id(row: Mapping[str, Any]) -> str:
     """The id of a row: 16 hex digits of a SHA-1 of its inputs (not its label)."""
-    keys = ("robot", "joints_spec", "q0", "q_end", "duration_spec", "payload", "dt",
-            "integrator", "u_min", "u_max", "position_limits", "velocity_limits_spec",
-            "method", "max_iter", "terminal_tol", "max_duration")
+    keys = (
+        "robot",
+        "joints_spec",
+        "q0",
+        "q_end",
+        "duration_spec",
+        "payload",
+        "dt",
+        "integrator",
+        "u_min",
+        "u_max",
+        "position_limits",
+        "velocity_limits_spec",
+        "method",
+        "max_iter",
+        "terminal_tol",
+        "max_duration",
+    )
     text = json.dumps([row[k] for k in keys])
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -443,22 +531,36 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
                 raise _fail(where, "payload", p, str(exc)) from None
         n = len(payloads) * len(durations) * len(q0s) * len(q_ends)
         if len(rows) + n > MAX_ROWS:
-            raise _fail(where, "q_end", block["q_end"], f"the spec expands to more than "
-                        f"{MAX_ROWS} rows")
+            raise _fail(
+                where, "q_end", block["q_end"], f"the spec expands to more than {MAX_ROWS} rows"
+            )
         vl = probe.velocity_limits
         common = {
-            "block": b, "name": name, "robot": spec_str, "joints_spec": block.get("joints"),
-            "joints": list(robot.joint_names), "dt": s["dt"], "integrator": s["integrator"],
-            "u_min": probe.u_min.tolist(), "u_max": probe.u_max.tolist(),
+            "block": b,
+            "name": name,
+            "robot": spec_str,
+            "joints_spec": block.get("joints"),
+            "joints": list(robot.joint_names),
+            "dt": s["dt"],
+            "integrator": s["integrator"],
+            "u_min": probe.u_min.tolist(),
+            "u_max": probe.u_max.tolist(),
             "position_limits": s["position_limits"],
             "velocity_limits_spec": s["velocity_limits"],
             "velocity_limits": None if vl is None else [float(x) for x in vl],
-            "method": s["method"], "max_iter": s["max_iter"], "terminal_tol": s["terminal_tol"],
+            "method": s["method"],
+            "max_iter": s["max_iter"],
+            "terminal_tol": s["terminal_tol"],
         }
         for p, d, q0, qe in itertools.product(payloads, durations, q0s, q_ends):
-            row = dict(common, payload=float(p), q0=q0, q_end=qe,
-                       duration_spec=d if d == "min" else float(d),
-                       max_duration=s["max_duration"] if d == "min" else None)
+            row = dict(
+                common,
+                payload=float(p),
+                q0=q0,
+                q_end=qe,
+                duration_spec=d if d == "min" else float(d),
+                max_duration=s["max_duration"] if d == "min" else None,
+            )
             row["id"] = row_id(row)
             if row["id"] in seen:
                 duplicates += 1
@@ -476,15 +578,18 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
     ok = np.isfinite(lo) & np.isfinite(hi) & (lo <= hi)
     q[ok] = np.clip(q[ok], lo[ok], hi[ok])
     kwargs: dict[str, Any] = {}
-    steps = (("dt", ("dt",)), ("integrator", ("integrator",)), ("u_min", ("u_min", "u_max")),
-             ("position_limits", ("position_limits",)),
-             ("velocity_limits", ("velocity_limits",)))
+    steps = (
+        ("dt", ("dt",)),
+        ("integrator", ("integrator",)),
+        ("u_min", ("u_min", "u_max")),
+        ("position_limits", ("position_limits",)),
+        ("velocity_limits", ("velocity_limits",)),
+    )
     probe: TransferProblem | None = None
     for key, names in steps:
         for name in names:
             if s[name] is not None:
-                kwargs[name] = np.asarray(s[name], float) if name in ("u_min", "u_max") \
-                    else s[name]
+                kwargs[name] = np.asarray(s[name], float) if name in ("u_min", "u_max") else s[name]
         try:
             probe = make_problem(robot, q, q, s["dt"], **kwargs)
         except ProblemError as exc:
@@ -510,10 +615,21 @@ def _worker_name() -> str:
 
 
 def _warm_key(row: Mapping, N: int) -> tuple:
-    return (row["robot"], json.dumps(row["joints_spec"]), row["payload"], row["dt"], N,
-            row["integrator"], tuple(row["u_min"]), tuple(row["u_max"]),
-            row["position_limits"], json.dumps(row["velocity_limits_spec"]), row["method"],
-            row["max_iter"], row["terminal_tol"])
+    return (
+        row["robot"],
+        json.dumps(row["joints_spec"]),
+        row["payload"],
+        row["dt"],
+        N,
+        row["integrator"],
+        tuple(row["u_min"]),
+        tuple(row["u_max"]),
+        row["position_limits"],
+        json.dumps(row["velocity_limits_spec"]),
+        row["method"],
+        row["max_iter"],
+        row["terminal_tol"],
+    )
 
 
 def solve_row(
@@ -531,31 +647,79 @@ def solve_row(
         `SolveResult` (None when there is none).
     """
     t0 = time.perf_counter()
-    rec: dict[str, Any] = {k: row[k] for k in (
-        "id", "block", "index", "name", "robot", "joints", "q0", "q_end", "payload", "dt",
-        "integrator", "u_min", "u_max", "position_limits", "velocity_limits")}
-    rec.update(min_duration=row["duration_spec"] == "min", duration=None, status=None,
-               cost=None, terminal_error=None, iterations=None, solve_time=None,
-               peak_torque=None, saturated_fraction=None, t_min=None, t_min_certified=None,
-               worker=_worker_name(), warm_start=False, error=None)
+    rec: dict[str, Any] = {
+        k: row[k]
+        for k in (
+            "id",
+            "block",
+            "index",
+            "name",
+            "robot",
+            "joints",
+            "q0",
+            "q_end",
+            "payload",
+            "dt",
+            "integrator",
+            "u_min",
+            "u_max",
+            "position_limits",
+            "velocity_limits",
+        )
+    }
+    rec.update(
+        min_duration=row["duration_spec"] == "min",
+        duration=None,
+        status=None,
+        cost=None,
+        terminal_error=None,
+        iterations=None,
+        solve_time=None,
+        peak_torque=None,
+        saturated_fraction=None,
+        t_min=None,
+        t_min_certified=None,
+        worker=_worker_name(),
+        warm_start=False,
+        error=None,
+    )
     result = None
     try:
         robot = _CACHE.get(row["robot"], row["joints_spec"], row["payload"])
-        kw = dict(dt=row["dt"], u_min=np.asarray(row["u_min"]), u_max=np.asarray(row["u_max"]),
-                  integrator=row["integrator"], position_limits=row["position_limits"],
-                  velocity_limits=row["velocity_limits_spec"])
-        options = SolverOptions(method=row["method"], max_iter=row["max_iter"],
-                                terminal_tol=row["terminal_tol"])
+        kw = dict(
+            dt=row["dt"],
+            u_min=np.asarray(row["u_min"]),
+            u_max=np.asarray(row["u_max"]),
+            integrator=row["integrator"],
+            position_limits=row["position_limits"],
+            velocity_limits=row["velocity_limits_spec"],
+        )
+        options = SolverOptions(
+            method=row["method"], max_iter=row["max_iter"], terminal_tol=row["terminal_tol"]
+        )
         if row["duration_spec"] == "min":
-            m = min_duration(robot, row["q0"], row["q_end"], max_duration=row["max_duration"],
-                             options=options, **kw)
+            m = min_duration(
+                robot,
+                row["q0"],
+                row["q_end"],
+                max_duration=row["max_duration"],
+                options=options,
+                **kw,
+            )
             result = m.result
-            rec.update(t_min=m.t_min, t_min_certified=m.certified, duration=m.t_min,
-                       iterations=sum(s.iterations for s in m.solves), solve_time=m.elapsed)
+            rec.update(
+                t_min=m.t_min,
+                t_min_certified=m.certified,
+                duration=m.t_min,
+                iterations=sum(s.iterations for s in m.solves),
+                solve_time=m.elapsed,
+            )
             if result is None:
-                rec.update(status=Status.INFEASIBLE.value, cost=math.nan,
-                           terminal_error=min((s.terminal_error for s in m.solves),
-                                              default=math.nan))
+                rec.update(
+                    status=Status.INFEASIBLE.value,
+                    cost=math.nan,
+                    terminal_error=min((s.terminal_error for s in m.solves), default=math.nan),
+                )
         else:
             problem = make_problem(robot, row["q0"], row["q_end"], row["duration_spec"], **kw)
             guess, key = None, None
@@ -567,16 +731,23 @@ def solve_row(
                 if near:
                     guess = min(near, key=lambda c: c[0])[1].u  # torques only (see above)
             result = solve(problem, options, initial_guess=guess)
-            rec.update(duration=problem.duration, iterations=len(result.iterations),
-                       solve_time=result.solve_time, warm_start=guess is not None)
+            rec.update(
+                duration=problem.duration,
+                iterations=len(result.iterations),
+                solve_time=result.solve_time,
+                warm_start=guess is not None,
+            )
             if key is not None and result.status is Status.CONVERGED:
                 _WARM.setdefault(key, []).append((z, result))
                 del _WARM[key][:-16]
         if result is not None:
-            rec.update(status=result.status.value, cost=result.cost,
-                       terminal_error=result.terminal_error,
-                       peak_torque=float(np.abs(result.u).max()) if result.u.size else 0.0,
-                       saturated_fraction=result.saturated_fraction)
+            rec.update(
+                status=result.status.value,
+                cost=result.cost,
+                terminal_error=result.terminal_error,
+                peak_torque=float(np.abs(result.u).max()) if result.u.size else 0.0,
+                saturated_fraction=result.saturated_fraction,
+            )
     except Exception as exc:  # noqa: BLE001 - a row's failure is data, not the sweep's end
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}")
         result = None
@@ -584,8 +755,9 @@ def solve_row(
     return rec, result
 
 
-def run_batch(rows: list[dict], keep_results: bool = False,
-              warm_start: bool = False) -> list[tuple[dict, SolveResult | None]]:
+def run_batch(
+    rows: list[dict], keep_results: bool = False, warm_start: bool = False
+) -> list[tuple[dict, SolveResult | None]]:
     """Solve rows one after the other (the task a worker runs); results only if kept."""
     out = []
     for row in rows:
@@ -602,8 +774,9 @@ def _pa():
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError as exc:
-        raise MissingDependencyError(f"sweeps write Parquet with pyarrow ({exc}); "
-                                     f"{_INSTALL_HINT}") from None
+        raise MissingDependencyError(
+            f"sweeps write Parquet with pyarrow ({exc}); {_INSTALL_HINT}"
+        ) from None
     return pa, pq
 
 
@@ -625,18 +798,40 @@ def schema():
     """
     pa, _ = _pa()
     f64, lf = pa.float64(), pa.list_(pa.float64())
-    return pa.schema([
-        ("id", pa.string()), ("block", pa.int32()), ("index", pa.int64()),
-        ("name", pa.string()), ("robot", pa.string()), ("joints", pa.list_(pa.string())),
-        ("q0", lf), ("q_end", lf), ("duration", f64), ("min_duration", pa.bool_()),
-        ("payload", f64), ("dt", f64), ("integrator", pa.string()), ("u_min", lf),
-        ("u_max", lf), ("position_limits", pa.bool_()), ("velocity_limits", lf),
-        ("status", pa.string()), ("cost", f64), ("terminal_error", f64),
-        ("iterations", pa.int64()), ("solve_time", f64), ("peak_torque", f64),
-        ("saturated_fraction", f64), ("t_min", f64), ("t_min_certified", pa.bool_()),
-        ("worker", pa.string()), ("warm_start", pa.bool_()), ("wall_time", f64),
-        ("error", pa.string()),
-    ])
+    return pa.schema(
+        [
+            ("id", pa.string()),
+            ("block", pa.int32()),
+            ("index", pa.int64()),
+            ("name", pa.string()),
+            ("robot", pa.string()),
+            ("joints", pa.list_(pa.string())),
+            ("q0", lf),
+            ("q_end", lf),
+            ("duration", f64),
+            ("min_duration", pa.bool_()),
+            ("payload", f64),
+            ("dt", f64),
+            ("integrator", pa.string()),
+            ("u_min", lf),
+            ("u_max", lf),
+            ("position_limits", pa.bool_()),
+            ("velocity_limits", lf),
+            ("status", pa.string()),
+            ("cost", f64),
+            ("terminal_error", f64),
+            ("iterations", pa.int64()),
+            ("solve_time", f64),
+            ("peak_torque", f64),
+            ("saturated_fraction", f64),
+            ("t_min", f64),
+            ("t_min_certified", pa.bool_()),
+            ("worker", pa.string()),
+            ("warm_start", pa.bool_()),
+            ("wall_time", f64),
+            ("error", pa.string()),
+        ]
+    )
 
 
 def _parts(out: Path) -> list[Path]:
@@ -693,8 +888,12 @@ class _Progress:
         frac = self.done / self.total
         if self.tty and (now - self.last_draw > 0.1 or self.done == self.total):
             self.last_draw = now
-            print("\r" + self.line(), end="\n" if self.done == self.total else "",
-                  file=self.file, flush=True)
+            print(
+                "\r" + self.line(),
+                end="\n" if self.done == self.total else "",
+                file=self.file,
+                flush=True,
+            )
         elif not self.tty and (frac >= self.next_line or self.done == self.total):
             self.next_line = math.floor(frac * 10 + 1e-9) / 10 + 0.1
             print(self.line(), file=self.file, flush=True)
@@ -707,8 +906,10 @@ class _Progress:
         width = 24
         fill = int(width * self.done / self.total)
         eta_s = "?" if not math.isfinite(eta) else f"{int(eta) // 60}:{int(eta) % 60:02d}"
-        return (f"[{'#' * fill}{'-' * (width - fill)}] {self.done:>{len(str(self.total))}}"
-                f"/{self.total} rows  {self.failed} failed  {rate:.1f} rows/s  ETA {eta_s}")
+        return (
+            f"[{'#' * fill}{'-' * (width - fill)}] {self.done:>{len(str(self.total))}}"
+            f"/{self.total} rows  {self.failed} failed  {rate:.1f} rows/s  ETA {eta_s}"
+        )
 
 
 # ---------------------------------------------------------------------------- the engine
@@ -750,8 +951,7 @@ class SweepResult:
             f"{self.skipped} already there, {self.lost} lost); {len(self.workers)} "
             f"worker{'s' if len(self.workers) != 1 else ''}",
             "  " + ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items())),
-            f"  {self.elapsed:.2f} s in all, {per_row:.4f} s per row, median solve "
-            f"{med:.4f} s",
+            f"  {self.elapsed:.2f} s in all, {per_row:.4f} s per row, median solve {med:.4f} s",
         ]
         return "\n".join(lines)
 
@@ -761,8 +961,10 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:
-        raise MissingDependencyError(f"the sweep engine needs dask.distributed ({exc}); "
-                                     f"{_INSTALL_HINT}; or run serially with workers=0") from None
+        raise MissingDependencyError(
+            f"the sweep engine needs dask.distributed ({exc}); "
+            f"{_INSTALL_HINT}; or run serially with workers=0"
+        ) from None
     if scheduler is not None and not isinstance(scheduler, str):
         return scheduler, None, False  # a Client made by the caller
     if scheduler is not None:
@@ -774,15 +976,22 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
             client.wait_for_workers(1, timeout=6 * timeout)
         except TimeoutError:
             client.close()
-            raise DdpPinError(f"no Dask worker joined the scheduler {scheduler!r} within "
-                              f"{6 * timeout:g} s; "
-                              f"start some with: dask worker {scheduler}") from None
+            raise DdpPinError(
+                f"no Dask worker joined the scheduler {scheduler!r} within "
+                f"{6 * timeout:g} s; "
+                f"start some with: dask worker {scheduler}"
+            ) from None
         return client, None, True
     import logging
 
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+    )
     return Client(cluster), cluster, True
 
 
@@ -816,7 +1025,7 @@ def batch_sizes(n_rows: int, n_workers: int, batch_size: int | None = None) -> l
 
 def _batches(rows: list[dict], sizes: list[int]) -> list[list[dict]]:
     starts = itertools.accumulate(sizes, initial=0)
-    return [rows[i:i + n] for i, n in zip(starts, sizes)]
+    return [rows[i : i + n] for i, n in zip(starts, sizes)]
 
 
 def sweep(
@@ -867,22 +1076,27 @@ def sweep(
     warm = sw.warm_start if warm_start is None else bool(warm_start)
     if workers is not None and scheduler is not None:
         raise DdpPinError("give workers (a local cluster) or scheduler (a running one), not both")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 0):
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 0
+    ):
         raise DdpPinError(f"workers = {workers!r}: need an integer >= 0 (0: in this process)")
     if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
         raise DdpPinError(f"batch_size = {batch_size!r}: need an integer >= 1")
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise DdpPinError(f"--out {str(out)!r} is a file; it names a folder of Parquet part "
-                          "files (e.g. results.parquet/)")
+        raise DdpPinError(
+            f"--out {str(out)!r} is a file; it names a folder of Parquet part "
+            "files (e.g. results.parquet/)"
+        )
     pa, _ = _pa()
     before = None  # the rows already in out (resume)
     if _parts(out):
         before = read_results(out)
         if not resume:
-            raise DdpPinError(f"--out {str(out)!r} already holds {before.num_rows} rows: give "
-                              "--resume to continue that sweep, or another --out")
+            raise DdpPinError(
+                f"--out {str(out)!r} already holds {before.num_rows} rows: give "
+                "--resume to continue that sweep, or another --out"
+            )
     done_ids = set() if before is None else set(before.column("id").to_pylist())
     out.mkdir(parents=True, exist_ok=True)
     traj_dir = None if trajectories is None else Path(trajectories)
@@ -920,18 +1134,25 @@ def sweep(
             from dask.distributed import as_completed
 
             # one message to the scheduler; zero-padded keys run in submission order
-            futures = client.map(run_batch, batches, keep_results=keep, warm_start=warm,
-                                 pure=False, key=[f"ddp-pin-sweep-{token}-{i:05d}"
-                                                  for i in range(len(batches))])
+            futures = client.map(
+                run_batch,
+                batches,
+                keep_results=keep,
+                warm_start=warm,
+                pure=False,
+                key=[f"ddp-pin-sweep-{token}-{i:05d}" for i in range(len(batches))],
+            )
             sizes = {f.key: len(b) for f, b in zip(futures, batches)}
             for fut in as_completed(futures):
                 try:
                     results = fut.result()
                 except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
                     lost += sizes[fut.key]
-                    print(f"ddp-pin sweep: a batch of {sizes[fut.key]} rows was lost "
-                          f"({type(exc).__name__}: {exc}); --resume runs it again",
-                          file=progress_file or sys.stderr)
+                    print(
+                        f"ddp-pin sweep: a batch of {sizes[fut.key]} rows was lost "
+                        f"({type(exc).__name__}: {exc}); --resume runs it again",
+                        file=progress_file or sys.stderr,
+                    )
                     continue
                 finish(results)
                 fut.release()
@@ -945,13 +1166,24 @@ def sweep(
                 cluster.close()
     # the rows found at the start and the parts written since, as written (not read back)
     tables = ([] if before is None else [before]) + written
-    table = (pa.concat_tables(tables).sort_by([("block", "ascending"), ("index", "ascending")])
-             if tables else schema().empty_table())
+    table = (
+        pa.concat_tables(tables).sort_by([("block", "ascending"), ("index", "ascending")])
+        if tables
+        else schema().empty_table()
+    )
     counts: dict[str, int] = {}
     for s in table.column("status").to_pylist():
         counts[s] = counts.get(s, 0) + 1
-    return SweepResult(out, table, counts, len(todo) - lost, skipped, lost,
-                       time.perf_counter() - t0, sorted(workers_seen))
+    return SweepResult(
+        out,
+        table,
+        counts,
+        len(todo) - lost,
+        skipped,
+        lost,
+        time.perf_counter() - t0,
+        sorted(workers_seen),
+    )
 
 
 # ---------------------------------------------------------------------------- figures
@@ -964,8 +1196,10 @@ def _columns(table) -> dict[str, list]:
         return table.to_pydict()
     if isinstance(table, Mapping):
         return {k: list(v) for k, v in table.items()}
-    raise DdpPinError(f"sweep_plots takes a pyarrow Table, a column mapping or a sweep "
-                      f"folder, not {type(table).__name__}")
+    raise DdpPinError(
+        f"sweep_plots takes a pyarrow Table, a column mapping or a sweep "
+        f"folder, not {type(table).__name__}"
+    )
 
 
 def _coordinate(cols: dict[str, list], name: str) -> np.ndarray:
@@ -1018,16 +1252,16 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
     fig, (ax1, ax2, ax3) = panels(3, width=4.6, height=3.8)
     # a transfer: the same block, start and goal; its median line only counts transfers
     # that converged at every duration, so that the curve does not mix different sets
-    transfer = np.array([f"{b}|{a}|{e}" for b, a, e in zip(cols["block"], cols["q0"],
-                                                            cols["q_end"])], dtype=object)
+    transfer = np.array(
+        [f"{b}|{a}|{e}" for b, a, e in zip(cols["block"], cols["q0"], cols["q_end"])], dtype=object
+    )
     for p in np.unique(payload):
         sel = ok & fixed & (payload == p)
         if not sel.any():
             continue
         pts = ax1.scatter(duration[sel], cost[sel], s=10, alpha=0.35)
         ds = np.unique(duration[fixed & (payload == p)])
-        full = [t for t in np.unique(transfer[sel])
-                if (sel & (transfer == t)).sum() == ds.size]
+        full = [t for t in np.unique(transfer[sel]) if (sel & (transfer == t)).sum() == ds.size]
         common = sel & np.isin(transfer, full)
         label = f"{p:g} kg ({len(full)} transfers)"
         if common.any():
@@ -1043,12 +1277,14 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
     if ax1.get_legend_handles_labels()[0]:
         ax1.legend(title="payload", fontsize=8)
     # heat map
-    value = value or ("t_min" if any(v is not None and not math.isnan(v)
-                                     for v in cols["t_min"]) else "cost")
+    value = value or (
+        "t_min" if any(v is not None and not math.isnan(v) for v in cols["t_min"]) else "cost"
+    )
     axes = heat or _auto_axes(cols)
     if axes is None:
-        ax2.text(0.5, 0.5, "no two swept coordinates", ha="center", va="center",
-                 transform=ax2.transAxes)
+        ax2.text(
+            0.5, 0.5, "no two swept coordinates", ha="center", va="center", transform=ax2.transAxes
+        )
         ax2.set_axis_off()
     else:
         xs, ys = _coordinate(cols, axes[0]), _coordinate(cols, axes[1])
@@ -1067,19 +1303,18 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
                     grid[j, i] = np.median(vals[sel])
         im: Collection  # a QuadMesh or a PathCollection
         if ux.size > 1 and uy.size > 1 and ux.size * uy.size <= 4 * len(xs):
-            im = ax2.pcolormesh(_edges(ux), _edges(uy), np.ma.masked_invalid(grid),
-                                shading="flat")
+            im = ax2.pcolormesh(_edges(ux), _edges(uy), np.ma.masked_invalid(grid), shading="flat")
         else:  # scattered (random samples): one marker per row
             im = ax2.scatter(xs[ok & light], ys[ok & light], c=vals[ok & light], s=18)
         fig.colorbar(im, ax=ax2, label=value + (" [s]" if value == "t_min" else ""))
         ax2.set_xlabel(axes[0])
         ax2.set_ylabel(axes[1])
         what = "" if value == "t_min" else f", {np.max(duration[fixed]):g} s"
-        ax2.set_title(f"{value} at {payload.min():g} kg{what} (blank: not converged)",
-                      fontsize=9)
+        ax2.set_title(f"{value} at {payload.min():g} kg{what} (blank: not converged)", fontsize=9)
     # infeasible fraction
-    keys = sorted({(d if f else math.nan) for d, f in zip(duration, fixed)},
-                  key=lambda d: (math.isnan(d), d))
+    keys = sorted(
+        {(d if f else math.nan) for d, f in zip(duration, fixed)}, key=lambda d: (math.isnan(d), d)
+    )
     labels = ["min" if math.isnan(d) else f"{d:g}" for d in keys]
     ps = np.unique(payload)
     w = 0.8 / max(1, ps.size)
@@ -1111,23 +1346,50 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``ddp-pin sweep`` to the CLI's subparsers; return its parser."""
     p = subparsers.add_parser("sweep", help="a batch of transfers from a TOML spec, on Dask")
     p.add_argument("spec", type=Path, help="the sweep spec (TOML; see ddp_pin.sweep)")
-    p.add_argument("--out", type=Path, required=True, metavar="RESULTS.parquet",
-                   help="output folder of Parquet part files, one row per transfer")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="RESULTS.parquet",
+        help="output folder of Parquet part files, one row per transfer",
+    )
     engine = p.add_mutually_exclusive_group()
-    engine.add_argument("--workers", type=int, metavar="N",
-                        help="process workers of a local Dask cluster (default one per "
-                             "core; 0: serially in this process)")
-    engine.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a running Dask scheduler, e.g. tcp://host:8786")
+    engine.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="process workers of a local Dask cluster (default one per "
+        "core; 0: serially in this process)",
+    )
+    engine.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786"
+    )
     p.add_argument("--resume", action="store_true", help="skip the rows already in --out")
-    p.add_argument("--trajectories", type=Path, metavar="DIR",
-                   help="also write each result (x, u, gains) to DIR/<row id>.npz")
-    p.add_argument("--batch-size", type=int, metavar="N",
-                   help="rows per Dask task (default: batches shrinking to single rows)")
-    p.add_argument("--warm-start", action="store_true",
-                   help="start solves from a near solve of the same N (see ddp_pin.sweep)")
-    p.add_argument("--plot", nargs="?", type=Path, const=True, metavar="FILE",
-                   help="draw the study's figures (default FILE: --out with suffix .png)")
+    p.add_argument(
+        "--trajectories",
+        type=Path,
+        metavar="DIR",
+        help="also write each result (x, u, gains) to DIR/<row id>.npz",
+    )
+    p.add_argument(
+        "--batch-size",
+        type=int,
+        metavar="N",
+        help="rows per Dask task (default: batches shrinking to single rows)",
+    )
+    p.add_argument(
+        "--warm-start",
+        action="store_true",
+        help="start solves from a near solve of the same N (see ddp_pin.sweep)",
+    )
+    p.add_argument(
+        "--plot",
+        nargs="?",
+        type=Path,
+        const=True,
+        metavar="FILE",
+        help="draw the study's figures (default FILE: --out with suffix .png)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -1135,15 +1397,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
     """Run ``ddp-pin sweep``: 0 when every row ran, 1 when rows were lost or raised."""
     sw = load_spec(args.spec)  # a bad spec stops here, before any engine starts
-    engine = (f"scheduler {args.scheduler}" if args.scheduler else
-              "this process" if args.workers == 0 else
-              f"a local cluster of {args.workers or os.cpu_count()} workers")
+    engine = (
+        f"scheduler {args.scheduler}"
+        if args.scheduler
+        else "this process"
+        if args.workers == 0
+        else f"a local cluster of {args.workers or os.cpu_count()} workers"
+    )
     dup = f" ({sw.duplicates} duplicates dropped)" if sw.duplicates else ""
     out(f"{sw.source}: {len(sw.rows)} rows{dup}, on {engine}", flush=True)
-    res = sweep(sw, args.out, workers=args.workers, scheduler=args.scheduler,
-                resume=args.resume, trajectories=args.trajectories,
-                batch_size=args.batch_size, warm_start=True if args.warm_start else None,
-                progress=not args.no_progress)
+    res = sweep(
+        sw,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        trajectories=args.trajectories,
+        batch_size=args.batch_size,
+        warm_start=True if args.warm_start else None,
+        progress=not args.no_progress,
+    )
     out(res.summary())
     if args.plot is not None:
         from .plots import save_figure

@@ -91,9 +91,18 @@ def durations_from_min(t_min: float, k: int, dt: float) -> list[float]:
 
 def _row(res: SolveResult, duration: float, N: int, warm: bool) -> TradeoffRow:
     limits = "; ".join(f"{a['limit']} {a['bound']}" for a in res.active_limits)
-    return TradeoffRow(duration, N, float(res.cost), res.status.value,
-                       float(np.abs(res.u).max()), res.saturated_fraction, limits,
-                       len(res.iterations), float(res.solve_time), warm)
+    return TradeoffRow(
+        duration,
+        N,
+        float(res.cost),
+        res.status.value,
+        float(np.abs(res.u).max()),
+        res.saturated_fraction,
+        limits,
+        len(res.iterations),
+        float(res.solve_time),
+        warm,
+    )
 
 
 def tradeoff(
@@ -157,8 +166,9 @@ def tradeoff(
             previous = res
         if progress is not None:
             progress(row)
-    return TradeoffResult(rows, None if found is None else found.t_min, found, results,
-                          time.perf_counter() - t0)
+    return TradeoffResult(
+        rows, None if found is None else found.t_min, found, results, time.perf_counter() - t0
+    )
 
 
 def tradeoff_figure(result: TradeoffResult, title: str | None = None):
@@ -171,11 +181,15 @@ def tradeoff_figure(result: TradeoffResult, title: str | None = None):
     ax.plot([r.duration for r in ok], [r.cost for r in ok], "o-", label="converged")
     if bad:
         top = max((r.cost for r in ok), default=1.0)
-        ax.plot([r.duration for r in bad], [top] * len(bad), "x", color="C3",
-                label="not converged (" + ", ".join(sorted({r.status for r in bad})) + ")")
+        ax.plot(
+            [r.duration for r in bad],
+            [top] * len(bad),
+            "x",
+            color="C3",
+            label="not converged (" + ", ".join(sorted({r.status for r in bad})) + ")",
+        )
     if result.t_min is not None:
-        ax.axvline(result.t_min, color="k", ls="--", lw=1,
-                   label=f"t_min = {result.t_min:g} s")
+        ax.axvline(result.t_min, color="k", ls="--", lw=1, label=f"t_min = {result.t_min:g} s")
     costs = [r.cost for r in ok]
     if costs and min(costs) > 0 and max(costs) / min(costs) > 10:
         ax.set_yscale("log")
@@ -190,8 +204,9 @@ def tradeoff_figure(result: TradeoffResult, title: str | None = None):
     return fig
 
 
-def write_tradeoff(result: TradeoffResult, out_dir: str | Path,
-                   title: str | None = None) -> list[Path]:
+def write_tradeoff(
+    result: TradeoffResult, out_dir: str | Path, title: str | None = None
+) -> list[Path]:
     """``tradeoff.csv``, ``tradeoff.json`` and ``tradeoff.png`` in out_dir; their paths."""
     from .plots import save_figure
 

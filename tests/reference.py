@@ -83,8 +83,9 @@ def box_qp(
     return x, free, L
 
 
-def backward_pass_reference(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps,
-                              Sreg, lx, lxx):
+def backward_pass_reference(
+    Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx
+):
     """`ddp_pin._core.backward_pass` written again in plain numpy, for the tests.
 
     Gauss-Newton Q terms at the gap-corrected value gradient, box QP per knot

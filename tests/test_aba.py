@@ -100,8 +100,9 @@ def test_rollout_euler_matches_discrete_model(model, integrator):
     ubar = rng.uniform(-10, 10, (N, nv)) * scale
     kff = rng.uniform(-5, 5, (N, nv)) * scale
     K = rng.uniform(-0.2, 0.2, (N, nv, 2 * nv)) * scale[:, None]
-    xbar = np.array([np.concatenate([_configuration(model, rng), rng.uniform(-1, 1, nv)])
-                     for _ in range(N + 1)])
+    xbar = np.array(
+        [np.concatenate([_configuration(model, rng), rng.uniform(-1, 1, nv)]) for _ in range(N + 1)]
+    )
     u_min, u_max = -8.0 * scale, 8.0 * scale
     A = rng.standard_normal((nv, nv))
     R = A @ A.T + np.eye(nv)
@@ -116,8 +117,22 @@ def test_rollout_euler_matches_discrete_model(model, integrator):
     assert np.all(np.isfinite(xs_ref))
     cost_ref = 0.5 * np.einsum("ki,ij,kj->", us_ref, R, us_ref)
     xs, us = np.empty_like(xs_ref), np.empty_like(us_ref)
-    cost = rollout_euler(*cm.args, x0, ubar, kff, K, xbar, alpha, u_min, u_max,
-                         integrator == "semi-implicit", dt, R, xs, us)
+    cost = rollout_euler(
+        *cm.args,
+        x0,
+        ubar,
+        kff,
+        K,
+        xbar,
+        alpha,
+        u_min,
+        u_max,
+        integrator == "semi-implicit",
+        dt,
+        R,
+        xs,
+        us,
+    )
     # continuous joints: Pinocchio's integrate of (cos, sin) rounds to ~1e-9 on some
     # states (noted in test_dynamics), where the kernel turns the pair exactly
     tol = 1e-12 if model.nq == model.nv else 1e-8

@@ -17,8 +17,18 @@ from ddp_pin.dynamics import INTEGRATORS
 PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
 #: the bundled arms, the example-robot-data arms of benchmarks/arms.py (the Panda without
 #: its fingers) and one with continuous joints (kinova's RUBZ; double_pendulum's RUBX)
-ARMS = ["cartesian", "ma23", "ur3", "ur5", "ur10", "panda", "kinova", "z1", "xarm7",
-        "double_pendulum_continuous"]
+ARMS = [
+    "cartesian",
+    "ma23",
+    "ur3",
+    "ur5",
+    "ur10",
+    "panda",
+    "kinova",
+    "z1",
+    "xarm7",
+    "double_pendulum_continuous",
+]
 
 
 def branching_model(seed: int = 0) -> pin.Model:
@@ -34,9 +44,15 @@ def branching_model(seed: int = 0) -> pin.Model:
         return a / np.linalg.norm(a)
 
     makers = [
-        pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ,
-        pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ,
-        pin.JointModelRUBX, pin.JointModelRUBY, pin.JointModelRUBZ,
+        pin.JointModelRX,
+        pin.JointModelRY,
+        pin.JointModelRZ,
+        pin.JointModelPX,
+        pin.JointModelPY,
+        pin.JointModelPZ,
+        pin.JointModelRUBX,
+        pin.JointModelRUBY,
+        pin.JointModelRUBZ,
         lambda: pin.JointModelRevoluteUnaligned(axis()),
         lambda: pin.JointModelPrismaticUnaligned(axis()),
         # the bindings construct it only with its default axis; the placement turns it
@@ -53,8 +69,9 @@ def branching_model(seed: int = 0) -> pin.Model:
         placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.uniform(-0.3, 0.3, 3))
         jid = model.addJoint(parent, make(), placement, f"j{i}")
         A = rng.normal(size=(3, 3))
-        inertia = pin.Inertia(rng.uniform(0.5, 3.0), rng.uniform(-0.2, 0.2, 3),
-                              A @ A.T * 0.05 + 0.01 * np.eye(3))
+        inertia = pin.Inertia(
+            rng.uniform(0.5, 3.0), rng.uniform(-0.2, 0.2, 3), A @ A.T * 0.05 + 0.01 * np.eye(3)
+        )
         model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
     model.armature = rng.uniform(0.0, 0.3, model.nv)
     return model
@@ -133,11 +150,11 @@ def state_difference(model: pin.Model, x0: np.ndarray, x1: np.ndarray) -> np.nda
         jm = model.joints[j]
         iq, iv = jm.idx_q, jm.idx_v
         if jm.nq == 2:
-            (c0, s0), (c1, s1) = x0[iq:iq + 2], x1[iq:iq + 2]
+            (c0, s0), (c1, s1) = x0[iq : iq + 2], x1[iq : iq + 2]
             d[iv] = np.arctan2(c0 * s1 - s0 * c1, c0 * c1 + s0 * s1)
         else:
             d[iv] = x1[iq] - x0[iq]
-    d[nv:] = x1[model.nq:] - x0[model.nq:]
+    d[nv:] = x1[model.nq :] - x0[model.nq :]
     return d
 
 
@@ -181,8 +198,12 @@ def test_integrator_jacobians(name, integrator):
     assert (dm.derivatives_path, ref.derivatives_path) == ("compiled", "pinocchio")
     rng = np.random.default_rng(5)
     nv = dm.nv
-    Fx, Fu, Gx, Gu = (np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nv)),
-                      np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nv)))
+    Fx, Fu, Gx, Gu = (
+        np.zeros((2 * nv, 2 * nv)),
+        np.zeros((2 * nv, nv)),
+        np.zeros((2 * nv, 2 * nv)),
+        np.zeros((2 * nv, nv)),
+    )
     xn, yn = np.zeros(dm.nx), np.zeros(dm.nx)
     for _ in range(3):
         x = small_state(model, rng)
@@ -235,8 +256,7 @@ def test_compiled_rollout_matches_the_steps(integrator, gapped):
     R = np.eye(nv)
     gaps = rng.normal(scale=1e-2, size=(N + 1, 2 * nv)) if gapped else np.zeros((0, 2 * nv))
     xs, us = np.zeros((N + 1, dm.nx)), np.zeros((N, nv))
-    cost = rollout(*cm.args, x0, ubar, kff, K, xbar, 0.5, lo, hi, dm.scheme, dm.dt, R, gaps,
-                   xs, us)
+    cost = rollout(*cm.args, x0, ubar, kff, K, xbar, 0.5, lo, hi, dm.scheme, dm.dt, R, gaps, xs, us)
     x = x0
     for k in range(N):
         u = np.clip(ubar[k] + 0.5 * kff[k] + K[k] @ dm.state_difference(xbar[k], x), lo, hi)
@@ -258,8 +278,9 @@ def test_derivatives_path_falls_back_to_pinocchio():
     compiled=False."""
     m = pin.Model()
     jid = m.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
-    m.appendBodyToJoint(jid, pin.Inertia(1.0, np.array([0.0, 0.0, 0.3]), np.eye(3) * 0.01),
-                        pin.SE3.Identity())
+    m.appendBodyToJoint(
+        jid, pin.Inertia(1.0, np.array([0.0, 0.0, 0.3]), np.eye(3) * 0.01), pin.SE3.Identity()
+    )
     assert DiscreteModel(m, 0.01, "rk4").derivatives_path == "pinocchio"
     ma23 = arm_model("ma23")
     assert DiscreteModel(ma23, 0.01).derivatives_path == "compiled"

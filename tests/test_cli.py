@@ -4,8 +4,7 @@ import pytest
 
 from ddp_pin.cli import main
 
-SMALL = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5",
-         "--duration", "0.4"]
+SMALL = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5", "--duration", "0.4"]
 
 
 def test_solve_writes_json_and_exits_0(tmp_path, capsys):
@@ -30,8 +29,23 @@ def test_solve_npz_and_paper_method(tmp_path, capsys):
 
 def test_infeasible_exits_nonzero_and_still_writes(tmp_path, capsys):
     out = tmp_path / "r.json"
-    args = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "1", "1", "1",
-            "--duration", "0.4", "--quiet", "--out", str(out)]
+    args = [
+        "solve",
+        "cartesian",
+        "--q0",
+        "0.1",
+        "0.1",
+        "0.1",
+        "--qf",
+        "1",
+        "1",
+        "1",
+        "--duration",
+        "0.4",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 1
     assert "infeasible" in capsys.readouterr().out
     assert json.loads(out.read_text())["status"] == "infeasible"
@@ -72,8 +86,18 @@ def test_limits_on_the_command_line(tmp_path, capsys):
     """Velocity limits from the command line are held and reported; the position limits are
     on unless ``--ignore-position-limits`` (recorded in the result)."""
     out = tmp_path / "v.json"
-    args = ["solve", *SMALL[:-1], "0.6", "--quiet", "--velocity-limits", "1", "1", "1",
-            "--out", str(out)]
+    args = [
+        "solve",
+        *SMALL[:-1],
+        "0.6",
+        "--quiet",
+        "--velocity-limits",
+        "1",
+        "1",
+        "1",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "limit x velocity upper = 1 active" in text
@@ -96,8 +120,9 @@ def test_version_and_python_m(capsys):
         main(["--version"])
     assert info.value.code == 0
     assert capsys.readouterr().out.strip() == f"ddp-pin {ddp_pin.__version__}"
-    out = subprocess.run([sys.executable, "-m", "ddp_pin", "--version"], capture_output=True,
-                         text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "ddp_pin", "--version"], capture_output=True, text=True, check=True
+    )
     assert out.stdout.strip() == f"ddp-pin {ddp_pin.__version__}"
 
 

@@ -32,8 +32,9 @@ def test_backward_pass_matches_numpy_reference(nv, active, gapped):
     out = []
     for fn in (_core.backward_pass, backward_pass_reference):
         k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
-        dV1, dV2, ok = fn(Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3,
-                          lx, lxx)
+        dV1, dV2, ok = fn(
+            Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3, lx, lxx
+        )
         assert ok
         out.append((k, K, dV1, dV2))
     (k1, K1, a1, b1), (k2, K2, a2, b2) = out
@@ -103,8 +104,14 @@ def test_linearize_on_continuous_joints_equals_derivatives():
     assert dm.fast and not dm.euclidean
     rng = np.random.default_rng(5)
     N = 4
-    xs = np.array([np.concatenate([pin.integrate(m, pin.neutral(m), rng.uniform(-3, 3, 2)),
-                                   rng.normal(size=2)]) for _ in range(N + 1)])
+    xs = np.array(
+        [
+            np.concatenate(
+                [pin.integrate(m, pin.neutral(m), rng.uniform(-3, 3, 2)), rng.normal(size=2)]
+            )
+            for _ in range(N + 1)
+        ]
+    )
     us = rng.normal(scale=3, size=(N, 2))
     Fx, Fu = np.zeros((N, 4, 4)), np.zeros((N, 4, 2))
     dm.linearize(xs, us, Fx, Fu)

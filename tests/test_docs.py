@@ -20,13 +20,28 @@ import ddp_pin
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 #: the files of docs/ other modules cite by name (issue 12).
-DOC_FILES = ("problem.md", "algorithm.md", "closed_forms.md", "regulator.md",
-             "benchmarks.md", "findings.md")
+DOC_FILES = (
+    "problem.md",
+    "algorithm.md",
+    "closed_forms.md",
+    "regulator.md",
+    "benchmarks.md",
+    "findings.md",
+)
 #: where citations are looked for.
 CITING = ("ddp_pin", "tests", "benchmarks", "notebooks", "docs", "robots", ".ci")
 TEXT = {".py", ".md", ".ipynb", ".toml", ".cff", ".urdf", ".txt", ".cfg", ".yml", ".yaml", ""}
-SKIP_DIRS = {".git", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache",
-             ".hypothesis", ".ipynb_checkpoints", "reproduction"}
+SKIP_DIRS = {
+    ".git",
+    "build",
+    "dist",
+    "__pycache__",
+    ".pytest_cache",
+    ".ruff_cache",
+    ".hypothesis",
+    ".ipynb_checkpoints",
+    "reproduction",
+}
 
 OLD_SHEET = "REFERENCE" + ".md"  # spelt in two parts so that this file does not cite it
 #: TODO(lead, issue 12): files that still cite the old sheet; remove each entry once its
@@ -49,8 +64,10 @@ def _files(roots=CITING):
             continue
         for path in sorted(base.rglob("*")):
             rel = path.relative_to(ROOT)
-            if any(part in SKIP_DIRS or part.startswith(".venv") or part.endswith(".egg-info")
-                   for part in rel.parts[:-1]):
+            if any(
+                part in SKIP_DIRS or part.startswith(".venv") or part.endswith(".egg-info")
+                for part in rel.parts[:-1]
+            ):
                 continue
             if path.is_file() and path.suffix in TEXT:
                 yield path
@@ -106,8 +123,10 @@ def test_every_cited_doc_and_section_exists():
         if not target.is_file():
             broken.append(f"{where}:{line}: docs/{name} does not exist")
         elif anchor and anchor not in anchors(target):
-            broken.append(f"{where}:{line}: docs/{name} has no section #{anchor} (sections: "
-                          f"{', '.join(sorted(anchors(target)))})")
+            broken.append(
+                f"{where}:{line}: docs/{name} has no section #{anchor} (sections: "
+                f"{', '.join(sorted(anchors(target)))})"
+            )
     assert found >= 20  # the scan sees the citations (a broken regex finds none)
     assert not broken, "\n".join(broken)
 
@@ -129,8 +148,10 @@ def test_nothing_cites_the_old_sheet():
         if allowed == "*" or (allowed and allowed in line):
             continue
         bad.append(f"{rel}:{n}: {line.strip()}")
-    assert not bad, ("cite docs/<file>.md#section instead of the old sheet, which is not in "
-                     "the repository:\n" + "\n".join(bad))
+    assert not bad, (
+        "cite docs/<file>.md#section instead of the old sheet, which is not in "
+        "the repository:\n" + "\n".join(bad)
+    )
 
 
 def test_todo_is_current():
@@ -139,8 +160,11 @@ def test_todo_is_current():
     for rel, _, line in _cites_old_sheet():
         if rel in citing:
             citing[rel].append(line)
-    stale = [rel for rel, allowed in TODO_OLD_SHEET.items()
-             if not any(allowed == "*" or allowed in line for line in citing[rel])]
+    stale = [
+        rel
+        for rel, allowed in TODO_OLD_SHEET.items()
+        if not any(allowed == "*" or allowed in line for line in citing[rel])
+    ]
     assert not stale, f"remove {stale} from TODO_OLD_SHEET: they no longer cite the old sheet"
 
 
@@ -176,8 +200,11 @@ def test_citation_file():
     assert cff["type"] == "software"
     assert str(cff["version"]) == ddp_pin.__version__
     assert cff["license"] == _pyproject()["project"]["license"]["text"]
-    papers = [r for r in cff.get("references", []) + [cff.get("preferred-citation") or {}]
-              if r.get("title") == "Design of robotic discrete minimum energy regulator"]
+    papers = [
+        r
+        for r in cff.get("references", []) + [cff.get("preferred-citation") or {}]
+        if r.get("title") == "Design of robotic discrete minimum energy regulator"
+    ]
     assert len(papers) == 1
     paper = papers[0]
     assert paper["type"] == "article" and paper["year"] == 1991

@@ -27,8 +27,11 @@ def reach(N: int, a_hi: float, a_lo: float, T: float) -> float:
     n = math.floor(N * (-a_lo) / (a_hi - a_lo))
     n = min(n, N - 1)
     a_s = -n * a_hi - (N - 1 - n) * a_lo
-    return T**2 * (a_hi * (n * (N - 1) - n * (n - 1) / 2) + a_s * (N - 1 - n)
-                   + a_lo * (N - 1 - n) * (N - 2 - n) / 2)
+    return T**2 * (
+        a_hi * (n * (N - 1) - n * (n - 1) / 2)
+        + a_s * (N - 1 - n)
+        + a_lo * (N - 1 - n) * (N - 2 - n) / 2
+    )
 
 
 def reach_lp(N: int, a_hi: float, a_lo: float, T: float) -> float:
@@ -41,8 +44,9 @@ def reach_lp(N: int, a_hi: float, a_lo: float, T: float) -> float:
 @pytest.mark.parametrize("a_hi, a_lo", [(12.5, -12.5), (15.19, -34.81), (34.81, -15.19)])
 @pytest.mark.parametrize("N", [1, 2, 3, 7, 36, 39, 40])
 def test_closed_form_reach_equals_the_linear_programme(N, a_hi, a_lo):
-    assert reach(N, a_hi, a_lo, 0.01) == pytest.approx(reach_lp(N, a_hi, a_lo, 0.01),
-                                                       rel=1e-9, abs=1e-15)
+    assert reach(N, a_hi, a_lo, 0.01) == pytest.approx(
+        reach_lp(N, a_hi, a_lo, 0.01), rel=1e-9, abs=1e-15
+    )
 
 
 def closed_form_N(robot, q0, q_end, u_min, u_max, T):
@@ -115,8 +119,22 @@ def test_min_duration_refuses_a_duration(cartesian):
 
 def test_cli_min_duration(tmp_path, capsys):
     out = tmp_path / "tmin.json"
-    code = main(["min-duration", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5",
-                 "0.5", "--out", str(out)])
+    code = main(
+        [
+            "min-duration",
+            "cartesian",
+            "--q0",
+            "0.1",
+            "0.1",
+            "0.1",
+            "--qf",
+            "0.5",
+            "0.5",
+            "0.5",
+            "--out",
+            str(out),
+        ]
+    )
     text = capsys.readouterr().out.strip().splitlines()
     assert code == 0
     assert text[-1].startswith("t_min = 0.36 s") and "solves in" in text[-1]
@@ -156,8 +174,11 @@ def quintic_upper_bound(robot, q0, q_end, u_min, u_max, dt):
 
 @pytest.mark.parametrize(
     ("name", "q0", "q_end"),
-    [("ma23", [0.1] * 3, [0.5] * 3), ("ma23", [0.1, 0.2, 0.3], [-0.5, 0.8, -0.2]),
-     ("ur5", [0, -1.5, 1.5, 0, 0, 0], [0.5, -1.0, 1.0, 0.5, 0.5, 0.5])],
+    [
+        ("ma23", [0.1] * 3, [0.5] * 3),
+        ("ma23", [0.1, 0.2, 0.3], [-0.5, 0.8, -0.2]),
+        ("ur5", [0, -1.5, 1.5, 0, 0, 0], [0.5, -1.0, 1.0, 0.5, 0.5, 0.5]),
+    ],
     ids=["ma23-small", "ma23-mixed", "ur5"],
 )
 def test_min_duration_is_below_the_time_scaled_quintic(name, q0, q_end):

@@ -178,8 +178,10 @@ def test_integrators_converge_to_each_other_as_T_shrinks(ma23):
     gaps = []
     for T in (0.01, 0.005):
         n = int(round(0.2 / T))
-        ends = {i: DiscreteModel(ma23.model, T, i).rollout(x0, np.tile(u, (n, 1)))[-1]
-                for i in INTEGRATORS}
+        ends = {
+            i: DiscreteModel(ma23.model, T, i).rollout(x0, np.tile(u, (n, 1)))[-1]
+            for i in INTEGRATORS
+        }
         gaps.append(np.abs(ends["euler"] - ends["rk4"]).max())
     assert 1.7 < gaps[0] / gaps[1] < 2.3
 

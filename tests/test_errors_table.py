@@ -87,115 +87,147 @@ ROWS = {
     # solve: the initial guess
     "guess-shape": (
         lambda c: solve(c.problem, initial_guess=np.zeros((3, 3))),
-        ProblemError, r"initial guess has shape \(3, 3\); expected \(N, nv\) = \(40, 3\)",
+        ProblemError,
+        r"initial guess has shape \(3, 3\); expected \(N, nv\) = \(40, 3\)",
     ),
     "guess-nan": (_nan_guess, ProblemError, "initial guess has non-finite torques"),
     "guess-inf-result": (
-        lambda c: solve(c.problem, initial_guess=dataclasses.replace(
-            c.result, u=np.full_like(c.result.u, np.inf))),
-        ProblemError, "initial guess has non-finite torques",
+        lambda c: solve(
+            c.problem,
+            initial_guess=dataclasses.replace(c.result, u=np.full_like(c.result.u, np.inf)),
+        ),
+        ProblemError,
+        "initial guess has non-finite torques",
     ),
     # TransferProblem
     "duration-zero": (
         lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.0),
-        ProblemError, r"duration = 0\.0 s: must be > 0",
+        ProblemError,
+        r"duration = 0\.0 s: must be > 0",
     ),
     "duration-negative": (
         lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, -0.4),
-        ProblemError, r"duration = -0\.4 s: must be > 0",
+        ProblemError,
+        r"duration = -0\.4 s: must be > 0",
     ),
     "duration-nan": (
         lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, float("nan")),
-        ProblemError, "must be > 0",
+        ProblemError,
+        "must be > 0",
     ),
     "effort-missing": (
-        _missing_effort, ProblemError,
+        _missing_effort,
+        ProblemError,
         r"no effort limit \(0\) for joints \['slide'\]; give u_min/u_max",
     ),
     # load_robot
     "root-not-robot": (
         lambda c: load_robot(c.file("model.urdf", '<?xml version="1.0"?>\n<sdf></sdf>')),
-        RobotError, r"root element is <sdf>, a URDF needs <robot>",
+        RobotError,
+        r"root element is <sdf>, a URDF needs <robot>",
     ),
     "locked-without-joints": (
         lambda c: load_robot("cartesian", locked_configuration={"z": 0.2}),
-        RobotError, "locked_configuration given without joints: nothing is locked",
+        RobotError,
+        "locked_configuration given without joints: nothing is locked",
     ),
     "locked-unknown-joint": (
         lambda c: load_robot("cartesian", joints=["x", "y"], locked_configuration={"w": 0.2}),
-        RobotError, "locked_configuration names unknown joint 'w' on 'cartesian'",
+        RobotError,
+        "locked_configuration names unknown joint 'w' on 'cartesian'",
     ),
     "locked-vector-size": (
         lambda c: load_robot("cartesian", joints=["x", "y"], locked_configuration=[0.1, 0.2]),
-        RobotError, r"locked_configuration has 2 entries; 'cartesian' needs nq=3",
+        RobotError,
+        r"locked_configuration has 2 entries; 'cartesian' needs nq=3",
     ),
     # a continuous joint locked by name takes an angle (issue 11 item 7); a full
     # configuration must hold a unit (cos, sin) pair
     "locked-continuous-not-unit": (
-        lambda c: load_robot("double_pendulum_continuous", joints=["joint1"],
-                             locked_configuration=[1.0, 0.0, 0.3, 0.3]),
-        RobotError, r"continuous joint 'joint2' at \(cos, sin\) = \(0\.3, 0\.3\), not a unit",
+        lambda c: load_robot(
+            "double_pendulum_continuous",
+            joints=["joint1"],
+            locked_configuration=[1.0, 0.0, 0.3, 0.3],
+        ),
+        RobotError,
+        r"continuous joint 'joint2' at \(cos, sin\) = \(0\.3, 0\.3\), not a unit",
     ),
     # Robot copies
     "body-mass-unknown-joint": (
         lambda c: c.robot.with_body_mass("w", 2.0),
-        RobotError, r"unknown joint 'w' on 'cartesian'; joints are \['x', 'y', 'z'\]",
+        RobotError,
+        r"unknown joint 'w' on 'cartesian'; joints are \['x', 'y', 'z'\]",
     ),
     "body-mass-negative": (
         lambda c: c.robot.with_body_mass("z", -1.0),
-        RobotError, r"mass for joint 'z' must be > 0 kg, got -1\.0",
+        RobotError,
+        r"mass for joint 'z' must be > 0 kg, got -1\.0",
     ),
     "body-mass-zero": (
         lambda c: c.robot.with_body_mass("z", 0.0),
-        RobotError, r"mass for joint 'z' must be > 0 kg, got 0\.0",
+        RobotError,
+        r"mass for joint 'z' must be > 0 kg, got 0\.0",
     ),
     "body-scaled-unknown-joint": (
         lambda c: c.robot.with_body_scaled("w", 2.0),
-        RobotError, r"unknown joint 'w'",
+        RobotError,
+        r"unknown joint 'w'",
     ),
     "payload-unknown-frame": (
         lambda c: c.robot.with_payload(1.0, frame="gripper"),
-        RobotError, r"unknown frame 'gripper' for payload on 'cartesian'",
+        RobotError,
+        r"unknown frame 'gripper' for payload on 'cartesian'",
     ),
     "payload-removes-the-body": (
         # the z body has 4 kg (ram 3 kg + load 1 kg, merged by Pinocchio)
         lambda c: c.robot.with_payload(-5.0),
-        RobotError, r"payload -5\.0 kg leaves body of joint 'z' with mass -1 kg",
+        RobotError,
+        r"payload -5\.0 kg leaves body of joint 'z' with mass -1 kg",
     ),
     # SolveResult files
     "save-bad-suffix": (
         lambda c: c.result.save(c.tmp / "r.txt"),
-        DdpPinError, r"cannot write '.*r\.txt': use a \.json or \.npz file",
+        DdpPinError,
+        r"cannot write '.*r\.txt': use a \.json or \.npz file",
     ),
     "load-bad-suffix": (
         lambda c: SolveResult.load(c.file("r.csv", "1,2\n")),
-        DdpPinError, r"cannot load '.*r\.csv': use a \.json or \.npz file",
+        DdpPinError,
+        r"cannot load '.*r\.csv': use a \.json or \.npz file",
     ),
     "load-missing-file": (
         lambda c: SolveResult.load(c.tmp / "missing.json"),
-        DdpPinError, r"result file '.*missing\.json' does not exist",
+        DdpPinError,
+        r"result file '.*missing\.json' does not exist",
     ),
     "load-bad-json": (
         lambda c: SolveResult.load(c.file("bad.json", '{"problem": ')),
-        DdpPinError, r"bad\.json: not a ddp-pin result \(",
+        DdpPinError,
+        r"bad\.json: not a ddp-pin result \(",
     ),
     "load-json-missing-key": (
         lambda c: SolveResult.load(c.file("partial.json", '{"problem": {}, "method": "x"}')),
-        DdpPinError, r"partial\.json: not a ddp-pin result \(missing or bad 't'\)",
+        DdpPinError,
+        r"partial\.json: not a ddp-pin result \(missing or bad 't'\)",
     ),
     "load-json-bad-status": (
         lambda c: SolveResult.load(c.file("status.json", _with(c, status="done"))),
-        DdpPinError, r"status\.json: not a ddp-pin result \(missing or bad 'done' is not",
+        DdpPinError,
+        r"status\.json: not a ddp-pin result \(missing or bad 'done' is not",
     ),
     # Regulator
     "regulator-u-min-above-u-max": (
         lambda c: dataclasses.replace(c.regulator, u_min=c.regulator.u_max + 1.0),
-        ProblemError, r"u_min \[101\.0, 101\.0, 101\.0\] > u_max \[100\.0, 100\.0, 100\.0\]",
+        ProblemError,
+        r"u_min \[101\.0, 101\.0, 101\.0\] > u_max \[100\.0, 100\.0, 100\.0\]",
     ),
     "regulator-result-of-another-robot": (
-        lambda c: design_regulator(c.problem, dataclasses.replace(
-            c.result, problem=make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4))),
-        ProblemError, r"result was solved for robot 'ma23' with dt = 0\.01 s; the problem is "
+        lambda c: design_regulator(
+            c.problem,
+            dataclasses.replace(c.result, problem=make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4)),
+        ),
+        ProblemError,
+        r"result was solved for robot 'ma23' with dt = 0\.01 s; the problem is "
         r"robot 'cartesian'",
     ),
 }
@@ -214,8 +246,17 @@ def test_the_rows_are_good_inputs_but_for_the_fault(shared):
     assert solve(c.problem, initial_guess=c.result.u).converged
     ok = load_robot(c.file("effort.urdf", slide_urdf("10")))
     assert make_problem(ok, [0.0], [0.5], 0.4).u_max.tolist() == [10.0]
-    assert make_problem(load_robot(c.file("noeffort2.urdf", slide_urdf("0"))), [0.0], [0.5],
-                        0.4, u_min=-1.0, u_max=1.0).N == 40
+    assert (
+        make_problem(
+            load_robot(c.file("noeffort2.urdf", slide_urdf("0"))),
+            [0.0],
+            [0.5],
+            0.4,
+            u_min=-1.0,
+            u_max=1.0,
+        ).N
+        == 40
+    )
     assert load_robot("cartesian", joints=["x", "y"], locked_configuration={"z": 0.2}).nv == 2
     assert c.robot.with_payload(-3.0).model.inertias[3].mass == pytest.approx(1.0)
     assert dataclasses.replace(c.regulator, u_min=c.regulator.u_max).N == 40

@@ -33,11 +33,18 @@ from ddp_pin import DdpPinError, load_robot, make_problem, solve
 from ddp_pin.result import BOUND_RTOL
 
 PROFILES = {
-    "ci": settings(max_examples=300, deadline=None, derandomize=True, database=None,
-                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]),
-    "long": settings(max_examples=int(os.environ.get("DDP_PIN_FUZZ_EXAMPLES", "2000")),
-                     deadline=None,
-                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]),
+    "ci": settings(
+        max_examples=300,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    ),
+    "long": settings(
+        max_examples=int(os.environ.get("DDP_PIN_FUZZ_EXAMPLES", "2000")),
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    ),
 }
 PROFILE = PROFILES[os.environ.get("DDP_PIN_FUZZ", "ci")]
 
@@ -62,8 +69,14 @@ def inertia_attrs(draw, fault: str | None) -> str:
     """A box's moments, or a negative, non-numeric or triangle-violating inertia."""
     a, b, c = (draw(st.floats(0.01, 1.0)) for _ in range(3))
     m = draw(st.floats(0.1, 10.0))
-    values = [f"{m / 12 * (b * b + c * c):.9g}", f"{m / 12 * (a * a + c * c):.9g}",
-              f"{m / 12 * (a * a + b * b):.9g}", "0", "0", "0"]
+    values = [
+        f"{m / 12 * (b * b + c * c):.9g}",
+        f"{m / 12 * (a * a + c * c):.9g}",
+        f"{m / 12 * (a * a + b * b):.9g}",
+        "0",
+        "0",
+        "0",
+    ]
     if fault == "inertia":
         values[draw(st.integers(0, 5))] = draw(bad_number)
     elif fault == "triangle":
@@ -106,7 +119,8 @@ def urdf(draw) -> str:
             lo, hi = hi, lo  # lower > upper
         effort = draw(st.sampled_from([10.0, 100.0, 1000.0] * 3 + [0.0]))
         limit = (
-            "" if kind == "fixed"
+            ""
+            if kind == "fixed"
             else f'<limit lower="{lo:.4g}" upper="{hi:.4g}" effort="{effort:g}" velocity="10"/>'
         )
         joints.append(
@@ -119,10 +133,18 @@ def urdf(draw) -> str:
 def configuration(draw, robot, lo_hi, broken: bool):
     """One value per joint inside the limits, or (broken) something invalid."""
     if broken:
-        return draw(st.sampled_from([
-            None, "0.1", [0.0] * (robot.nv + 1), [math.nan] * robot.nv,
-            [math.inf] * robot.nv, [1e300] * robot.nv,
-        ]))
+        return draw(
+            st.sampled_from(
+                [
+                    None,
+                    "0.1",
+                    [0.0] * (robot.nv + 1),
+                    [math.nan] * robot.nv,
+                    [math.inf] * robot.nv,
+                    [1e300] * robot.nv,
+                ]
+            )
+        )
     q = []
     lower, upper = lo_hi
     for i in range(robot.nv):
@@ -209,8 +231,15 @@ def test_random_robots_and_transfers(workdir, data):
     dt = draw(st.sampled_from([0.01, 0.02, 0.05]))
     duration = draw(st.integers(1, 30)) * dt
     if fault == "duration":
-        duration = draw(st.one_of(weird_float, st.just("0.4"), st.floats(1e-6, 1.0),
-                                  st.just(np.array([duration])), st.just(1e12)))
+        duration = draw(
+            st.one_of(
+                weird_float,
+                st.just("0.4"),
+                st.floats(1e-6, 1.0),
+                st.just(np.array([duration])),
+                st.just(1e12),
+            )
+        )
     u_max = bound(draw, fault == "u_max")
     u_min = bound(draw, fault == "u_min")
     if isinstance(u_min, float):
@@ -222,8 +251,17 @@ def test_random_robots_and_transfers(workdir, data):
     integrator = draw(st.sampled_from(["euler", "semi-implicit", "rk4"]))
     method = draw(st.sampled_from(["default", "default", "paper"]))
     try:
-        problem = make_problem(robot, q0, q_end, duration, dt=dt, u_min=u_min, u_max=u_max,
-                               integrator=integrator, position_limits=draw(st.booleans()))
+        problem = make_problem(
+            robot,
+            q0,
+            q_end,
+            duration,
+            dt=dt,
+            u_min=u_min,
+            u_max=u_max,
+            integrator=integrator,
+            position_limits=draw(st.booleans()),
+        )
         res = solve(problem, method=method, max_iter=60)
     except DdpPinError as exc:
         event(f"problem refused: {str(exc)[:30]}")

@@ -18,20 +18,28 @@ def planar_2r_urdf(elbow_limit: float) -> str:
     def link(name, mass, length):
         r = 0.025
         ixx, izz = mass * (3 * r**2 + length**2) / 12, mass * r**2 / 2
-        return (f'<link name="{name}"><inertial><origin xyz="0 0 {length / 2!r}"/>'
-                f'<mass value="{mass!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" '
-                f'iyy="{ixx!r}" iyz="0" izz="{izz!r}"/></inertial></link>')
+        return (
+            f'<link name="{name}"><inertial><origin xyz="0 0 {length / 2!r}"/>'
+            f'<mass value="{mass!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" '
+            f'iyy="{ixx!r}" iyz="0" izz="{izz!r}"/></inertial></link>'
+        )
 
     def joint(name, parent, child, z, effort, limit):
-        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
-                f'<child link="{child}"/><origin xyz="0 0 {z!r}"/><axis xyz="0 1 0"/>'
-                f'<limit lower="{-limit!r}" upper="{limit!r}" effort="{effort!r}" '
-                'velocity="100"/></joint>')
+        return (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="0 0 {z!r}"/><axis xyz="0 1 0"/>'
+            f'<limit lower="{-limit!r}" upper="{limit!r}" effort="{effort!r}" '
+            'velocity="100"/></joint>'
+        )
 
-    return ('<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
-            + joint("shoulder", "base", "upper", 0.0, 30.0, 3.0) + link("upper", 2.0, 0.5)
-            + joint("elbow", "upper", "fore", 0.5, 10.0, elbow_limit) + link("fore", 1.5, 0.4)
-            + "</robot>")
+    return (
+        '<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
+        + joint("shoulder", "base", "upper", 0.0, 30.0, 3.0)
+        + link("upper", 2.0, 0.5)
+        + joint("elbow", "upper", "fore", 0.5, 10.0, elbow_limit)
+        + link("fore", 1.5, 0.4)
+        + "</robot>"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +60,7 @@ def sensitivities(problem, us):
     for k in range(N):
         dm.derivatives(xs[k], us[k], Fx, Fu, xnext=xs[k + 1])
         S[k + 1] = Fx @ S[k]
-        S[k + 1][:, k * nv:(k + 1) * nv] += Fu
+        S[k + 1][:, k * nv : (k + 1) * nv] += Fu
     return xs, S
 
 
@@ -87,10 +95,15 @@ def slsqp_with_path_bounds(problem, z0):
         return np.concatenate([-S.reshape(-1, N * nv), S.reshape(-1, N * nv)])
 
     out = minimize(
-        lambda z: (0.5 * z @ z, z), z0, jac=True, method="SLSQP",
+        lambda z: (0.5 * z @ z, z),
+        z0,
+        jac=True,
+        method="SLSQP",
         bounds=list(zip(np.tile(problem.u_min, N), np.tile(problem.u_max, N))),
-        constraints=[{"type": "eq", "fun": eq, "jac": eq_jac},
-                     {"type": "ineq", "fun": ineq, "jac": ineq_jac}],
+        constraints=[
+            {"type": "eq", "fun": eq, "jac": eq_jac},
+            {"type": "ineq", "fun": ineq, "jac": ineq_jac},
+        ],
         options={"ftol": 1e-15, "maxiter": 1000},
     )
     z = out.x
@@ -168,8 +181,9 @@ def test_a_result_keeps_its_limits(cartesian, tmp_path):
     again = problem_from_summary(loaded.problem)
     assert again.velocity_limits.tolist() == [1.0, np.inf, 1.0]
     assert again.path_bounds.labels == p.path_bounds.labels
-    off = problem_from_summary(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4,
-                                            position_limits=False).summary())
+    off = problem_from_summary(
+        make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, position_limits=False).summary()
+    )
     assert off.position_limits is False and off.path_bounds.it.size == 0
 
 
@@ -180,8 +194,10 @@ def test_a_result_keeps_its_limits(cartesian, tmp_path):
         ({"velocity_limits": [1.0, 2.0]}, r"velocity_limits = \[1\.0, 2\.0\]: need 3 values > 0"),
         ({"velocity_limits": [1.0, -1.0, 1.0]}, "need 3 values > 0"),
         ({"velocity_limits": [1.0, float("nan"), 1.0]}, "need 3 values > 0"),
-        ({"velocity_limits": [1.0] * 3, "v0": [0.0, 2.0, 0.0]},
-         r"v0\[1\] = 2 \(joint 'y'\) is outside its velocity limit 1"),
+        (
+            {"velocity_limits": [1.0] * 3, "v0": [0.0, 2.0, 0.0]},
+            r"v0\[1\] = 2 \(joint 'y'\) is outside its velocity limit 1",
+        ),
         ({"position_limits": "yes"}, "position_limits must be True or False, got 'yes'"),
     ],
     ids=["unknown-word", "wrong-length", "negative", "nan", "v0-outside", "not-bool"],

@@ -25,6 +25,7 @@ def _ruff() -> list[str]:
 
 
 def test_ruff_check_is_clean():
-    out = subprocess.run([*_ruff(), "check", "--no-cache", str(REPO)], capture_output=True,
-                         text=True, cwd=REPO)
+    out = subprocess.run(
+        [*_ruff(), "check", "--no-cache", str(REPO)], capture_output=True, text=True, cwd=REPO
+    )
     assert out.returncode == 0, out.stdout + out.stderr

@@ -20,11 +20,14 @@ def test_smoothness_of_identical_and_shifted_trajectories():
     assert smoothness(a, b, 2, 0.4) == pytest.approx(0.01)  # 4 mm of 0.4 m
 
 
-@pytest.mark.parametrize("u, step", [
-    ([0.0, 1.0, 2.0, 3.0, 4.0], 0.25),  # a ramp: each step a quarter of the range
-    ([0.0, 0.0, 4.0, 4.0], 1.0),  # one jump over the whole range
-    ([2.0, 2.0], 0.0),  # constant: no range
-])
+@pytest.mark.parametrize(
+    "u, step",
+    [
+        ([0.0, 1.0, 2.0, 3.0, 4.0], 0.25),  # a ramp: each step a quarter of the range
+        ([0.0, 0.0, 4.0, 4.0], 1.0),  # one jump over the whole range
+        ([2.0, 2.0], 0.0),  # constant: no range
+    ],
+)
 def test_torque_step_is_the_largest_jump_over_the_range(u, step):
     res = _traj(None, None, np.column_stack([u, u]))
     assert torque_step(res, 1) == pytest.approx(step)

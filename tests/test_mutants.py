@@ -62,7 +62,8 @@ def _two_joint_urdf(first_type: str) -> str:
     limit = '<limit lower="-1" upper="1" effort="10" velocity="1"/>'
     return (
         '<?xml version="1.0"?>\n<robot name="t"><link name="base"/>'
-        + link.format("l1") + link.format("l2")
+        + link.format("l1")
+        + link.format("l2")
         + f'<joint name="carriage" type="{first_type}"><parent link="base"/>'
         f'<child link="l1"/><axis xyz="0 0 1"/>{limit}</joint>'
         '<joint name="elbow" type="revolute"><parent link="l1"/><child link="l2"/>'
@@ -153,8 +154,16 @@ def test_regulator_refuses_a_result_solved_at_another_dt(cartesian, solved):
 # ----------------------------------------------------------------- horizon rounding
 @pytest.mark.parametrize(
     ("duration", "dt", "N"),
-    [(0.6, 0.025, 24), (0.3, 0.1, 3), (0.29, 0.01, 29), (0.57, 0.01, 57), (2.3, 0.1, 23),
-     (0.35, 0.05, 7), (0.7, 0.01, 70), (0.4, 0.01, 40)],
+    [
+        (0.6, 0.025, 24),
+        (0.3, 0.1, 3),
+        (0.29, 0.01, 29),
+        (0.57, 0.01, 57),
+        (2.3, 0.1, 23),
+        (0.35, 0.05, 7),
+        (0.7, 0.01, 70),
+        (0.4, 0.01, 40),
+    ],
 )
 def test_horizon_is_the_nearest_whole_number_of_periods(cartesian, duration, dt, N):
     """``duration / dt`` is a hair below the integer for most of these (0.6 / 0.025 =
@@ -196,4 +205,3 @@ def test_infeasible_transfer_ends_where_bang_bang_takes_it(cartesian):
     assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
     np.testing.assert_allclose(res.u[:20, 0], 100.0, atol=1e-6)
     np.testing.assert_allclose(res.u[20:, 0], -100.0, atol=1e-6)
-

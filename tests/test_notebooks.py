@@ -45,7 +45,8 @@ def test_stored_without_outputs(path):
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
     assert code, "a notebook without code cells"
     dirty = [
-        i for i, c in enumerate(nb["cells"])
+        i
+        for i, c in enumerate(nb["cells"])
         if c["cell_type"] == "code"
         and (c.get("outputs") != [] or c.get("execution_count") is not None)
     ]
@@ -64,8 +65,9 @@ def test_checks_its_numbers(path):
     for c in nb["cells"]:
         if c["cell_type"] != "code":
             continue
-        source = "\n".join(line for line in "".join(c["source"]).splitlines()
-                           if not line.startswith("%"))  # IPython magics are not Python
+        source = "\n".join(
+            line for line in "".join(c["source"]).splitlines() if not line.startswith("%")
+        )  # IPython magics are not Python
         checking += any(isinstance(n, ast.Assert) for n in ast.walk(ast.parse(source)))
     assert checking >= 2, f"{path.name}: {checking} cells with an assert"
 
@@ -91,8 +93,9 @@ def test_runs(path, tmp_path, monkeypatch):
         resources={"metadata": {"path": str(tmp_path)}},
     )
     client.execute()  # raises CellExecutionError on the first failing cell (an assert too)
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-              if o.output_type == "error"]
+    errors = [
+        o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
+    ]
     assert not errors
     # nothing left running: the kernel, and no viewer server behind it
     deadline = time.monotonic() + 10.0

@@ -78,8 +78,11 @@ def test_alpha_error_and_sweep(cart_case, tmp_path):
     assert np.allclose(ax.get_lines()[0].get_ydata(), run.error_norm)
     assert any("t_sim" in t for t in _texts(ax))
     plots.plt.close(fig)
-    fig = plots.plot_sweep([1, 10, 100], [("gain [N/m]", {"a": [1, 2, 3]}),
-                                          ("error [m]", {"b": [3, 2, 1]})], xlabel="W [-]")
+    fig = plots.plot_sweep(
+        [1, 10, 100],
+        [("gain [N/m]", {"a": [1, 2, 3]}), ("error [m]", {"b": [3, 2, 1]})],
+        xlabel="W [-]",
+    )
     assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "error [m]"
     path = plots.save_figure(fig, tmp_path / "sub" / "sweep.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
@@ -117,8 +120,11 @@ def test_joint_lines_carry_the_trajectory_data(cart_case, joint):
     expected = {
         "position": (res.t, res.x[:, joint], run.x[:, joint]),
         "velocity": (res.t, res.x[:, 3 + joint], run.x[:, 3 + joint]),
-        "torque": (res.t, np.append(res.u[:, joint], res.u[-1, joint]),
-                   np.append(run.u[:, joint], run.u[-1, joint])),
+        "torque": (
+            res.t,
+            np.append(res.u[:, joint], res.u[-1, joint]),
+            np.append(run.u[:, joint], run.u[-1, joint]),
+        ),
     }
     for quantity, (t, y_res, y_run) in expected.items():
         fig = plots.plot_joint({"optimum": res, "6 kg": run}, joint, quantity)
@@ -167,8 +173,9 @@ def test_gain_lines_carry_the_diagonal_gains(cart_case, kind):
         np.testing.assert_array_equal(lines[2 * j].get_xdata(), t)
         np.testing.assert_array_equal(lines[2 * j].get_ydata(), K[:, j, j])
         fit = np.polyval(np.polyfit(t / p.duration, K[:, j, j], 1), t / p.duration)
-        np.testing.assert_allclose(lines[2 * j + 1].get_ydata(), fit, rtol=1e-9,
-                                   atol=1e-9 * np.abs(K[:, j, j]).max())
+        np.testing.assert_allclose(
+            lines[2 * j + 1].get_ydata(), fit, rtol=1e-9, atol=1e-9 * np.abs(K[:, j, j]).max()
+        )
     plots.plt.close(fig)
 
 
@@ -177,8 +184,9 @@ def test_alpha_lines_carry_alpha(cart_case):
     fig = plots.plot_alpha(res)
     lines = fig.axes[0].get_lines()
     for j in range(3):
-        np.testing.assert_array_equal(lines[j].get_ydata(),
-                                      np.append(res.alpha[:, j], res.alpha[-1, j]))
+        np.testing.assert_array_equal(
+            lines[j].get_ydata(), np.append(res.alpha[:, j], res.alpha[-1, j])
+        )
     plots.plt.close(fig)
 
 

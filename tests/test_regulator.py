@@ -298,12 +298,14 @@ def test_regulator_can_run_on_the_fit(small):
             kp = np.polyval(np.polyfit(tau, per_step.Kp[:, j, j], 1), k / p.N)
             kv = np.polyval(np.polyfit(tau, per_step.Kv[:, j, j], 1), k / p.N)
             assert du[j] == pytest.approx(-(kp * dx[j] + kv * dx[3 + j]), rel=1e-9)
-        assert not np.allclose(du, per_step.torque(k, line.x_ref[k] + dx, saturate=False)
-                               - line.u_ref[k], rtol=1e-6)
+        assert not np.allclose(
+            du, per_step.torque(k, line.x_ref[k] + dx, saturate=False) - line.u_ref[k], rtol=1e-6
+        )
     dx = rng.normal(scale=1e-3, size=6)
     du = line.torque(p.N, line.x_goal + dx, saturate=False) - line.u_hold
-    np.testing.assert_allclose(du, -np.diag(per_step.Kp_hold) * dx[:3]
-                               - np.diag(per_step.Kv_hold) * dx[3:], rtol=1e-12)
+    np.testing.assert_allclose(
+        du, -np.diag(per_step.Kp_hold) * dx[:3] - np.diag(per_step.Kv_hold) * dx[3:], rtol=1e-12
+    )
     run = simulate_closed_loop(line, p.robot, settle_time=2.0)
     assert run.max_tracking_error < 0.015 and run.bounds_respected
     assert np.abs(run.static_error).max() < 1e-3 and np.abs(run.final_velocity_error).max() < 1e-3
@@ -352,7 +354,6 @@ def test_bad_input_is_a_clear_error(small, cartesian):
         reg.torque(-1, reg.x_goal)
     with pytest.raises(ProblemError, match="Regulator.Kp has shape"):
         dataclasses.replace(reg, Kp=reg.Kp[:-1])
-
 
 
 def test_unstable_diagonal_hold_warns(pendulum):

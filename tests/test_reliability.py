@@ -34,8 +34,7 @@ from ddp_pin import (
 from ddp_pin.cli import main
 from ddp_pin.robot import bundled_robots_dir
 
-SMALL = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5",
-         "--duration", "0.4"]
+SMALL = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5", "--duration", "0.4"]
 
 #: a continuous joint (spin) and a revolute one (lift): nq = 3, nv = 2
 WHEEL_ARM = """<?xml version="1.0"?>
@@ -98,8 +97,11 @@ def test_result_of_a_user_urdf_reloads_that_urdf_not_the_bundled_one(user_ma23, 
     [
         lambda: load_robot("cartesian").with_body_mass("z", 6.0),
         lambda: load_robot("cartesian").with_payload(1.5).with_body_scaled("y", 2.0),
-        lambda: load_robot("ma23", joints=["shoulder_elevation", "elbow"],
-                           locked_configuration={"shoulder_azimuth": 0.7}),
+        lambda: load_robot(
+            "ma23",
+            joints=["shoulder_elevation", "elbow"],
+            locked_configuration={"shoulder_azimuth": 0.7},
+        ),
     ],
     ids=["body-mass", "payload-and-scale", "locked-joint"],
 )
@@ -247,12 +249,30 @@ def test_paper_method_outside_the_bounds_is_not_converged(ma23, tmp_path, capsys
     assert res.bound_violation > 1.0
     assert res.status is Status.STALLED and not res.converged
     assert "stalled outside the bounds: torques exceed them by up to" in res.message
-    argv = ["solve", "ma23", "--q0", "0", "0", "0", "--qf", "0.5", "0.5", "0.5", "--duration",
-            "0.5", "--umin", "-60", "--umax", "60", "--method", "paper", "--quiet"]
+    argv = [
+        "solve",
+        "ma23",
+        "--q0",
+        "0",
+        "0",
+        "0",
+        "--qf",
+        "0.5",
+        "0.5",
+        "0.5",
+        "--duration",
+        "0.5",
+        "--umin",
+        "-60",
+        "--umax",
+        "60",
+        "--method",
+        "paper",
+        "--quiet",
+    ]
     assert main(argv) == 1
     # within the tolerance (the paper's own Table 1 transfer, 5e-4 of the bound) it stays
-    table1 = solve(make_problem(load_robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4),
-                   method="paper")
+    table1 = solve(make_problem(load_robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4), method="paper")
     assert 0 < table1.bound_violation < 1e-3 * 100 and table1.converged
 
 
@@ -297,14 +317,14 @@ def test_cos_sin_pairs_are_accepted_only_as_unit_vectors(wheel_arm):
 
 def test_cli_takes_one_angle_per_continuous_joint(wheel_arm, capsys):
     path = str(wheel_arm.urdf_path)
-    argv = ["solve", path, "--q0", "0", "0.1", "--qf", "2", "0.3", "--duration", "0.5",
-            "--quiet"]
+    argv = ["solve", path, "--q0", "0", "0.1", "--qf", "2", "0.3", "--duration", "0.5", "--quiet"]
     assert main(argv) == 0, capsys.readouterr().err  # was "outside the joint limits [-1.01..]"
 
 
 def test_continuous_joint_locked_by_angle():
-    r = load_robot("double_pendulum_continuous", joints=["joint1"],
-                   locked_configuration={"joint2": 0.3})
+    r = load_robot(
+        "double_pendulum_continuous", joints=["joint1"], locked_configuration={"joint2": 0.3}
+    )
     assert r.locked_configuration[2:] == pytest.approx((math.cos(0.3), math.sin(0.3)))
 
 
@@ -330,8 +350,20 @@ def test_out_is_checked_before_solving(tmp_path, capsys, monkeypatch, make, matc
 
 def test_min_duration_out_is_checked_first(tmp_path, capsys):
     out = tmp_path / "missing" / "d.json"
-    argv = ["min-duration", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5",
-            "0.5", "--out", str(out)]
+    argv = [
+        "min-duration",
+        "cartesian",
+        "--q0",
+        "0.1",
+        "0.1",
+        "0.1",
+        "--qf",
+        "0.5",
+        "0.5",
+        "0.5",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 2
     assert "does not exist" in _one_error_line(capsys.readouterr().err)
 
@@ -346,23 +378,38 @@ def _truncated_npz(small_result):
         small_result.save(path)
         data = path.read_bytes()
         path.write_bytes(data[: len(data) // 2])
+
     return make
 
 
 @pytest.mark.parametrize(
     ("name", "make"),
     [
-        ("lacks.json", lambda r: lambda p: p.write_text(json.dumps(
-            {**r.to_dict(), "problem": {"robot": "cartesian"}}))),
-        ("string.json", lambda r: lambda p: p.write_text(json.dumps(
-            {**r.to_dict(), "problem": "cartesian"}))),
+        (
+            "lacks.json",
+            lambda r: (
+                lambda p: p.write_text(
+                    json.dumps({**r.to_dict(), "problem": {"robot": "cartesian"}})
+                )
+            ),
+        ),
+        (
+            "string.json",
+            lambda r: lambda p: p.write_text(json.dumps({**r.to_dict(), "problem": "cartesian"})),
+        ),
         ("list.json", lambda r: lambda p: p.write_text("[1, 2]")),
         ("binary.json", lambda r: lambda p: p.write_bytes(bytes(range(256)))),
         ("truncated.npz", _truncated_npz),
         ("random.npz", lambda r: lambda p: p.write_bytes(np.random.default_rng(0).bytes(4000))),
         ("other.npz", lambda r: _npz_of_another_program),
-        ("array.npz", lambda r: lambda p: np.save(p.with_suffix(".npy"), np.ones(3))
-         or p.with_suffix(".npy").rename(p)),
+        (
+            "array.npz",
+            lambda r: (
+                lambda p: (
+                    np.save(p.with_suffix(".npy"), np.ones(3)) or p.with_suffix(".npy").rename(p)
+                )
+            ),
+        ),
         ("zip.npz", lambda r: lambda p: zipfile.ZipFile(p, "w").close()),
     ],
 )
@@ -379,6 +426,7 @@ def test_play_on_a_broken_file_is_one_line_exit_2(small_result, tmp_path, capsys
 def _strict_load(text: str):
     def refuse(token):
         raise ValueError(f"non-standard JSON token {token}")
+
     return json.loads(text, parse_constant=refuse)
 
 
@@ -391,8 +439,9 @@ def test_paper_method_result_is_strict_json(cartesian, tmp_path):
 
 
 def test_a_nan_result_is_strict_json(small_result, tmp_path):
-    bad = dataclasses.replace(small_result, x=small_result.x * np.nan, cost=math.nan,
-                              status=Status.STALLED)
+    bad = dataclasses.replace(
+        small_result, x=small_result.x * np.nan, cost=math.nan, status=Status.STALLED
+    )
     d = _strict_load(bad.save(tmp_path / "nan.json").read_text())
     assert d["cost"] is None and d["x"][0][0] is None
     back = load_result(tmp_path / "nan.json")
@@ -406,8 +455,22 @@ def test_huge_horizon_is_refused_with_the_estimate(ma23, monkeypatch, capsys):
     monkeypatch.setattr(ddp_pin.problem, "available_memory", lambda: 8 * 10**9)
     with pytest.raises(ProblemError, match=r"N = 10000000 steps .* about 3\d\.?\d* GB .* 8 GB"):
         make_problem(ma23, [0, 0, 0], [0.1, 0.1, 0.1], 100.0, dt=1e-5)
-    argv = ["solve", "ma23", "--q0", "0", "0", "0", "--qf", "0.1", "0.1", "0.1",
-            "--duration", "100", "--dt", "1e-5"]
+    argv = [
+        "solve",
+        "ma23",
+        "--q0",
+        "0",
+        "0",
+        "0",
+        "--qf",
+        "0.1",
+        "0.1",
+        "0.1",
+        "--duration",
+        "100",
+        "--dt",
+        "1e-5",
+    ]
     assert main(argv) == 2
     assert "GB to solve" in _one_error_line(capsys.readouterr().err)
     make_problem(ma23, [0, 0, 0], [0.1, 0.1, 0.1], 1.0, dt=1e-3)  # 1000 steps: fine
@@ -520,4 +583,3 @@ def test_user_urdf_copy_keeps_its_folder(user_ma23, tmp_path):
     shutil.copy(user_ma23, copy)
     assert load_robot(copy).fingerprint() == load_robot(user_ma23).fingerprint()
     assert load_robot(copy).fingerprint() != load_robot("ma23").fingerprint()
-

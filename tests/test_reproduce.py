@@ -21,20 +21,39 @@ from ddp_pin.reproduce.playback import write_playbacks
 #: claims that must be among the checks, each holding (beginnings of the claim): the
 #: experiments of the paper whose outcome this code is responsible for.
 NAMED_CLAIMS = (
-    "Figs. 3-5: at T <= 11 ms", "Figs. 3-5: at T = 50 ms", "Figs. 3-5: S(T) grows",
-    "Closed loop on the exact model tracks", "Fig. 5: the optimal torques never exceed",
-    "Table 1: every step decreases", "Table 1: L(u) decreases", "Table 1: rho = 1",
-    "Paper method, p = 1e7: terminal error", "Default method: goal reached",
-    "Default method: L(u*) of test 1 equals", "Figs. 6-7 (Cartesian): Kp close to linear "
-    "in tau, paper-like", "Fig. 8: alpha depends", "Fig. 9, exact load 4 kg: no static error",
-    "Fig. 9, real load 2 kg: a static error", "Fig. 9, real load 6 kg: a static error",
-    "Fig. 9: applied torques within", "Fig. 9: every run settles",
-    "Fig. 12, exact load 4 kg", "Fig. 12, real load 2 kg", "Fig. 12, real load 6 kg",
-    "Fig. 12: every run settles", "Fig. 11: the optimal torques", "Large amplitude: L(u*)",
-    "MA23 closed loop, exact load 4 kg", "MA23 closed loop, real load 2 kg",
-    "MA23 closed loop, real load 6 kg", "MA23 closed loop: every run settles",
-    "MA23: the optimal torques", "Design sweep: the peak gain grows", "Design sweep: W = 2e7",
-    "Default method: every experiment reaches", "Default method: no torque outside",
+    "Figs. 3-5: at T <= 11 ms",
+    "Figs. 3-5: at T = 50 ms",
+    "Figs. 3-5: S(T) grows",
+    "Closed loop on the exact model tracks",
+    "Fig. 5: the optimal torques never exceed",
+    "Table 1: every step decreases",
+    "Table 1: L(u) decreases",
+    "Table 1: rho = 1",
+    "Paper method, p = 1e7: terminal error",
+    "Default method: goal reached",
+    "Default method: L(u*) of test 1 equals",
+    "Figs. 6-7 (Cartesian): Kp close to linear in tau, paper-like",
+    "Fig. 8: alpha depends",
+    "Fig. 9, exact load 4 kg: no static error",
+    "Fig. 9, real load 2 kg: a static error",
+    "Fig. 9, real load 6 kg: a static error",
+    "Fig. 9: applied torques within",
+    "Fig. 9: every run settles",
+    "Fig. 12, exact load 4 kg",
+    "Fig. 12, real load 2 kg",
+    "Fig. 12, real load 6 kg",
+    "Fig. 12: every run settles",
+    "Fig. 11: the optimal torques",
+    "Large amplitude: L(u*)",
+    "MA23 closed loop, exact load 4 kg",
+    "MA23 closed loop, real load 2 kg",
+    "MA23 closed loop, real load 6 kg",
+    "MA23 closed loop: every run settles",
+    "MA23: the optimal torques",
+    "Design sweep: the peak gain grows",
+    "Design sweep: W = 2e7",
+    "Default method: every experiment reaches",
+    "Default method: no torque outside",
 )
 
 
@@ -52,9 +71,19 @@ def quick_run(tmp_path_factory):
 
     def record(fig, path, **kwargs):
         FIGURE_DATA[Path(path).name] = [
-            (ax.get_ylabel(), [(ln.get_label(), np.asarray(ln.get_xdata(), float),
-                                np.asarray(ln.get_ydata(), float)) for ln in ax.get_lines()])
-            for ax in fig.axes]
+            (
+                ax.get_ylabel(),
+                [
+                    (
+                        ln.get_label(),
+                        np.asarray(ln.get_xdata(), float),
+                        np.asarray(ln.get_ydata(), float),
+                    )
+                    for ln in ax.get_lines()
+                ],
+            )
+            for ax in fig.axes
+        ]
         return save(fig, path, **kwargs)
 
     with pytest.MonkeyPatch.context() as mp:
@@ -81,7 +110,7 @@ def test_figures_3_to_5_show_position_velocity_and_torque(quick_run):
     periods = {f"T = {dt * 1e3:g} ms" for dt in QUICK.periods}
     curves = {}
     for key in ("fig03", "fig04", "fig05"):
-        (ylabel, lines), = FIGURE_DATA[FIGURES[key]]
+        ((ylabel, lines),) = FIGURE_DATA[FIGURES[key]]
         curves[key] = [(x, y) for label, x, y in lines if label.split(" (")[0] in periods]
         assert len(curves[key]) == len(periods), (key, [ln[0] for ln in lines])
     assert FIGURE_DATA[FIGURES["fig03"]][0][0].endswith("position [m]")
@@ -95,8 +124,11 @@ def test_figures_3_to_5_show_position_velocity_and_torque(quick_run):
     for _, u in curves["fig05"]:
         assert np.abs(u).max() <= 100.0 + 1e-9
         assert u[:-1].mean() == pytest.approx(4 * 9.81, rel=1e-6)
-    dashed = sorted(y[0] for label, _, y in FIGURE_DATA[FIGURES["fig05"]][0][1]
-                    if label.startswith("torque bound") or label.startswith("_"))
+    dashed = sorted(
+        y[0]
+        for label, _, y in FIGURE_DATA[FIGURES["fig05"]][0][1]
+        if label.startswith("torque bound") or label.startswith("_")
+    )
     assert dashed[0] == -100.0 and dashed[-1] == 100.0
 
 
@@ -137,8 +169,12 @@ def test_summary_is_the_list_of_checks(quick_run):
     # claims that do not depend on the reduced set: the default method meets its goal and
     # bounds, the costs agree with the independent solvers' (docs/findings.md#reference-costs)
     by_claim = {c["claim"]: c for c in summary}
-    for key in ("every experiment reaches its goal", "equals docs/findings.md's 205618.526",
-                "equals docs/findings.md's 171717.686", "Default method: no torque outside"):
+    for key in (
+        "every experiment reaches its goal",
+        "equals docs/findings.md's 205618.526",
+        "equals docs/findings.md's 171717.686",
+        "Default method: no torque outside",
+    ):
         match = [c for claim, c in by_claim.items() if key in claim]
         assert match and all(c["holds"] for c in match), key
 
@@ -231,7 +267,13 @@ def test_a_section_keeps_the_report_order_and_the_checks_in_the_order_made():
     assert [c.claim for c in section.checks] == ["b", "a"]
     assert section.notes == ("x",)
     assert section.markdown_lines() == [
-        "## T", "", "x", "", "- **does not hold**: a: -", "- **holds**: b: 2"]
+        "## T",
+        "",
+        "x",
+        "",
+        "- **does not hold**: a: -",
+        "- **holds**: b: 2",
+    ]
     assert section.checks[1].as_dict() == {"claim": "a", "value": "nan", "holds": False}
     with pytest.raises(dataclasses.FrozenInstanceError):
         late.holds = False

@@ -113,8 +113,15 @@ def test_payload_and_body_mass(cartesian):
         (lambda p: write(p, GOOD_LINKS + joint(jtype="fixed")), "no movable joint"),
         (lambda p: write(p, GOOD_LINKS + joint(jtype="floating")), "fixed-base"),
     ],
-    ids=["missing", "not-xml", "missing-link", "no-inertial", "zero-mass", "no-movable",
-         "floating"],
+    ids=[
+        "missing",
+        "not-xml",
+        "missing-link",
+        "no-inertial",
+        "zero-mass",
+        "no-movable",
+        "floating",
+    ],
 )
 def test_bad_urdf_gets_a_clear_error(tmp_path, make, match):
     with pytest.raises(RobotError, match=match):

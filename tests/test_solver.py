@@ -55,10 +55,13 @@ def penalty_box_qp_miss(p, penalty):
     M, e = reachability(A, B, d, x0, x_end, p.N)
     Mf = M.transpose(1, 0, 2).reshape(6, -1)  # x_N - x_end = Mf u - e, u stacked by step
     w = np.sqrt(2.0 * penalty)
-    out = lsq_linear(np.vstack([np.eye(Mf.shape[1]), w * Mf]),
-                     np.concatenate([np.zeros(Mf.shape[1]), w * e]),
-                     bounds=(np.tile(p.u_min, p.N), np.tile(p.u_max, p.N)),
-                     method="bvls", tol=1e-14)
+    out = lsq_linear(
+        np.vstack([np.eye(Mf.shape[1]), w * Mf]),
+        np.concatenate([np.zeros(Mf.shape[1]), w * e]),
+        bounds=(np.tile(p.u_min, p.N), np.tile(p.u_max, p.N)),
+        method="bvls",
+        tol=1e-14,
+    )
     return Mf @ out.x - e
 
 
@@ -121,7 +124,11 @@ def slsqp_reference(problem):
     z0 = initial_torques(problem).ravel()
     bounds = list(zip(np.tile(problem.u_min, N), np.tile(problem.u_max, N)))
     out = minimize(
-        lambda z: (0.5 * z @ z, z), z0, jac=True, method="SLSQP", bounds=bounds,
+        lambda z: (0.5 * z @ z, z),
+        z0,
+        jac=True,
+        method="SLSQP",
+        bounds=bounds,
         constraints=[
             {"type": "eq", "fun": lambda z: terminal(z)[0], "jac": lambda z: terminal(z)[1]}
         ],
@@ -385,20 +392,28 @@ def planar_2r_urdf(s_m: float, s_l: float) -> str:
     def link(name, mass, length):
         m, ln, r = mass * s_m, length * s_l, 0.025 * s_l
         ixx, izz = m * (3 * r**2 + ln**2) / 12, m * r**2 / 2
-        return (f'<link name="{name}"><inertial><origin xyz="0 0 {ln / 2!r}"/>'
-                f'<mass value="{m!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{ixx!r}" '
-                f'iyz="0" izz="{izz!r}"/></inertial></link>')
+        return (
+            f'<link name="{name}"><inertial><origin xyz="0 0 {ln / 2!r}"/>'
+            f'<mass value="{m!r}"/><inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{ixx!r}" '
+            f'iyz="0" izz="{izz!r}"/></inertial></link>'
+        )
 
     def joint(name, parent, child, z, effort):
-        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
-                f'<child link="{child}"/><origin xyz="0 0 {z * s_l!r}"/><axis xyz="0 1 0"/>'
-                f'<limit lower="-3" upper="3" effort="{effort * s_m * s_l!r}" velocity="100"/>'
-                '</joint>')
+        return (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="0 0 {z * s_l!r}"/><axis xyz="0 1 0"/>'
+            f'<limit lower="-3" upper="3" effort="{effort * s_m * s_l!r}" velocity="100"/>'
+            "</joint>"
+        )
 
-    return ('<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
-            + joint("shoulder", "base", "upper", 0.0, 30.0) + link("upper", 2.0, 0.5)
-            + joint("elbow", "upper", "fore", 0.5, 10.0) + link("fore", 1.5, 0.4)
-            + "</robot>")
+    return (
+        '<?xml version="1.0"?><robot name="planar2r"><link name="base"/>'
+        + joint("shoulder", "base", "upper", 0.0, 30.0)
+        + link("upper", 2.0, 0.5)
+        + joint("elbow", "upper", "fore", 0.5, 10.0)
+        + link("fore", 1.5, 0.4)
+        + "</robot>"
+    )
 
 
 def test_the_same_problem_in_other_units_gives_the_same_answer(tmp_path):
@@ -524,11 +539,15 @@ def test_bad_options_are_refused_by_name(cartesian, options, match):
 @pytest.mark.parametrize(
     "options, match",
     [
-        (dict(method="paper", terminal_tol=1e-3), "terminal_tol = 0.001 does not apply to "
-                                                  "method='paper'"),
+        (
+            dict(method="paper", terminal_tol=1e-3),
+            "terminal_tol = 0.001 does not apply to method='paper'",
+        ),
         (dict(method="paper", penalty0=10.0), "penalty0 = 10.0 does not apply"),
-        (dict(penalty=1e6), "penalty = 1000000.0 does not apply to method='default' with "
-                            "terminal='exact'"),
+        (
+            dict(penalty=1e6),
+            "penalty = 1000000.0 does not apply to method='default' with terminal='exact'",
+        ),
         (dict(paper_tol=1e-3), "paper_tol = 0.001 does not apply to method='default'"),
     ],
 )
@@ -545,8 +564,25 @@ def test_options_of_each_method_are_accepted():
 def test_cli_refuses_an_option_of_the_other_method(capsys):
     from ddp_pin.cli import main
 
-    code = main(["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5",
-                 "--duration", "0.4", "--penalty", "1e6", "--quiet"])
+    code = main(
+        [
+            "solve",
+            "cartesian",
+            "--q0",
+            "0.1",
+            "0.1",
+            "0.1",
+            "--q-end",
+            "0.5",
+            "0.5",
+            "0.5",
+            "--duration",
+            "0.4",
+            "--penalty",
+            "1e6",
+            "--quiet",
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert "penalty = 1000000.0 does not apply to method='default'" in err

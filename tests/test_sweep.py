@@ -93,9 +93,17 @@ class Cluster:
         self.tmp = tmp
         self.address = f"tcp://127.0.0.1:{_free_port()}"
         self.procs = {}
-        self.scheduler = self._spawn("scheduler", [
-            "scheduler", "--host", "127.0.0.1", "--port", self.address.rsplit(":", 1)[1],
-            "--no-dashboard"])
+        self.scheduler = self._spawn(
+            "scheduler",
+            [
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                self.address.rsplit(":", 1)[1],
+                "--no-dashboard",
+            ],
+        )
         self.client = None
 
     def _spawn(self, name, args):
@@ -103,9 +111,21 @@ class Cluster:
         return subprocess.Popen([str(DASK), *args], stdout=log, stderr=subprocess.STDOUT)
 
     def start_worker(self, name):
-        self.procs[name] = self._spawn(name, [
-            "worker", self.address, "--name", name, "--nthreads", "1", "--no-nanny",
-            "--no-dashboard", "--host", "127.0.0.1"])
+        self.procs[name] = self._spawn(
+            name,
+            [
+                "worker",
+                self.address,
+                "--name",
+                name,
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--no-dashboard",
+                "--host",
+                "127.0.0.1",
+            ],
+        )
 
     def connect(self):
         t_end = time.monotonic() + 30
@@ -118,8 +138,9 @@ class Cluster:
         return self.client
 
     def alive(self):
-        return sorted(w["name"] for w in self.client.scheduler_info(n_workers=-1)["workers"]
-                      .values())
+        return sorted(
+            w["name"] for w in self.client.scheduler_info(n_workers=-1)["workers"].values()
+        )
 
     def ensure(self, names=("w0", "w1")):
         for n in names:
@@ -194,8 +215,20 @@ def _same_rows(rows, reference):
 
 def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys):
     spec, out, traj = _write(tmp_path, SPEC16), tmp_path / "r.parquet", tmp_path / "traj"
-    code = main(["sweep", str(spec), "--out", str(out), "--scheduler", cluster.address,
-                 "--trajectories", str(traj), "--batch-size", "2"])
+    code = main(
+        [
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--scheduler",
+            cluster.address,
+            "--trajectories",
+            str(traj),
+            "--batch-size",
+            "2",
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "16 rows" in text and "converged 15, infeasible 1" in text
@@ -205,8 +238,9 @@ def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys)
     assert {r["worker"] for r in rows} == {"w0", "w1"}  # both workers took batches
     base = load_robot("cartesian")
     for r in rows:
-        problem = make_problem(base.with_payload(r["payload"]), r["q0"], r["q_end"],
-                               r["duration"], dt=0.01)
+        problem = make_problem(
+            base.with_payload(r["payload"]), r["q0"], r["q_end"], r["duration"], dt=0.01
+        )
         ref = solve(problem)
         assert r["status"] == ref.status.value
         assert r["iterations"] == len(ref.iterations)
@@ -222,8 +256,11 @@ def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys)
         np.testing.assert_allclose(saved.beta, ref.beta, atol=1e-6 * np.abs(ref.beta).max())
         assert saved.x.shape == (problem.N + 1, 6)
     # energy grows with payload and falls with duration, transfer by transfer
-    by = {(tuple(r["q0"]), tuple(r["q_end"]), r["duration"], r["payload"]): r["cost"]
-          for r in rows if r["status"] == "converged"}
+    by = {
+        (tuple(r["q0"]), tuple(r["q_end"]), r["duration"], r["payload"]): r["cost"]
+        for r in rows
+        if r["status"] == "converged"
+    }
     assert len(by) == 15
     for (q0, qe, d, p), c in by.items():
         if p == 0.0 and (q0, qe, d, 1.5) in by:
@@ -239,8 +276,7 @@ def test_default_batches_run_every_row_once(cluster, tmp_path, serial48):
 
     # one part per task, of the default sizes: 12 tasks for 48 rows, not 48
     parts = sorted(out.glob("part-*.parquet"))
-    assert sorted(pq.ParquetFile(p).metadata.num_rows for p in parts) == sorted(
-        batch_sizes(48, 2))
+    assert sorted(pq.ParquetFile(p).metadata.num_rows for p in parts) == sorted(batch_sizes(48, 2))
     rows = read_results(out).to_pylist()
     assert len(rows) == 48 and sorted(r["index"] for r in rows) == list(range(48))
     _same_rows(rows, serial48)
@@ -256,8 +292,9 @@ def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48, bat
 
     def run():
         try:
-            box["result"] = sweep(SPEC48, out, scheduler=cluster.address,
-                                  batch_size=batch_size, progress=False)
+            box["result"] = sweep(
+                SPEC48, out, scheduler=cluster.address, batch_size=batch_size, progress=False
+            )
         except BaseException as exc:  # noqa: BLE001 - reported by the main thread
             box["error"] = exc
 
@@ -282,17 +319,28 @@ def test_a_worker_killed_mid_sweep_loses_no_row(cluster, tmp_path, serial48, bat
     assert sum(r["worker"] == "w0" for r in rows) >= 48 - done_at_kill
 
 
-@pytest.mark.parametrize("batch", [["--batch-size", "1"], []],
-                         ids=["single-rows", "default-batches"])
+@pytest.mark.parametrize(
+    "batch", [["--batch-size", "1"], []], ids=["single-rows", "default-batches"]
+)
 def test_resume_after_a_killed_run(cluster, tmp_path, serial48, capsys, batch):
     spec, out = _write(tmp_path, SPEC48), tmp_path / "r.parquet"
-    args = ["sweep", str(spec), "--out", str(out), "--scheduler", cluster.address,
-            *batch, "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "ddp_pin.cli", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    args = [
+        "sweep",
+        str(spec),
+        "--out",
+        str(out),
+        "--scheduler",
+        cluster.address,
+        *batch,
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ddp_pin.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
-        _poll(lambda: _rows_in(out) >= 3 or proc.poll() is not None, 90,
-              "three finished rows")
+        _poll(lambda: _rows_in(out) >= 3 or proc.poll() is not None, 90, "three finished rows")
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait()
@@ -317,8 +365,12 @@ def test_resume_after_a_killed_run(cluster, tmp_path, serial48, capsys, batch):
 
 
 def test_default_local_cluster(tmp_path, capsys):
-    spec = _write(tmp_path, SPEC16.replace("duration = [0.4, 0.6]", 'duration = [0.6, "min"]')
-                  .replace("payload = [0.0, 1.5]", "payload = 0.0"))
+    spec = _write(
+        tmp_path,
+        SPEC16.replace("duration = [0.4, 0.6]", 'duration = [0.6, "min"]').replace(
+            "payload = [0.0, 1.5]", "payload = 0.0"
+        ),
+    )
     out = tmp_path / "r.parquet"
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--plot"]) == 0
     text = capsys.readouterr().out
@@ -326,8 +378,10 @@ def test_default_local_cluster(tmp_path, capsys):
     assert (tmp_path / "r.png").stat().st_size > 10_000
     rows = read_results(out).to_pylist()
     assert len(rows) == 8 and {r["worker"] for r in rows} == {"0", "1"}
-    serial = {r["id"]: r for r in sweep(spec, tmp_path / "s.parquet", workers=0,
-                                        progress=False).table.to_pylist()}
+    serial = {
+        r["id"]: r
+        for r in sweep(spec, tmp_path / "s.parquet", workers=0, progress=False).table.to_pylist()
+    }
     _same_rows(rows, serial)
     for r in rows:
         if r["min_duration"]:
@@ -342,8 +396,9 @@ def test_default_local_cluster(tmp_path, capsys):
 # ------------------------------------------------------------------------- batches
 
 
-@pytest.mark.parametrize("n, workers", [(1, 1), (7, 1), (36, 2), (48, 2), (1000, 2),
-                                        (5000, 64), (3, 8)])
+@pytest.mark.parametrize(
+    "n, workers", [(1, 1), (7, 1), (36, 2), (48, 2), (1000, 2), (5000, 64), (3, 8)]
+)
 def test_default_batches_shrink_to_single_rows(n, workers):
     sizes = batch_sizes(n, workers)
     assert sum(sizes) == n and all(1 <= s <= MAX_BATCH for s in sizes)
@@ -384,7 +439,8 @@ payload = [0.0, 1.0]
     assert rows[18]["duration_spec"] == 0.7 and rows[36]["payload"] == 1.0
     starts = np.array([r["q0"] for r in rows[:18:6]])
     np.testing.assert_array_equal(
-        starts, np.random.default_rng(7).uniform([0.1] * 3, [0.3] * 3, size=(3, 3)))
+        starts, np.random.default_rng(7).uniform([0.1] * 3, [0.3] * 3, size=(3, 3))
+    )
     assert len({r["id"] for r in rows}) == len(rows)
     assert [r["index"] for r in rows] == list(range(len(rows)))
     # ids are stable: the same spec gives the same ids
@@ -432,47 +488,92 @@ def test_urdf_path_is_relative_to_the_spec(tmp_path):
 
 
 BAD_SPECS = [
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\n", "[[transfer]] 1: q0 = [0.1, 0.1]: need 3 numbers"),
-    ("[[transfer]]\nrobot = 'nosuchbot'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\n", '[[transfer]] 1: robot = "nosuchbot": unknown robot \'nosuchbot\''),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\nspeed = 3\n", "[[transfer]] 1: speed = 3: unknown key; valid: robot"),
-    ("dtt = 0.01\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n", "top level: dtt = 0.01: unknown key"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = [0.4, 0.405]\n", "[[transfer]] 1: duration = 0.405: duration 0.405 s is not"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "q_end = [[0.5, 0.5, 0.5], [0.5, 0.5, 2.0]]\nduration = 0.4\n",
-     "[[transfer]] 1: q_end[1] = [0.5, 0.5, 2.0]: q_end[2] = 2 (joint 'z') is outside"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\nu_min = 50\nu_max = 10\n",
-     "[[transfer]] 1: u_min = 50.0: u_min = 50 > u_max = 10 for joint 'x'"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\nu_max = [10, 10]\n", "[[transfer]] 1: u_max = [10.0, 10.0]: u_max has 2"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\npayload = [0.0, -10.0]\n",
-     "[[transfer]] 1: payload = -10.0: payload -10.0 kg leaves body"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = { grid = [2, 2] }\n"
-     "duration = 0.4\n", "[[transfer]] 1: q_end.grid = [2, 2]: need an integer >= 1 or 3"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "q_end = { grid = 2, random = 3 }\nduration = 0.4\n", "give exactly one of grid"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "q_end = { random = 3, low = [0, 0, -1] }\nduration = 0.4\n",
-     "[[transfer]] 1: q_end.low = [0, 0, -1]: low[2] = -1 is below the joint limit 0"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 'max'\n", '[[transfer]] 1: duration = "max": need a number of seconds > 0 or'),
-    ("[[transfer]]\nrobot = 'cartesian'\njoints = ['x', 'wrist']\nq0 = [0.1, 0.1]\n"
-     "q_end = [0.5, 0.5]\nduration = 0.4\n",
-     '[[transfer]] 1: joints = ["x", "wrist"]: unknown joint'),
-    ("integrator = 'rk5'\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
-     'top level: integrator = "rk5": valid: euler'),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
-     "duration = 0.4\n", "[[transfer]] 2: q_end is missing"),
-    ("[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
-     "duration = 0.4\nmax_iter = 0\n", "[[transfer]] 1: max_iter = 0: max_iter must be an"),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\n",
+        "[[transfer]] 1: q0 = [0.1, 0.1]: need 3 numbers",
+    ),
+    (
+        "[[transfer]]\nrobot = 'nosuchbot'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\n",
+        "[[transfer]] 1: robot = \"nosuchbot\": unknown robot 'nosuchbot'",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\nspeed = 3\n",
+        "[[transfer]] 1: speed = 3: unknown key; valid: robot",
+    ),
+    (
+        "dtt = 0.01\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
+        "top level: dtt = 0.01: unknown key",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = [0.4, 0.405]\n",
+        "[[transfer]] 1: duration = 0.405: duration 0.405 s is not",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = [[0.5, 0.5, 0.5], [0.5, 0.5, 2.0]]\nduration = 0.4\n",
+        "[[transfer]] 1: q_end[1] = [0.5, 0.5, 2.0]: q_end[2] = 2 (joint 'z') is outside",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\nu_min = 50\nu_max = 10\n",
+        "[[transfer]] 1: u_min = 50.0: u_min = 50 > u_max = 10 for joint 'x'",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\nu_max = [10, 10]\n",
+        "[[transfer]] 1: u_max = [10.0, 10.0]: u_max has 2",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\npayload = [0.0, -10.0]\n",
+        "[[transfer]] 1: payload = -10.0: payload -10.0 kg leaves body",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = { grid = [2, 2] }\n"
+        "duration = 0.4\n",
+        "[[transfer]] 1: q_end.grid = [2, 2]: need an integer >= 1 or 3",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = { grid = 2, random = 3 }\nduration = 0.4\n",
+        "give exactly one of grid",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = { random = 3, low = [0, 0, -1] }\nduration = 0.4\n",
+        "[[transfer]] 1: q_end.low = [0, 0, -1]: low[2] = -1 is below the joint limit 0",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 'max'\n",
+        '[[transfer]] 1: duration = "max": need a number of seconds > 0 or',
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\njoints = ['x', 'wrist']\nq0 = [0.1, 0.1]\n"
+        "q_end = [0.5, 0.5]\nduration = 0.4\n",
+        '[[transfer]] 1: joints = ["x", "wrist"]: unknown joint',
+    ),
+    (
+        "integrator = 'rk5'\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
+        'top level: integrator = "rk5": valid: euler',
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "duration = 0.4\n",
+        "[[transfer]] 2: q_end is missing",
+    ),
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\nmax_iter = 0\n",
+        "[[transfer]] 1: max_iter = 0: max_iter must be an",
+    ),
     ("dt = 0.01\n", "top level: transfer = null: need one or more [[transfer]] blocks"),
     ("dt = [\n", "not valid TOML"),
 ]
@@ -490,8 +591,15 @@ def test_bad_spec_is_one_line_exit_2_before_anything_runs(tmp_path, capsys, text
 
 def test_bad_spec_from_the_api_raises_spec_error():
     with pytest.raises(SpecError, match=r"q0 = \[0.1\]: need 3 numbers") as info:
-        sweep({"transfer": [{"robot": "cartesian", "q0": [0.1], "q_end": [0.5] * 3,
-                             "duration": 0.4}]}, "never-written.parquet", workers=0)
+        sweep(
+            {
+                "transfer": [
+                    {"robot": "cartesian", "q0": [0.1], "q_end": [0.5] * 3, "duration": 0.4}
+                ]
+            },
+            "never-written.parquet",
+            workers=0,
+        )
     assert isinstance(info.value, ValueError)
     assert not Path("never-written.parquet").exists()
 
@@ -509,8 +617,9 @@ def test_out_must_be_a_folder_and_engine_arguments(tmp_path):
 
 def test_unreachable_scheduler(tmp_path):
     port = _free_port()  # nothing listens there
-    with pytest.raises(DdpPinError,
-                       match=f"cannot reach the Dask scheduler 'tcp://127.0.0.1:{port}'"):
+    with pytest.raises(
+        DdpPinError, match=f"cannot reach the Dask scheduler 'tcp://127.0.0.1:{port}'"
+    ):
         sweep(SPEC16, tmp_path / "r", scheduler=f"tcp://127.0.0.1:{port}", timeout=0.5)
 
 
@@ -534,8 +643,20 @@ def test_error_rows_are_data(tmp_path, monkeypatch):
     assert res.counts == {"error": 16} and len(calls) == 16
     row = res.table.to_pylist()[0]
     assert row["error"] == "RuntimeError: kaputt" and row["cost"] is None
-    assert main(["sweep", str(_write(tmp_path, SPEC16)), "--out", str(tmp_path / "s"),
-                 "--workers", "0", "--no-progress"]) == 1
+    assert (
+        main(
+            [
+                "sweep",
+                str(_write(tmp_path, SPEC16)),
+                "--out",
+                str(tmp_path / "s"),
+                "--workers",
+                "0",
+                "--no-progress",
+            ]
+        )
+        == 1
+    )
 
 
 def test_progress_bar_on_a_terminal_and_in_a_log():
@@ -589,9 +710,13 @@ payload = [0.0, 2.0]
     # the bars are the fraction of rows not converged, per duration and payload
     rows = res.table.to_pylist()
     heights = [b.get_height() for b in ax3.patches]
-    expected = [np.mean([r["status"] != "converged" for r in rows
-                         if r["payload"] == p and r["duration"] == d])
-                for p in (0.0, 2.0) for d in (0.4, 0.6)]
+    expected = [
+        np.mean(
+            [r["status"] != "converged" for r in rows if r["payload"] == p and r["duration"] == d]
+        )
+        for p in (0.0, 2.0)
+        for d in (0.4, 0.6)
+    ]
     assert heights == pytest.approx(expected)
     fig2 = sweep_plots(tmp_path / "r.parquet", heat=("q_end[1]", "q_end[0]"))
     assert fig2.axes[1].get_xlabel() == "q_end[1]"

@@ -47,7 +47,8 @@ def test_energy_follows_the_closed_form(cartesian, curve):
         assert row.status == "converged"
         assert row.saturated_fraction == 0.0
         assert row.cost == pytest.approx(
-            closed_form_energy(cartesian, Q0, Q_END, row.N, 0.01), rel=1e-8)
+            closed_form_energy(cartesian, Q0, Q_END, row.N, 0.01), rel=1e-8
+        )
     costs = [r.cost for r in curve.rows]
     best = int(np.argmin(costs))
     assert 0 < best < len(costs) - 1  # falls, then rises with the gravity hold
@@ -88,10 +89,36 @@ def test_files(cartesian, curve, tmp_path):
 
 
 def test_cli_tradeoff(tmp_path, capsys):
-    code = main(["tradeoff", "cartesian", "--q0", *map(str, Q0), "--qf", *map(str, Q_END),
-                 "--durations", "0.4", "0.8", "--out", str(tmp_path / "t")])
+    code = main(
+        [
+            "tradeoff",
+            "cartesian",
+            "--q0",
+            *map(str, Q0),
+            "--qf",
+            *map(str, Q_END),
+            "--durations",
+            "0.4",
+            "0.8",
+            "--out",
+            str(tmp_path / "t"),
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "wrote" in text and (tmp_path / "t" / "tradeoff.png").exists()
-    assert main(["tradeoff", "cartesian", "--q0", *map(str, Q0), "--qf", *map(str, Q_END),
-                 "--out", str(tmp_path / "u")]) == 2
+    assert (
+        main(
+            [
+                "tradeoff",
+                "cartesian",
+                "--q0",
+                *map(str, Q0),
+                "--qf",
+                *map(str, Q_END),
+                "--out",
+                str(tmp_path / "u"),
+            ]
+        )
+        == 2
+    )

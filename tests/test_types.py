@@ -22,7 +22,9 @@ def test_mypy_is_clean():
     pytest.importorskip("mypy", reason="mypy is not installed (pip install -e '.[test]')")
     out = subprocess.run(
         [sys.executable, "-m", "mypy"],  # files and options from pyproject's [tool.mypy]
-        capture_output=True, text=True, cwd=REPO,
+        capture_output=True,
+        text=True,
+        cwd=REPO,
     )
     assert out.returncode == 0, f"mypy found errors:\n{out.stdout}{out.stderr}"
     assert "Success: no issues found" in out.stdout, out.stdout

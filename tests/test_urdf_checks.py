@@ -23,8 +23,15 @@ def link(name="l1", mass="1", inertia=INERTIA, inertial=None):
     return f'<link name="{name}"><inertial>{inertial}</inertial></link>'
 
 
-def joint(name="j1", parent="base", child="l1", jtype="revolute", axis="0 0 1",
-          limit='lower="-1" upper="1" effort="10" velocity="1"', extra=""):
+def joint(
+    name="j1",
+    parent="base",
+    child="l1",
+    jtype="revolute",
+    axis="0 0 1",
+    limit='lower="-1" upper="1" effort="10" velocity="1"',
+    extra="",
+):
     return (
         f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/>'
         f'<child link="{child}"/><axis xyz="{axis}"/><limit {limit}/>{extra}</joint>'
@@ -32,8 +39,11 @@ def joint(name="j1", parent="base", child="l1", jtype="revolute", axis="0 0 1",
 
 
 def robot(*elements):
-    return '<?xml version="1.0"?>\n<robot name="t"><link name="base"/>' + "".join(
-        elements) + "</robot>"
+    return (
+        '<?xml version="1.0"?>\n<robot name="t"><link name="base"/>'
+        + "".join(elements)
+        + "</robot>"
+    )
 
 
 def one_link(**kwargs):
@@ -58,9 +68,7 @@ BAD = {
     "mass-overflow": (one_link(mass="1e400"), r"link 'l1' has mass '1e400' \(inf\)"),
     "mass-negative": (one_link(mass="-2"), r"link 'l1' has mass '-2'.*>= 0"),
     "mass-not-a-number": (one_link(mass="abc"), r"link 'l1'.*'abc'"),
-    "mass-missing": (
-        one_link(inertial=f"<inertia {INERTIA}/>"), r"link 'l1'.*no <mass value"
-    ),
+    "mass-missing": (one_link(inertial=f"<inertia {INERTIA}/>"), r"link 'l1'.*no <mass value"),
     "iyy-nan": (one_link(inertia=inertia(iyy="nan")), r"link 'l1'.*iyy='nan'"),
     "iyy-abc": (one_link(inertia=inertia(iyy="abc")), r"link 'l1'.*'abc'"),
     "iyy-missing": (
@@ -68,11 +76,10 @@ BAD = {
         r"link 'l1'.*<inertia> lacks iyy",
     ),
     "no-inertia": (one_link(inertial='<mass value="1"/>'), r"link 'l1'.*no <inertia>"),
-    "iyy-negative": (
-        one_link(inertia=inertia(iyy=-0.1)), r"link 'l1'.*iyy=-0.1.*moment -0.1"
-    ),
+    "iyy-negative": (one_link(inertia=inertia(iyy=-0.1)), r"link 'l1'.*iyy=-0.1.*moment -0.1"),
     "not-positive-semidefinite": (
-        one_link(inertia=inertia(ixy=0.2)), r"link 'l1'.*ixy=0.2.*moment -0.1"
+        one_link(inertia=inertia(ixy=0.2)),
+        r"link 'l1'.*ixy=0.2.*moment -0.1",
     ),
     "triangle": (
         one_link(inertia=inertia(0.1, 0.1, 0.3)),
@@ -103,35 +110,53 @@ BAD = {
         r"joint 'j1' has limit velocity=-1",
     ),
     "limit-missing": (
-        one_joint(limit='effort="10" velocity="1"'), r"joint 'j1'.*missing attribute 'upper'"
+        one_joint(limit='effort="10" velocity="1"'),
+        r"joint 'j1'.*missing attribute 'upper'",
     ),
     "limit-not-a-number": (
         one_joint(limit='lower="-1" upper="one" effort="10" velocity="1"'),
         r"joint 'j1'.*'one'",
     ),
     "joint-origin-inf": (
-        one_joint(extra='<origin xyz="0 0 inf"/>'), r"joint 'j1' has an <origin>.*not finite"
+        one_joint(extra='<origin xyz="0 0 inf"/>'),
+        r"joint 'j1' has an <origin>.*not finite",
     ),
     "mimic": (
-        robot(link("l1"), link("l2"), joint("j1", "base", "l1"),
-              joint("j2", "l1", "l2", extra='<mimic joint="j1"/>')),
+        robot(
+            link("l1"),
+            link("l2"),
+            joint("j1", "base", "l1"),
+            joint("j2", "l1", "l2", extra='<mimic joint="j1"/>'),
+        ),
         r"joint 'j2' mimics joint 'j1'.*mimic joints are not supported",
     ),
     "mimic-unknown": (
-        robot(link("l1"), link("l2"), joint("j1", "base", "l1"),
-              joint("j2", "l1", "l2", extra='<mimic joint="j9"/>')),
+        robot(
+            link("l1"),
+            link("l2"),
+            joint("j1", "base", "l1"),
+            joint("j2", "l1", "l2", extra='<mimic joint="j9"/>'),
+        ),
         r"joint 'j2' mimics joint 'j9', which is not defined",
     ),
     "two-parents": (
-        robot(link("l1"), link("l2"), joint("j1", "base", "l1"), joint("j2", "l1", "l2"),
-              joint("j3", "base", "l2")),
+        robot(
+            link("l1"),
+            link("l2"),
+            joint("j1", "base", "l1"),
+            joint("j2", "l1", "l2"),
+            joint("j3", "base", "l2"),
+        ),
         r"link 'l2' has two parents: joints 'j2' \(from 'l1'\) and 'j3' \(from 'base'\)",
     ),
     "missing-parent-link": (one_joint(parent="nolink"), r"joint 'j1'.*parent link 'nolink'"),
     "missing-child-link": (one_joint(child="nolink"), r"joint 'j1'.*child link 'nolink'"),
     "no-parent-element": (
-        robot(link(), '<joint name="j1" type="revolute"><child link="l1"/>'
-              '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'),
+        robot(
+            link(),
+            '<joint name="j1" type="revolute"><child link="l1"/>'
+            '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>',
+        ),
         r"joint 'j1' has no <parent link=",
     ),
     "duplicate-joint-name": (
@@ -140,13 +165,17 @@ BAD = {
     ),
     "duplicate-link-name": (robot(link(), link(), joint()), r"link name 'l1' is used 2 times"),
     "cycle": (
-        robot(link("l1"), link("l2"), link("l3"), joint("j1", "base", "l1"),
-              joint("j2", "l3", "l2"), joint("j3", "l2", "l3")),
+        robot(
+            link("l1"),
+            link("l2"),
+            link("l3"),
+            joint("j1", "base", "l1"),
+            joint("j2", "l3", "l2"),
+            joint("j3", "l2", "l3"),
+        ),
         r"links \['l2', 'l3'\] are not connected to the root link 'base'",
     ),
-    "two-roots": (
-        robot(link(), link("l2"), joint()), r"2 root links \['base', 'l2'\]"
-    ),
+    "two-roots": (robot(link(), link("l2"), joint()), r"2 root links \['base', 'l2'\]"),
     "unknown-joint-type": (one_joint(jtype="ball"), r"joint 'j1'.*type"),
 }
 
@@ -171,8 +200,9 @@ GOOD = {
     "lower-eq-upper": one_joint(limit='lower="0" upper="0" effort="0" velocity="0"'),
     "unaligned-axis": one_joint(axis="0 1 1"),
     "continuous-no-limit": robot(
-        link(), '<joint name="j1" type="continuous"><parent link="base"/>'
-        '<child link="l1"/><axis xyz="0 0 1"/></joint>'
+        link(),
+        '<joint name="j1" type="continuous"><parent link="base"/>'
+        '<child link="l1"/><axis xyz="0 0 1"/></joint>',
     ),
 }
 
@@ -215,9 +245,7 @@ def test_directory_is_not_a_file(tmp_path):
 
 def test_joints_out_of_tree_order_are_refused(ma23):
     assert ma23.joint_names == ("shoulder_azimuth", "shoulder_elevation", "elbow")
-    with pytest.raises(
-        RobotError, match=r"tree order.*\['shoulder_elevation', 'elbow'\]"
-    ):
+    with pytest.raises(RobotError, match=r"tree order.*\['shoulder_elevation', 'elbow'\]"):
         load_robot("ma23", joints=["elbow", "shoulder_elevation"])
     r = load_robot("ma23", joints=["shoulder_elevation", "elbow"])
     assert r.joint_names == ("shoulder_elevation", "elbow")
@@ -262,8 +290,11 @@ def test_locked_mimic_joint_follows_its_primary():
     assert np.allclose(body_closed.lever, body_open.lever, rtol=0, atol=1e-12)
     assert np.all(np.diag(body_open.inertia) > np.diag(body_closed.inertia) + 1e-5)
     with pytest.raises(RobotError, match="panda_finger_joint2' at 0.01.*mimics.*= 0.03"):
-        load_robot("panda", joints=arm, locked_configuration={
-            "panda_finger_joint1": 0.03, "panda_finger_joint2": 0.01})
+        load_robot(
+            "panda",
+            joints=arm,
+            locked_configuration={"panda_finger_joint1": 0.03, "panda_finger_joint2": 0.01},
+        )
 
 
 @pytest.mark.parametrize(

@@ -212,8 +212,9 @@ def _in_ci() -> bool:
 def _require_chromium() -> str:
     """The browser; without one the test skips, or fails under CI=true (CI must run it)."""
     if CHROMIUM is None:
-        reason = ("no chromium on PATH (.ci/install_browser.sh installs Debian's where "
-                  "apt-get works)")
+        reason = (
+            "no chromium on PATH (.ci/install_browser.sh installs Debian's where apt-get works)"
+        )
         if _in_ci():
             pytest.fail(f"{reason}; CI=true, where the browser test must run", pytrace=False)
         pytest.skip(reason)
@@ -241,11 +242,21 @@ def _screenshot(page: Path, png: Path, netlog: Path | None = None, budget_ms: in
     """Render ``page`` in headless chromium (WebGL on SwiftShader) into ``png``."""
     with tempfile.TemporaryDirectory() as profile:
         args = [
-            CHROMIUM, "--headless", "--no-sandbox", "--use-angle=swiftshader",
-            "--enable-unsafe-swiftshader", "--no-first-run", "--disable-background-networking",
-            "--disable-component-update", "--disable-sync", "--disable-extensions",
-            f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=800,600",
-            f"--virtual-time-budget={budget_ms}", "--hide-scrollbars",
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-extensions",
+            f"--user-data-dir={profile}",
+            f"--screenshot={png}",
+            "--window-size=800,600",
+            f"--virtual-time-budget={budget_ms}",
+            "--hide-scrollbars",
         ]
         if netlog is not None:
             args.append(f"--log-net-log={netlog}")
@@ -288,15 +299,21 @@ def test_browser_renders_the_robot_and_its_motion(pages, tmp_path):
     _, ur5_page = pages["ur5"]
     end = scene.duration
     variants = {
-        "first": _with_script(page, tmp_path / "first.html",
-                              "viewer.animator.pause(); viewer.animator.seek(0)"),
-        "last": _with_script(page, tmp_path / "last.html",
-                             f"viewer.animator.pause(); viewer.animator.seek({end})"),
-        "hidden": _with_script(page, tmp_path / "hidden.html",
-                               'viewer.animator.pause(); viewer.animator.seek(0); '
-                               'viewer.scene_tree.find(["ddp-pin"]).object.visible = false'),
-        "ur5": _with_script(ur5_page, tmp_path / "ur5.html",
-                            "viewer.animator.pause(); viewer.animator.seek(0)"),
+        "first": _with_script(
+            page, tmp_path / "first.html", "viewer.animator.pause(); viewer.animator.seek(0)"
+        ),
+        "last": _with_script(
+            page, tmp_path / "last.html", f"viewer.animator.pause(); viewer.animator.seek({end})"
+        ),
+        "hidden": _with_script(
+            page,
+            tmp_path / "hidden.html",
+            "viewer.animator.pause(); viewer.animator.seek(0); "
+            'viewer.scene_tree.find(["ddp-pin"]).object.visible = false',
+        ),
+        "ur5": _with_script(
+            ur5_page, tmp_path / "ur5.html", "viewer.animator.pause(); viewer.animator.seek(0)"
+        ),
     }
     with ThreadPoolExecutor(len(variants)) as pool:
         jobs = {k: pool.submit(_screenshot, p, tmp_path / f"{k}.png") for k, p in variants.items()}
@@ -409,8 +426,11 @@ def test_live_server_is_loopback_only_and_leaves_nothing(tmp_path):
             assert resp.status == 200 and b"MeshCat" in resp.read()
         with urllib.request.urlopen(srv.url + "main.min.js", timeout=10) as resp:
             assert resp.status == 200
-        listening = [c.laddr for c in psutil.Process(pid).net_connections("inet")
-                     if c.status == psutil.CONN_LISTEN]
+        listening = [
+            c.laddr
+            for c in psutil.Process(pid).net_connections("inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
         assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
         assert not _port_is_free(port)  # the check sees a server that is there
         # a client connects: the websocket delivers the scene (the nominal's visuals, the
@@ -459,8 +479,11 @@ def _readline(stream, timeout: float) -> str:
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
 def test_serve_leaves_no_process_when_stopped(sig):
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SERVE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        [sys.executable, "-c", _SERVE],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
         line = _readline(proc.stdout, timeout=60.0)
@@ -502,8 +525,28 @@ def test_cli_play_html_shows_the_paper_loads(tmp_path, capsys):
     from ddp_pin.cli import main
 
     out = tmp_path / "cartesian_playback.html"
-    rc = main(["play", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5",
-               "--duration", "0.4", "--umin", "-100", "--umax", "100", "--html", str(out)])
+    rc = main(
+        [
+            "play",
+            "cartesian",
+            "--q0",
+            "0.1",
+            "0.1",
+            "0.1",
+            "--qf",
+            "0.5",
+            "0.5",
+            "0.5",
+            "--duration",
+            "0.4",
+            "--umin",
+            "-100",
+            "--umax",
+            "100",
+            "--html",
+            str(out),
+        ]
+    )
     assert rc == 0 and out.is_file()
     assert f"wrote {out}" in capsys.readouterr().out
     labels, frames = _labels_and_frames(out)
@@ -516,8 +559,28 @@ def test_cli_play_result_json(tmp_path, capsys):
     from ddp_pin.cli import main
 
     res = tmp_path / "ma23.json"
-    assert main(["solve", "ma23", "--q0", "0", "0.2", "0.5", "--qf", "1", "0.8", "1.2",
-                 "--duration", "0.6", "--quiet", "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "ma23",
+                "--q0",
+                "0",
+                "0.2",
+                "0.5",
+                "--qf",
+                "1",
+                "0.8",
+                "1.2",
+                "--duration",
+                "0.6",
+                "--quiet",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     out = tmp_path / "ma23_playback.html"
     assert main(["play", str(res), "--html", str(out)]) == 0
     labels, frames = _labels_and_frames(out)
@@ -542,9 +605,27 @@ def test_cli_play_shows_the_minimum_duration_transfer_beside(tmp_path, capsys):
     from ddp_pin.cli import main
 
     page = tmp_path / "p.html"
-    code = main(["play", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5",
-                 "0.5", "--duration", "0.6", "--loads", "6", "--with-min-duration",
-                 "--html", str(page)])
+    code = main(
+        [
+            "play",
+            "cartesian",
+            "--q0",
+            "0.1",
+            "0.1",
+            "0.1",
+            "--q-end",
+            "0.5",
+            "0.5",
+            "0.5",
+            "--duration",
+            "0.6",
+            "--loads",
+            "6",
+            "--with-min-duration",
+            "--html",
+            str(page),
+        ]
+    )
     assert code == 0
     assert "t_min = 0.36 s" in capsys.readouterr().out
     cmds = _commands(page.read_text(encoding="utf-8"))

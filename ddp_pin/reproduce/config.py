@@ -67,8 +67,7 @@ class Config:
 #: the quick set: PNGs at low resolution too (rendering is most of its time). It keeps the
 #: full hold (`SETTLE`, ~1 s of its time): with less, the static-error and settling checks
 #: judge a transient, and ``reproduce --quick --strict`` could not tell a bug from it.
-QUICK = Config(periods=(0.01, 0.05), penalties=(1e3, 1e7), weights=(2e4, 2e7),
-               dpi=40, quick=True)
+QUICK = Config(periods=(0.01, 0.05), penalties=(1e3, 1e7), weights=(2e4, 2e7), dpi=40, quick=True)
 
 #: the paper's claims that this reproduction finds do not hold (beginnings of their check's
 #: claim; the report says why, and docs/findings.md#claims-of-the-paper-that-do-not-hold):

@@ -67,8 +67,9 @@ class Context:
 
     def solve_pair(self, name: str, problem: TransferProblem) -> Pair:
         """Solve by both methods (the paper's with `PAPER_PENALTY`); keep for comparison."""
-        pair = Pair(name, problem, solve(problem),
-                    solve(problem, method="paper", penalty=PAPER_PENALTY))
+        pair = Pair(
+            name, problem, solve(problem), solve(problem, method="paper", penalty=PAPER_PENALTY)
+        )
         self.comparison.append(pair)
         return pair
 
@@ -80,8 +81,9 @@ class Context:
         """
         return self.cfg.settle * reg.t_sim / 0.4
 
-    def load_runs(self, reg: Regulator, robot: Robot,
-                  masses: Sequence[float] = PAPER_TESTS) -> dict[float, ClosedLoopResult]:
+    def load_runs(
+        self, reg: Regulator, robot: Robot, masses: Sequence[float] = PAPER_TESTS
+    ) -> dict[float, ClosedLoopResult]:
         """Closed loop on the robot with its last body at each mass: mass [kg] -> run."""
         return regulated_runs(reg, loaded_robots(robot, masses), self.settle_time(reg))
 

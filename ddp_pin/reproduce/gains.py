@@ -13,30 +13,49 @@ from .context import Context, Pair
 from .report import SectionWriter, fmt, w
 
 
-def gain_figures(ctx: Context, s: SectionWriter, keys: tuple[str, str], reg: Regulator,
-                 paper_like: Regulator, units, robot_name: str) -> None:
+def gain_figures(
+    ctx: Context,
+    s: SectionWriter,
+    keys: tuple[str, str],
+    reg: Regulator,
+    paper_like: Regulator,
+    units,
+    robot_name: str,
+) -> None:
     """The Kp and Kv figures (``keys``), default design left, paper-like right."""
     for key, kind in zip(keys, ("kp", "kv")):
         fig, axes = plots.panels(2)
         word = "Proportional" if kind == "kp" else "Derivative"
-        for ax, r, weight in ((axes[0], reg, DEFAULT_TERMINAL_WEIGHT),
-                              (axes[1], paper_like, PAPER_LIKE_WEIGHT)):
-            plots.plot_gains(r, kind, units=units, ax=ax,
-                             title=f"{word} gains, {robot_name}, W = {w(weight)} I")
+        for ax, r, weight in (
+            (axes[0], reg, DEFAULT_TERMINAL_WEIGHT),
+            (axes[1], paper_like, PAPER_LIKE_WEIGHT),
+        ):
+            plots.plot_gains(
+                r, kind, units=units, ax=ax, title=f"{word} gains, {robot_name}, W = {w(weight)} I"
+            )
         s.place(ctx.figure(key, fig))
     s.text("")
 
 
-def linearity_checks(s: SectionWriter, where: str, reg: Regulator, paper_like: Regulator
-                     ) -> None:
+def linearity_checks(s: SectionWriter, where: str, reg: Regulator, paper_like: Regulator) -> None:
     """Checks of the paper's "the evolution is linear": R^2 of the gain fits (eqn 37)."""
-    for r, label in ((reg, f"default W = {w(DEFAULT_TERMINAL_WEIGHT)}"),
-                     (paper_like, f"paper-like W = {w(PAPER_LIKE_WEIGHT)}")):
+    for r, label in (
+        (reg, f"default W = {w(DEFAULT_TERMINAL_WEIGHT)}"),
+        (paper_like, f"paper-like W = {w(PAPER_LIKE_WEIGHT)}"),
+    ):
         r2p, r2v = diag_r2(r)
-        s.check(f"{where}: Kp close to linear in tau, {label} (smallest R^2 "
-                f"of the diagonal Kp; >= {R2_LINEAR})", r2p.min(), r2p.min() >= R2_LINEAR)
-        s.check(f"{where}: Kv close to linear in tau, {label} (smallest R^2 "
-                f"of the diagonal Kv; >= {R2_LINEAR})", r2v.min(), r2v.min() >= R2_LINEAR)
+        s.check(
+            f"{where}: Kp close to linear in tau, {label} (smallest R^2 "
+            f"of the diagonal Kp; >= {R2_LINEAR})",
+            r2p.min(),
+            r2p.min() >= R2_LINEAR,
+        )
+        s.check(
+            f"{where}: Kv close to linear in tau, {label} (smallest R^2 "
+            f"of the diagonal Kv; >= {R2_LINEAR})",
+            r2v.min(),
+            r2v.min() >= R2_LINEAR,
+        )
 
 
 def run(ctx: Context, pair: Pair):
@@ -69,8 +88,12 @@ def run(ctx: Context, pair: Pair):
     firsts = {}
     for p in (1e4, PAPER_PENALTY):
         firsts[f"p = {w(p)}"] = solve(problem, method="paper", penalty=p, max_iter=1)
-    fig = plots.plot_alpha(firsts, joint_names=ctx.cart.joint_names, units=ctx.units_cart,
-                           title="alpha of the first backward run (from gravity compensation)")
+    fig = plots.plot_alpha(
+        firsts,
+        joint_names=ctx.cart.joint_names,
+        units=ctx.units_cart,
+        title="alpha of the first backward run (from gravity compensation)",
+    )
     a_small, a_big = (float(np.abs(r.alpha).max()) for r in firsts.values())
     s.text(
         "",
@@ -86,8 +109,11 @@ def run(ctx: Context, pair: Pair):
     )
     s.place(ctx.figure("fig08", fig))
     s.text("")
-    s.check("Fig. 8: alpha depends strongly on Q^{N+1}, c^{N+1} (ratio of the "
-            f"largest |alpha| for p = {w(PAPER_PENALTY)} and p = 1e4; > 2)",
-            a_big / a_small, a_big / a_small > 2.0)
+    s.check(
+        "Fig. 8: alpha depends strongly on Q^{N+1}, c^{N+1} (ratio of the "
+        f"largest |alpha| for p = {w(PAPER_PENALTY)} and p = 1e4; > 2)",
+        a_big / a_small,
+        a_big / a_small > 2.0,
+    )
     s.text("")
     return s.section(), reg, paper_like

@@ -41,15 +41,37 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
         "",
     )
     s.place(
-        ctx.figure("fig10", plots.plot_joint(curves, Z, "position", units=ctx.units_cart,
-                                             joint_name=name, t_max=t_max,
-                                             title="Third joint position, large amplitude")),
-        ctx.figure("fig11", plots.plot_joint(curves, Z, "torque", units=ctx.units_cart,
-                                             joint_name=name, t_max=t_max,
-                                             title="Third joint torque, large amplitude")),
-        ctx.figure("fig12", plots.plot_error_norm(
-            {f"real {m:g} kg": r for m, r in runs.items()},
-            title="Position error, large amplitude")),
+        ctx.figure(
+            "fig10",
+            plots.plot_joint(
+                curves,
+                Z,
+                "position",
+                units=ctx.units_cart,
+                joint_name=name,
+                t_max=t_max,
+                title="Third joint position, large amplitude",
+            ),
+        ),
+        ctx.figure(
+            "fig11",
+            plots.plot_joint(
+                curves,
+                Z,
+                "torque",
+                units=ctx.units_cart,
+                joint_name=name,
+                t_max=t_max,
+                title="Third joint torque, large amplitude",
+            ),
+        ),
+        ctx.figure(
+            "fig12",
+            plots.plot_error_norm(
+                {f"real {m:g} kg": r for m, r in runs.items()},
+                title="Position error, large amplitude",
+            ),
+        ),
     )
     s.text("")
     rows = static_rows(reg, ctx.cart, runs)
@@ -58,11 +80,16 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
     peak = float(np.abs(d.u).max())
     s.place(run_table(rows, "m"))
     s.text("")
-    s.check("Fig. 11: the optimal torques never exceed |u| <= 75 N (largest |u*|)",
-            peak, peak <= 75.0 and d.bound_violation == 0.0)
-    s.check("Large amplitude: L(u*) equals docs/findings.md's 171717.686 (|difference|, "
-            "<= 5e-4)", abs(d.cost - REFERENCE_COSTS["large"]),
-            abs(d.cost - REFERENCE_COSTS["large"]) <= 5e-4)
+    s.check(
+        "Fig. 11: the optimal torques never exceed |u| <= 75 N (largest |u*|)",
+        peak,
+        peak <= 75.0 and d.bound_violation == 0.0,
+    )
+    s.check(
+        "Large amplitude: L(u*) equals docs/findings.md's 171717.686 (|difference|, <= 5e-4)",
+        abs(d.cost - REFERENCE_COSTS["large"]),
+        abs(d.cost - REFERENCE_COSTS["large"]) <= 5e-4,
+    )
     s.place(*checks)
     s.text("")
     return s.section(), (pair, runs)

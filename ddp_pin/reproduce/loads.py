@@ -28,15 +28,23 @@ def static_rows(reg: Regulator, robot: Robot, runs: dict) -> list:
         pred = predicted_static_error(reg, robot.with_body_mass(load_joint(robot), m))
         sim = run.static_error
         j = int(np.argmax(np.abs(pred))) if np.abs(pred).max() > 0 else Z
-        rows.append([f"{m:g} kg", run.max_tracking_error,
-                     np.linalg.norm(run.transfer_end_error), sim[j], pred[j],
-                     np.abs(run.final_velocity_error).max(), run.max_torque.max(),
-                     run.saturated_fraction.max(), run.bounds_respected])
+        rows.append(
+            [
+                f"{m:g} kg",
+                run.max_tracking_error,
+                np.linalg.norm(run.transfer_end_error),
+                sim[j],
+                pred[j],
+                np.abs(run.final_velocity_error).max(),
+                run.max_torque.max(),
+                run.saturated_fraction.max(),
+                run.bounds_respected,
+            ]
+        )
     return rows
 
 
-def static_checks(s: SectionWriter, where: str, runs: dict, rows: list, unit: str
-                  ) -> list[Check]:
+def static_checks(s: SectionWriter, where: str, runs: dict, rows: list, unit: str) -> list[Check]:
     """Checks of the closed-loop runs: static error as predicted, bounds, settling.
 
     They are recorded in ``s`` but not placed: the caller places them (`SectionWriter.place`).
@@ -46,32 +54,64 @@ def static_checks(s: SectionWriter, where: str, runs: dict, rows: list, unit: st
         sim, pred = row[3], row[4]
         if m == NOMINAL_LOAD:
             worst = np.abs(run.static_error).max()
-            checks.append(s.check(f"{where}, exact load {m:g} kg: no static error "
-                                  f"(largest |q - q_end| at the end, {unit}; < 1e-4)",
-                                  worst, worst < 1e-4, place=False))
+            checks.append(
+                s.check(
+                    f"{where}, exact load {m:g} kg: no static error "
+                    f"(largest |q - q_end| at the end, {unit}; < 1e-4)",
+                    worst,
+                    worst < 1e-4,
+                    place=False,
+                )
+            )
             continue
         rel = abs(sim - pred) / abs(pred)
-        checks.append(s.check(
-            f"{where}, real load {m:g} kg: a static error is present and of the "
-            f"predicted size (simulated {sim:.4g} {unit} vs predicted {pred:.4g}; "
-            f"relative difference <= {STATIC_RTOL:g})",
-            rel, abs(sim) > 1e-3 and rel <= STATIC_RTOL, place=False))
+        checks.append(
+            s.check(
+                f"{where}, real load {m:g} kg: a static error is present and of the "
+                f"predicted size (simulated {sim:.4g} {unit} vs predicted {pred:.4g}; "
+                f"relative difference <= {STATIC_RTOL:g})",
+                rel,
+                abs(sim) > 1e-3 and rel <= STATIC_RTOL,
+                place=False,
+            )
+        )
     ok = all(r.bounds_respected for r in runs.values())
-    checks.append(s.check(f"{where}: applied torques within the bounds in every run "
-                          "(largest |u|)", max(r.max_torque.max() for r in runs.values()), ok,
-                          place=False))
+    checks.append(
+        s.check(
+            f"{where}: applied torques within the bounds in every run (largest |u|)",
+            max(r.max_torque.max() for r in runs.values()),
+            ok,
+            place=False,
+        )
+    )
     still = max(np.abs(r.final_velocity_error).max() for r in runs.values())
-    checks.append(s.check(f"{where}: every run settles (largest final |q'|, {unit}/s; "
-                          "< 1e-2)", still, still < 1e-2, place=False))
+    checks.append(
+        s.check(
+            f"{where}: every run settles (largest final |q'|, {unit}/s; < 1e-2)",
+            still,
+            still < 1e-2,
+            place=False,
+        )
+    )
     return checks
 
 
 def run_table(rows: list, unit: str) -> Table:
     """The table of `static_rows`."""
-    return Table(("real load", f"max |q - q*| transfer [{unit}]",
-                  f"|q - q*| at t_sim [{unit}]", f"static error sim [{unit}]",
-                  f"predicted [{unit}]", f"final |q'| [{unit}/s]", "peak |u|",
-                  "saturated fraction", "within bounds"), tuple(tuple(r) for r in rows))
+    return Table(
+        (
+            "real load",
+            f"max |q - q*| transfer [{unit}]",
+            f"|q - q*| at t_sim [{unit}]",
+            f"static error sim [{unit}]",
+            f"predicted [{unit}]",
+            f"final |q'| [{unit}/s]",
+            "peak |u|",
+            "saturated fraction",
+            "within bounds",
+        ),
+        tuple(tuple(r) for r in rows),
+    )
 
 
 def _test_label(i: int, m: float) -> str:
@@ -89,11 +129,15 @@ def run(ctx: Context, reg: Regulator, paper_like: Regulator) -> tuple[Section, d
     runs_pl = ctx.load_runs(paper_like, ctx.cart)
     label = {m: _test_label(i, m) for i, m in enumerate(PAPER_TESTS, start=1)}
     fig, axes = plots.panels(2)
-    for ax, rs, weight in ((axes[0], runs, DEFAULT_TERMINAL_WEIGHT),
-                           (axes[1], runs_pl, PAPER_LIKE_WEIGHT)):
-        plots.plot_error_norm({label[m]: r for m, r in rs.items()}, ax=ax,
-                              title=f"Position error, nominal {NOMINAL_LOAD:g} kg, "
-                                    f"W = {w(weight)} I")
+    for ax, rs, weight in (
+        (axes[0], runs, DEFAULT_TERMINAL_WEIGHT),
+        (axes[1], runs_pl, PAPER_LIKE_WEIGHT),
+    ):
+        plots.plot_error_norm(
+            {label[m]: r for m, r in rs.items()},
+            ax=ax,
+            title=f"Position error, nominal {NOMINAL_LOAD:g} kg, W = {w(weight)} I",
+        )
     s = SectionWriter("Loads (Fig. 9)")
     s.text(
         "> Fig. 9 gives the norm of the error between the optimisation problem solution x* "
@@ -102,7 +146,7 @@ def run(ctx: Context, reg: Regulator, paper_like: Regulator) -> tuple[Section, d
         "classical result for a proportional derivative regulator.",
         "",
         "Regulator designed on 4 kg; the real robot has 4, 2 or 6 kg on the third axis "
-        "(`Robot.with_body_mass(\"z\", m)`), integrated by RK4 (20 steps a period), torque "
+        '(`Robot.with_body_mass("z", m)`), integrated by RK4 (20 steps a period), torque '
         f"held over each period, then {ctx.cfg.settle:g} s of hold at the goal (the "
         "hold time scales with t_sim in every experiment). Left: "
         "default gains; right: paper-like gains.",

@@ -42,14 +42,17 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
     s.text(
         "",
         "Closed loop on the MA23 with the forearm (with gripper and load, 4 kg nominal) at "
-        "4, 2 and 6 kg (`with_body_mass(\"elbow\", m)`); the static error column is the "
+        '4, 2 and 6 kg (`with_body_mass("elbow", m)`); the static error column is the '
         "joint with the largest predicted error.",
         "",
     )
     s.place(run_table(rows, "rad"))
     s.text("")
-    s.check("MA23: the optimal torques never exceed |u| <= 100 N m (largest |u*|)",
-            peak, peak <= 100.0 and pair.default.bound_violation == 0.0)
+    s.check(
+        "MA23: the optimal torques never exceed |u| <= 100 N m (largest |u*|)",
+        peak,
+        peak <= 100.0 and pair.default.bound_violation == 0.0,
+    )
     s.place(*checks)
     s.text("")
     return s.section(), (pair, runs)

@@ -13,8 +13,9 @@ from .context import Context, Pair
 from .report import Section, SectionWriter
 
 
-def write_playbacks(out_dir: Path, entries: Sequence[tuple], progress: Callable | None = None
-                    ) -> list[Path]:
+def write_playbacks(
+    out_dir: Path, entries: Sequence[tuple], progress: Callable | None = None
+) -> list[Path]:
     """Write one meshcat page per entry ``(file name, robot, nominal, {load: run})``.
 
     ``ddp_pin.view`` is imported here, so that a missing meshcat (or view package) skips
@@ -49,14 +50,23 @@ def write_playbacks(out_dir: Path, entries: Sequence[tuple], progress: Callable 
 
 def run(ctx: Context, cart: tuple[Pair, dict], ma23: tuple[Pair, dict]) -> Section:
     """Write the pages: the optimum and its closed-loop runs, per arm."""
-    written = write_playbacks(ctx.out, [
-        (PLAYBACKS[0], ctx.cart, cart[0].default, cart[1]),
-        (PLAYBACKS[1], ctx.ma23, ma23[0].default, ma23[1]),
-    ], ctx.progress)
+    written = write_playbacks(
+        ctx.out,
+        [
+            (PLAYBACKS[0], ctx.cart, cart[0].default, cart[1]),
+            (PLAYBACKS[1], ctx.ma23, ma23[0].default, ma23[1]),
+        ],
+        ctx.progress,
+    )
     s = SectionWriter("Playback")
     if written:
-        s.text(*(f"- [{p.name}]({p.name}): the optimum (solid) and the closed-loop runs "
-                 "with 2 and 6 kg (translucent), self-contained meshcat pages." for p in written))
+        s.text(
+            *(
+                f"- [{p.name}]({p.name}): the optimum (solid) and the closed-loop runs "
+                "with 2 and 6 kg (translucent), self-contained meshcat pages."
+                for p in written
+            )
+        )
     else:
         s.text("Not written (html=False or ddp_pin.view unavailable).")
     s.text("")

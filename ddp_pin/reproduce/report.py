@@ -40,8 +40,7 @@ def fmt(x: Any, digits: int = 4) -> str:
     return f"{x:.{max(digits - 2, 1)}e}"
 
 
-def table_markdown(headers: Sequence[str], rows: Sequence[Sequence[Any]], digits: int = 4
-                   ) -> str:
+def table_markdown(headers: Sequence[str], rows: Sequence[Sequence[Any]], digits: int = 4) -> str:
     """A markdown table, each cell by `fmt`."""
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     lines += ["| " + " | ".join(fmt(c, digits) for c in row) + " |" for row in rows]
@@ -152,8 +151,9 @@ class Section:
 
     def markdown_lines(self) -> list[str]:
         """The section's lines of ``report.md``."""
-        return [f"## {self.title}", ""] + [b if isinstance(b, str) else b.markdown()
-                                           for b in self.body]
+        return [f"## {self.title}", ""] + [
+            b if isinstance(b, str) else b.markdown() for b in self.body
+        ]
 
 
 class SectionWriter:
@@ -172,8 +172,9 @@ class SectionWriter:
         """Append figures, tables or already-made checks."""
         self.body.extend(items)
 
-    def table(self, headers: Sequence[str], rows: Sequence[Sequence[Any]], digits: int = 4
-              ) -> Table:
+    def table(
+        self, headers: Sequence[str], rows: Sequence[Sequence[Any]], digits: int = 4
+    ) -> Table:
         """Append a table; return it."""
         table = Table(tuple(headers), tuple(tuple(r) for r in rows), digits)
         self.body.append(table)
@@ -215,8 +216,9 @@ def unexpected(checks: Sequence[dict]) -> list[dict]:
 
 
 # --------------------------------------------------------------------------- rendering
-def write_report(out: Path, sections: Sequence[Section], config: Config, elapsed: float
-                 ) -> list[dict]:
+def write_report(
+    out: Path, sections: Sequence[Section], config: Config, elapsed: float
+) -> list[dict]:
     """Write ``report.md`` and ``summary.json`` in ``out``; return the checks as dicts.
 
     Args:
@@ -240,9 +242,12 @@ def write_report(out: Path, sections: Sequence[Section], config: Config, elapsed
         "",
     ]
     if config.quick:
-        head += ["**Quick run**: a reduced set (periods "
-                 f"{', '.join(ms(d) for d in config.periods)}, {config.settle:g} s of "
-                 "hold, a short sweep); its values are not the reproduction.", ""]
+        head += [
+            "**Quick run**: a reduced set (periods "
+            f"{', '.join(ms(d) for d in config.periods)}, {config.settle:g} s of "
+            "hold, a short sweep); its values are not the reproduction.",
+            "",
+        ]
     head += [
         "Every transfer is solved with the URDF position limits held at every knot (the "
         "default of `make_problem`; the paper's problem has none). The Cartesian and MA23 "
@@ -254,9 +259,14 @@ def write_report(out: Path, sections: Sequence[Section], config: Config, elapsed
         "",
     ]
     body = [line for s in sections for line in s.markdown_lines()]
-    tail = ["## Checks", "", table_markdown(["claim", "value", "holds"],
-                                            [[c["claim"], c["value"], c["holds"]]
-                                             for c in checks]), ""]
+    tail = [
+        "## Checks",
+        "",
+        table_markdown(
+            ["claim", "value", "holds"], [[c["claim"], c["value"], c["holds"]] for c in checks]
+        ),
+        "",
+    ]
     (out / "report.md").write_text("\n".join(head + body + tail), encoding="utf-8")
     (out / "summary.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
     return checks

@@ -39,12 +39,16 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, QUICK if quick else Config(), progress)
     sections = []
-    with ctx.stage(f"sampling periods {', '.join(ms(d) for d in ctx.cfg.periods)} "
-                   "(Figs. 3-5), both methods"):
+    with ctx.stage(
+        f"sampling periods {', '.join(ms(d) for d in ctx.cfg.periods)} (Figs. 3-5), both methods"
+    ):
         section, pairs = sampling.run(ctx)
         sections.append(section)
-    test1 = pairs[PERIOD] if PERIOD in pairs else ctx.solve_pair("small amplitude, T = 10 ms",
-                                                                 ctx.small(ctx.cart))
+    test1 = (
+        pairs[PERIOD]
+        if PERIOD in pairs
+        else ctx.solve_pair("small amplitude, T = 10 ms", ctx.small(ctx.cart))
+    )
     with ctx.stage("Table 1 and the paper's penalty"):
         sections.append(table1.run(ctx, test1))
     with ctx.stage("gains and alpha (Figs. 6-8)"):
@@ -72,6 +76,7 @@ def reproduce(
     checks = write_report(out, sections, ctx.cfg, elapsed)
     if progress:
         held = sum(c["holds"] for c in checks)
-        ctx.progress(f"[{elapsed:7.1f} s] wrote {out}/report.md: {held} of {len(checks)} "
-                     "checks hold")
+        ctx.progress(
+            f"[{elapsed:7.1f} s] wrote {out}/report.md: {held} of {len(checks)} checks hold"
+        )
     return checks

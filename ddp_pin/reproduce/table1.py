@@ -17,13 +17,21 @@ def write_csv(path, recs) -> None:
     """``table1.csv``: one row per iteration record of the paper-method solve."""
     with open(path, "w", newline="") as f:
         out = csv.writer(f)
-        out.writerow(["iteration", "L", "rho", "difference", "J", "terminal_error",
-                      "bound_violation"])
+        out.writerow(
+            ["iteration", "L", "rho", "difference", "J", "terminal_error", "bound_violation"]
+        )
         for r in recs:
-            out.writerow([r.iteration, f"{r.cost:.6f}", f"{r.rho:g}",
-                          "" if not np.isfinite(r.decrease) else f"{r.decrease:.6g}",
-                          f"{r.merit:.6f}", f"{r.terminal_error:.6g}",
-                          f"{r.bound_violation:.6g}"])
+            out.writerow(
+                [
+                    r.iteration,
+                    f"{r.cost:.6f}",
+                    f"{r.rho:g}",
+                    "" if not np.isfinite(r.decrease) else f"{r.decrease:.6g}",
+                    f"{r.merit:.6f}",
+                    f"{r.terminal_error:.6g}",
+                    f"{r.bound_violation:.6g}",
+                ]
+            )
 
 
 def run(ctx: Context, pair: Pair) -> Section:
@@ -31,8 +39,10 @@ def run(ctx: Context, pair: Pair) -> Section:
     res, problem = pair.paper, pair.problem
     recs = res.iterations
     write_csv(ctx.out / "table1.csv", recs)
-    rows = [[r.iteration, r.cost, r.rho, r.decrease, r.merit, r.terminal_error,
-             r.bound_violation] for r in recs]
+    rows = [
+        [r.iteration, r.cost, r.rho, r.decrease, r.merit, r.terminal_error, r.bound_violation]
+        for r in recs
+    ]
     s = SectionWriter("Table 1: the paper's method on test 1")
     s.text(
         "> For stability, the function should always be decreasing (see Table 1). [...] "
@@ -47,17 +57,24 @@ def run(ctx: Context, pair: Pair) -> Section:
         "the step (the paper's L(u(rho)) - L(u)). Also in `table1.csv`.",
         "",
     )
-    s.table(["iteration", "L(u)", "rho", "difference", "J", "max|x_N - x_end|",
-             "bound violation [N]"], rows, digits=10)
+    s.table(
+        ["iteration", "L(u)", "rho", "difference", "J", "max|x_N - x_end|", "bound violation [N]"],
+        rows,
+        digits=10,
+    )
     s.text("")
     diffs = [r.decrease for r in recs[1:]]
     L = [r.cost for r in recs[1:]]
-    s.check("Table 1: every step decreases the function it minimises "
-            "(smallest difference)", min(diffs) if diffs else float("nan"),
-            bool(diffs) and min(diffs) > 0)
-    s.check("Table 1: L(u) decreases from row to row after the first "
-            "(number of rises)", sum(b > a for a, b in zip(L, L[1:])),
-            monotone_decreasing(L))
+    s.check(
+        "Table 1: every step decreases the function it minimises (smallest difference)",
+        min(diffs) if diffs else float("nan"),
+        bool(diffs) and min(diffs) > 0,
+    )
+    s.check(
+        "Table 1: L(u) decreases from row to row after the first (number of rises)",
+        sum(b > a for a, b in zip(L, L[1:])),
+        monotone_decreasing(L),
+    )
     ones = float(np.mean([r.rho == 1.0 for r in recs[1:]])) if len(recs) > 1 else 0.0
     s.check("Table 1: rho = 1 most times (fraction of steps)", ones, ones >= 0.5)
     s.text(
@@ -83,16 +100,44 @@ def run(ctx: Context, pair: Pair) -> Section:
         r = solve(problem, method="paper", penalty=p)
         miss[p] = position_miss(problem, r)
         Ls = [x.cost for x in r.iterations[1:]]
-        penalty_rows.append([f"paper, p = {w(p)}", r.cost, miss[p], r.terminal_error,
-                     r.bound_violation, len(r.iterations) - 1, monotone_decreasing(Ls),
-                     float(r.q[:, Z].min())])
+        penalty_rows.append(
+            [
+                f"paper, p = {w(p)}",
+                r.cost,
+                miss[p],
+                r.terminal_error,
+                r.bound_violation,
+                len(r.iterations) - 1,
+                monotone_decreasing(Ls),
+                float(r.q[:, Z].min()),
+            ]
+        )
     d = pair.default
-    penalty_rows.append(["default (exact terminal state)", d.cost, position_miss(problem, d),
-                 d.terminal_error, d.bound_violation, len(d.iterations), "-",
-                 float(d.q[:, Z].min())])
-    s.table(["method", "L(u)", "max|q_N - q_end| [m]", "max|x_N - x_end|",
-             "bound violation [N]", "iterations", "L decreasing after row 1",
-             "lowest q_z [m]"], penalty_rows)
+    penalty_rows.append(
+        [
+            "default (exact terminal state)",
+            d.cost,
+            position_miss(problem, d),
+            d.terminal_error,
+            d.bound_violation,
+            len(d.iterations),
+            "-",
+            float(d.q[:, Z].min()),
+        ]
+    )
+    s.table(
+        [
+            "method",
+            "L(u)",
+            "max|q_N - q_end| [m]",
+            "max|x_N - x_end|",
+            "bound violation [N]",
+            "iterations",
+            "L decreasing after row 1",
+            "lowest q_z [m]",
+        ],
+        penalty_rows,
+    )
     s.text(
         "",
         f"p = {w(PAPER_PENALTY)} is used for Table 1 and for the comparison of methods: it "
@@ -108,20 +153,35 @@ def run(ctx: Context, pair: Pair) -> Section:
     suggested = [p for p in ctx.cfg.penalties if p <= 1e3]
     if suggested:
         best = min(miss[p] for p in suggested)
-        s.check("Section 2: the suggested penalties p = 10 .. 1000 reach the "
-                "goal within 1 cm (smallest position miss, m)", best, best <= 0.01)
+        s.check(
+            "Section 2: the suggested penalties p = 10 .. 1000 reach the "
+            "goal within 1 cm (smallest position miss, m)",
+            best,
+            best <= 0.01,
+        )
     if 1e4 in miss:
-        s.check("docs/findings.md: p = 1e4 misses the goal by about 0.4 m "
-                "(largest position miss, m; 0.3 .. 0.6 accepted)",
-                miss[1e4], 0.3 <= miss[1e4] <= 0.6)
-    s.check(f"Paper method, p = {w(PAPER_PENALTY)}: terminal error left at "
-            f"T = {ms(problem.dt)} (largest position miss, m; under 5 cm)",
-            position_miss(problem, res), position_miss(problem, res) < 0.05)
-    s.check("Default method: goal reached to the solver's tolerance "
-            "(max|x_N - x_end|, <= 1e-8)", d.terminal_error, d.terminal_error <= 1e-8)
-    s.check("Default method: L(u*) of test 1 equals docs/findings.md's 205618.526 "
-            "(two independent solvers; |difference|, <= 5e-4)",
-            abs(d.cost - REFERENCE_COSTS["small"]),
-            abs(d.cost - REFERENCE_COSTS["small"]) <= 5e-4)
+        s.check(
+            "docs/findings.md: p = 1e4 misses the goal by about 0.4 m "
+            "(largest position miss, m; 0.3 .. 0.6 accepted)",
+            miss[1e4],
+            0.3 <= miss[1e4] <= 0.6,
+        )
+    s.check(
+        f"Paper method, p = {w(PAPER_PENALTY)}: terminal error left at "
+        f"T = {ms(problem.dt)} (largest position miss, m; under 5 cm)",
+        position_miss(problem, res),
+        position_miss(problem, res) < 0.05,
+    )
+    s.check(
+        "Default method: goal reached to the solver's tolerance (max|x_N - x_end|, <= 1e-8)",
+        d.terminal_error,
+        d.terminal_error <= 1e-8,
+    )
+    s.check(
+        "Default method: L(u*) of test 1 equals docs/findings.md's 205618.526 "
+        "(two independent solvers; |difference|, <= 5e-4)",
+        abs(d.cost - REFERENCE_COSTS["small"]),
+        abs(d.cost - REFERENCE_COSTS["small"]) <= 5e-4,
+    )
     s.text("")
     return s.section()

@@ -32,8 +32,10 @@ def run(ctx: Context, pair: Pair) -> Section:
         r2p, r2v = diag_r2(reg)
         static6 = predicted_static_error(reg, real[heavy])[Z]
         vals = {
-            "kp": summary["peak_kp"][Z], "kv": summary["peak_kv"][Z],
-            "e2": run2.max_tracking_error, "e6": run6.max_tracking_error,
+            "kp": summary["peak_kp"][Z],
+            "kv": summary["peak_kv"][Z],
+            "e2": run2.max_tracking_error,
+            "e6": run6.max_tracking_error,
             "end2": np.linalg.norm(run2.transfer_end_error),
             "end6": np.linalg.norm(run6.transfer_end_error),
             "fb": max(feedback_peak(run2, reg), feedback_peak(run6, reg)),
@@ -41,20 +43,46 @@ def run(ctx: Context, pair: Pair) -> Section:
         }
         for k, v in vals.items():
             series[k].append(v)
-        rows.append([w(weight), vals["kp"], vals["kv"], r2p[Z], r2v[Z], vals["e2"],
-                     vals["e6"], vals["end2"], vals["end6"], vals["fb"],
-                     max(run2.max_torque.max(), run6.max_torque.max()),
-                     summary["kp_hold"][Z], vals["static6"]])
+        rows.append(
+            [
+                w(weight),
+                vals["kp"],
+                vals["kv"],
+                r2p[Z],
+                r2v[Z],
+                vals["e2"],
+                vals["e6"],
+                vals["end2"],
+                vals["end6"],
+                vals["fb"],
+                max(run2.max_torque.max(), run6.max_torque.max()),
+                summary["kp_hold"][Z],
+                vals["static6"],
+            ]
+        )
     W = list(ctx.cfg.weights)
-    fig = plots.plot_sweep(W, [
-        ("peak gain of z", {"Kp [N/m]": series["kp"], "Kv [N s/m]": series["kv"]}),
-        ("largest |q - q*| in the transfer [m]", {f"real {light:g} kg": series["e2"],
-                                                  f"real {heavy:g} kg": series["e6"]}),
-        ("largest |u - u*| in the transfer [N]", {f"{light:g} and {heavy:g} kg": series["fb"]}),
-    ], xlabel="terminal weight W [-] (W = 2p)",
-        title="Regulator design: the terminal weight of the Riccati pass")
-    fig16 = plots.plot_gains(regs, "kp", joints=[Z], units=ctx.units_cart, fit=False,
-                             logy=True, title="Kp of z against time for each W")
+    fig = plots.plot_sweep(
+        W,
+        [
+            ("peak gain of z", {"Kp [N/m]": series["kp"], "Kv [N s/m]": series["kv"]}),
+            (
+                "largest |q - q*| in the transfer [m]",
+                {f"real {light:g} kg": series["e2"], f"real {heavy:g} kg": series["e6"]},
+            ),
+            ("largest |u - u*| in the transfer [N]", {f"{light:g} and {heavy:g} kg": series["fb"]}),
+        ],
+        xlabel="terminal weight W [-] (W = 2p)",
+        title="Regulator design: the terminal weight of the Riccati pass",
+    )
+    fig16 = plots.plot_gains(
+        regs,
+        "kp",
+        joints=[Z],
+        units=ctx.units_cart,
+        fit=False,
+        logy=True,
+        title="Kp of z against time for each W",
+    )
     s = SectionWriter("Regulator design: the terminal weight")
     s.text(
         "> Other simulation results have also shown that a suitable selection of the "
@@ -68,27 +96,51 @@ def run(ctx: Context, pair: Pair) -> Section:
         "(`predicted_static_error`).",
         "",
     )
-    s.table(["W", "peak Kp_z [N/m]", "peak Kv_z [N s/m]", "R² Kp_z", "R² Kv_z",
-             "max err 2 kg [m]", "max err 6 kg [m]", "err at t_sim 2 kg [m]",
-             "err at t_sim 6 kg [m]", "peak |u - u*| [N]", "peak |u| [N]",
-             "hold Kp_z [N/m]", "static err 6 kg [m]"], rows)
+    s.table(
+        [
+            "W",
+            "peak Kp_z [N/m]",
+            "peak Kv_z [N s/m]",
+            "R² Kp_z",
+            "R² Kv_z",
+            "max err 2 kg [m]",
+            "max err 6 kg [m]",
+            "err at t_sim 2 kg [m]",
+            "err at t_sim 6 kg [m]",
+            "peak |u - u*| [N]",
+            "peak |u| [N]",
+            "hold Kp_z [N/m]",
+            "static err 6 kg [m]",
+        ],
+        rows,
+    )
     s.text("")
     s.place(ctx.figure("fig15", fig), ctx.figure("fig16", fig16))
     s.text("")
     if len(W) > 1:
         kp = series["kp"]
-        s.check("Design sweep: the peak gain grows with W (peak Kp_z at the "
-                "largest over the smallest W)", kp[-1] / kp[0],
-                all(b > a for a, b in zip(kp, kp[1:])))
+        s.check(
+            "Design sweep: the peak gain grows with W (peak Kp_z at the "
+            "largest over the smallest W)",
+            kp[-1] / kp[0],
+            all(b > a for a, b in zip(kp, kp[1:])),
+        )
         i_def = W.index(DEFAULT_TERMINAL_WEIGHT) if DEFAULT_TERMINAL_WEIGHT in W else -1
         e = [max(a, b) for a, b in zip(series["e2"], series["e6"])]
-        s.check(f"Design sweep: W = {w(W[i_def])} tracks a +-50 % load at least twice as well "
-                f"as W = {w(W[0])} (ratio of the largest errors)", e[i_def] / e[0],
-                e[i_def] / e[0] <= 0.5)
+        s.check(
+            f"Design sweep: W = {w(W[i_def])} tracks a +-50 % load at least twice as well "
+            f"as W = {w(W[0])} (ratio of the largest errors)",
+            e[i_def] / e[0],
+            e[i_def] / e[0] <= 0.5,
+        )
         if W[-1] > W[i_def]:
-            s.check(f"Design sweep: beyond W = {w(W[i_def])} the tracking error gains little "
-                    f"(largest error at W = {w(W[-1])} over that at {w(W[i_def])}; >= 0.8) "
-                    "while the peak gain grows", e[-1] / e[i_def], e[-1] / e[i_def] >= 0.8)
+            s.check(
+                f"Design sweep: beyond W = {w(W[i_def])} the tracking error gains little "
+                f"(largest error at W = {w(W[-1])} over that at {w(W[i_def])}; >= 0.8) "
+                "while the peak gain grows",
+                e[-1] / e[i_def],
+                e[-1] / e[i_def] >= 0.8,
+            )
     s.text(
         "",
         "Small W gives the paper's near-linear gains but gains so low that a +-50 % load "

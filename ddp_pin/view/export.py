@@ -51,4 +51,3 @@ def jupyter_html(scene_or_tracks: Scene | Sequence[Track] | Track, height: int =
         f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe>'
         "</div>"
     )
-

@@ -71,4 +71,3 @@ def recording_visualizer():
     """A ``meshcat.Visualizer`` that needs no server; ``static_html()`` gives the page."""
     meshcat = import_meshcat()
     return meshcat.Visualizer(window=_RecordingWindow())
-

@@ -69,10 +69,14 @@ def _material(rgb: Sequence[float], opacity: float, layer: int = 0):
     mg = import_meshcat().geometry
     offset = {}
     if layer:
-        offset = dict(polygonOffset=True, polygonOffsetFactor=-1.0,
-                      polygonOffsetUnits=-100.0 * layer)
+        offset = dict(
+            polygonOffset=True, polygonOffsetFactor=-1.0, polygonOffsetUnits=-100.0 * layer
+        )
     return mg.MeshPhongMaterial(
-        color=_rgb_int(rgb), opacity=opacity, transparent=opacity < 1.0, shininess=30.0,
+        color=_rgb_int(rgb),
+        opacity=opacity,
+        transparent=opacity < 1.0,
+        shininess=30.0,
         **offset,
     )
 
@@ -318,8 +322,9 @@ def build_scene(
         for i, go in enumerate(gmodel.geometryObjects):
             if base_drawn and go.parentJoint == 0:
                 continue
-            obj, material, bounds = _visual_object(go, tr.color, tr.opacity,
-                                                   layer if tr.opacity < 1.0 else 0)
+            obj, material, bounds = _visual_object(
+                go, tr.color, tr.opacity, layer if tr.opacity < 1.0 else 0
+            )
             if isinstance(obj, mg.Object):
                 node[go.name].set_object(obj)
             else:

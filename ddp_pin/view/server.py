@@ -194,7 +194,7 @@ class MeshcatServer:
                     + (f" (is port {self.port} in use?)" if self.port else "")
                 )
             if line.startswith(prefix):
-                return line[len(prefix):]
+                return line[len(prefix) :]
 
     def visualizer(self):
         """A ``meshcat.Visualizer`` talking to this server."""
@@ -358,4 +358,3 @@ def play(
         return export_html(tracks, html)
     serve(tracks, port=port, file=file)
     return None
-
