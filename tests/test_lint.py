@@ -1,4 +1,4 @@
-"""The tree passes the linter configured in pyproject.toml (``[tool.ruff]``).
+"""The tree passes the linter and the formatter configured in pyproject.toml (``[tool.ruff]``).
 
 Run inside the suite, so that `.ci/run` (the README's test command) checks it too.
 """
@@ -29,3 +29,13 @@ def test_ruff_check_is_clean():
         [*_ruff(), "check", "--no-cache", str(REPO)], capture_output=True, text=True, cwd=REPO
     )
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_ruff_format_leaves_the_tree_unchanged():
+    out = subprocess.run(
+        [*_ruff(), "format", "--check", "--no-cache", str(REPO)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert out.returncode == 0, "run `ruff format .`:\n" + out.stdout + out.stderr
