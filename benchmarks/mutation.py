@@ -48,6 +48,7 @@ FAST_TESTS = (
     "tests/test_errors_table.py",
     "tests/test_core.py",
     "tests/test_aba.py",
+    "tests/test_aba_derivatives.py",
     "tests/test_dynamics.py",
     "tests/test_solver.py",
     "tests/test_limits.py",
@@ -522,6 +523,34 @@ MUTANTS = (
         "n_frames = max(n_frames, int(frames[-1]))",
         "the animation stops one frame before the goal",
         "test_view.py",
+    ),
+    # ----------------------------------------------------------------- issue 10 and 14
+    _m(
+        "solver-no-limit-guesses",
+        "solver",
+        "ddp_pin/solver.py",
+        "LIMIT_GUESSES = 3",
+        "LIMIT_GUESSES = 0",
+        "the limits a step reaches are never guessed active",
+        "test_limits.py",
+    ),
+    _m(
+        "kernel-rnea-derivative-factor",
+        "dynamics",
+        "ddp_pin/_aba_derivatives.py",
+        "dv[iv, jv] = 2.0 * _dot6(RY, i, V, j)",
+        "dv[iv, jv] = 1.0 * _dot6(RY, i, V, j)",
+        "a factor of the compiled RNEA velocity derivative halved",
+        "test_aba_derivatives.py",
+    ),
+    _m(
+        "kernel-rk4-weights",
+        "dynamics",
+        "ddp_pin/_aba_derivatives.py",
+        "w = 1.0 if (st == 0 or st == 3) else 2.0",
+        "w = 1.0 if (st == 0) else 2.0",
+        "RK4's last stage weighted 2 in the compiled Jacobians",
+        "test_aba_derivatives.py",
     ),
     # ----------------------------------------------------------------- reproduce / CLI
     _m(

@@ -223,3 +223,27 @@ def test_min_duration_and_tradeoff_on_a_user_urdf(arm2r, tmp_path):
     urdf = str(arm2r.urdf_path)
     args = ["min-duration", urdf, "--q0", *map(str, Q0), "--q-end", *map(str, Q_END)]
     assert main(args) == 0
+
+
+UR3_Q0 = [1.109683, -0.714051, -0.753237, 0.447237, -0.481453, -0.128942]
+UR3_Q_END = [0.884795, -1.114235, -0.584843, 0.155825, 0.006563, 0.045343]
+
+
+def test_guessing_the_limits_a_step_reaches_halves_the_iterations(monkeypatch):
+    """UR3, the arms benchmark's transfer 2 in 0.6 s (semi-implicit Euler, dt = 10 ms, the
+    URDF efforts as bounds). The iterate converges onto its wrist limits; without the
+    guesses (`LIMIT_GUESSES = 0`) each full step crosses a limit the Gauss-Newton model
+    does not see and is cut to 2^-9: 388 iterations. With them: 194 (measured), the same
+    optimum."""
+    from ddp_pin import solver as solver_module
+
+    p = make_problem(load_robot("ur3"), UR3_Q0, UR3_Q_END, 0.6, dt=0.01, integrator="semi-implicit")
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert len(res.iterations) <= 300
+    assert res.active_limits  # the optimum does touch the limits
+    monkeypatch.setattr(solver_module, "LIMIT_GUESSES", 0)
+    plain = solve(p)
+    assert plain.status is Status.CONVERGED, plain.message
+    assert len(plain.iterations) > 1.5 * len(res.iterations)
+    assert abs(plain.cost - res.cost) <= 1e-6 * res.cost
