@@ -30,17 +30,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pinocchio as pin
 
-from ._core import HAVE_NUMBA, njit
+from ._core import njit
 
-if HAVE_NUMBA:
-    import numba
-
-    _inline = numba.njit(cache=True, nogil=True, inline="always")
-else:  # pragma: no cover
-    _inline = njit
+#: small helpers inlined into the kernels that call them
+_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
 

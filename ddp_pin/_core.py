@@ -12,18 +12,11 @@ these to 1e-9.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
-try:
-    import numba
-
-    njit = numba.njit(cache=True, fastmath=False, nogil=True)
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - numba is a dependency; keep a clear fallback
-    HAVE_NUMBA = False
-
-    def njit(f):
-        return f
+#: every kernel: compiled once and cached on disk, IEEE arithmetic, the GIL released
+njit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
 @njit

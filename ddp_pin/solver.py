@@ -114,9 +114,11 @@ class SolverOptions:
             fraction of the expected one (default method), in (0, 1).
         min_step: smallest step of the line search (halving from 1), in (0, 1]; below it
             the regularisation is raised instead, as Crocoddyl does.
-        compiled: use the numba kernels of `ddp_pin._core` and the compiled rollouts of
-            `ddp_pin._aba` (default); False runs the same backward pass interpreted by
-            Python and the rollouts through Pinocchio's bindings (slow; for debugging).
+        compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
+            derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
+            is the reference path: the same backward pass interpreted by Python, the
+            dynamics and derivatives through Pinocchio's bindings (slow; for checking, and
+            what joints the kernels do not cover take anyway: `derivatives_path`).
     """
 
     method: Method = "default"
@@ -138,7 +140,7 @@ class SolverOptions:
     paper_tol: float = 1e-7
     line_search_fraction: float = 0.1
     min_step: float = 2.0**-10
-    compiled: bool = _core.HAVE_NUMBA
+    compiled: bool = True
     multiplier_estimate: bool = False
 
     def __post_init__(self):
