@@ -29,6 +29,7 @@ from typing import Literal, get_args
 import numpy as np
 import pinocchio as pin
 
+from .dynamics import DiscreteModel
 from .errors import ProblemError, SimulationError
 from .regulator import Regulator
 from .robot import Robot
@@ -149,6 +150,8 @@ class _Plant:
         self.data = model.createData()
         self.nq, self.nv = model.nq, model.nv
         self.euclidean = model.nq == model.nv
+        self._rk4: DiscreteModel | None = None
+        self._rk4_key: tuple[float, int] | None = None
 
     def q_of(self, q0: np.ndarray, dq: np.ndarray) -> np.ndarray:
         return q0 + dq if self.euclidean else pin.integrate(self.model, q0, dq)
@@ -164,13 +167,15 @@ class _Plant:
         q0 = x[:nq]
         y = np.concatenate([np.zeros(nv), x[nq:]])
         if method == "rk4":
-            h = T / substeps
+            # the toolkit's own RK4 step (compiled where the model allows), h = T / substeps
+            key = (T, substeps)
+            if self._rk4_key != key:
+                self._rk4 = DiscreteModel(self.model, T / substeps, "rk4")
+                self._rk4_key = key
+            xk = np.array(x, dtype=float)
             for _ in range(substeps):
-                k1 = self.rhs(q0, y, u)
-                k2 = self.rhs(q0, y + 0.5 * h * k1, u)
-                k3 = self.rhs(q0, y + 0.5 * h * k2, u)
-                k4 = self.rhs(q0, y + h * k3, u)
-                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                xk = self._rk4.step(xk, u)
+            return xk
         else:
             from scipy.integrate import solve_ivp
 
