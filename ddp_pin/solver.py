@@ -1237,7 +1237,8 @@ class _BoxDdpSolver(_SolverBase):
             for unit in set(units):
                 mask = units == unit
                 top = dq[mask].max()
-                s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 0 else 1.0
+                # a displacement whose square (over 100) underflows is none: 1e-100 m or rad
+                s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 1e-100 else 1.0
             L0 = max(p.cost(self.w.nom.us), np.finfo(float).tiny)
             self._floor = FLOOR * np.concatenate([L0 / s**2, L0 * p.duration**2 / s**2])
         return self._floor
