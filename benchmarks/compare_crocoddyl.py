@@ -367,25 +367,21 @@ def time_interleaved(runners: Sequence[Runner], settings: Settings) -> list[Run]
 
 
 def ddp_pin_trials(history) -> float:
-    """Mean rollouts per iteration of ddp-pin's line search (a = 1, 1/2, ... down to 1e-8)."""
+    """Mean rollouts per iteration of ddp-pin's line search (a = 1, 1/2, ... min_step).
+
+    A failed search tries every step down to ``SolverOptions.min_step`` (2^-10: 11 trials);
+    the first, gapped iterations count one (they may try two or three at a = 1).
+    """
     if not history:
         return float("nan")
-    n_fail = int(np.floor(np.log2(1e8))) + 1  # trials of a line search that fails
+    n_fail = round(np.log2(1.0 / SolverOptions().min_step)) + 1  # a failed search
     counts = [1 + round(np.log2(1.0 / r.rho)) if r.rho > 0 else n_fail for r in history]
     return float(np.mean(counts))
 
 
 def penalty_options(penalty: float, max_iter: int = MAX_ITER) -> SolverOptions:
     """ddp-pin's default solver on the pure penalty problem ``L + p |x_N - x_end|^2``."""
-    fields = {f.name for f in dataclasses.fields(SolverOptions)}
-    if "terminal" in fields:
-        return SolverOptions(terminal="penalty", penalty=penalty, max_iter=max_iter)
-    # Older ddp-pin: the augmented Lagrangian with mu fixed at 2p (mu/2 |e|^2 = p |e|^2)
-    # and terminal_tol = inf, so the first stationary subproblem ends the solve with the
-    # multiplier still 0.
-    return SolverOptions(
-        mu0=2.0 * penalty, mu_max=2.0 * penalty, terminal_tol=np.inf, max_iter=max_iter
-    )
+    return SolverOptions(terminal="penalty", penalty=penalty, max_iter=max_iter)
 
 
 def ddp_pin_revision() -> str:
