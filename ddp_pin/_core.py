@@ -264,15 +264,16 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
         _a_b(FxV, A, Qxx)
         for i in range(ndx):
             Qxx[i, i] += lxx[k, i]
-        _at_b(B, Sreg, SB)  # Fu' Sreg
-        _a_b(SB, B, H)
-        _a_b(SB, A, Quxr)
+        if reg != 0.0:
+            _at_b(B, Sreg, SB)  # Fu' Sreg
+            _a_b(SB, B, H)
+            _a_b(SB, A, Quxr)
         for i in range(nv):
             for j in range(nv):
                 Quu[i, j] += R[i, j]
-                H[i, j] = Quu[i, j] + reg * H[i, j]
+                H[i, j] = Quu[i, j] + reg * H[i, j] if reg != 0.0 else Quu[i, j]
             for j in range(ndx):
-                Quxr[i, j] = Qux[i, j] + reg * Quxr[i, j]
+                Quxr[i, j] = Qux[i, j] + reg * Quxr[i, j] if reg != 0.0 else Qux[i, j]
         # feedforward: unconstrained first, box QP if it leaves the box
         if not _cholesky(H, L):
             return dV1, dV2, False
@@ -330,16 +331,15 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
             for a in range(nv):
                 s += Kk[a, i] * col[a] + Qux[a, i] * kk[a]
             Vx[i] = s
+        # V'xx = Qxx + K' (Quu K + Qux) + Qux' K, symmetric in exact arithmetic: the upper
+        # triangle, mirrored
         for i in range(ndx):
             for j in range(i, ndx):
                 s = Qxx[i, j]
                 for a in range(nv):
                     s += Kk[a, i] * FuV[a, j] + Qux[a, i] * Kk[a, j]
-                s2 = Qxx[j, i]
-                for a in range(nv):
-                    s2 += Kk[a, j] * FuV[a, i] + Qux[a, j] * Kk[a, i]
-                Vxx[i, j] = 0.5 * (s + s2)
-                Vxx[j, i] = Vxx[i, j]
+                Vxx[i, j] = s
+                Vxx[j, i] = s
         for a in range(nv):
             qk = 0.0
             for b in range(nv):
