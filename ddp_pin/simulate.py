@@ -169,12 +169,13 @@ class _Plant:
         if method == "rk4":
             # the toolkit's own RK4 step (compiled where the model allows), h = T / substeps
             key = (T, substeps)
-            if self._rk4_key != key:
+            if self._rk4 is None or self._rk4_key != key:
                 self._rk4 = DiscreteModel(self.model, T / substeps, "rk4")
                 self._rk4_key = key
+            step = self._rk4.step
             xk = np.array(x, dtype=float)
             for _ in range(substeps):
-                xk = self._rk4.step(xk, u)
+                xk = step(xk, u)
             return xk
         else:
             from scipy.integrate import solve_ivp
