@@ -21,3 +21,15 @@ class MissingDependencyError(DdpPinError, ImportError):
 
 class SimulationError(DdpPinError, RuntimeError):
     """A closed-loop simulation that cannot go on (the integrator failed, the state diverged)."""
+
+
+class ViewError(DdpPinError, ValueError):
+    """Tracks that cannot be shown together (shapes, sampling periods, labels)."""
+
+
+class ServerError(DdpPinError, RuntimeError):
+    """The meshcat server did not start, or stopped answering."""
+
+
+class SpecError(ProblemError):
+    """A sweep spec that cannot be run; the message names the block, the key and the value."""

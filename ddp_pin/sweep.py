@@ -86,7 +86,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .duration import min_duration
-from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError
+from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError, SpecError
 from .problem import TransferProblem, make_problem
 from .result import SolveResult, Status
 from .robot import Robot, known_robot_names, load_robot
@@ -128,10 +128,6 @@ MAX_ROWS = 1_000_000
 WARM_RADIUS = 0.3
 
 _INSTALL_HINT = "install it with: pip install 'ddp-pin[sweep]'"
-
-
-class SpecError(ProblemError):
-    """A sweep spec that cannot be run; the message names the block, the key and the value."""
 
 
 # ---------------------------------------------------------------------------- the spec

@@ -260,3 +260,29 @@ def test_the_rows_are_good_inputs_but_for_the_fault(shared):
     assert load_robot("cartesian", joints=["x", "y"], locked_configuration={"z": 0.2}).nv == 2
     assert c.robot.with_payload(-3.0).model.inertias[3].mass == pytest.approx(1.0)
     assert dataclasses.replace(c.regulator, u_min=c.regulator.u_max).N == 40
+
+
+def test_every_exception_class_lives_in_errors_py():
+    """One home for the exception classes (issue 12): a class deriving from an exception
+    anywhere else in the package is a defect; errors.py's are all DdpPinError's."""
+    import ast
+    import inspect
+    from pathlib import Path
+
+    import ddp_pin.errors as errors
+
+    root = Path(errors.__file__).parent
+    outside = []
+    for path in root.rglob("*.py"):
+        if path.name == "errors.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                bases = {getattr(b, "id", getattr(b, "attr", "")) for b in node.bases}
+                if any(b.endswith(("Error", "Exception")) for b in bases):
+                    outside.append(f"{path.relative_to(root)}: {node.name}")
+    assert not outside, outside
+    classes = [
+        c for _, c in inspect.getmembers(errors, inspect.isclass) if c.__module__ == errors.__name__
+    ]
+    assert len(classes) >= 8 and all(issubclass(c, errors.DdpPinError) for c in classes)

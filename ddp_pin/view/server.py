@@ -23,7 +23,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from ..errors import DdpPinError
+from ..errors import ServerError
 from ..robot import Robot
 from ._deps import import_meshcat
 from .export import export_html
@@ -31,10 +31,6 @@ from .scene import build_scene
 from .tracks import Track, ViewError, make_tracks
 
 LOOPBACK = "127.0.0.1"
-
-
-class ServerError(DdpPinError, RuntimeError):
-    """The meshcat server did not start, or stopped answering."""
 
 
 def _loopback_server_main(argv: Sequence[str]) -> None:

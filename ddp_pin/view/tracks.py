@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DdpPinError
+from ..errors import ViewError
 from ..result import SolveResult
 from ..robot import Robot
 from ..scenarios import closed_loop_runs
@@ -29,10 +29,6 @@ PALETTE = (
 )
 #: opacity of the perturbed (ghost) tracks.
 GHOST_OPACITY = 0.45
-
-
-class ViewError(DdpPinError, ValueError):
-    """Tracks that cannot be shown together (shapes, sampling periods, labels)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
