@@ -168,6 +168,11 @@ class TransferProblem:
         velocity_limits: bounds on |q'| at every knot [m/s or rad/s]: None (default, the
             paper's problem), ``"urdf"`` (the URDF's velocity limits; a joint with 0 has
             none), or one value per joint (``inf`` for none).
+        terminal_penalty: the terminal condition. None (default): ``x_N = x_end`` exactly
+            (to the solver's ``terminal_tol``). A number p > 0: the paper's and
+            Crocoddyl's relaxation, the cost ``p |x_N - x_end|^2`` added to L and no
+            constraint (the default method then runs without a multiplier, and the
+            paper's method uses this p).
     """
 
     # The fields as validated (arrays of floats, Pinocchio's form); the types accepted are
@@ -185,6 +190,7 @@ class TransferProblem:
     R: np.ndarray = _FILLED_IN
     position_limits: bool = True
     velocity_limits: np.ndarray | None = None
+    terminal_penalty: float | None = None
 
     if TYPE_CHECKING:
         # What the generated __init__ accepts (__post_init__ converts and checks it); the
@@ -204,6 +210,7 @@ class TransferProblem:
             R: ArrayLike | None = None,
             position_limits: bool = True,
             velocity_limits: Literal["urdf"] | ArrayLike | None = None,
+            terminal_penalty: float | None = None,
         ) -> None: ...
 
     def __post_init__(self) -> None:
@@ -315,6 +322,18 @@ class TransferProblem:
                         f"velocity limit {vmax[i]:g}"
                     )
             setf("velocity_limits", vmax)
+        tp = self.terminal_penalty
+        if tp is not None:
+            if isinstance(tp, bool) or not isinstance(tp, (int, float, np.integer, np.floating)):
+                raise ProblemError(
+                    f"terminal_penalty = {tp!r}: give None (x_N = x_end exactly) or a number > 0"
+                )
+            if not (np.isfinite(tp) and tp > 0):
+                raise ProblemError(
+                    f"terminal_penalty = {tp!r}: give None (x_N = x_end exactly) or a finite "
+                    "number > 0"
+                )
+            setf("terminal_penalty", float(tp))
 
     # ------------------------------------------------------------------ derived data
     @property
@@ -429,6 +448,7 @@ class TransferProblem:
                     if self.velocity_limits is None
                     else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
                 ),
+                "terminal_penalty": self.terminal_penalty,
             }
         )
         out.problem = self
@@ -556,7 +576,17 @@ def problem_from_summary(summary: Mapping, where: str = "summary") -> TransferPr
             if spec == name:
                 resolve_spec(name)  # a clear error for a name that is not a robot
             robot = load_robot(spec, joints=summary.get("joints"))
-        keys = ("dt", "v0", "v_end", "u_min", "u_max", "integrator", "R", "position_limits")
+        keys = (
+            "dt",
+            "v0",
+            "v_end",
+            "u_min",
+            "u_max",
+            "integrator",
+            "R",
+            "position_limits",
+            "terminal_penalty",
+        )
         kwargs = {k: summary[k] for k in keys if k in summary}
         if summary.get("velocity_limits") is not None:
             kwargs["velocity_limits"] = [

@@ -89,7 +89,9 @@ class SolverOptions:
             ``paper`` (Bestaoui 1991).
         terminal: ``exact`` (x_N = x_end to terminal_tol, default) or ``penalty`` (the
             default method with the fixed penalty ``penalty |x_N - x_end|^2`` and no
-            multiplier: the problem Crocoddyl and the paper solve).
+            multiplier: the problem Crocoddyl and the paper solve). The terminal condition
+            belongs to the problem: prefer ``make_problem(..., terminal_penalty=p)``,
+            which sets both.
         terminal_tol: required max |x_N - x_end| [m, rad, m/s, rad/s] (default method).
         dual_tol: required projected gradient of the Lagrangian in u, relative to the
             torque scale (unit-free).
@@ -358,6 +360,7 @@ def solve(
     except TypeError as exc:  # an unknown option name
         fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
         raise ProblemError(f"{exc}; valid options: {fields}") from None
+    options = _with_problem_terminal(options, problem)
     t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
     if initial_guess is None:
@@ -385,6 +388,28 @@ def solve(
             if lam0.shape == (problem.model.ndx,):
                 return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
     return solver.run(us0, xs0)
+
+
+def _with_problem_terminal(options: SolverOptions, problem: TransferProblem) -> SolverOptions:
+    """The options with the problem's terminal condition (`TransferProblem.terminal_penalty`).
+
+    A problem with a terminal penalty p is solved with ``terminal="penalty"`` and
+    ``penalty=p`` (the default method) or ``penalty=p`` (the paper's). The older way, the
+    options alone (``terminal="penalty", penalty=p`` on an exact problem), still works. A
+    penalty given both ways must be the same number.
+    """
+    p = problem.terminal_penalty
+    if p is None:
+        return options
+    default_penalty = SolverOptions.__dataclass_fields__["penalty"].default
+    if options.penalty not in (default_penalty, p):
+        raise ProblemError(
+            f"the terminal penalty is given twice: problem.terminal_penalty = {p:g} and "
+            f"penalty = {options.penalty:g}; give it once, on the problem"
+        )
+    if options.method == "paper":
+        return dataclasses.replace(options, penalty=p)
+    return dataclasses.replace(options, terminal="penalty", penalty=p)
 
 
 class _Trajectory:

@@ -608,3 +608,29 @@ def test_a_result_says_which_derivatives_it_used(cartesian, tmp_path):
     path = tmp_path / "r.json"
     res.save(path)
     assert load_result(path).derivatives_path == "compiled"
+
+
+def test_the_terminal_penalty_belongs_to_the_problem(cartesian, tmp_path):
+    """``make_problem(..., terminal_penalty=p)`` is the penalty problem: the same solve as
+    the older options-only spelling, for both methods; it survives a save and a load."""
+    exact = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    relaxed = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, terminal_penalty=1e6)
+    assert exact.terminal_penalty is None and relaxed.terminal_penalty == 1e6
+    a = solve(relaxed)
+    b = solve(exact, terminal="penalty", penalty=1e6)
+    assert a.cost == b.cost and len(a.iterations) == len(b.iterations)
+    assert a.terminal_error > 1e-6  # a penalty misses the goal (docs/findings.md)
+    c = solve(relaxed, method="paper", max_iter=5)
+    d = solve(exact, method="paper", penalty=1e6, max_iter=5)
+    assert c.cost == d.cost
+    path = tmp_path / "r.json"
+    a.save(path)
+    assert load_result(path).problem.terminal_penalty == 1e6
+    with pytest.raises(ProblemError, match="terminal penalty is given twice"):
+        solve(relaxed, terminal="penalty", penalty=1e3)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "big", True])
+def test_a_bad_terminal_penalty_is_refused(cartesian, bad):
+    with pytest.raises(ProblemError, match="terminal_penalty = "):
+        make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, terminal_penalty=bad)
