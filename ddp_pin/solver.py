@@ -1306,26 +1306,40 @@ class _PaperSolver(_SolverBase):
             step=0.0,
         )
         status, message = Status.ITERATION_LIMIT, ""
-        c = np.empty(ndx)
-        Q = np.empty((ndx, ndx))
+        # The backward run (eqns 18-30) is the unconstrained LQ recursion with the frozen E
+        # for Fx and G^k = T [0; D^-1(q^k)] for Fu: the solver's compiled kernel, without
+        # bounds, gaps, running cost or regularisation. The multipliers enter the torque
+        # gradient R u - v1 + v2, passed as R (u + R^-1 (v2 - v1)).
+        Es = np.ascontiguousarray(np.broadcast_to(E, (N, ndx, ndx)))
+        Rinv = np.linalg.inv(R)
+        free = np.full(nv, np.inf)
+        zeros_x = np.zeros((N + 1, ndx))
+        no_reg = np.zeros((ndx, ndx))
+        backward = _core.backward_pass if o.compiled else _BACKWARD_INTERPRETED
         for _ in range(o.max_iter):
-            # backward run, eqns 18-30
             e = self.terminal_error_vec(w.nom.xs[-1])
-            c[:] = 2.0 * P * e
-            Q[:] = 2.0 * P * np.eye(ndx)
-            for k in range(N - 1, -1, -1):
-                G = w.nom.Fu[k]  # T [0; D^-1(q^k)] for Euler
-                u = w.nom.us[k]
-                GQ = G.T @ Q
-                Quu = R + GQ @ G
-                Qu = R @ u + G.T @ c - v1[k] + v2[k]
-                Qux = GQ @ E
-                sol = np.linalg.solve(Quu, np.column_stack([Qu, Qux]))
-                alpha, beta = -sol[:, 0], -sol[:, 1:]
-                w.k[k], w.K[k] = alpha, beta
-                c[:] = E.T @ c + beta.T @ Qu
-                Q[:] = E.T @ Q @ E + beta.T @ Qux
-                Q[:] = 0.5 * (Q + Q.T)
+            u_eff = w.nom.us + (v2 - v1) @ Rinv.T
+            _, _, ok = backward(
+                Es,
+                w.nom.Fu,
+                u_eff,
+                R,
+                -free,
+                free,
+                2.0 * P * e,
+                2.0 * P * np.eye(ndx),
+                0.0,
+                w.k,
+                w.K,
+                zeros_x,
+                no_reg,
+                zeros_x,
+                zeros_x,
+            )
+            if not ok:
+                status = Status.STALLED
+                message = "R + G' Q G is not positive definite in the backward run"
+                break
             # forward run with rho halving, eqns 31-33
             rho = 1.0
             while True:
