@@ -834,7 +834,6 @@ class _BoxDdpSolver(_SolverBase):
         """
         o, p, w, dm = self.o, self.p, self.w, self.dm
         ndx = dm.ndx
-        R = p.R
         backward = _core.backward_pass if o.compiled else _BACKWARD_INTERPRETED
         Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
         n_inner = 0
@@ -845,29 +844,8 @@ class _BoxDdpSolver(_SolverBase):
             J = self.terminal_jacobian(w.nom.xs[-1])
             g_N = lam + P @ e
             self.Sreg = P if J is None else J.T @ P @ J
-            if J is None:
-                Vx[:], Vxx[:] = g_N, P
-            else:
-                Vx[:], Vxx[:] = J.T @ g_N, J.T @ P @ J
-            Vx += self.lx[-1]
-            Vxx[np.diag_indices(ndx)] += self.lxx[-1]
-            dV1, dV2, ok = backward(
-                w.nom.Fx,
-                w.nom.Fu,
-                w.nom.us,
-                R,
-                p.u_min,
-                p.u_max,
-                Vx,
-                Vxx,
-                self.reg,
-                w.k,
-                w.K,
-                self.gaps,
-                self.Sreg,
-                self.lx,
-                self.lxx,
-            )
+            Vx_N = g_N if J is None else J.T @ g_N  # the terminal merit's gradient
+            dV1, dV2, ok = self.lq_pass(backward, Vx_N, Vx, Vxx)
             self.model_excess = 0.0
             if ok:
                 # the stopping tests read this pass: the Gauss-Newton model of the nominal's
@@ -880,27 +858,7 @@ class _BoxDdpSolver(_SolverBase):
                 for _ in range(LIMIT_GUESSES):
                     if not self.guess_limits(expected):
                         break
-                    Vx[:] = g_N if J is None else J.T @ g_N
-                    Vxx[:] = self.Sreg
-                    Vx += self.lx[-1]
-                    Vxx[np.diag_indices(ndx)] += self.lxx[-1]
-                    dV1, dV2, ok = backward(
-                        w.nom.Fx,
-                        w.nom.Fu,
-                        w.nom.us,
-                        R,
-                        p.u_min,
-                        p.u_max,
-                        Vx,
-                        Vxx,
-                        self.reg,
-                        w.k,
-                        w.K,
-                        self.gaps,
-                        self.Sreg,
-                        self.lx,
-                        self.lxx,
-                    )
+                    dV1, dV2, ok = self.lq_pass(backward, Vx_N, Vx, Vxx)
                     if not ok:
                         break
             if not ok:
@@ -958,6 +916,37 @@ class _BoxDdpSolver(_SolverBase):
             if not accepted and self.reg > o.reg_max:
                 self.stall_reason = "line search failed at maximum regularisation"
                 return "stalled"
+
+    def lq_pass(
+        self, backward, Vx_N: np.ndarray, Vx: np.ndarray, Vxx: np.ndarray
+    ) -> tuple[float, float, bool]:
+        """One backward pass of the LQ model at the nominal: gains into ``w.k``, ``w.K``.
+
+        The terminal value is the merit's (``Vx_N``, curvature ``Sreg``) plus the limits'
+        terms at knot N, written into ``Vx`` (ndx,) and ``Vxx`` (ndx, ndx). Returns the
+        expected-change coefficients and whether every ``Quu`` was positive definite.
+        """
+        w, p = self.w, self.p
+        Vx[:] = Vx_N + self.lx[-1]
+        Vxx[:] = self.Sreg
+        Vxx[np.diag_indices(Vxx.shape[0])] += self.lxx[-1]
+        return backward(
+            w.nom.Fx,
+            w.nom.Fu,
+            w.nom.us,
+            p.R,
+            p.u_min,
+            p.u_max,
+            Vx,
+            Vxx,
+            self.reg,
+            w.k,
+            w.K,
+            self.gaps,
+            self.Sreg,
+            self.lx,
+            self.lxx,
+        )
 
     def line_search(
         self, lam: np.ndarray, P: np.ndarray, merit: float, dV1: float, dV2: float
