@@ -546,10 +546,10 @@ MUTANTS = (
     _m(
         "kernel-rk4-weights",
         "dynamics",
-        "ddp_pin/_aba_derivatives.py",
+        "ddp_pin/_aba.py",
         "w = 1.0 if (st == 0 or st == 3) else 2.0",
         "w = 1.0 if (st == 0) else 2.0",
-        "RK4's last stage weighted 2 in the compiled Jacobians",
+        "RK4's last stage weighted 2 (the compiled step and its Jacobians)",
         "test_aba_derivatives.py",
     ),
     # ----------------------------------------------------------------- reproduce / CLI

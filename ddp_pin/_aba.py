@@ -525,6 +525,28 @@ def _turn_q(jtype, idx_q, idx_v, q, dq, scale, out):
             out[iq] = q[iq] + w
 
 
+@_inline
+def _rk4_stage(st, T, jtype, idx_q, idx_v, q, v, a, qi, vi):
+    """RK4 stage ``st`` (0..3) into (qi, vi); returns its time fraction c and weight w.
+
+    From the previous stage's acceleration ``a`` and velocity ``vi``:
+    ``q_i = q (+) c T v_(i-1)``, ``v_i = v + c T a_(i-1)``; c = 0, 1/2, 1/2, 1 and weights
+    1, 2, 2, 1.
+    """
+    c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)
+    w = 1.0 if (st == 0 or st == 3) else 2.0
+    if st == 0:
+        for i in range(q.shape[0]):
+            qi[i] = q[i]
+        for i in range(v.shape[0]):
+            vi[i] = v[i]
+    else:
+        _turn_q(jtype, idx_q, idx_v, q, vi, c * T, qi)
+        for i in range(v.shape[0]):
+            vi[i] = v[i] + c * T * a[i]
+    return c, w
+
+
 @njit
 def _step(
     parents,
@@ -593,17 +615,7 @@ def _step(
         vs[i] = 0.0
         as_[i] = 0.0
     for st in range(4):
-        c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)
-        w = 1.0 if (st == 0 or st == 3) else 2.0
-        if st == 0:
-            for i in range(nq):
-                qi[i] = q[i]
-            for i in range(nv):
-                vi[i] = v[i]
-        else:
-            _turn_q(jtype, idx_q, idx_v, q, vi, c * T, qi)
-            for i in range(nv):
-                vi[i] = v[i] + c * T * a[i]
+        c, w = _rk4_stage(st, T, jtype, idx_q, idx_v, q, v, a, qi, vi)
         aba(
             parents,
             jtype,

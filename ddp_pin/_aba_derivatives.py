@@ -79,7 +79,7 @@ def _drop_stale_cache() -> None:
 
 _drop_stale_cache()
 
-from ._aba import _axis_rotation, _inline, _turn_q, aba  # noqa: E402
+from ._aba import _axis_rotation, _inline, _rk4_stage, _turn_q, aba  # noqa: E402
 from ._core import _cholesky, njit  # noqa: E402
 
 EULER, SEMI_IMPLICIT, RK4 = 0, 1, 2
@@ -639,18 +639,9 @@ def _step_derivatives(
             Jvs[i, j] = 0.0
             Jas[i, j] = 0.0
     for st in range(4):
-        c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)
-        w = 1.0 if (st == 0 or st == 3) else 2.0
-        if st == 0:
-            for i in range(nq):
-                qi[i] = q[i]
-            for i in range(nv):
-                vi[i] = v[i]
-        else:
-            # q_i = q (+) c T v_(i-1); v_i = v + c T a_(i-1) (vi still holds v_(i-1))
-            _turn_q(jtype, idx_q, idx_v, q, vi, c * T, qi)
-            for i in range(nv):
-                vi[i] = v[i] + c * T * a[i]
+        # q_i = q (+) c T v_(i-1); v_i = v + c T a_(i-1) (vi still holds v_(i-1))
+        c, w = _rk4_stage(st, T, jtype, idx_q, idx_v, q, v, a, qi, vi)
+        if st > 0:
             # Jq_i = [I 0 0] + c T Jv_(i-1) ; Jv_i = [0 I 0] + c T Ja_(i-1)
             for i in range(nv):
                 for j in range(3 * nv):

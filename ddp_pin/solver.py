@@ -1048,6 +1048,7 @@ class _BoxDdpSolver(_SolverBase):
         self.rho = np.ones(nb)
         self.lx = np.zeros((p.N + 1, ndx))
         self.lxx = np.zeros((p.N + 1, ndx))
+        self._pred = np.empty((p.N, nb))  # the step's predicted bounded entries (guess_limits)
 
     def set_penalty(self, c: float, Winv: np.ndarray) -> np.ndarray:
         """The terminal penalty ``P = c W^-1``; the limits' ``rho = c diag(W^-1)``."""
@@ -1094,7 +1095,7 @@ class _BoxDdpSolver(_SolverBase):
         """
         p, w, b = self.p, self.w, self.lim
         it = b.it
-        pred = np.empty((p.N, it.size))
+        pred = self._pred
         _core.predict_step(
             w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max, it, pred
         )
