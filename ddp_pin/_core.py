@@ -350,6 +350,33 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
 
 
 @njit
+def limit_terms(xs, ix, it, upper, lower, mu_up, mu_lo, rho, derivatives, lx, lxx):
+    """The path bounds' augmented Lagrangian (Powell-Hestenes-Rockafellar) at the states xs.
+
+    Bound j holds the state entry ``z = xs[k, ix[j]]`` (tangent index ``it[j]``) inside
+    ``[lower[j], upper[j]]`` at the knots k = 1..N, with multipliers ``mu_up``, ``mu_lo``
+    (N, nb) and penalties ``rho`` (nb,): the sum of
+    ``(max(0, mu + rho g)^2 - mu^2) / (2 rho)`` over both sides. With ``derivatives``, its
+    gradient and Gauss-Newton Hessian (diagonal) in the tangent state go into rows 1..N of
+    ``lx``, ``lxx`` (N+1, ndx), columns ``it``.
+    """
+    N = xs.shape[0] - 1
+    nb = ix.shape[0]
+    value = 0.0
+    for k in range(N):
+        for j in range(nb):
+            z = xs[k + 1, ix[j]]
+            mu, ml, r = mu_up[k, j], mu_lo[k, j], rho[j]
+            up = max(0.0, mu + r * (z - upper[j]))
+            down = max(0.0, ml + r * (lower[j] - z))
+            value += ((up * up - mu * mu) + (down * down - ml * ml)) / (2.0 * r)
+            if derivatives:
+                lx[k + 1, it[j]] = up - down
+                lxx[k + 1, it[j]] = r if (up > 0.0 or down > 0.0) else 0.0
+    return value
+
+
+@njit
 def assemble_euler_jacobians(semi_implicit, T, raw, Fx, Fu):
     """Fx, Fu of (semi-implicit) Euler on a vector space, from da/dq, da/dv, D^-1.
 

@@ -23,6 +23,7 @@ Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
 
 from __future__ import annotations
 
+import copy
 from typing import Literal, get_args
 
 import numpy as np
@@ -69,7 +70,6 @@ class DiscreteModel:
         if not (np.isfinite(dt) and dt > 0):
             raise ProblemError(f"sampling period dt must be > 0 s, got {dt}")
         self.model = model
-        self.data = model.createData()
         self.dt = float(dt)
         self.integrator = integrator
         self.nq, self.nv = model.nq, model.nv
@@ -90,25 +90,39 @@ class DiscreteModel:
         #: True for Crocoddyl's semi-implicit Euler.
         self.semi_implicit = integrator == "semi-implicit"
         self._I = np.eye(nv)
-        # Pinocchio 4 fills the whole of Minv in computeABADerivatives; check once.
-        d = model.createData()
-        q = pin.neutral(model)
-        pin.computeABADerivatives(model, d, q, np.zeros(nv), np.zeros(nv))
-        self._minv_full = bool(np.allclose(d.Minv, d.Minv.T))
-        # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
-        self._raw: np.ndarray | None = None
-        self._xnext = np.zeros(self.nx)
-        self._dI_dq = np.zeros((nv, nv))
-        self._dI_dv = np.zeros((nv, nv))
+        self._minv_full = _minv_full(model)
         self.scheme = _ad.SCHEMES[integrator]
         self.compiled_model = _aba.compile_model(model) if compiled else None
         self.derivatives_path = "pinocchio" if self.compiled_model is None else "compiled"
         if self.compiled_model is not None:
             cm = self.compiled_model
             self._args, self._dargs = cm.args, cm.dargs
+        self._make_work()
+
+    def _make_work(self) -> None:
+        """The scratch memory of this object (Pinocchio ``Data``, the kernels' work)."""
+        nv = self.nv
+        self.data = self.model.createData()
+        # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
+        self._raw: np.ndarray | None = None
+        self._xnext = np.zeros(self.nx)
+        self._dI_dq = np.zeros((nv, nv))
+        self._dI_dv = np.zeros((nv, nv))
+        if self.compiled_model is not None:
+            cm = self.compiled_model
             self._dw = _ad.make_derivatives_work(cm.njoints, nv, self.nq)
             self._sw = (np.zeros(nv), np.zeros((4, max(self.nq, nv))), *cm.make_work())
             self._xn_batch = np.zeros((0, self.nx))
+
+    def copy(self) -> DiscreteModel:
+        """The same model with scratch memory of its own (for another solve or thread).
+
+        The compiled model's arrays are read-only and shared; a copy is ~20 times cheaper
+        than a new `DiscreteModel` (no model compilation).
+        """
+        new = copy.copy(self)
+        new._make_work()
+        return new
 
     # ----------------------------------------------------------------- state helpers
     def integrate_q(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -121,8 +135,21 @@ class DiscreteModel:
 
     def state_difference(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
         """``x1 (-) x0`` in the tangent space, shape (2nv,)."""
+        if self.euclidean:
+            return x1 - x0
         nq = self.nq
         return np.concatenate([self.difference_q(x0[:nq], x1[:nq]), x1[nq:] - x0[nq:]])
+
+    def state_differences(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
+        """``x1[k] (-) x0[k]`` for every row of x0, x1 (K, nq+nv): shape (K, 2nv)."""
+        nq = self.nq
+        if self.euclidean:
+            return x1 - x0
+        out = np.empty((x0.shape[0], self.ndx))
+        for k in range(x0.shape[0]):
+            out[k, : self.nv] = pin.difference(self.model, x0[k, :nq], x1[k, :nq])
+        out[:, self.nv :] = x1[:, nq:] - x0[:, nq:]
+        return out
 
     def state_integrate(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """``x (+) dx``, shape (nq + nv,)."""
@@ -375,6 +402,26 @@ class DiscreteModel:
         for k in range(N):
             self.step(xs[k], us[k], out=xs[k + 1])
         return xs
+
+
+_MINV_FULL: list[bool] = []
+
+
+def _minv_full(model: pin.Model) -> bool:
+    """Whether ``computeABADerivatives`` fills the whole of ``Minv`` (Pinocchio 4 does).
+
+    A property of the Pinocchio build: checked once per process, on the first model with
+    two joints or more (a 1 x 1 ``Minv`` is symmetric whatever fills it).
+    """
+    if _MINV_FULL:
+        return _MINV_FULL[0]
+    d = model.createData()
+    q = pin.neutral(model)
+    pin.computeABADerivatives(model, d, q, np.zeros(model.nv), np.zeros(model.nv))
+    full = bool(np.allclose(d.Minv, d.Minv.T))
+    if model.nv >= 2:
+        _MINV_FULL.append(full)
+    return full
 
 
 def _f64(a: np.ndarray) -> np.ndarray:

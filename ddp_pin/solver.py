@@ -271,29 +271,16 @@ def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Returns arrays of shape (3, len(s)): rows for the start velocity, the displacement and
     the end velocity (times the duration); values, first and second derivatives in s.
     """
-    s = np.asarray(s, float)
-    h1 = np.array(
-        [
-            s - 6 * s**3 + 8 * s**4 - 3 * s**5,
-            10 * s**3 - 15 * s**4 + 6 * s**5,
-            -4 * s**3 + 7 * s**4 - 3 * s**5,
-        ]
-    )
-    d1 = np.array(
-        [
-            1 - 18 * s**2 + 32 * s**3 - 15 * s**4,
-            30 * s**2 - 60 * s**3 + 30 * s**4,
-            -12 * s**2 + 28 * s**3 - 15 * s**4,
-        ]
-    )
-    d2 = np.array(
-        [
-            -36 * s + 96 * s**2 - 60 * s**3,
-            60 * s - 180 * s**2 + 120 * s**3,
-            -24 * s + 84 * s**2 - 60 * s**3,
-        ]
-    )
-    return h1, d1, d2
+    powers = np.asarray(s, float)[None, :] ** np.arange(6)[:, None]  # s^0 .. s^5
+    return _QUINTIC @ powers, _QUINTIC_D1 @ powers, _QUINTIC_D2 @ powers
+
+
+# coefficients of s^0 .. s^5 of the quintic Hermite basis and of its two derivatives
+_QUINTIC = np.array(
+    [[0, 1, 0, -6, 8, -3], [0, 0, 0, 10, -15, 6], [0, 0, 0, -4, 7, -3]], dtype=float
+)
+_QUINTIC_D1 = np.hstack([_QUINTIC[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
+_QUINTIC_D2 = np.hstack([_QUINTIC_D1[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
 
 
 def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray]:
@@ -315,10 +302,16 @@ def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray
     vs = (
         np.outer(d1[0], D * problem.v0) + np.outer(d1[1], dq) + np.outer(d1[2], D * problem.v_end)
     ) / D
-    qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
+    if model.nq == model.nv:  # a vector space: q0 (+) p = q0 + p
+        qs = problem.q0 + ps
+    else:
+        qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
     qs[-1], vs[0], vs[-1] = problem.q_end, problem.v0, problem.v_end
-    data = model.createData()
-    us = np.array([pin.rnea(model, data, qs[k], vs[k], (vs[k + 1] - vs[k]) / T) for k in range(N)])
+    acc = np.diff(vs, axis=0) / T
+    data, rnea = model.createData(), pin.rnea
+    us = np.empty((N, model.nv))
+    for k in range(N):
+        us[k] = rnea(model, data, qs[k], vs[k], acc[k])
     np.clip(us, problem.u_min, problem.u_max, out=us)
     return np.hstack([qs, vs]), us
 
@@ -423,6 +416,7 @@ class _Trajectory:
         self.Fx = np.zeros((N, ndx, ndx))
         self.Fu = np.zeros((N, ndx, nv))
         self.linearized = True  # Fx, Fu are those of xs, us
+        self.cost = 0.0  # L(us), set with us
 
 
 class _Workspace:
@@ -455,9 +449,13 @@ class _SolverBase:
         self.log = log
         # a model of its own (Pinocchio Data included): solves of one problem from several
         # threads do not share scratch memory
-        self.dm = DiscreteModel(
-            problem.robot.model, problem.dt, problem.integrator, compiled=options.compiled
-        )
+        shared = problem.model
+        if options.compiled or shared.compiled_model is None:
+            self.dm = shared.copy()
+        else:
+            self.dm = DiscreteModel(
+                problem.robot.model, problem.dt, problem.integrator, compiled=False
+            )
         self.w = _Workspace(problem)
         self.Rinv = np.linalg.inv(problem.R)
         self.reg = options.reg0
@@ -505,7 +503,7 @@ class _SolverBase:
                 a, K, xbar = alpha, w.K, w.nom.xs
             else:
                 a, K, xbar = 0.0, self._zero_K, w.trial.xs
-            _aba.rollout(
+            w.trial.cost = _aba.rollout(
                 *self.cm.args,
                 p.x0,
                 us_src,
@@ -540,6 +538,7 @@ class _SolverBase:
             if gapped:
                 # FDDP: the trial keeps the fraction 1 - alpha of each gap
                 w.trial.xs[k + 1] = dm.state_integrate(w.trial.xs[k + 1], -self.gaps_t[k + 1])
+        w.trial.cost = p.cost(w.trial.us)
         w.trial.linearized = True
 
     def start_with_gaps(self, xs0: np.ndarray) -> None:
@@ -553,8 +552,8 @@ class _SolverBase:
         w.nom.xs[0] = self.p.x0
         xnext = np.empty((self.p.N, dm.nx))
         dm.linearize(w.nom.xs, w.nom.us, w.nom.Fx, w.nom.Fu, xnext=xnext)  # one batch call
-        for k in range(self.p.N):
-            self.gaps[k + 1] = dm.state_difference(w.nom.xs[k + 1], xnext[k])
+        self.gaps[1:] = dm.state_differences(w.nom.xs[1:], xnext)
+        w.nom.cost = self.p.cost(w.nom.us)
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
 
@@ -840,7 +839,7 @@ class _BoxDdpSolver(_SolverBase):
         while True:
             e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
-            merit = self.merit(w.nom.xs, w.nom.us, lam, P, derivatives=True)
+            merit = self.merit(w.nom, lam, P, derivatives=True)
             J = self.terminal_jacobian(w.nom.xs[-1])
             g_N = lam + P @ e
             self.Sreg = P if J is None else J.T @ P @ J
@@ -868,9 +867,9 @@ class _BoxDdpSolver(_SolverBase):
                     return "stalled"
                 continue
             at_goal = err <= o.terminal_tol and p.limit_violation(w.nom.xs) <= o.terminal_tol
-            better = self.best is None or p.cost(w.nom.us) < self.best[0]
+            better = self.best is None or w.nom.cost < self.best[0]
             if at_goal and better and not self.has_gaps:
-                self.best = (p.cost(w.nom.us), w.nom.xs.copy(), w.nom.us.copy(), lam.copy())
+                self.best = (w.nom.cost, w.nom.xs.copy(), w.nom.us.copy(), lam.copy())
             if not self.has_gaps:
                 if final or at_goal:
                     solved = expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
@@ -900,7 +899,7 @@ class _BoxDdpSolver(_SolverBase):
                 self.reg = max(self.reg * 10.0, REG_STEP)
             e = self.terminal_error_vec(w.nom.xs[-1])
             self.record(
-                cost=p.cost(w.nom.us),
+                cost=w.nom.cost,
                 merit=merit_t if accepted else merit,
                 rho=a if accepted else 0.0,
                 decrease=decrease,
@@ -983,7 +982,7 @@ class _BoxDdpSolver(_SolverBase):
             with np.errstate(over="ignore", invalid="ignore"):
                 # a diverging trial gives a non-finite merit: rejected below
                 self.rollout(w.nom.us, a, with_feedback=True)
-                merit_t = self.merit(w.trial.xs, w.trial.us, lam, P)
+                merit_t = self.merit(w.trial, lam, P)
             if np.isfinite(merit_t) and np.all(np.isfinite(w.trial.xs)):
                 if gapped:
                     return True, a, merit_t
@@ -1003,30 +1002,25 @@ class _BoxDdpSolver(_SolverBase):
         w = self.w
         with np.errstate(over="ignore", invalid="ignore"):
             self.rollout(w.nom.us, a, with_feedback=True)
-            merit_t = self.merit(w.trial.xs, w.trial.us, lam, P)
+            merit_t = self.merit(w.trial, lam, P)
         ok = np.isfinite(merit_t) and np.all(np.isfinite(w.trial.xs))
         return float(merit_t) if ok else float("inf")
 
     # ------------------------------------------------------------------ merit
     def merit(
-        self,
-        xs: np.ndarray,
-        us: np.ndarray,
-        lam: np.ndarray,
-        P: np.ndarray,
-        derivatives: bool = False,
+        self, traj: _Trajectory, lam: np.ndarray, P: np.ndarray, derivatives: bool = False
     ) -> float:
-        """``L + lam' e + 1/2 e' P e`` plus the limits' augmented Lagrangian, of (xs, us).
+        """``L + lam' e + 1/2 e' P e`` plus the limits' augmented Lagrangian of a trajectory.
 
         With ``derivatives``, the limits' gradient and Gauss-Newton Hessian in x at every
         knot go into ``lx``, ``lxx`` for the backward pass.
         """
-        e = self.terminal_error_vec(xs[-1])
+        e = self.terminal_error_vec(traj.xs[-1])
         return (
-            self.p.cost(us)
+            traj.cost
             + float(lam @ e)
             + 0.5 * float(e @ P @ e)
-            + self.limit_terms(xs, derivatives)
+            + self.limit_terms(traj.xs, derivatives)
         )
 
     # ------------------------------------------------------------------ joint limits
@@ -1068,14 +1062,20 @@ class _BoxDdpSolver(_SolverBase):
         it = self.lim.it
         if it.size == 0:
             return 0.0
-        up, down = self._limit_parts(xs)
-        value = float(
-            (((up**2 - self.mu_up**2) + (down**2 - self.mu_lo**2)) / (2.0 * self.rho)).sum()
+        b = self.lim
+        return _core.limit_terms(
+            xs,
+            b.ix,
+            it,
+            b.upper,
+            b.lower,
+            self.mu_up,
+            self.mu_lo,
+            self.rho,
+            derivatives,
+            self.lx,
+            self.lxx,
         )
-        if derivatives:
-            self.lx[1:, it] = up - down
-            self.lxx[1:, it] = self.rho * ((up > 0) | (down > 0))
-        return value
 
     def guess_limits(self, expected: float) -> bool:
         """Add to the LQ model the limits the step is predicted to reach; True if any.

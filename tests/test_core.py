@@ -146,3 +146,54 @@ def test_predict_step_equals_the_linear_rollout_in_numpy():
         ref[k] = dx[it]
     assert clipped > 0  # the clipped branch is exercised
     assert np.allclose(out, ref, rtol=1e-13, atol=1e-13)
+
+
+def test_limit_terms_kernel_equals_the_phr_formula_in_numpy():
+    """The compiled path-bound term: value, gradient and Gauss-Newton Hessian of
+    ``sum (max(0, mu + rho g)^2 - mu^2) / (2 rho)`` against numpy, on knots inside, at and
+    past both bounds, with and without multipliers."""
+    rng = np.random.default_rng(5)
+    N, nq, ndx = 30, 4, 8
+    ix, it = np.array([0, 2, 5]), np.array([0, 2, 5])
+    lower, upper = np.array([-1.0, -0.5, -2.0]), np.array([1.0, 0.5, 2.0])
+    xs = rng.normal(scale=1.2, size=(N + 1, nq + 4))
+    mu_up = np.where(rng.random((N, 3)) < 0.3, rng.random((N, 3)), 0.0)
+    mu_lo = np.where(rng.random((N, 3)) < 0.3, rng.random((N, 3)), 0.0)
+    rho = np.array([10.0, 1e3, 0.5])
+    lx, lxx = np.zeros((N + 1, ndx)), np.zeros((N + 1, ndx))
+    value = _core.limit_terms(xs, ix, it, upper, lower, mu_up, mu_lo, rho, True, lx, lxx)
+    z = xs[1:, ix]
+    up = np.maximum(0.0, mu_up + rho * (z - upper))
+    down = np.maximum(0.0, mu_lo + rho * (lower - z))
+    expected = (((up**2 - mu_up**2) + (down**2 - mu_lo**2)) / (2 * rho)).sum()
+    assert (up > 0).any() and (down > 0).any() and ((up == 0) & (down == 0)).any()
+    assert value == pytest.approx(expected, rel=1e-13)
+    np.testing.assert_allclose(lx[1:, it], up - down, rtol=1e-14)
+    np.testing.assert_array_equal(lxx[1:, it], rho * ((up > 0) | (down > 0)))
+    assert not lx[0].any() and not np.delete(lx, it, axis=1).any()
+    # the value alone leaves the derivative buffers as they are
+    lx2 = np.full_like(lx, 7.0)
+    again = _core.limit_terms(xs, ix, it, upper, lower, mu_up, mu_lo, rho, False, lx2, lxx)
+    assert again == value and (lx2 == 7.0).all()
+
+
+def test_model_copy_shares_the_compiled_model_not_the_scratch():
+    """`DiscreteModel.copy`: the same steps and Jacobians, its own Pinocchio Data and work."""
+    dm = DiscreteModel(load_robot("double_pendulum_continuous").model, 0.01, "rk4")
+    twin = dm.copy()
+    assert twin.compiled_model is dm.compiled_model
+    assert twin.data is not dm.data and twin._dw[0] is not dm._dw[0]
+    rng = np.random.default_rng(0)
+    th = rng.uniform(-3, 3, size=2)
+    q = np.array([np.cos(th[0]), np.sin(th[0]), np.cos(th[1]), np.sin(th[1])])
+    x, u = np.concatenate([q, rng.normal(size=2)]), rng.normal(size=2)
+    out = [np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(dm.nx)]
+    out2 = [np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(dm.nx)]
+    dm.derivatives(x, u, *out[:2], xnext=out[2])
+    twin.derivatives(x, u, *out2[:2], xnext=out2[2])
+    for a, b in zip(out, out2):
+        np.testing.assert_array_equal(a, b)
+    # batch differences equal the one-by-one ones, continuous joints included
+    xs = np.array([dm.step(x, u * k) for k in range(5)])
+    ref = np.array([dm.state_difference(xs[0], xk) for xk in xs])
+    np.testing.assert_allclose(dm.state_differences(np.tile(xs[0], (5, 1)), xs), ref, atol=1e-15)
