@@ -155,24 +155,14 @@ def _box_qp(H, g, lo, hi, x, free, L, work):
 
 @njit
 def _at_b(A, B, out):
-    """Write A' B into out (small dense matrices)."""
-    for i in range(A.shape[1]):
-        for j in range(B.shape[1]):
-            s = 0.0
-            for p in range(A.shape[0]):
-                s += A[p, i] * B[p, j]
-            out[i, j] = s
+    """Write A' B into out (small dense matrices; BLAS dgemm through numba)."""
+    np.dot(A.T, B, out)
 
 
 @njit
 def _a_b(A, B, out):
-    """Write A B into out (small dense matrices)."""
-    for i in range(A.shape[0]):
-        for j in range(B.shape[1]):
-            s = 0.0
-            for p in range(A.shape[1]):
-                s += A[i, p] * B[p, j]
-            out[i, j] = s
+    """Write A B into out (small dense matrices; BLAS dgemm through numba)."""
+    np.dot(A, B, out)
 
 
 @njit
@@ -321,11 +311,10 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
             for b in range(nv):
                 s += Quu[a, b] * kk[b]
             col[a] = s
+        _a_b(Quu, Kk, FuV)
+        for a in range(nv):
             for j in range(ndx):
-                s = Qux[a, j]
-                for b in range(nv):
-                    s += Quu[a, b] * Kk[b, j]
-                FuV[a, j] = s
+                FuV[a, j] += Qux[a, j]
         for i in range(ndx):
             s = Qx[i]
             for a in range(nv):
@@ -333,11 +322,11 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
             Vx[i] = s
         # V'xx = Qxx + K' (Quu K + Qux) + Qux' K, symmetric in exact arithmetic: the upper
         # triangle, mirrored
+        _at_b(Kk, FuV, Vxx)
+        _at_b(Qux, Kk, FxV)
         for i in range(ndx):
             for j in range(i, ndx):
-                s = Qxx[i, j]
-                for a in range(nv):
-                    s += Kk[a, i] * FuV[a, j] + Qux[a, i] * Kk[a, j]
+                s = Qxx[i, j] + Vxx[i, j] + FxV[i, j]
                 Vxx[i, j] = s
                 Vxx[j, i] = s
         for a in range(nv):

@@ -430,10 +430,20 @@ class _Workspace:
         self.k = np.zeros((N, nv))
         self.K = np.zeros((N, nv, ndx))
         self.dx = np.zeros(ndx)
+        # a second trial's states and torques (the line search compares two candidates)
+        self._spare = (np.zeros_like(self.trial.xs), np.zeros_like(self.trial.us), 0.0)
 
     def swap(self):
         """Make the trial trajectory the nominal one."""
         self.nom, self.trial = self.trial, self.nom
+
+    def swap_trial_states(self):
+        """Exchange the trial's states, torques and cost with the spare ones.
+
+        Not its Jacobians: for a trial whose Jacobians are not computed yet.
+        """
+        t = self.trial
+        (t.xs, t.us, t.cost), self._spare = self._spare, (t.xs, t.us, t.cost)
 
 
 class _SolverBase:
@@ -967,11 +977,17 @@ class _BoxDdpSolver(_SolverBase):
             # rollout that follows it drifts far from where the LQ model holds). The one
             # with the lower merit is taken.
             merit_full = self.trial_merit(lam, P, 1.0)
+            stashed = self.cm is not None  # the compiled trial is its states alone
+            if stashed:
+                w.swap_trial_states()
             k_full = w.k.copy()
             w.k[:] = 0.0
             merit_track = self.trial_merit(lam, P, 1.0)
             if np.isfinite(merit_full) and merit_full <= merit_track:
                 w.k[:] = k_full
+                if stashed:
+                    w.swap_trial_states()
+                    return True, 1.0, merit_full
                 return True, 1.0, self.trial_merit(lam, P, 1.0)
             if np.isfinite(merit_track):
                 return True, 1.0, merit_track
