@@ -366,6 +366,44 @@ def limit_terms(xs, ix, it, upper, lower, mu_up, mu_lo, rho, derivatives, lx, lx
 
 
 @njit
+def guess_limits(xs, pred, ix, it, upper, lower, mu_up, mu_lo, rho, max_error, lx, lxx):
+    """Path bounds a step is predicted to reach, added to the LQ model as active.
+
+    ``pred`` (N, nb) is the step's predicted change of each bounded entry at knots 1..N
+    (`predict_step`). A bound inactive at the nominal (``lxx`` zero there) whose term
+    ``mu + rho g`` the step makes positive gets its gradient ``+-(mu + rho g)`` and
+    curvature ``rho`` in ``lx``, ``lxx`` (N+1, ndx), if the error this makes at the nominal,
+    ``(mu + rho g)^2 / (2 rho)``, is at most ``max_error``. Returns (any added, the sum
+    of those errors).
+    """
+    N, nb = pred.shape
+    grown = False
+    excess = 0.0
+    for k in range(N):
+        for j in range(nb):
+            col = it[j]
+            if lxx[k + 1, col] > 0.0:
+                continue
+            z = xs[k + 1, ix[j]]
+            up = mu_up[k, j] + rho[j] * (z - upper[j])
+            down = mu_lo[k, j] + rho[j] * (lower[j] - z)
+            if up + rho[j] * pred[k, j] > 0.0:
+                g, sign = up, 1.0
+            elif down - rho[j] * pred[k, j] > 0.0:
+                g, sign = down, -1.0
+            else:
+                continue
+            error = g * g / (2.0 * rho[j])
+            if error > max_error:
+                continue
+            lx[k + 1, col] = sign * g
+            lxx[k + 1, col] = rho[j]
+            excess += error
+            grown = True
+    return grown, excess
+
+
+@njit
 def assemble_euler_jacobians(semi_implicit, T, raw, Fx, Fu):
     """Fx, Fu of (semi-implicit) Euler on a vector space, from da/dq, da/dv, D^-1.
 

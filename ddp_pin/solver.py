@@ -1115,22 +1115,21 @@ class _BoxDdpSolver(_SolverBase):
         _core.predict_step(
             w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max, it, pred
         )
-        z = w.nom.xs[1:, b.ix]
-        up_now = self.mu_up + self.rho * (z - b.upper)
-        lo_now = self.mu_lo + self.rho * (b.lower - z)
-        up_next = up_now + self.rho * pred > 0
-        lo_next = lo_now - self.rho * pred > 0
-        new = (up_next | lo_next) & ~(self.lxx[1:, it] > 0)
-        grown = False
-        for k, j in zip(*np.nonzero(new)):
-            g = up_now[k, j] if up_next[k, j] else lo_now[k, j]
-            error = g * g / (2.0 * self.rho[j])
-            if error > LIMIT_GUESS_ERROR * max(expected, 0.0):
-                continue
-            self.lx[k + 1, it[j]] = g if up_next[k, j] else -g
-            self.lxx[k + 1, it[j]] = self.rho[j]
-            self.model_excess += error
-            grown = True
+        grown, excess = _core.guess_limits(
+            w.nom.xs,
+            pred,
+            b.ix,
+            it,
+            b.upper,
+            b.lower,
+            self.mu_up,
+            self.mu_lo,
+            self.rho,
+            LIMIT_GUESS_ERROR * max(expected, 0.0),
+            self.lx,
+            self.lxx,
+        )
+        self.model_excess += excess
         return grown
 
     def limit_penalty(self, xs: np.ndarray) -> float:
