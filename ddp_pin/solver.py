@@ -657,6 +657,11 @@ def _short(ei: float, p: TransferProblem, i: int) -> bool:
     return ei * direction < 0
 
 
+_LimitState = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
+
+
 class _BoxDdpSolver(_SolverBase):
     """Multiple-shooting box DDP inside a preconditioned augmented Lagrangian on x_N = x_end.
 
@@ -1073,25 +1078,16 @@ class _BoxDdpSolver(_SolverBase):
         down = np.maximum(0.0, self.mu_lo + self.rho * (b.lower - z))
         return up, down
 
+    def _limit_state(self) -> _LimitState:
+        """The bounds and multipliers, as the kernels take them (ix ... rho)."""
+        b = self.lim
+        return b.ix, b.it, b.upper, b.lower, self.mu_up, self.mu_lo, self.rho
+
     def limit_terms(self, xs: np.ndarray, derivatives: bool = False) -> float:
         """The limits' augmented Lagrangian at xs; optionally its derivatives into lx, lxx."""
-        it = self.lim.it
-        if it.size == 0:
+        if self.lim.it.size == 0:
             return 0.0
-        b = self.lim
-        return _core.limit_terms(
-            xs,
-            b.ix,
-            it,
-            b.upper,
-            b.lower,
-            self.mu_up,
-            self.mu_lo,
-            self.rho,
-            derivatives,
-            self.lx,
-            self.lxx,
-        )
+        return _core.limit_terms(xs, *self._limit_state(), derivatives, self.lx, self.lxx)
 
     def guess_limits(self, expected: float) -> bool:
         """Add to the LQ model the limits the step is predicted to reach; True if any.
@@ -1118,13 +1114,7 @@ class _BoxDdpSolver(_SolverBase):
         grown, excess = _core.guess_limits(
             w.nom.xs,
             pred,
-            b.ix,
-            it,
-            b.upper,
-            b.lower,
-            self.mu_up,
-            self.mu_lo,
-            self.rho,
+            *self._limit_state(),
             LIMIT_GUESS_ERROR * max(expected, 0.0),
             self.lx,
             self.lxx,
