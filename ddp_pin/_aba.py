@@ -502,6 +502,12 @@ def aba(
             acc[i, a] += wvec[SS, i, a] * qdd
 
 
+#: `aba` inlined into the kernels that call it (``ddp_pin._aba_derivatives``): a call between
+#: kernels increfs and decrefs each array argument (an atomic operation each), which on a
+#: small arm costs as much as the dynamics
+_aba_inline = _inline(aba.py_func)
+
+
 @_inline
 def _turn_q(jtype, idx_q, idx_v, q, dq, scale, out):
     """Write q (+) scale dq into out: a continuous joint's (cos, sin) turned by its angle.

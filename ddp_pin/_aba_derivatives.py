@@ -53,19 +53,22 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numba
 import numpy as np
 
 
 def _drop_stale_cache() -> None:
     """Delete this module's numba cache when `ddp_pin._aba` changed since it was written.
 
-    Numba keys a cached kernel by its own source file only: the kernels here inline and
-    call those of ``_aba.py``, so an edit there would otherwise leave stale machine code.
+    Numba keys a cached kernel by its own source file only: the kernels here inline
+    those of ``_aba.py`` and ``_core.py``, so an edit there would otherwise leave stale
+    machine code.
     """
     here = Path(__file__).resolve()
     cache = here.parent / "__pycache__"
     try:
-        key = hashlib.sha256(here.with_name("_aba.py").read_bytes()).hexdigest()
+        deps = b"".join(here.with_name(f).read_bytes() for f in ("_aba.py", "_core.py"))
+        key = hashlib.sha256(deps).hexdigest()
         stamp = cache / f"{here.stem}.deps"
         if stamp.is_file() and stamp.read_text() == key:
             return
@@ -79,8 +82,20 @@ def _drop_stale_cache() -> None:
 
 _drop_stale_cache()
 
-from ._aba import _axis_rotation, _inline, _rk4_stage, _turn_q, aba  # noqa: E402
-from ._core import _cholesky, njit  # noqa: E402
+from ._aba import _aba_inline, _inline, _rk4_stage, _turn_q  # noqa: E402
+from ._core import _cholesky as _cholesky_kernel  # noqa: E402
+
+#: The kernels: as `ddp_pin._core.njit`, with numpy's error model (a division by zero gives
+#: inf or nan, and the derivatives then report M not positive definite, instead of raising).
+#: Numba increfs and decrefs each array argument and view of a kernel (an atomic operation
+#: each: on a small arm they cost as much as the arithmetic) unless its reference-count
+#: pruning can prove them redundant, which a raising branch, a call to another kernel (its
+#: error check) or a call of more than 30 arguments (CPython passes those as ``*args``, a
+#: tuple) defeats. Hence: each knot is one call of a kernel that calls no other
+#: (`_euler_knot`, `_rk4_knot`; ``aba``, the RNEA derivatives and the Cholesky factor
+#: inlined, ``inline="always"``), every call has at most 30 arguments, and nothing raises.
+njit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+_cholesky = _inline(_cholesky_kernel.py_func)
 
 EULER, SEMI_IMPLICIT, RK4 = 0, 1, 2
 SCHEMES = {"euler": EULER, "semi-implicit": SEMI_IMPLICIT, "rk4": RK4}
@@ -93,14 +108,14 @@ NVEC = 12
 def make_derivatives_work(njoints: int, nv: int, nq: int) -> tuple[np.ndarray, ...]:
     """Work arrays of `aba_derivatives`, `step_derivatives` and `linearize`, in order.
 
-    (pose (nj, 4, 3) world placements; mats (2, nj, 6, 6) subtree inertias and their
-    variations; vecs (NVEC, nj, 6); nmat (9, nv, nv) M, L, dtau/dq, dtau/dv, da/dq, da/dv,
-    M^-1 and two scratch; jac (6, nv, 3nv) RK4 stage Jacobians; xv (8, max(nq, nv)) stage
-    states; then the five work arrays of `ddp_pin._aba.aba`.)
+    (mats (2, nj, 6, 6) subtree inertias and their variations; vecs (NVEC, nj, 6); nmat
+    (9, nv, nv) M, L, dtau/dq, dtau/dv, da/dq, da/dv, M^-1 and two scratch; jac (6, nv, 3nv)
+    RK4 stage Jacobians; xv (8, max(nq, nv)) stage states; then the five work arrays of
+    `ddp_pin._aba.aba`, whose placements ``pose`` (nj, 4, 3) the derivatives turn from the
+    joints' into the world's.)
     """
     n = max(nq, nv)
     return (
-        np.zeros((njoints, 4, 3)),
         np.zeros((2, njoints, 6, 6)),
         np.zeros((NVEC, njoints, 6)),
         np.zeros((9, nv, nv)),
@@ -162,6 +177,82 @@ def _dot6(x, i, y, j):
     )
 
 
+@_inline
+def _aba_derivatives(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    q,
+    v,
+    tau,
+    out_a,
+    da_dq,
+    da_dv,
+    minv,
+    mats,
+    vecs,
+    nmat,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
+    """`aba_derivatives` (inlined), without the RK4 work arrays."""
+    _aba_inline(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        q,
+        v,
+        tau,
+        out_a,
+        IA,
+        pose,
+        wvec,
+        wsc,
+        tmp,
+    )
+    return _rnea_derivatives(
+        parents,
+        jtype,
+        axis,
+        armature,
+        gravity,
+        idx_v,
+        mass,
+        com,
+        inertia_com,
+        v,
+        out_a,
+        da_dq,
+        da_dv,
+        minv,
+        pose,
+        mats,
+        vecs,
+        nmat,
+        tmp,
+    )
+
+
 @njit
 def aba_derivatives(
     parents,
@@ -184,14 +275,13 @@ def aba_derivatives(
     da_dq,
     da_dv,
     minv,
-    pose,
     mats,
     vecs,
     nmat,
     jac,
     xv,
     IA,
-    lpose,
+    pose,
     wvec,
     wsc,
     tmp,
@@ -203,7 +293,7 @@ def aba_derivatives(
     `CompiledModel.dargs`; work arrays from `make_derivatives_work`. Returns False if M
     was not positive definite (then the outputs are not valid).
     """
-    aba(
+    return _aba_derivatives(
         parents,
         jtype,
         axis,
@@ -214,58 +304,38 @@ def aba_derivatives(
         gravity,
         idx_v,
         idx_q,
-        q,
-        v,
-        tau,
-        out_a,
-        IA,
-        lpose,
-        wvec,
-        wsc,
-        tmp,
-    )
-    return _rnea_derivatives(
-        parents,
-        jtype,
-        axis,
-        rot,
-        trans,
-        armature,
-        gravity,
-        idx_v,
-        idx_q,
         mass,
         com,
         inertia_com,
         q,
         v,
+        tau,
         out_a,
         da_dq,
         da_dv,
         minv,
-        pose,
         mats,
         vecs,
         nmat,
+        IA,
+        pose,
+        wvec,
+        wsc,
         tmp,
     )
 
 
-@njit
+@_inline
 def _rnea_derivatives(
     parents,
     jtype,
     axis,
-    rot,
-    trans,
     armature,
     gravity,
     idx_v,
-    idx_q,
     mass,
     com,
     inertia_com,
-    q,
     v,
     a,
     da_dq,
@@ -277,7 +347,11 @@ def _rnea_derivatives(
     nmat,
     tmp,
 ):
-    """dtau/dq, dtau/dv and M at (q, v, a), then the ABA derivatives (see the module)."""
+    """dtau/dq, dtau/dv and M at (q, v, a), then the ABA derivatives (see the module).
+
+    pose (nj, 4, 3): on entry the joints' placements ``liMi`` of `ddp_pin._aba.aba` at q
+    (rotation rows 0-2, translation row 3), on return the world's ``oMi``.
+    """
     nj = parents.shape[0]
     nv = v.shape[0]
     Yc = mats[0]
@@ -305,30 +379,11 @@ def _rnea_derivatives(
         par = parents[i]
         iv = idx_v[i]
         ex, ey, ez = axis[i, 0], axis[i, 1], axis[i, 2]
-        # local placement liMi in tmp[0] (rotation) and tmp[1, 0] (translation)
-        if jtype[i] != 1:
-            if jtype[i] == 2:
-                c, s = q[idx_q[i]], q[idx_q[i] + 1]
-            else:
-                qi = q[idx_q[i]]
-                s, c = np.sin(qi), np.cos(qi)
-            _axis_rotation(c, s, ex, ey, ez, tmp[2])
-            for a_ in range(3):
-                for b in range(3):
-                    tmp[0, a_, b] = (
-                        rot[i, a_, 0] * tmp[2, 0, b]
-                        + rot[i, a_, 1] * tmp[2, 1, b]
-                        + rot[i, a_, 2] * tmp[2, 2, b]
-                    )
-                tmp[1, 0, a_] = trans[i, a_]
-        else:
-            qi = q[idx_q[i]]
-            for a_ in range(3):
-                for b in range(3):
-                    tmp[0, a_, b] = rot[i, a_, b]
-                tmp[1, 0, a_] = trans[i, a_] + qi * (
-                    rot[i, a_, 0] * ex + rot[i, a_, 1] * ey + rot[i, a_, 2] * ez
-                )
+        # local placement liMi (from `aba`, same q) into tmp[0] (rotation), tmp[1, 0]
+        for a_ in range(3):
+            for b in range(3):
+                tmp[0, a_, b] = pose[i, a_, b]
+            tmp[1, 0, a_] = pose[i, 3, a_]
         # world placement oMi = oMpar liMi
         for a_ in range(3):
             for b in range(3):
@@ -492,34 +547,38 @@ def _rnea_derivatives(
     # ---- M^-1 by Cholesky (L in nmat[1], L^-1 in nmat[7]); da = -M^-1 dtau
     L = nmat[1]
     Li = nmat[7]
-    if not _cholesky(M, L):
-        return False
-    for c in range(nv):
-        for r in range(nv):
-            if r < c:
-                Li[r, c] = 0.0
-                continue
-            s_ = 1.0 if r == c else 0.0
-            for p in range(c, r):
-                s_ -= L[r, p] * Li[p, c]
-            Li[r, c] = s_ / L[r, r]
-    for r in range(nv):
-        for c in range(r, nv):
-            s_ = 0.0
-            for p in range(c, nv):
-                s_ += Li[p, r] * Li[p, c]
-            minv[r, c] = s_
-            minv[c, r] = s_
-    for r in range(nv):
+    ok = _cholesky(M, L)
+    if ok:  # (one exit: numba then prunes the reference counts of the views)
         for c in range(nv):
-            s1 = 0.0
-            s2 = 0.0
+            for r in range(nv):
+                if r < c:
+                    Li[r, c] = 0.0
+                    continue
+                s_ = 1.0 if r == c else 0.0
+                for p in range(c, r):
+                    s_ -= L[r, p] * Li[p, c]
+                Li[r, c] = s_ / L[r, r]
+        for r in range(nv):
+            for c in range(r, nv):
+                s_ = 0.0
+                for p in range(c, nv):
+                    s_ += Li[p, r] * Li[p, c]
+                minv[r, c] = s_
+                minv[c, r] = s_
+        # row r of da: a combination of the rows of dtau, the inner loops contiguous
+        for r in range(nv):
+            for c in range(nv):
+                da_dq[r, c] = 0.0
+                da_dv[r, c] = 0.0
             for p in range(nv):
-                s1 += minv[r, p] * dq[p, c]
-                s2 += minv[r, p] * dv[p, c]
-            da_dq[r, c] = -s1
-            da_dv[r, c] = -s2
-    return True
+                m_rp = minv[r, p]
+                for c in range(nv):
+                    da_dq[r, c] += m_rp * dq[p, c]
+                    da_dv[r, c] += m_rp * dv[p, c]
+            for c in range(nv):
+                da_dq[r, c] = -da_dq[r, c]
+                da_dv[r, c] = -da_dv[r, c]
+    return ok
 
 
 @_inline
@@ -544,7 +603,7 @@ def _euler_jacobians(semi, T, nv, da_dq, da_dv, minv, Fx, Fu):
 
 
 @njit
-def _step_derivatives(
+def _euler_knot(
     parents,
     jtype,
     axis,
@@ -558,73 +617,116 @@ def _step_derivatives(
     mass,
     com,
     inertia_com,
-    scheme,
+    semi,
     T,
-    x,
-    u,
+    xs,
+    us,
+    k,
     Fx,
     Fu,
     xnext,
+    mats,
+    vecs,
+    nmat,
+    xv,
+    IA,
     pose,
+    wvec,
+    wsc,
+    tmp,
+):
+    """Knot k of `linearize` by (semi-implicit) Euler: Fx[k], Fu[k], xnext[k]."""
+    nv = us.shape[1]
+    nq = xs.shape[1] - nv
+    q = xs[k, :nq]
+    v = xs[k, nq:]
+    u = us[k]
+    a = xv[0, :nv]
+    da_dq = nmat[4]
+    da_dv = nmat[5]
+    minv = nmat[6]
+    ok = _aba_derivatives(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        inertia6,
+        armature,
+        gravity,
+        idx_v,
+        idx_q,
+        mass,
+        com,
+        inertia_com,
+        q,
+        v,
+        u,
+        a,
+        da_dq,
+        da_dv,
+        minv,
+        mats,
+        vecs,
+        nmat,
+        IA,
+        pose,
+        wvec,
+        wsc,
+        tmp,
+    )
+    _euler_jacobians(semi, T, nv, da_dq, da_dv, minv, Fx[k], Fu[k])
+    xn = xnext[k]
+    for i in range(nv):
+        xn[nq + i] = v[i] + T * a[i]
+    _turn_q(jtype, idx_q, idx_v, q, xn[nq:] if semi else v, T, xn)
+    return ok
+
+
+@njit
+def _rk4_knot(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    T,
+    xs,
+    us,
+    k,
+    Fx,
+    Fu,
+    xnext,
     mats,
     vecs,
     nmat,
     jac,
     xv,
     IA,
-    lpose,
+    pose,
     wvec,
     wsc,
     tmp,
 ):
-    nv = u.shape[0]
-    nq = x.shape[0] - nv
-    q = x[:nq]
-    v = x[nq:]
+    """Knot k of `linearize` by RK4: Fx[k], Fu[k], xnext[k] (see the module)."""
+    nv = us.shape[1]
+    nq = xs.shape[1] - nv
+    q = xs[k, :nq]
+    v = xs[k, nq:]
+    u = us[k]
     a = xv[0, :nv]
     da_dq = nmat[4]
     da_dv = nmat[5]
     minv = nmat[6]
-    if scheme != 2:
-        ok = aba_derivatives(
-            parents,
-            jtype,
-            axis,
-            rot,
-            trans,
-            inertia6,
-            armature,
-            gravity,
-            idx_v,
-            idx_q,
-            mass,
-            com,
-            inertia_com,
-            q,
-            v,
-            u,
-            a,
-            da_dq,
-            da_dv,
-            minv,
-            pose,
-            mats,
-            vecs,
-            nmat,
-            jac,
-            xv,
-            IA,
-            lpose,
-            wvec,
-            wsc,
-            tmp,
-        )
-        _euler_jacobians(scheme == 1, T, nv, da_dq, da_dv, minv, Fx, Fu)
-        for i in range(nv):
-            xnext[nq + i] = v[i] + T * a[i]
-        _turn_q(jtype, idx_q, idx_v, q, xnext[nq:] if scheme == 1 else v, T, xnext)
-        return ok
-    # RK4: stage Jacobians w.r.t. (dq, dv, du), shape (nv, 3nv):
+    # stage Jacobians w.r.t. (dq, dv, du), shape (nv, 3nv):
     # jac[0] Jq_i, jac[1] Jv_i, jac[2] Ja_i, jac[3] sum w Jv, jac[4] sum w Ja
     Jq, Jv, Ja, Jvs, Jas = jac[0], jac[1], jac[2], jac[3], jac[4]
     qi = xv[1, :nq]
@@ -650,7 +752,7 @@ def _step_derivatives(
                 Jq[i, i] += 1.0
                 Jv[i, nv + i] += 1.0
         ok = (
-            aba_derivatives(
+            _aba_derivatives(
                 parents,
                 jtype,
                 axis,
@@ -671,14 +773,11 @@ def _step_derivatives(
                 da_dq,
                 da_dv,
                 minv,
-                pose,
                 mats,
                 vecs,
                 nmat,
-                jac,
-                xv,
                 IA,
-                lpose,
+                pose,
                 wvec,
                 wsc,
                 tmp,
@@ -698,10 +797,11 @@ def _step_derivatives(
             # Ja_i = da/dq Jq_i + da/dv Jv_i + [0 0 M^-1]
             for i in range(nv):
                 for j in range(3 * nv):
-                    s_ = 0.0
-                    for p in range(nv):
-                        s_ += da_dq[i, p] * Jq[p, j] + da_dv[i, p] * Jv[p, j]
-                    Ja[i, j] = s_
+                    Ja[i, j] = 0.0
+                for p in range(nv):
+                    dq_ip, dv_ip = da_dq[i, p], da_dv[i, p]
+                    for j in range(3 * nv):
+                        Ja[i, j] += dq_ip * Jq[p, j] + dv_ip * Jv[p, j]
                 for j in range(nv):
                     Ja[i, 2 * nv + j] += minv[i, j]
         for i in range(nv):
@@ -711,18 +811,134 @@ def _step_derivatives(
                 Jvs[i, j] += w * Jv[i, j]
                 Jas[i, j] += w * Ja[i, j]
     h = T / 6.0
+    xn = xnext[k]
     for i in range(nv):
-        xnext[nq + i] = v[i] + h * as_[i]
-    _turn_q(jtype, idx_q, idx_v, q, vs, h, xnext)
+        xn[nq + i] = v[i] + h * as_[i]
+    _turn_q(jtype, idx_q, idx_v, q, vs, h, xn)
+    Fxk = Fx[k]
+    Fuk = Fu[k]
     for i in range(nv):
         for j in range(2 * nv):
-            Fx[i, j] = h * Jvs[i, j]
-            Fx[nv + i, j] = h * Jas[i, j]
-        Fx[i, i] += 1.0
-        Fx[nv + i, nv + i] += 1.0
+            Fxk[i, j] = h * Jvs[i, j]
+            Fxk[nv + i, j] = h * Jas[i, j]
+        Fxk[i, i] += 1.0
+        Fxk[nv + i, nv + i] += 1.0
         for j in range(nv):
-            Fu[i, j] = h * Jvs[i, 2 * nv + j]
-            Fu[nv + i, j] = h * Jas[i, 2 * nv + j]
+            Fuk[i, j] = h * Jvs[i, 2 * nv + j]
+            Fuk[nv + i, j] = h * Jas[i, 2 * nv + j]
+    return ok
+
+
+@njit
+def linearize(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    mass,
+    com,
+    inertia_com,
+    scheme,
+    T,
+    xs,
+    us,
+    Fx,
+    Fu,
+    xnext,
+    mats,
+    vecs,
+    nmat,
+    jac,
+    xv,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
+    """Fx[k], Fu[k] and xnext[k] = f(xs[k], us[k]) for k < N = us.shape[0], one call.
+
+    scheme: 0 explicit Euler, 1 semi-implicit Euler, 2 RK4; T [s]. xs (N+1 or N, nq+nv),
+    us (N, nv), Fx (N, 2nv, 2nv), Fu (N, 2nv, nv), xnext (N, nq+nv). Returns False if a
+    mass matrix was not positive definite. (Each knot is one call of a kernel that calls
+    no other: see `njit`.)
+    """
+    ok = True
+    semi = scheme == 1
+    for k in range(us.shape[0]):
+        if scheme == 2:
+            ok_k = _rk4_knot(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                inertia6,
+                armature,
+                gravity,
+                idx_v,
+                idx_q,
+                mass,
+                com,
+                inertia_com,
+                T,
+                xs,
+                us,
+                k,
+                Fx,
+                Fu,
+                xnext,
+                mats,
+                vecs,
+                nmat,
+                jac,
+                xv,
+                IA,
+                pose,
+                wvec,
+                wsc,
+                tmp,
+            )
+        else:
+            ok_k = _euler_knot(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                inertia6,
+                armature,
+                gravity,
+                idx_v,
+                idx_q,
+                mass,
+                com,
+                inertia_com,
+                semi,
+                T,
+                xs,
+                us,
+                k,
+                Fx,
+                Fu,
+                xnext,
+                mats,
+                vecs,
+                nmat,
+                xv,
+                IA,
+                pose,
+                wvec,
+                wsc,
+                tmp,
+            )
+        ok = ok_k and ok
     return ok
 
 
@@ -748,14 +964,13 @@ def step_derivatives(
     Fx,
     Fu,
     xnext,
-    pose,
     mats,
     vecs,
     nmat,
     jac,
     xv,
     IA,
-    lpose,
+    pose,
     wvec,
     wsc,
     tmp,
@@ -763,9 +978,9 @@ def step_derivatives(
     """One step of the integrator ``scheme`` from (x, u): xnext (nq+nv,) and Fx, Fu.
 
     scheme: 0 explicit Euler, 1 semi-implicit Euler, 2 RK4; T [s]. Returns False if a mass
-    matrix was not positive definite.
+    matrix was not positive definite. (`linearize` on one knot.)
     """
-    return _step_derivatives(
+    return linearize(
         parents,
         jtype,
         axis,
@@ -781,100 +996,19 @@ def step_derivatives(
         inertia_com,
         scheme,
         T,
-        x,
-        u,
-        Fx,
-        Fu,
-        xnext,
-        pose,
+        x[np.newaxis],
+        u[np.newaxis],
+        Fx[np.newaxis],
+        Fu[np.newaxis],
+        xnext[np.newaxis],
         mats,
         vecs,
         nmat,
         jac,
         xv,
         IA,
-        lpose,
+        pose,
         wvec,
         wsc,
         tmp,
     )
-
-
-@njit
-def linearize(
-    parents,
-    jtype,
-    axis,
-    rot,
-    trans,
-    inertia6,
-    armature,
-    gravity,
-    idx_v,
-    idx_q,
-    mass,
-    com,
-    inertia_com,
-    scheme,
-    T,
-    xs,
-    us,
-    Fx,
-    Fu,
-    xnext,
-    pose,
-    mats,
-    vecs,
-    nmat,
-    jac,
-    xv,
-    IA,
-    lpose,
-    wvec,
-    wsc,
-    tmp,
-):
-    """Fx[k], Fu[k] and xnext[k] = f(xs[k], us[k]) for k < N = us.shape[0], one call.
-
-    xs (N+1 or N, nq+nv), us (N, nv), Fx (N, 2nv, 2nv), Fu (N, 2nv, nv), xnext (N, nq+nv).
-    Returns False if a mass matrix was not positive definite.
-    """
-    ok = True
-    for k in range(us.shape[0]):
-        ok = (
-            _step_derivatives(
-                parents,
-                jtype,
-                axis,
-                rot,
-                trans,
-                inertia6,
-                armature,
-                gravity,
-                idx_v,
-                idx_q,
-                mass,
-                com,
-                inertia_com,
-                scheme,
-                T,
-                xs[k],
-                us[k],
-                Fx[k],
-                Fu[k],
-                xnext[k],
-                pose,
-                mats,
-                vecs,
-                nmat,
-                jac,
-                xv,
-                IA,
-                lpose,
-                wvec,
-                wsc,
-                tmp,
-            )
-            and ok
-        )
-    return ok
