@@ -761,6 +761,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{par * 1e3:.1f} ms, the same two in sequence {seq * 1e3:.1f} ms (median of "
         f"{THREADS_REPEATS}): x{w:.2f} ({os.cpu_count()} cores; 0.5 is perfect scaling)"
     )
+    ceiling = kernel_threads_ratio(thread_case.problem)
+    print(
+        f"  the machine's own ceiling: one compiled kernel without Python (`linearize` of "
+        f"the same problem, 100 times) in two threads against in sequence: x{ceiling:.2f}"
+    )
     print(
         "Memory: peak RSS per knot (fresh process, cartesian small solve at "
         f"N = {MEMORY_NS[1]} minus N = {MEMORY_NS[0]}): "
@@ -779,7 +784,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 # --------------------------------------------------------------------------- threads, memory
 THREADS_CASE = "ur5 N=100"
-THREADS_REPEATS = 5
+THREADS_REPEATS = 9
 MEMORY_NS = (200, 2000)
 
 
@@ -792,21 +797,47 @@ def threads_ratio(problem: TransferProblem, settings: Settings) -> tuple[float, 
     """
     opts = penalty_options(settings.penalty, settings.max_iter)
     solve(problem, opts)  # warm-up: kernels loaded
-    seq, par = [], []
-    for _ in range(THREADS_REPEATS):
-        t0 = time.perf_counter()
-        solve(problem, opts)
-        solve(problem, opts)
-        seq.append(time.perf_counter() - t0)
-        threads = [threading.Thread(target=solve, args=(problem, opts)) for _ in range(2)]
-        t0 = time.perf_counter()
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        par.append(time.perf_counter() - t0)
+    runs = [_two_ways([lambda: solve(problem, opts)] * 2) for _ in range(THREADS_REPEATS)]
+    seq, par = zip(*runs, strict=True)
     s, p = statistics.median(seq), statistics.median(par)
     return p / s, s, p
+
+
+def _two_ways(fns: Sequence[Callable[[], object]]) -> tuple[float, float]:
+    """Wall time [s] of the callables run one after the other, then in one thread each."""
+    t0 = time.perf_counter()
+    for fn in fns:
+        fn()
+    seq = time.perf_counter() - t0
+    threads = [threading.Thread(target=fn) for fn in fns]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return seq, time.perf_counter() - t0
+
+
+def kernel_threads_ratio(problem: TransferProblem) -> float:
+    """Threads over sequence for a pure compiled kernel: what two threads can gain here.
+
+    Two copies of the problem's model linearise its initial rollout 100 times each (one
+    numba call that holds no GIL for ~0.3 ms); medians over THREADS_REPEATS. Shared
+    caches, memory bandwidth and a virtual machine's cores put this above 0.5.
+    """
+    us = initial_torques(problem)
+    xs = problem.model.rollout(problem.x0, us)
+    N, ndx, nv = problem.N, problem.model.ndx, problem.model.nv
+
+    def job():
+        dm = problem.model.copy()
+        Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
+        return lambda: [dm.linearize(xs, us, Fx, Fu) for _ in range(100)]
+
+    fns = [job(), job()]
+    _two_ways(fns)  # warm-up
+    seq, par = zip(*(_two_ways(fns) for _ in range(THREADS_REPEATS)), strict=True)
+    return statistics.median(par) / statistics.median(seq)
 
 
 def peak_rss_per_knot(who: str) -> float:
