@@ -54,7 +54,7 @@ from typing import Literal, get_args
 import numpy as np
 import pinocchio as pin
 
-from . import _aba, _core
+from . import _aba, _core, _trial
 from .dynamics import DiscreteModel
 from .errors import ProblemError
 from .problem import TransferProblem
@@ -486,6 +486,7 @@ class _SolverBase:
         fast = self.dm.derivatives_path == "compiled" and options.method == "default"
         self.cm = self.dm.compiled_model if fast else None
         self._no_gaps = np.zeros((0, self.dm.ndx))
+        self._e = np.zeros(self.dm.ndx)  # the compiled merit's terminal error
         self._zero_K = np.zeros_like(self.w.K)
         self._t0 = time.perf_counter() if t_start is None else t_start
 
@@ -997,6 +998,41 @@ class _BoxDdpSolver(_SolverBase):
             if np.isfinite(merit_track):
                 return True, 1.0, merit_track
             w.k[:] = k_full
+        if not gapped and self.cm is not None:
+            # the whole backtracking in one compiled call (`ddp_pin._trial`)
+            self.gaps_t[:] = 0.0
+            p = self.p
+            accepted, a, merit_t, cost = _trial.backtrack(
+                *self.cm.args,
+                p.x0,
+                w.nom.us,
+                w.k,
+                w.K,
+                w.nom.xs,
+                p.u_min,
+                p.u_max,
+                self.dm.scheme,
+                self.dm.dt,
+                p.R,
+                self._no_gaps,
+                self.x_end,
+                lam,
+                P,
+                *self._limit_state(),
+                self.lx,
+                self.lxx,
+                merit,
+                dV1,
+                dV2,
+                self.model_excess,
+                o.line_search_fraction,
+                o.min_step,
+                w.trial.xs,
+                w.trial.us,
+                self._e,
+            )
+            w.trial.cost, w.trial.linearized = cost, False
+            return accepted, a, merit_t
         # a merit that can only change by rounding: accept what does not make it worse
         roundoff = 1e-13 * abs(merit)
         while a >= o.min_step:
@@ -1036,6 +1072,23 @@ class _BoxDdpSolver(_SolverBase):
         With ``derivatives``, the limits' gradient and Gauss-Newton Hessian in x at every
         knot go into ``lx``, ``lxx`` for the backward pass.
         """
+        if self.cm is not None:
+            cm = self.cm
+            return _trial.merit(
+                cm.jtype,
+                cm.idx_q,
+                cm.idx_v,
+                traj.xs,
+                traj.cost,
+                self.x_end,
+                lam,
+                P,
+                *self._limit_state(),
+                derivatives,
+                self.lx,
+                self.lxx,
+                self._e,
+            )
         e = self.terminal_error_vec(traj.xs[-1])
         return (
             traj.cost

@@ -197,3 +197,29 @@ def test_model_copy_shares_the_compiled_model_not_the_scratch():
     xs = np.array([dm.step(x, u * k) for k in range(5)])
     ref = np.array([dm.state_difference(xs[0], xk) for xk in xs])
     np.testing.assert_allclose(dm.state_differences(np.tile(xs[0], (5, 1)), xs), ref, atol=1e-15)
+
+
+def test_compiled_merit_equals_the_python_merit_on_continuous_joints():
+    """`_trial.merit` (terminal error by angle differences, the bounds' term) against the
+    solver's numpy merit, on a model with continuous joints and limits active."""
+    robot = load_robot("double_pendulum_continuous")
+    q0 = np.array([np.cos(0.2), np.sin(0.2), np.cos(-0.3), np.sin(-0.3)])
+    q_end = np.array([np.cos(3.0), np.sin(3.0), np.cos(0.1), np.sin(0.1)])
+    p = make_problem(robot, q0, q_end, 0.5, u_min=-5.0, u_max=5.0, velocity_limits=[0.5, 0.5])
+    s = solver._BoxDdpSolver(p, solver.SolverOptions(), None)
+    s.init_limits()
+    s.rollout(solver.initial_torques(p) + 3.0, 0.0, with_feedback=False)
+    s.accept()
+    rng = np.random.default_rng(2)
+    lam, M = rng.normal(size=4), rng.normal(size=(4, 4))
+    P = M @ M.T
+    s.mu_up[:] = np.where(rng.random(s.mu_up.shape) < 0.3, 1.0, 0.0)
+    s.rho[:] = 7.0
+    fast = s.merit(s.w.nom, lam, P, derivatives=True)
+    lx_fast = s.lx.copy()
+    s.cm = None  # the numpy merit
+    plain = s.merit(s.w.nom, lam, P, derivatives=True)
+    assert p.limit_violation(s.w.nom.xs) > 0 and abs(s._e).max() > 1.0
+    assert fast == pytest.approx(plain, rel=1e-13)
+    np.testing.assert_allclose(lx_fast, s.lx, rtol=1e-14)
+    np.testing.assert_allclose(s._e, s.terminal_error_vec(s.w.nom.xs[-1]), atol=1e-14)
