@@ -7,7 +7,8 @@ Two measurements, so that timing does not distort what it times:
 
 - wall-clock wrappers, for one solve, around the functions called a few times per
   iteration or per knot, each timed exclusive of the wrapped functions it calls: the
-  solver's ``rollout`` (every line-search trial), the derivatives (``DiscreteModel.
+  solver's ``rollout`` and the compiled line search ``_trial.backtrack`` (every
+  line-search trial; a backtrack counts the steps it tried), the derivatives (``DiscreteModel.
   linearize``, the batch after an accepted compiled trial, and ``DiscreteModel.
   derivatives``, per knot in the Python rollouts), the backward pass (compiled, or the
   numpy reference) and the numpy ``box_qp``; the rest is the per-iteration Python of the
@@ -66,7 +67,8 @@ class Timers:
         self._undo: list = []
         self._stack: list[list[float]] = []  # time of the wrapped children of open calls
 
-    def wrap(self, owner, attr: str, name: str) -> None:
+    def wrap(self, owner, attr: str, name: str, count=None) -> None:
+        """Time ``owner.attr`` under ``name``; ``count(result)`` calls it counts (1)."""
         fn = getattr(owner, attr, None)
         if fn is None:
             self.missing.append(name)
@@ -78,14 +80,16 @@ class Timers:
         def timed(*a, **k):
             stack.append([0.0])
             t0 = clock()
+            out = None
             try:
-                return fn(*a, **k)
+                out = fn(*a, **k)
+                return out
             finally:
                 elapsed = clock() - t0
                 children = stack.pop()[0]
                 if stack:
                     stack[-1][0] += elapsed
-                slot[0] += 1
+                slot[0] += 1 if count is None or out is None else count(out)
                 slot[1] += elapsed - children
 
         setattr(owner, attr, timed)
@@ -102,6 +106,14 @@ class Timers:
 
 
 _core = getattr(solver, "_core", None)
+_trial = getattr(solver, "_trial", None)
+
+
+def backtrack_trials(out) -> int:
+    """Rollouts made by one `ddp_pin._trial.backtrack`: the steps 1, 1/2, ... it tried."""
+    accepted, a = out[0], out[1]
+    return round(np.log2(1.0 / a)) + (1 if accepted else 0)
+
 
 #: Coarse timers (few calls per iteration, so the wrappers cost nothing visible):
 #: (owner, attribute, key). What a ddp-pin version lacks is skipped.
@@ -122,6 +134,9 @@ def instrumented():
     for owner, attr, key in COARSE:
         if owner is not None:
             t.wrap(owner, attr, key)
+    if _trial is not None:
+        # the compiled line search: every trial rollout of an iteration in one call
+        t.wrap(_trial, "backtrack", "rollout", count=backtrack_trials)
     try:
         yield t
     finally:
