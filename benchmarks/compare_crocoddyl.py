@@ -763,8 +763,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ceiling = kernel_threads_ratio(thread_case.problem)
     print(
-        f"  the machine's own ceiling: one compiled kernel without Python (`linearize` of "
-        f"the same problem, 100 times) in two threads against in sequence: x{ceiling:.2f}"
+        f"  for comparison, one compiled kernel without Python (`linearize` of the same "
+        f"problem, 300 times) in two threads against in sequence: x{ceiling:.2f}"
     )
     print(
         "Memory: peak RSS per knot (fresh process, cartesian small solve at "
@@ -819,11 +819,12 @@ def _two_ways(fns: Sequence[Callable[[], object]]) -> tuple[float, float]:
 
 
 def kernel_threads_ratio(problem: TransferProblem) -> float:
-    """Threads over sequence for a pure compiled kernel: what two threads can gain here.
+    """Threads over sequence for a compiled kernel alone (no Python between calls).
 
-    Two copies of the problem's model linearise its initial rollout 100 times each (one
-    numba call that holds no GIL for ~0.3 ms); medians over THREADS_REPEATS. Shared
-    caches, memory bandwidth and a virtual machine's cores put this above 0.5.
+    Two copies of the problem's model linearise its initial rollout 300 times each (one
+    numba call that holds no GIL for ~0.3 ms); medians over THREADS_REPEATS. What the
+    machine gives two threads of pure kernel work at that moment: shared caches, memory
+    bandwidth and a virtual machine's neighbours put it above 0.5, by varying amounts.
     """
     us = initial_torques(problem)
     xs = problem.model.rollout(problem.x0, us)
@@ -832,7 +833,7 @@ def kernel_threads_ratio(problem: TransferProblem) -> float:
     def job():
         dm = problem.model.copy()
         Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
-        return lambda: [dm.linearize(xs, us, Fx, Fu) for _ in range(100)]
+        return lambda: [dm.linearize(xs, us, Fx, Fu) for _ in range(300)]
 
     fns = [job(), job()]
     _two_ways(fns)  # warm-up
