@@ -50,7 +50,9 @@ scaling_1000_100=Z threads_2=W``:
   physical problem sampled finer, so the bound stays active and the work per knot stays
   the same; a growing duration at fixed T would make the problem easier as N grows);
 - W: two independent ddp-pin solves (UR5 N = 100, penalty) in two Python threads over the
-  same two in sequence (0.5: perfect use of two cores; the kernels release the GIL).
+  same two in sequence (0.5: perfect use of two cores; the kernels release the GIL), in
+  a fresh process (this one's heap of results would make the garbage collector's
+  pauses, GIL held, part of the figure).
 
 Before it, a memory line: peak RSS per knot of ddp-pin's and Crocoddyl's solves (fresh
 processes at two horizons, the difference over the difference of N).
@@ -754,14 +756,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     z = scaling_runs[1000].per_iteration / base.per_iteration
 
     print()
-    thread_case = next(c for c in named if c.name == THREADS_CASE)
-    w, seq, par = threads_ratio(thread_case.problem, settings)
+    w, seq, par, ceiling = threads_in_fresh_process(settings)
     print(
         f"Threads: two ddp-pin penalty solves of {THREADS_CASE} in two Python threads "
         f"{par * 1e3:.1f} ms, the same two in sequence {seq * 1e3:.1f} ms (median of "
         f"{THREADS_REPEATS}): x{w:.2f} ({os.cpu_count()} cores; 0.5 is perfect scaling)"
     )
-    ceiling = kernel_threads_ratio(thread_case.problem)
     print(
         f"  for comparison, one compiled kernel without Python (`linearize` of the same "
         f"problem, 300 times) in two threads against in sequence: x{ceiling:.2f}"
@@ -784,7 +784,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 # --------------------------------------------------------------------------- threads, memory
 THREADS_CASE = "ur5 N=100"
-THREADS_REPEATS = 9
+THREADS_REPEATS = 15
 MEMORY_NS = (200, 2000)
 
 
@@ -801,6 +801,42 @@ def threads_ratio(problem: TransferProblem, settings: Settings) -> tuple[float, 
     seq, par = zip(*runs, strict=True)
     s, p = statistics.median(seq), statistics.median(par)
     return p / s, s, p
+
+
+def threads_in_fresh_process(settings: Settings) -> tuple[float, float, float, float]:
+    """`threads_ratio` and `kernel_threads_ratio` of THREADS_CASE in a fresh process.
+
+    A fresh process, because this one holds every earlier result: with a large heap,
+    Python's garbage collector, which runs with the GIL held, pauses both threads for a
+    whole collection (measured: x0.85 with 2e6 objects alive, x0.56 after ``gc.freeze``).
+    Returns (ratio, sequence [s], threads [s], the kernel-alone ratio).
+    """
+    import subprocess
+
+    out = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--threads-child",
+            str(settings.max_iter),
+            repr(settings.penalty),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        check=True,
+    ).stdout
+    w, seq, par, ceiling = (float(v) for v in out.split()[-4:])
+    return w, seq, par, ceiling
+
+
+def threads_child(max_iter: int, penalty: float) -> int:
+    """Print `threads_ratio` (ratio, sequence, threads) and `kernel_threads_ratio`."""
+    case = next(c for c in named_cases() if c.name == THREADS_CASE)
+    settings = Settings(repeats=1, budget=0.0, max_iter=max_iter, penalty=penalty)
+    w, seq, par = threads_ratio(case.problem, settings)
+    print(w, seq, par, kernel_threads_ratio(case.problem))
+    return 0
 
 
 def _two_ways(fns: Sequence[Callable[[], object]]) -> tuple[float, float]:
@@ -907,4 +943,6 @@ def memory_child(who: str, N: int) -> int:
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "--memory-child":
         sys.exit(memory_child(sys.argv[2], int(sys.argv[3])))
+    if len(sys.argv) == 4 and sys.argv[1] == "--threads-child":
+        sys.exit(threads_child(int(sys.argv[2]), float(sys.argv[3])))
     sys.exit(main())
