@@ -4,7 +4,15 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from ddp_pin import ProblemError, SolveResult, Status, load_robot, make_problem, solve
+from ddp_pin import (
+    ProblemError,
+    SolveResult,
+    SolverOptions,
+    Status,
+    load_robot,
+    make_problem,
+    solve,
+)
 from ddp_pin.problem import problem_from_summary
 from ddp_pin.solver import initial_torques
 
@@ -247,3 +255,16 @@ def test_guessing_the_limits_a_step_reaches_halves_the_iterations(monkeypatch):
     assert plain.status is Status.CONVERGED, plain.message
     assert len(plain.iterations) > 1.5 * len(res.iterations)
     assert abs(plain.cost - res.cost) <= 1e-6 * res.cost
+
+
+@pytest.mark.parametrize("duration", [1.0, 2.0])
+def test_a_goal_reached_before_the_limits_settle_is_not_convergence(duration):
+    """MA23 0.1 -> 0.5 rad pressed against a joint limit: the terminal error falls below
+    its tolerance while the path still leaves the limit by ~1e-6; the solve goes on (the
+    limits' multipliers updated) until both hold, and converges inside the limits."""
+    p = make_problem(load_robot("ma23"), [0.1] * 3, [0.5] * 3, duration)
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert res.active_limits, "the transfer should press against a limit"
+    tol = SolverOptions().terminal_tol
+    assert p.limit_violation(res.x) <= tol and res.terminal_error <= tol
