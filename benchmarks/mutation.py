@@ -388,10 +388,11 @@ MUTANTS = (
     _m(
         "reg-riccati-no-p-update",
         "regulator",
-        "ddp_pin/regulator.py",
-        "P = A.T @ P @ A - Qux.T @ K[k]",
-        "P = A.T @ P @ A",
-        "Riccati: the cost-to-go forgets what the later controls can do",
+        "ddp_pin/_core.py",
+        "s = Qxx[i, j] + Vxx[i, j] + FxV[i, j]",
+        "s = Qxx[i, j]",
+        "Riccati (the regulator's, in the shared LQ kernel): the cost-to-go forgets what the "
+        "later controls can do",
         "test_regulator.py",
     ),
     _m(
@@ -426,10 +427,10 @@ MUTANTS = (
     _m(
         "sim-rk4-stage",
         "simulation",
-        "ddp_pin/simulate.py",
-        "k4 = self.rhs(q0, y + h * k3, u)",
-        "k4 = self.rhs(q0, y + h * k2, u)",
-        "the plant's RK4 takes its last stage from the wrong slope",
+        "ddp_pin/_aba.py",
+        "c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)",
+        "c = 0.0 if st == 0 else 0.5",
+        "the plant's RK4 (the compiled step it integrates with) takes its last stage at mid-period",
         "test_simulate.py",
     ),
     _m(

@@ -205,3 +205,18 @@ def test_infeasible_transfer_ends_where_bang_bang_takes_it(cartesian):
     assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
     np.testing.assert_allclose(res.u[:20, 0], 100.0, atol=1e-6)
     np.testing.assert_allclose(res.u[20:, 0], -100.0, atol=1e-6)
+
+
+def test_every_mutant_of_the_mutation_run_applies_to_the_sources(monkeypatch):
+    """`benchmarks/mutation.py`'s table: each mutant's text occurs exactly once in its file
+    (a refactor that moves the code would otherwise leave the mutant silently unrun)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "mutation.py"
+    spec = importlib.util.spec_from_file_location("mutation_table", path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses look it up
+    spec.loader.exec_module(module)
+    assert module.check_mutants(module.MUTANTS) == []
