@@ -64,7 +64,11 @@ FAST_TESTS = (
     "tests/test_reproduce.py",
 )
 #: left out of the fast suite: seconds to a minute each, or a browser.
-EXCLUDE = "not browser and not serve_leaves and not live_server"
+EXCLUDE = (
+    "not browser and not serve_leaves and not live_server"
+    # the check that every mutant's text is in the sources fails on any mutated copy
+    " and not test_every_mutant_of_the_mutation_run_applies_to_the_sources"
+)
 
 #: what is not copied: build products, environments, caches, outputs.
 NOT_SOURCES = shutil.ignore_patterns(
