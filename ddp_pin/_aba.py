@@ -509,6 +509,23 @@ _aba_inline = _inline(aba.py_func)
 
 
 @_inline
+def state_difference(jtype, idx_q, idx_v, x0, x1, dx):
+    """Write ``x1 (-) x0`` (tangent, 2nv) into dx: a continuous joint's angle difference."""
+    nv = dx.shape[0] // 2
+    nq = x1.shape[0] - nv
+    for j in range(1, jtype.shape[0]):
+        iq, iv = idx_q[j], idx_v[j]
+        if jtype[j] == CONTINUOUS:
+            c, s = x1[iq], x1[iq + 1]
+            cb, sb = x0[iq], x0[iq + 1]
+            dx[iv] = np.arctan2(cb * s - sb * c, cb * c + sb * s)
+        else:
+            dx[iv] = x1[iq] - x0[iq]
+    for i in range(nv):
+        dx[nv + i] = x1[nq + i] - x0[nq + i]
+
+
+@_inline
 def _turn_q(jtype, idx_q, idx_v, q, dq, scale, out):
     """Write q (+) scale dq into out: a continuous joint's (cos, sin) turned by its angle.
 
@@ -761,17 +778,7 @@ def rollout(
     for k in range(N):
         x = xs_out[k]
         xb = xbar[k]
-        # dx = x (-) xbar in the tangent space
-        for jj in range(1, nj):
-            iq, iv = idx_q[jj], idx_v[jj]
-            if jtype[jj] == 2:
-                c, s_ = x[iq], x[iq + 1]
-                cb, sb = xb[iq], xb[iq + 1]
-                dx[iv] = np.arctan2(cb * s_ - sb * c, cb * c + sb * s_)
-            else:
-                dx[iv] = x[iq] - xb[iq]
-        for i in range(nv):
-            dx[nv + i] = x[nq + i] - xb[nq + i]
+        state_difference(jtype, idx_q, idx_v, xb, x, dx)
         for i in range(nv):
             s = ubar[k, i] + alpha * kff[k, i]
             for j in range(2 * nv):

@@ -50,37 +50,13 @@ All kernels are ``nogil``: threads run independent models in parallel.
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 import numba
 import numpy as np
 
+from ._core import drop_stale_cache  # noqa: E402
 
-def _drop_stale_cache() -> None:
-    """Delete this module's numba cache when `ddp_pin._aba` changed since it was written.
-
-    Numba keys a cached kernel by its own source file only: the kernels here inline
-    those of ``_aba.py`` and ``_core.py``, so an edit there would otherwise leave stale
-    machine code.
-    """
-    here = Path(__file__).resolve()
-    cache = here.parent / "__pycache__"
-    try:
-        deps = b"".join(here.with_name(f).read_bytes() for f in ("_aba.py", "_core.py"))
-        key = hashlib.sha256(deps).hexdigest()
-        stamp = cache / f"{here.stem}.deps"
-        if stamp.is_file() and stamp.read_text() == key:
-            return
-        for f in cache.glob(f"{here.stem}.*.nb[ic]"):
-            f.unlink()
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(key)
-    except OSError:  # a read-only install: numba then does not cache here either
-        pass
-
-
-_drop_stale_cache()
+# the kernels here inline those of _aba.py and _core.py
+drop_stale_cache(__file__, ("_aba.py", "_core.py"))
 
 from ._aba import _aba_inline, _inline, _rk4_stage, _turn_q  # noqa: E402
 from ._core import _cholesky as _cholesky_kernel  # noqa: E402

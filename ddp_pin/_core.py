@@ -12,11 +12,36 @@ these to 1e-9.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numba
 import numpy as np
 
 #: every kernel: compiled once and cached on disk, IEEE arithmetic, the GIL released
 njit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+def drop_stale_cache(module_file: str, deps: tuple[str, ...]) -> None:
+    """Delete a module's numba cache when one of the files it compiles in has changed.
+
+    Numba keys a cached kernel by its own source file only: a module whose kernels inline
+    or call those of ``deps`` (file names beside it) would otherwise keep stale machine
+    code after an edit there. The hash of ``deps`` is stamped beside the cache.
+    """
+    here = Path(module_file).resolve()
+    cache = here.parent / "__pycache__"
+    try:
+        key = hashlib.sha256(b"".join(here.with_name(f).read_bytes() for f in deps)).hexdigest()
+        stamp = cache / f"{here.stem}.deps"
+        if stamp.is_file() and stamp.read_text() == key:
+            return
+        for f in cache.glob(f"{here.stem}.*.nb[ic]"):
+            f.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(key)
+    except OSError:  # a read-only install: numba then does not cache there either
+        pass
 
 
 @njit

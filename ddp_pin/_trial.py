@@ -17,24 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import _aba, _core
-from ._core import njit
+from ._core import drop_stale_cache, njit
 
-
-@njit
-def terminal_error(jtype, idx_q, idx_v, xN, x_end, e):
-    """Write ``x_N (-) x_end`` (tangent, 2nv) into e: a continuous joint's angle difference."""
-    nv = e.shape[0] // 2
-    nq = xN.shape[0] - nv
-    for j in range(1, jtype.shape[0]):
-        iq, iv = idx_q[j], idx_v[j]
-        if jtype[j] == _aba.CONTINUOUS:
-            c, s = xN[iq], xN[iq + 1]
-            cb, sb = x_end[iq], x_end[iq + 1]
-            e[iv] = np.arctan2(cb * s - sb * c, cb * c + sb * s)
-        else:
-            e[iv] = xN[iq] - x_end[iq]
-    for i in range(nv):
-        e[nv + i] = xN[nq + i] - x_end[nq + i]
+# the kernels here call and inline those of _aba.py and _core.py
+drop_stale_cache(__file__, ("_aba.py", "_core.py"))
 
 
 @njit
@@ -64,7 +50,7 @@ def merit(
     ``cost`` is L of the torques of xs; with ``derivatives`` the bounds' gradient and
     Gauss-Newton Hessian go into lx, lxx (`ddp_pin._core.limit_terms`).
     """
-    terminal_error(jtype, idx_q, idx_v, xs[xs.shape[0] - 1], x_end, e)
+    _aba.state_difference(jtype, idx_q, idx_v, x_end, xs[xs.shape[0] - 1], e)
     n = e.shape[0]
     le = 0.0
     for i in range(n):
