@@ -38,13 +38,14 @@ The last line printed is ``ratios: per_iteration=X per_iteration_rk4=V hard_vs_p
 scaling_1000_100=Z threads_2=W``:
 
 - X: median over the named cases (Cartesian small and large, MA23, UR5, Panda) of
-  ddp-pin's time per iteration over the faster of Crocoddyl's BoxDDP and BoxFDDP;
+  ddp-pin's time per iteration over the faster of Crocoddyl's BoxDDP and BoxFDDP, both
+  Gauss-Newton (ddp-pin with ``second_order=False``);
 - V: the same with RK4 on both sides (ddp-pin's ``rk4``, Crocoddyl's
   ``IntegratedActionModelRK`` with ``RKType.four``, checked equal to 1e-10 on random
   states like Euler);
-- Y: ddp-pin's default solve (exact terminal state) over the faster Crocoddyl solve of the
-  penalty problem with p = 1e8, the worst over all the cases (UR5 and Panda included; the
-  median is printed above it);
+- Y: ddp-pin's default solve (exact terminal state, Newton steps) over the faster
+  Crocoddyl solve of the penalty problem with p = 1e8, the worst over all the cases
+  (UR5 and Panda included; the median is printed above it);
 - Z: ddp-pin's time per iteration at N = 1000 over N = 100, on the scaling series: the
   Cartesian small transfer in a fixed 0.4 s with T = 0.4 s / N shrinking (the same
   physical problem sampled finer, so the bound stays active and the work per knot stays
@@ -382,8 +383,13 @@ def ddp_pin_trials(history) -> float:
 
 
 def penalty_options(penalty: float, max_iter: int = MAX_ITER) -> SolverOptions:
-    """ddp-pin's default solver on the pure penalty problem ``L + p |x_N - x_end|^2``."""
-    return SolverOptions(terminal="penalty", penalty=penalty, max_iter=max_iter)
+    """ddp-pin's default solver on the pure penalty problem ``L + p |x_N - x_end|^2``.
+
+    Gauss-Newton (``second_order=False``), as Crocoddyl's BoxDDP and BoxFDDP are: the time
+    per iteration compares one algorithm in two implementations. The default solve
+    (``hard``) keeps its Newton steps, whose cost counts in ``hard_vs_penalty``.
+    """
+    return SolverOptions(terminal="penalty", penalty=penalty, max_iter=max_iter, second_order=False)
 
 
 def ddp_pin_revision() -> str:

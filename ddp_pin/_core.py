@@ -191,8 +191,41 @@ def _a_b(A, B, out):
 
 
 @njit
+def _add_second_order(k, Vg, Txx, Tux, Tuu, Qxx, Qux, Quu):
+    """Qxx, Qux, Quu += sum_i Vg_i d2 f_i (the step's curvature weighted by the costate)."""
+    ndx = Qxx.shape[0]
+    nv = Quu.shape[0]
+    with_uu = Tuu.shape[0] > 0
+    for i in range(ndx):
+        c = Vg[i]
+        if c == 0.0:
+            continue
+        for a in range(ndx):
+            for b in range(ndx):
+                Qxx[a, b] += c * Txx[k, i, a, b]
+        for a in range(nv):
+            for b in range(ndx):
+                Qux[a, b] += c * Tux[k, i, a, b]
+        if with_uu:
+            for a in range(nv):
+                for b in range(nv):
+                    Quu[a, b] += c * Tuu[k, i, a, b]
+
+
+@njit
 def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx):
-    """Gauss-Newton backward pass of box DDP over all knots, with multiple-shooting gaps.
+    """Gauss-Newton backward pass of box DDP: `newton_backward_pass` without the tensors."""
+    none = np.zeros((0, 1, 1, 1))
+    return newton_backward_pass(
+        Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, none, none, none
+    )
+
+
+@njit
+def newton_backward_pass(
+    Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, Txx, Tux, Tuu
+):
+    """Backward pass of box DDP over all knots, with multiple-shooting gaps.
 
     The LQ model of knot k is ``dx+ = Fx dx + Fu du + gaps[k+1]`` (FDDP, Mastalli et al.
     2020): the next value gradient seen from knot k is ``V'x + V'xx gaps[k+1]``.
@@ -218,6 +251,13 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
         lx: gradient of a running state cost at each knot, (N + 1, ndx) (the path
             constraints' augmented Lagrangian); row N is the caller's, inside Vx_N.
         lxx: its Gauss-Newton Hessian, diagonal, (N + 1, ndx).
+        Txx: second derivatives of the step, ``d2 f_i / dx_a dx_b``, (N, ndx, ndx, ndx)
+            (`ddp_pin.dynamics.DiscreteModel.second_derivatives`). Weighted by the value
+            gradient at the defect, they enter Qxx, Qux and Quu: DDP's second-order terms
+            (Newton). Shape (0, 1, 1, 1) leaves all three tensors out (Gauss-Newton).
+        Tux: ``d2 f_i / du_a dx_b``, (N, ndx, nv, ndx).
+        Tuu: ``d2 f_i / du_a du_b``, (N, ndx, nv, nv); shape (0, 1, 1, 1) when the step
+            is linear in u, as both Euler steps are.
 
     Returns:
         (dV1, dV2, ok): expected change ``a dV1 + a^2 dV2`` for a step a; ok is False
@@ -249,6 +289,7 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
     Quxr = np.empty((nv, ndx))
     dV1 = 0.0
     dV2 = 0.0
+    second = Txx.shape[0] > 0
     for k in range(N - 1, -1, -1):
         A = Fx[k]
         B = Fu[k]
@@ -279,6 +320,8 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
         _a_b(FxV, A, Qxx)
         for i in range(ndx):
             Qxx[i, i] += lxx[k, i]
+        if second:
+            _add_second_order(k, Vg, Txx, Tux, Tuu, Qxx, Qux, Quu)
         if reg != 0.0:
             _at_b(B, Sreg, SB)  # Fu' Sreg
             _a_b(SB, B, H)

@@ -113,6 +113,7 @@ class DiscreteModel:
             self._dw = _ad.make_derivatives_work(cm.njoints, nv, self.nq)
             self._sw = (np.zeros(nv), np.zeros((4, max(self.nq, nv))), *cm.make_work())
             self._xn_batch = np.zeros((0, self.nx))
+        self._fd: tuple[np.ndarray, ...] | None = None  # scratch of second_derivatives
 
     def copy(self) -> DiscreteModel:
         """The same model with scratch memory of its own (for another solve or thread).
@@ -322,6 +323,75 @@ class DiscreteModel:
             )
         _core.assemble_euler_jacobians(semi, T, raw, Fx, Fu)
 
+    def second_derivatives(
+        self,
+        xs: np.ndarray,
+        us: np.ndarray,
+        Fx: np.ndarray,
+        Fu: np.ndarray,
+        Txx: np.ndarray,
+        Tux: np.ndarray,
+        Tuu: np.ndarray | None = None,
+    ) -> None:
+        """Second derivatives of `step` at every knot, by forward differences of `linearize`.
+
+        xs (N+1 or N, nq+nv) and us (N, nv) are the knots, Fx (N, 2nv, 2nv) and Fu (N, 2nv,
+        nv) their Jacobians. Written: ``Txx[k, i, a, b] = d2 f_i / dx_a dx_b`` (N, 2nv,
+        2nv, 2nv, symmetrised), ``Tux[k, i, a, b] = d2 f_i / du_a dx_b`` (N, 2nv, nv, 2nv)
+        and, when given, ``Tuu`` (N, 2nv, nv, nv); both Euler steps are linear in u, so
+        theirs is zero. The step in each tangent direction is ``sqrt(eps)`` times that
+        variable's largest magnitude along xs (or us), so it follows the problem's units.
+        """
+        N = us.shape[0]
+        ndx, nv, nq = self.ndx, self.nv, self.nq
+        if self._fd is None or self._fd[0].shape[0] != N:
+            self._fd = (
+                np.zeros((N, ndx, ndx)),
+                np.zeros((N, ndx, nv)),
+                np.zeros((N, self.nx)),
+                np.zeros((N, nv)),
+            )
+        Fxp, Fup, xp, up = self._fd
+        root_eps = np.sqrt(np.finfo(float).eps)
+        x = xs[:N]
+        v_scale = np.abs(x[:, nq:]).max(axis=0)
+        if self.euclidean:
+            q_scale = np.abs(x[:, :nq]).max(axis=0)
+        else:
+            q_scale = np.ones(nv)  # angles of continuous joints, radians of the others
+        scale = np.concatenate([q_scale, v_scale])
+        for part in (slice(0, nv), slice(nv, ndx)):
+            block = scale[part]
+            block[block == 0.0] = block.max() if block.max() > 0.0 else 1.0
+        for j in range(ndx):
+            h = root_eps * scale[j]
+            if self.euclidean or j >= nv:
+                xp[:] = x
+                xp[:, j if self.euclidean else nq + j - nv] += h
+            else:
+                e = np.zeros(ndx)
+                e[j] = h
+                for k in range(N):
+                    xp[k] = self.state_integrate(x[k], e)
+            self.linearize(xp, us, Fxp, Fup)
+            np.subtract(Fxp, Fx, out=Txx[:, :, :, j])
+            Txx[:, :, :, j] /= h
+            np.subtract(Fup, Fu, out=Tux[:, :, :, j])
+            Tux[:, :, :, j] /= h
+        _symmetrise(Txx)
+        if Tuu is None:
+            return
+        u_scale = np.abs(us).max(axis=0)
+        u_scale[u_scale == 0.0] = u_scale.max() if u_scale.max() > 0.0 else 1.0
+        for b in range(nv):
+            h = root_eps * u_scale[b]
+            up[:] = us
+            up[:, b] += h
+            self.linearize(x, up, Fxp, Fup)
+            np.subtract(Fup, Fu, out=Tuu[:, :, :, b])
+            Tuu[:, :, :, b] /= h
+        _symmetrise(Tuu)
+
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.model
@@ -434,3 +504,13 @@ def _f64(a: np.ndarray) -> np.ndarray:
 def _sym(M: np.ndarray) -> np.ndarray:
     """Full symmetric matrix from Pinocchio's Minv (only its upper triangle is filled)."""
     return np.triu(M) + np.triu(M, 1).T
+
+
+def _symmetrise(T: np.ndarray) -> None:
+    """``T[..., a, b] = T[..., b, a] = their mean``, in place, without a copy of T."""
+    n = T.shape[-1]
+    for a in range(n):
+        for b in range(a + 1, n):
+            mean = 0.5 * (T[..., a, b] + T[..., b, a])
+            T[..., a, b] = mean
+            T[..., b, a] = mean

@@ -35,12 +35,15 @@ FORMAT_VERSION = 2
 def solve_memory(N: int, nq: int, nv: int) -> int:
     """Estimate of the memory a solve of N steps needs [bytes] (workspace and result).
 
-    ``4 ndx^2 + 4 nv ndx + 32 nx`` floats a knot, plus 50 MB: measured with tracemalloc
-    (peak of a solve, both methods) at 3.3 kB a knot on ma23 (ndx = 6), where it is exact,
-    and 10.8 kB on Panda (ndx = 14), which it overestimates by 20 %.
+    ``5 ndx^2 + 5 nv ndx + 33 nx`` floats a knot, plus the second-derivative tensors of the
+    Newton pass (``ndx^3 + nv ndx^2 + nv^2 ndx``), plus 50 MB. Without the tensors it was
+    measured with tracemalloc (peak of a solve, both methods) at 3.3 kB a knot on ma23
+    (ndx = 6), where it is exact, and 10.8 kB on Panda (ndx = 14), overestimated by 20 %;
+    the tensors and their difference quotients' scratch add what they hold.
     """
     ndx, nx = 2 * nv, nq + nv
-    return int(8 * (N + 1) * (4 * ndx * ndx + 4 * nv * ndx + 32 * nx)) + 50_000_000
+    per_knot = 5 * ndx * ndx + 5 * nv * ndx + 33 * nx + ndx**3 + nv * ndx * ndx + nv * nv * ndx
+    return int(8 * (N + 1) * per_knot) + 50_000_000
 
 
 def available_memory() -> int | None:

@@ -75,6 +75,8 @@ class IterationRecord:
             unit-free, at the backward pass before this iteration (default method).
         gap: largest multiple-shooting gap after the iteration (0 once the trajectory is
             dynamically consistent).
+        newton: the step came from the backward pass with the dynamics' second
+            derivatives (Newton); False: Gauss-Newton.
     """
 
     iteration: int
@@ -90,6 +92,7 @@ class IterationRecord:
     updates: int = 0
     dual_residual: float = 0.0
     gap: float = 0.0
+    newton: bool = False
 
 
 @dataclasses.dataclass

@@ -69,6 +69,9 @@ TERMINALS: tuple[Terminal, ...] = get_args(Terminal)
 
 #: the backward pass interpreted by Python (``compiled=False``): the same code, no numba
 _BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_pass)
+_NEWTON_INTERPRETED = getattr(_core.newton_backward_pass, "py_func", _core.newton_backward_pass)
+#: an absent second-derivative tensor (`_core.newton_backward_pass`)
+_NO_TENSOR = np.zeros((0, 1, 1, 1))
 
 #: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
 FLOOR = 1e-2
@@ -76,6 +79,8 @@ FLOOR = 1e-2
 REG_STEP = 1e-9
 #: backward passes at most that re-guess which limits the step reaches (`guess_limits`)
 LIMIT_GUESSES = 3
+#: most nominals between two tries of the Newton pass after failures (`lq_pass`)
+NEWTON_WAIT_MAX = 16
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
 
@@ -116,6 +121,10 @@ class SolverOptions:
             fraction of the expected one (default method), in (0, 1).
         min_step: smallest step of the line search (halving from 1), in (0, 1]; below it
             the regularisation is raised instead, as Crocoddyl does.
+        second_order: Newton steps: the dynamics' second derivatives (forward differences
+            of the Jacobians) weighted by the costate in the backward pass, wherever they
+            keep every Quu positive definite; elsewhere the Gauss-Newton pass (default
+            method).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
@@ -144,6 +153,7 @@ class SolverOptions:
     min_step: float = 2.0**-10
     compiled: bool = True
     multiplier_estimate: bool = False
+    second_order: bool = True
 
     def __post_init__(self):
         self._check_types_and_ranges()
@@ -173,6 +183,10 @@ class SolverOptions:
             raise ProblemError(f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
+        for name in ("compiled", "multiplier_estimate", "second_order"):
+            v = getattr(self, name)
+            if not isinstance(v, (bool, np.bool_)):
+                raise ProblemError(f"{name} must be True or False, got {v!r}")
         for name in ("max_iter", "inner_max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -477,6 +491,7 @@ class _SolverBase:
         self.gaps = np.zeros((problem.N + 1, self.dm.ndx))
         self.gaps_t = np.zeros_like(self.gaps)
         self.has_gaps = False
+        self.version = 0  # counts the nominals (accept, start_with_gaps)
         self._floor: np.ndarray | None = None
         self.history: list[IterationRecord] = []
         self.x_end = problem.x_end
@@ -567,12 +582,14 @@ class _SolverBase:
         w.nom.cost = self.p.cost(w.nom.us)
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
+        self.version += 1
 
     def accept(self) -> None:
         """Make the trial the nominal trajectory, with its Jacobians and gaps."""
         w = self.w
         self.gaps, self.gaps_t = self.gaps_t, self.gaps
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
+        self.version += 1
         w.swap()
         nom = w.nom
         if not nom.linearized:
@@ -690,6 +707,7 @@ class _BoxDdpSolver(_SolverBase):
         penalty_only = o.terminal == "penalty"
         lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
         self.init_limits()
+        self.init_second_order()
         if penalty_only:
             c, Winv = float("nan"), np.eye(ndx)
             P = 2.0 * o.penalty * np.eye(ndx)
@@ -790,6 +808,11 @@ class _BoxDdpSolver(_SolverBase):
                 # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
                 phase, lam = "least-squares", np.zeros(ndx)
             P = self.set_penalty(c, Winv)
+            # a new subproblem starts unregularised: a regularisation left high by the last
+            # one shrinks the step, and with it the expected decrease, so far that the new
+            # subproblem would pass as solved before any iteration (measured: the penalty
+            # run up to its ceiling in 8 empty rounds, then a false "infeasible")
+            self.reg = o.reg0
         xs, us = w.nom.xs, w.nom.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if polish is not None and not (
@@ -927,10 +950,27 @@ class _BoxDdpSolver(_SolverBase):
                 updates=self.updates,
                 dual_residual=self.dual,
                 gap=float(np.abs(self.gaps).max()),
+                newton=self.newton_step,
             )
             if not accepted and self.reg > o.reg_max:
                 self.stall_reason = "line search failed at maximum regularisation"
                 return "stalled"
+
+    def init_second_order(self) -> None:
+        """The second-derivative tensors of the dynamics along the nominal (Newton steps)."""
+        self.newton_step = False
+        self._tensors_of = -1  # the nominal (version) the tensors belong to
+        # after n failed Newton passes in a row (negative curvature), the next try waits
+        # 2^(n-1) nominals (at most NEWTON_WAIT_MAX): the tensors cost 2nv Jacobian sweeps
+        self._newton_fails = 0
+        self._newton_next = 0  # the first nominal (version) to try Newton on
+        if not self.o.second_order:
+            return
+        N, ndx, nv = self.p.N, self.dm.ndx, self.dm.nv
+        self.Txx = np.zeros((N, ndx, ndx, ndx))
+        self.Tux = np.zeros((N, ndx, nv, ndx))
+        # both Euler steps are linear in u
+        self.Tuu = np.zeros((N, ndx, nv, nv)) if self.dm.integrator == "rk4" else _NO_TENSOR
 
     def lq_pass(
         self, backward, Vx_N: np.ndarray, Vx: np.ndarray, Vxx: np.ndarray
@@ -938,14 +978,18 @@ class _BoxDdpSolver(_SolverBase):
         """One backward pass of the LQ model at the nominal: gains into ``w.k``, ``w.K``.
 
         The terminal value is the merit's (``Vx_N``, curvature ``Sreg``) plus the limits'
-        terms at knot N, written into ``Vx`` (ndx,) and ``Vxx`` (ndx, ndx). Returns the
-        expected-change coefficients and whether every ``Quu`` was positive definite.
+        terms at knot N, written into ``Vx`` (ndx,) and ``Vxx`` (ndx, ndx). With
+        ``second_order``, the Newton pass first (`_core.newton_backward_pass`); where a
+        ``Quu`` of it is not positive definite (negative curvature), the Gauss-Newton pass
+        at the same regularisation. ``newton_step`` says which one made the gains.
+        Returns the expected-change coefficients and whether every ``Quu`` was positive
+        definite.
         """
-        w, p = self.w, self.p
+        w, p, dm = self.w, self.p, self.dm
         Vx[:] = Vx_N + self.lx[-1]
         Vxx[:] = self.Sreg
         Vxx[np.diag_indices(Vxx.shape[0])] += self.lxx[-1]
-        return backward(
+        args = (
             w.nom.Fx,
             w.nom.Fu,
             w.nom.us,
@@ -962,6 +1006,24 @@ class _BoxDdpSolver(_SolverBase):
             self.lx,
             self.lxx,
         )
+        self.newton_step = False
+        if self.o.second_order and self.version >= self._newton_next:
+            if self._tensors_of != self.version:
+                tuu = self.Tuu if self.Tuu.shape[0] else None
+                dm.second_derivatives(
+                    w.nom.xs, w.nom.us, w.nom.Fx, w.nom.Fu, self.Txx, self.Tux, tuu
+                )
+                self._tensors_of = self.version
+            newton = _core.newton_backward_pass if self.o.compiled else _NEWTON_INTERPRETED
+            dV1, dV2, ok = newton(*args, self.Txx, self.Tux, self.Tuu)
+            if ok:
+                self.newton_step = True
+                self._newton_fails = 0
+                return dV1, dV2, ok
+            self._newton_fails += 1
+            wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
+            self._newton_next = self.version + wait
+        return backward(*args)
 
     def line_search(
         self, lam: np.ndarray, P: np.ndarray, merit: float, dV1: float, dV2: float

@@ -92,6 +92,18 @@ def backward_pass_reference(
     (unconstrained solve first), feedback rows zero on clamped controls, value update;
     returns ``(dV1, dV2, ok)``.
     """
+    none = np.zeros((0, 1, 1, 1))
+    return newton_backward_pass_reference(
+        Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, none, none, none
+    )
+
+
+def newton_backward_pass_reference(
+    Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, Txx, Tux, Tuu
+):
+    """`ddp_pin._core.newton_backward_pass` in plain numpy: the Q terms also get the step's
+    second derivatives weighted by the value gradient at the defect, ``sum_i Vg_i d2 f_i``
+    (tensors of shape (0, 1, 1, 1) left out)."""
     N, ndx, nv = Fu.shape
     Vx, Vxx = Vx_N.copy(), Vxx_N.copy()
     dV1 = dV2 = 0.0
@@ -104,10 +116,16 @@ def backward_pass_reference(
         Quu = R + FuV @ B
         Qux = FuV @ A
         Qxx = A.T @ Vxx @ A + np.diag(lxx[k])
+        if Txx.shape[0]:
+            Qxx = Qxx + np.einsum("i,iab->ab", Vg, Txx[k])
+            Qux = Qux + np.einsum("i,iab->ab", Vg, Tux[k])
+        if Tuu.shape[0]:
+            Quu = Quu + np.einsum("i,iab->ab", Vg, Tuu[k])
         H = Quu + reg * B.T @ Sreg @ B
         Quxr = Qux + reg * B.T @ Sreg @ A
         lo, hi = u_min - u, u_max - u
         try:
+            np.linalg.cholesky(H)  # positive definite, as the kernel's Cholesky requires
             sol = np.linalg.solve(H, np.column_stack([Qu, Quxr]))
         except np.linalg.LinAlgError:
             return dV1, dV2, False

@@ -3,7 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-from reference import backward_pass_reference
+from reference import backward_pass_reference, newton_backward_pass_reference
 
 from ddp_pin import DiscreteModel, Status, _core, load_robot, solver
 from ddp_pin.problem import make_problem
@@ -29,22 +29,69 @@ def test_backward_pass_matches_numpy_reference(nv, active, gapped):
     # running state terms (the path bounds' augmented Lagrangian) on some knots and entries
     lx = np.where(rng.random((N + 1, ndx)) < 0.2, rng.normal(scale=10.0, size=(N + 1, ndx)), 0)
     lxx = np.where(lx != 0, 1e2 * rng.random((N + 1, ndx)), 0.0)
-    out = []
-    for fn in (_core.backward_pass, backward_pass_reference):
-        k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
-        dV1, dV2, ok = fn(
-            Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3, lx, lxx
-        )
-        assert ok
-        out.append((k, K, dV1, dV2))
-    (k1, K1, a1, b1), (k2, K2, a2, b2) = out
+    head, tail = (Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 1e-3), (gaps, Vxx / 1e3, lx, lxx)
+    fast = run_pass(_core.backward_pass, head, tail)
+    plain = run_pass(backward_pass_reference, head, tail)
     # both solve the same small QPs to 1e-13 relative: 1e-9 leaves room for the
     # different operation order of the recursion over 25 knots
+    assert_same_pass(fast, plain)
+    if active:
+        assert np.any(np.all(plain[1] == 0.0, axis=2))  # some clamped rows
+
+
+def run_pass(fn, head, tail):
+    """(k, K, dV1, dV2) of the backward pass fn on ``head + (k, K) + tail``; it must succeed."""
+    N, ndx, nv = head[1].shape
+    k, K = np.zeros((N, nv)), np.zeros((N, nv, ndx))
+    dV1, dV2, ok = fn(*head, k, K, *tail)
+    assert ok
+    return k, K, dV1, dV2
+
+
+def assert_same_pass(a, b):
+    """Two passes' gains and expected change equal to 1e-9 (relative to their size)."""
+    (k1, K1, a1, b1), (k2, K2, a2, b2) = a, b
     assert np.allclose(k1, k2, rtol=1e-9, atol=1e-9 * np.abs(k2).max())
     assert np.allclose(K1, K2, rtol=1e-9, atol=1e-9 * np.abs(K2).max())
     assert np.isclose(a1, a2, rtol=1e-9) and np.isclose(b1, b2, rtol=1e-9)
-    if active:
-        assert np.any(np.all(K2 == 0.0, axis=2))  # some clamped rows
+
+
+@pytest.mark.parametrize("with_uu", [False, True])
+@pytest.mark.parametrize("nv, active", [(3, False), (3, True), (7, True)])
+def test_newton_backward_pass_matches_numpy_reference(nv, active, with_uu):
+    """The second-order terms: the kernel against numpy's einsum over random tensors (small
+    enough that every Quu stays positive definite), and a zero tensor changes nothing."""
+    rng = np.random.default_rng(10 + nv)
+    N, ndx = 20, 2 * nv
+    Fx = np.eye(ndx) + 0.05 * rng.normal(size=(N, ndx, ndx))
+    Fu = 0.05 * rng.normal(size=(N, ndx, nv))
+    bound = 1.0 if active else 1e6
+    us = np.clip(rng.normal(scale=5.0, size=(N, nv)), -bound, bound)
+    R = np.eye(nv)
+    u_min, u_max = -bound * np.ones(nv), bound * np.ones(nv)
+    Vx = rng.normal(scale=10.0, size=ndx)
+    M = rng.normal(size=(ndx, ndx))
+    Vxx = 1e2 * (M @ M.T + np.eye(ndx))
+    gaps = np.zeros((N + 1, ndx))
+    lx, lxx = np.zeros((N + 1, ndx)), np.zeros((N + 1, ndx))
+    Txx = 1e-3 * rng.normal(size=(N, ndx, ndx, ndx))
+    Txx += Txx.transpose(0, 1, 3, 2)
+    Tux = 1e-3 * rng.normal(size=(N, ndx, nv, ndx))
+    if with_uu:
+        Tuu = 1e-4 * rng.normal(size=(N, ndx, nv, nv))
+        Tuu += Tuu.transpose(0, 1, 3, 2)
+    else:
+        Tuu = np.zeros((0, 1, 1, 1))
+    head, tail = (Fx, Fu, us, R, u_min, u_max, Vx, Vxx, 0.0), (gaps, Vxx, lx, lxx)
+    fast = run_pass(_core.newton_backward_pass, head, (*tail, Txx, Tux, Tuu))
+    assert_same_pass(fast, run_pass(newton_backward_pass_reference, head, (*tail, Txx, Tux, Tuu)))
+    # the tensors matter (else the comparison above proves nothing about them) ...
+    gauss_newton = run_pass(_core.backward_pass, head, tail)
+    assert np.abs(gauss_newton[1] - fast[1]).max() > 1e-6 * np.abs(fast[1]).max()
+    # ... and zero tensors give the Gauss-Newton pass
+    zero = np.zeros_like(Txx), np.zeros_like(Tux), np.zeros_like(Tuu)
+    k0, K0, _, _ = run_pass(_core.newton_backward_pass, head, (*tail, *zero))
+    assert np.array_equal(k0, gauss_newton[0]) and np.array_equal(K0, gauss_newton[1])
 
 
 @pytest.mark.parametrize("integrator", ["euler", "semi-implicit"])
@@ -70,6 +117,7 @@ def test_compiled_solver_equals_reference_solver(name, bound, monkeypatch):
     p = make_problem(load_robot(name), [0.1] * 3, [0.5] * 3, 0.4, u_min=-bound, u_max=bound)
     fast = solve(p, compiled=True)
     monkeypatch.setattr(solver, "_BACKWARD_INTERPRETED", backward_pass_reference)
+    monkeypatch.setattr(solver, "_NEWTON_INTERPRETED", newton_backward_pass_reference)
     plain = solve(p, compiled=False)
     assert fast.status is plain.status
     assert len(fast.iterations) == len(plain.iterations)
@@ -89,6 +137,7 @@ def test_compiled_solver_on_continuous_joints_equals_the_pinocchio_path(monkeypa
     assert solver_.cm is not None and solver_.cm.nq == 4  # the compiled path is taken
     fast = solve(p, compiled=True)
     monkeypatch.setattr(solver, "_BACKWARD_INTERPRETED", backward_pass_reference)
+    monkeypatch.setattr(solver, "_NEWTON_INTERPRETED", newton_backward_pass_reference)
     plain = solve(p, compiled=False)
     assert fast.status is plain.status is Status.CONVERGED
     assert abs(fast.cost - plain.cost) <= 1e-8 * plain.cost

@@ -102,6 +102,87 @@ def test_jacobians_against_central_differences(name, integrator, compiled):
         assert np.abs(Fu - Fu_fd).max() < 1e-7
 
 
+def fd_hessians(dm, x, u, h=1e-4):
+    """``d2 f / dz2`` (2nv, nz, nz), z = (dx, du) in the tangent space, by central second
+    differences of the step itself (not of any Jacobian)."""
+    ndx, nz = dm.ndx, dm.ndx + dm.nv
+    fx = dm.step(x, u)
+
+    def f(dz):
+        xz = dm.state_integrate(x, dz[:ndx])
+        return dm.state_difference(fx, dm.step(xz, u + dz[ndx:]))
+
+    T = np.zeros((ndx, nz, nz))
+    for a in range(nz):
+        for b in range(a, nz):
+            ea, eb = np.zeros(nz), np.zeros(nz)
+            ea[a], eb[b] = h, h
+            d2 = (f(ea + eb) - f(ea - eb) - f(eb - ea) + f(-ea - eb)) / (4 * h * h)
+            T[:, a, b] = T[:, b, a] = d2
+    return T
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("name", ["ma23", "ur5"])
+def test_second_derivatives_against_second_differences_of_the_step(name, integrator, compiled):
+    """`second_derivatives` (forward differences of the Jacobians) equals central second
+    differences of `step`.
+
+    Tolerance: the forward difference's truncation, h times the third derivative with
+    h = sqrt(eps) times the variable's size (~1e-8), and the second difference's
+    round-off, eps |f| / h^2 with h = 1e-4 (~1e-8), on entries up to ~10: 1e-5 relative
+    to the largest entry, while a missing term (a factor T = 1e-2 or more) is far above
+    it. Both Euler steps are linear in u: their d2 f / du2 is zero, and not computed.
+    """
+    robot = load_robot(name)
+    dm = DiscreteModel(robot.model, 0.01, integrator, compiled=compiled)
+    rng = np.random.default_rng(8)
+    N, ndx, nv = 2, dm.ndx, dm.nv
+    xs = np.array([random_state(robot.model, rng) for _ in range(N + 1)])
+    us = rng.normal(scale=5.0, size=(N, nv))
+    Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
+    dm.linearize(xs, us, Fx, Fu)
+    Txx, Tux = np.zeros((N, ndx, ndx, ndx)), np.zeros((N, ndx, nv, ndx))
+    Tuu = np.zeros((N, ndx, nv, nv)) if integrator == "rk4" else None
+    dm.second_derivatives(xs, us, Fx, Fu, Txx, Tux, Tuu)
+    for k in range(N):
+        T = fd_hessians(dm, xs[k], us[k])
+        scale = np.abs(T).max()
+        assert scale > 1e-3  # the dynamics are curved: the check checks something
+        assert np.abs(Txx[k] - T[:, :ndx, :ndx]).max() < 1e-5 * scale
+        assert np.abs(Tux[k] - T[:, ndx:, :ndx]).max() < 1e-5 * scale
+        if Tuu is None:
+            assert np.abs(T[:, ndx:, ndx:]).max() < 1e-6 * scale
+        else:
+            assert np.abs(Tuu[k] - T[:, ndx:, ndx:]).max() < 1e-5 * scale
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_continuous_second_derivatives_equal_the_revolute_ones(integrator):
+    """Continuous joints perturb their angle through pin.integrate: the same tensors as the
+    revolute twin's (1e-5 of the largest entry: forward differences through cos, sin)."""
+    cont, rev = load_robot("double_pendulum_continuous"), load_robot("double_pendulum")
+    dc = DiscreteModel(cont.model, 0.01, integrator)
+    dr = DiscreteModel(rev.model, 0.01, integrator)
+    rng = np.random.default_rng(12)
+    th, v = rng.uniform(-3, 3, (3, 2)), rng.normal(size=(3, 2))
+    us = rng.normal(scale=5.0, size=(2, 2))
+    cs = [np.cos(th[:, 0]), np.sin(th[:, 0]), np.cos(th[:, 1]), np.sin(th[:, 1])]
+    xc = np.column_stack([*cs, v])
+    xr = np.column_stack([th, v])
+    out = []
+    for dm, xs in ((dc, xc), (dr, xr)):
+        Fx, Fu = np.zeros((2, 4, 4)), np.zeros((2, 4, 2))
+        dm.linearize(xs, us, Fx, Fu)
+        Txx, Tux = np.zeros((2, 4, 4, 4)), np.zeros((2, 4, 2, 4))
+        dm.second_derivatives(xs, us, Fx, Fu, Txx, Tux)
+        out.append((Txx, Tux))
+    (a, b), (c, d) = out
+    assert np.abs(a - c).max() < 1e-5 * np.abs(c).max()
+    assert np.abs(b - d).max() < 1e-5 * np.abs(d).max()
+
+
 @pytest.mark.parametrize("compiled", PATHS)
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_continuous_jacobians_equal_the_revolute_ones(integrator, compiled):

@@ -634,3 +634,26 @@ def test_the_terminal_penalty_belongs_to_the_problem(cartesian, tmp_path):
 def test_a_bad_terminal_penalty_is_refused(cartesian, bad):
     with pytest.raises(ProblemError, match="terminal_penalty = "):
         make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, terminal_penalty=bad)
+
+
+def test_newton_steps_reach_the_same_optimum_in_fewer_iterations(ma23):
+    """The second-order pass (default) against Gauss-Newton on the MA23 move in 3 s: the
+    same converged cost to 1e-8, some steps taken from the Newton pass, and at most 60 %
+    of the iterations (measured: 46 against 124)."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 3.0)
+    gn = solve(p, second_order=False)
+    newton = solve(p)
+    assert gn.status is newton.status is Status.CONVERGED, (gn.message, newton.message)
+    assert abs(newton.cost - gn.cost) <= 1e-8 * gn.cost
+    assert not any(r.newton for r in gn.iterations)
+    assert any(r.newton for r in newton.iterations)
+    assert len(newton.iterations) <= 0.6 * len(gn.iterations), (
+        len(newton.iterations),
+        len(gn.iterations),
+    )
+
+
+@pytest.mark.parametrize("name", ["compiled", "multiplier_estimate", "second_order"])
+def test_switches_must_be_booleans(cartesian, name):
+    with pytest.raises(ProblemError, match=f"{name} must be True or False, got 'yes'"):
+        solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **{name: "yes"})
