@@ -801,18 +801,21 @@ class _BoxDdpSolver(_SolverBase):
                 self.update_limit_multipliers(w.nom.xs)
                 e_ref = min(e_ref, e_W) if outcome == "budget" else e_W
                 self.updates += 1
-            elif c < o.penalty_max:
-                c = min(c * o.penalty_growth, o.penalty_max)
             else:
-                # the penalty is at its ceiling and |e| stopped falling: find the smallest
-                # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
-                phase, lam = "least-squares", np.zeros(ndx)
+                if c < o.penalty_max:
+                    c = min(c * o.penalty_growth, o.penalty_max)
+                else:
+                    # the penalty is at its ceiling and |e| stopped falling: find the
+                    # smallest terminal error inside the bounds (energy weighs
+                    # 1/penalty_max) as evidence
+                    phase, lam = "least-squares", np.zeros(ndx)
+                # a stiffer subproblem starts unregularised: a regularisation left high by
+                # the last one shrinks the step, and with it the expected decrease, so far
+                # that the new one would pass as solved before any iteration (measured: the
+                # penalty run up to its ceiling in 8 empty rounds, then a false
+                # "infeasible")
+                self.reg = o.reg0
             P = self.set_penalty(c, Winv)
-            # a new subproblem starts unregularised: a regularisation left high by the last
-            # one shrinks the step, and with it the expected decrease, so far that the new
-            # subproblem would pass as solved before any iteration (measured: the penalty
-            # run up to its ceiling in 8 empty rounds, then a false "infeasible")
-            self.reg = o.reg0
         xs, us = w.nom.xs, w.nom.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if polish is not None and not (
