@@ -116,6 +116,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-regularisation-carried-over",
+        "solver",
+        "ddp_pin/solver.py",
+        '"infeasible")\n                self.reg = o.reg0',
+        '"infeasible")\n                pass',
+        "a stiffer subproblem keeps the regularisation the last one left",
+        "test_solver.py",
+    ),
+    _m(
         "solver-multiplier-sign",
         "solver",
         "ddp_pin/solver.py",
