@@ -119,9 +119,9 @@ MUTANTS = (
         "solver-regularisation-carried-over",
         "solver",
         "ddp_pin/solver.py",
-        '"infeasible")\n                self.reg = o.reg0',
-        '"infeasible")\n                pass',
-        "a stiffer subproblem keeps the regularisation the last one left",
+        'a false "infeasible")\n            self.reg = o.reg0',
+        'a false "infeasible")\n            pass',
+        "a new subproblem keeps the regularisation the last one left",
         "test_solver.py",
     ),
     _m(

@@ -81,6 +81,9 @@ REG_STEP = 1e-9
 LIMIT_GUESSES = 3
 #: most nominals between two tries of the Newton pass after failures (`lq_pass`)
 NEWTON_WAIT_MAX = 16
+#: nominals a set of second-derivative tensors serves (`lq_pass`): 2, the Hessian lags one
+#: step behind every other iteration (Shamanskii's modified Newton), for half the sweeps
+NEWTON_TENSOR_AGE = 2
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
 
@@ -801,21 +804,18 @@ class _BoxDdpSolver(_SolverBase):
                 self.update_limit_multipliers(w.nom.xs)
                 e_ref = min(e_ref, e_W) if outcome == "budget" else e_W
                 self.updates += 1
+            elif c < o.penalty_max:
+                c = min(c * o.penalty_growth, o.penalty_max)
             else:
-                if c < o.penalty_max:
-                    c = min(c * o.penalty_growth, o.penalty_max)
-                else:
-                    # the penalty is at its ceiling and |e| stopped falling: find the
-                    # smallest terminal error inside the bounds (energy weighs
-                    # 1/penalty_max) as evidence
-                    phase, lam = "least-squares", np.zeros(ndx)
-                # a stiffer subproblem starts unregularised: a regularisation left high by
-                # the last one shrinks the step, and with it the expected decrease, so far
-                # that the new one would pass as solved before any iteration (measured: the
-                # penalty run up to its ceiling in 8 empty rounds, then a false
-                # "infeasible")
-                self.reg = o.reg0
+                # the penalty is at its ceiling and |e| stopped falling: find the smallest
+                # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
+                phase, lam = "least-squares", np.zeros(ndx)
             P = self.set_penalty(c, Winv)
+            # each subproblem starts unregularised: a regularisation left high by the last
+            # one shrinks the step, and with it the expected decrease, so far that the new
+            # one would pass as solved before any iteration (measured: the penalty run up
+            # to its ceiling in 8 empty rounds, then a false "infeasible")
+            self.reg = o.reg0
         xs, us = w.nom.xs, w.nom.us
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if polish is not None and not (
@@ -1011,7 +1011,7 @@ class _BoxDdpSolver(_SolverBase):
         )
         self.newton_step = False
         if self.o.second_order and self.version >= self._newton_next:
-            if self._tensors_of != self.version:
+            if self._tensors_of < 0 or self.version - self._tensors_of >= NEWTON_TENSOR_AGE:
                 tuu = self.Tuu if self.Tuu.shape[0] else None
                 dm.second_derivatives(
                     w.nom.xs, w.nom.us, w.nom.Fx, w.nom.Fu, self.Txx, self.Tux, tuu
