@@ -1,7 +1,7 @@
 """Where ddp-pin's solve spends its time, per iteration and per knot (issues 7, 14).
 
 ``python benchmarks/profile_solver.py [--case NAME ...] [--integrator rk4] [--penalty]
-[--cprofile ROWS]``
+[--gauss-newton] [--cprofile ROWS]``
 
 Two measurements, so that timing does not distort what it times:
 
@@ -10,8 +10,9 @@ Two measurements, so that timing does not distort what it times:
   solver's ``rollout`` and the compiled line search ``_trial.backtrack`` (every
   line-search trial; a backtrack counts the steps it tried), the derivatives (``DiscreteModel.
   linearize``, the batch after an accepted compiled trial, and ``DiscreteModel.
-  derivatives``, per knot in the Python rollouts), the backward pass (compiled, or the
-  numpy reference) and the numpy ``box_qp``; the rest is the per-iteration Python of the
+  derivatives``, per knot in the Python rollouts; the Newton pass's second-derivative
+  sweeps are ``linearize`` calls too), the backward pass (compiled, Gauss-Newton or Newton,
+  or the numpy reference) and the numpy ``box_qp``; the rest is the per-iteration Python of the
   solve (merit, cost, records, multiplier updates). Best of three solves. The split line
   ``split: rollout=.. derivatives=.. backward=.. rest=.. ms/iter`` sums to the total.
 - ``timeit`` of the per-knot pieces of a rollout at a knot of the solution: Pinocchio's
@@ -123,6 +124,7 @@ COARSE = [
     (dynamics.DiscreteModel, "linearize", "derivatives"),
     (dynamics.DiscreteModel, "derivatives", "derivatives"),
     (_core, "backward_pass", "backward"),
+    (_core, "newton_backward_pass", "backward"),
     (solver, "_backward_pass_numpy", "backward"),
     (solver, "box_qp", "box_qp"),
 ]
@@ -217,15 +219,19 @@ def wrapper_overhead() -> float:
     return max(0.0, (wrapped - (time.perf_counter() - t0)) / n)
 
 
-def options(penalty: float | None) -> solver.SolverOptions:
+def options(penalty: float | None, gauss_newton: bool = False) -> solver.SolverOptions:
+    """The default solve (Newton pass unless ``gauss_newton``), or the penalty problem's
+    (Gauss-Newton, as `compare_crocoddyl.penalty_options`)."""
     if penalty is None:
-        return solver.SolverOptions()
+        return solver.SolverOptions(second_order=not gauss_newton)
     return penalty_options(penalty)
 
 
-def breakdown(name: str, problem, penalty: float | None, repeats: int = 3) -> str:
+def breakdown(
+    name: str, problem, penalty: float | None, repeats: int = 3, gauss_newton: bool = False
+) -> str:
     """Per-iteration and per-knot time split of one solve (minimum over ``repeats``)."""
-    opts = options(penalty)
+    opts = options(penalty, gauss_newton)
     res = solver.solve(problem, opts)  # warm-up (numba compilation or cache load)
     plain = []
     for _ in range(repeats):
@@ -332,6 +338,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"also the pure penalty problem (p = {PENALTY:g}) of the benchmark",
     )
     ap.add_argument(
+        "--gauss-newton",
+        action="store_true",
+        help="the default solve without its Newton pass (second_order=False)",
+    )
+    ap.add_argument(
         "--cprofile",
         type=int,
         default=0,
@@ -347,11 +358,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in args.case or ["cartesian small", "ur5 N=100"]:
         p = cases[name]
         for pen in [None] + ([PENALTY] if args.penalty else []):
-            print(breakdown(name, p, pen))
+            print(breakdown(name, p, pen, gauss_newton=args.gauss_newton))
             if args.cprofile:
                 prof = cProfile.Profile()
                 prof.enable()
-                solver.solve(p, options(pen))
+                solver.solve(p, options(pen, args.gauss_newton))
                 prof.disable()
                 pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(
                     args.cprofile
