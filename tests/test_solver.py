@@ -659,17 +659,26 @@ def test_switches_must_be_booleans(cartesian, name):
         solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **{name: "yes"})
 
 
-def test_a_stiffer_subproblem_starts_unregularised():
+def test_each_subproblem_starts_unregularised():
     """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py` (Crocoddyl ends 2.6e-3 from the
-    goal). A failing subproblem left the regularisation at 1e3; the next subproblems then
-    passed as solved before any iteration (the step, and the expected decrease, shrunk
-    to nothing), the penalty ran to its ceiling in 8 empty rounds, and the transfer was
-    reported infeasible at iteration 131, 4.6 rad from the goal. With the regularisation
-    reset when the penalty grows, no such verdict comes."""
+    goal). A subproblem that fails leaves the regularisation high (here up to 1e4). Carried
+    into the next subproblems, it shrank their steps, and with them the expected decrease,
+    until they passed as solved before any iteration. The penalty then ran to its ceiling
+    in 8 empty rounds, and the transfer was reported infeasible at iteration 131, 4.6 rad
+    from the goal. So every outer update resets the regularisation: the first iteration of
+    each subproblem runs at most a few failed backward passes above zero (<= 1e-6)."""
     q0 = [-1.3498841879581014, -1.3912161836390204, -1.0262997231325501]
     q0 += [0.30883309927935443, 0.5769466207861771, 0.05036570981485422]
     q1 = [-1.1231405308120577, -0.7967952667563488, -0.44028993812328077]
     q1 += [0.08688847293787547, -0.01667974927520732, 0.15950785730585534]
     p = make_problem(load_robot("ur10"), q0, q1, 0.6, dt=0.01, integrator="semi-implicit")
-    res = solve(p, max_iter=200)
+    rows = []
+    res = solve(p, max_iter=200, log=rows.append)
     assert res.status is not Status.INFEASIBLE, res.message
+    starts = [
+        (before.regularization, first.regularization)
+        for before, first in zip(rows, rows[1:])
+        if (first.updates, first.penalty) != (before.updates, before.penalty)
+    ]
+    assert max(before for before, _ in starts) >= 1e-3  # a subproblem did end high
+    assert all(first <= 1e-6 for _, first in starts), starts
