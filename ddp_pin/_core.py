@@ -191,6 +191,29 @@ def _a_b(A, B, out):
 
 
 @njit
+def difference_quotient(Fp, F, h, T, j):
+    """``T[:, :, :, j] = (Fp - F) / h``: Jacobians (N, ndx, m) into column j of T (N, ndx, m, n)."""
+    N, rows, cols = F.shape
+    for k in range(N):
+        for i in range(rows):
+            for c in range(cols):
+                T[k, i, c, j] = (Fp[k, i, c] - F[k, i, c]) / h
+
+
+@njit
+def symmetrise(T):
+    """``T[k, i, a, b] = T[k, i, b, a] = their mean`` for a tensor (N, ndx, n, n), in place."""
+    N, rows, n, _ = T.shape
+    for k in range(N):
+        for i in range(rows):
+            for a in range(n):
+                for b in range(a + 1, n):
+                    mean = 0.5 * (T[k, i, a, b] + T[k, i, b, a])
+                    T[k, i, a, b] = mean
+                    T[k, i, b, a] = mean
+
+
+@njit
 def _add_second_order(k, Vg, Txx, Tux, Tuu, Qxx, Qux, Quu):
     """Qxx, Qux, Quu += sum_i Vg_i d2 f_i (the step's curvature weighted by the costate)."""
     ndx = Qxx.shape[0]

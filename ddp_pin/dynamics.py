@@ -374,11 +374,9 @@ class DiscreteModel:
                 for k in range(N):
                     xp[k] = self.state_integrate(x[k], e)
             self.linearize(xp, us, Fxp, Fup)
-            np.subtract(Fxp, Fx, out=Txx[:, :, :, j])
-            Txx[:, :, :, j] /= h
-            np.subtract(Fup, Fu, out=Tux[:, :, :, j])
-            Tux[:, :, :, j] /= h
-        _symmetrise(Txx)
+            _core.difference_quotient(Fxp, Fx, h, Txx, j)
+            _core.difference_quotient(Fup, Fu, h, Tux, j)
+        _core.symmetrise(Txx)
         if Tuu is None:
             return
         u_scale = np.abs(us).max(axis=0)
@@ -388,9 +386,8 @@ class DiscreteModel:
             up[:] = us
             up[:, b] += h
             self.linearize(x, up, Fxp, Fup)
-            np.subtract(Fup, Fu, out=Tuu[:, :, :, b])
-            Tuu[:, :, :, b] /= h
-        _symmetrise(Tuu)
+            _core.difference_quotient(Fup, Fu, h, Tuu, b)
+        _core.symmetrise(Tuu)
 
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -504,13 +501,3 @@ def _f64(a: np.ndarray) -> np.ndarray:
 def _sym(M: np.ndarray) -> np.ndarray:
     """Full symmetric matrix from Pinocchio's Minv (only its upper triangle is filled)."""
     return np.triu(M) + np.triu(M, 1).T
-
-
-def _symmetrise(T: np.ndarray) -> None:
-    """``T[..., a, b] = T[..., b, a] = their mean``, in place, without a copy of T."""
-    n = T.shape[-1]
-    for a in range(n):
-        for b in range(a + 1, n):
-            mean = 0.5 * (T[..., a, b] + T[..., b, a])
-            T[..., a, b] = mean
-            T[..., b, a] = mean
