@@ -111,6 +111,12 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
         help="max |x_N - x_end| of the default method (default 1e-8)",
     )
     p.add_argument("--max-iter", type=int, default=500, help="iterations at most (default 500)")
+    p.add_argument(
+        "--gauss-newton",
+        action="store_true",
+        help="the default method without its Newton pass (second_order=False): cheaper "
+        "iterations, often more of them",
+    )
     _add_limit_options(p)
 
 
@@ -347,6 +353,7 @@ def _cmd_solve(args) -> int:
         penalty=args.penalty,
         terminal_tol=args.terminal_tol,
         max_iter=args.max_iter,
+        second_order=not args.gauss_newton,
     )
     print(
         f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
@@ -403,7 +410,10 @@ def _robot_and_options(args):
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
     options = SolverOptions(
-        method=args.method, terminal_tol=args.terminal_tol, max_iter=args.max_iter
+        method=args.method,
+        terminal_tol=args.terminal_tol,
+        max_iter=args.max_iter,
+        second_order=not args.gauss_newton,
     )
     return load_robot(args.robot, joints=args.joints), options
 

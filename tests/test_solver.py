@@ -682,3 +682,21 @@ def test_each_subproblem_starts_unregularised():
     ]
     assert max(before for before, _ in starts) >= 1e-3  # a subproblem did end high
     assert all(first <= 1e-6 for _, first in starts), starts
+
+
+def test_cli_gauss_newton_switch(tmp_path, capsys):
+    """``--gauss-newton`` solves without Newton steps; with the paper's method, which has
+    none, it is refused by name (exit 2)."""
+    from ddp_pin.cli import main
+
+    move = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5"]
+    move += ["--duration", "0.4", "--quiet"]
+    out = tmp_path / "gn.json"
+    assert main(["solve", *move, "--gauss-newton", "--out", str(out)]) == 0
+    res = load_result(out)
+    assert res.converged and not any(r.newton for r in res.iterations)
+    capsys.readouterr()
+    assert main(["solve", *move, "--method", "paper", "--gauss-newton"]) == 2
+    err = capsys.readouterr().err
+    assert "second_order = False does not apply to method='paper'" in err
+    assert "Traceback" not in err
