@@ -359,10 +359,7 @@ class DiscreteModel:
             q_scale = np.abs(x[:, :nq]).max(axis=0)
         else:
             q_scale = np.ones(nv)  # angles of continuous joints, radians of the others
-        scale = np.concatenate([q_scale, v_scale])
-        for part in (slice(0, nv), slice(nv, ndx)):
-            block = scale[part]
-            block[block == 0.0] = block.max() if block.max() > 0.0 else 1.0
+        scale = np.concatenate([_nonzero(q_scale), _nonzero(v_scale)])
         for j in range(ndx):
             h = root_eps * scale[j]
             if self.euclidean or j >= nv:
@@ -379,8 +376,7 @@ class DiscreteModel:
         _core.symmetrise(Txx)
         if Tuu is None:
             return
-        u_scale = np.abs(us).max(axis=0)
-        u_scale[u_scale == 0.0] = u_scale.max() if u_scale.max() > 0.0 else 1.0
+        u_scale = _nonzero(np.abs(us).max(axis=0))
         for b in range(nv):
             h = root_eps * u_scale[b]
             up[:] = us
@@ -501,3 +497,9 @@ def _f64(a: np.ndarray) -> np.ndarray:
 def _sym(M: np.ndarray) -> np.ndarray:
     """Full symmetric matrix from Pinocchio's Minv (only its upper triangle is filled)."""
     return np.triu(M) + np.triu(M, 1).T
+
+
+def _nonzero(scale: np.ndarray) -> np.ndarray:
+    """``scale`` with its zeros replaced by its largest entry (by 1 if all are zero)."""
+    top = scale.max()
+    return np.where(scale == 0.0, top if top > 0.0 else 1.0, scale)
