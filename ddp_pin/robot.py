@@ -20,6 +20,7 @@ import importlib.util
 import io
 import sys
 import threading
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -461,7 +462,10 @@ def resolve_spec(spec: str | Path) -> tuple[str, Path, tuple[Path, ...]]:
     if not path.is_file():
         raise RobotError(f"URDF file {str(path)!r} does not exist")
     path = path.resolve()
-    return path.stem, path, (path.parent, path.parent.parent)
+    # ``package://pkg/...`` resolves against a folder that holds ``pkg``: any ancestor of
+    # the URDF (a ROS package's ``urdf/`` folder, or example-robot-data's share folder
+    # for ``package://example-robot-data/robots/...``)
+    return path.stem, path, tuple(path.parents)
 
 
 #: Relative tolerance on a link's principal moments of inertia, as a fraction of their sum:
@@ -834,9 +838,19 @@ def load_robot(
     dirs = [str(d) for d in package_dirs]
     try:
         model = pin.buildModelFromUrdf(str(path))
-        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
     except (RuntimeError, ValueError) as exc:
         raise RobotError(f"{path}: Pinocchio could not load it: {_one_line(exc)}") from None
+    try:
+        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
+    except (RuntimeError, ValueError) as exc:
+        # the meshes only serve playback: the dynamics do not need them
+        warnings.warn(
+            f"{path}: its visual meshes could not be loaded ({_one_line(exc)}); the robot "
+            "loads without them, so playback shows no geometry. Put the meshes where the "
+            "URDF's package:// paths point (searched from the URDF's folders up)",
+            stacklevel=2,
+        )
+        visual = pin.GeometryModel()
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
     all_joints = [model.names[i] for i in range(1, model.njoints)]
     mimic = {j.name: j.mimic for j in urdf.joints if j.mimic is not None and j.type in _MOVABLE}

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ddp_pin import RobotError, load_robot
+from ddp_pin import RobotError, load_robot, make_problem, solve
 from ddp_pin.robot import known_robot_names
 
 GOOD_LINKS = """
@@ -149,3 +149,53 @@ def test_wheel_ships_bundled_robots():
 def test_known_names_listed():
     names = known_robot_names()
     assert {"cartesian", "ma23", "ur5", "panda"} <= set(names)
+
+
+MESH_LINK = """
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/>
+    <inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><geometry><mesh filename="package://my_arm/meshes/l1.stl"/></geometry></visual>
+  </link>
+"""
+
+# one triangle, binary STL: 80-byte header, count, normal + 3 vertices + attribute
+_STL = (
+    b"\0" * 80
+    + np.uint32(1).tobytes()
+    + np.array([0, 0, 1, 0, 0, 0, 0.1, 0, 0, 0, 0.1, 0], np.float32).tobytes()
+    + b"\0\0"
+)
+
+
+def test_package_paths_resolve_from_any_folder_above_the_urdf(tmp_path):
+    """``package://my_arm/...`` with the URDF in ``ws/src/my_arm/urdf/``: the package is
+    found in ``ws/src`` (example-robot-data's own URDFs loaded by path need the same)."""
+    pkg = tmp_path / "ws" / "src" / "my_arm"
+    (pkg / "meshes").mkdir(parents=True)
+    (pkg / "urdf").mkdir()
+    (pkg / "meshes" / "l1.stl").write_bytes(_STL)
+    path = write(pkg / "urdf", MESH_LINK + joint(), name="my_arm.urdf")
+    r = load_robot(path)
+    assert r.visual_model.ngeoms == 1
+    assert r.visual_model.geometryObjects[0].meshPath.endswith("l1.stl")
+
+
+def test_missing_meshes_load_the_dynamics_with_a_warning(tmp_path):
+    """The meshes only serve playback: a URDF whose meshes are absent still solves."""
+    path = write(tmp_path, MESH_LINK + joint())
+    with pytest.warns(UserWarning, match=r"visual meshes could not be loaded.*l1\.stl"):
+        r = load_robot(path)
+    assert r.nv == 1 and r.visual_model.ngeoms == 0
+    p = make_problem(r, [0.0], [0.5], 1.0)
+    assert solve(p).status.value == "converged"
+
+
+def test_example_robot_data_urdf_by_path_loads_its_meshes():
+    """An example-robot-data URDF outside the named arms, loaded by path (its meshes are
+    ``package://example-robot-data/robots/...``)."""
+    from ddp_pin.robot import example_robot_data_dir
+
+    path = example_robot_data_dir() / "asr_twodof_description" / "urdf" / "TwoDofs.urdf"
+    r = load_robot(path)
+    assert r.nv == 2 and r.visual_model.ngeoms > 0
