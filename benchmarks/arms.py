@@ -30,6 +30,7 @@ without Crocoddyl only ddp-pin runs)::
     python benchmarks/arms.py            # the whole suite
     python benchmarks/arms.py --quick -v # one transfer per arm and duration, fewer scales
     python benchmarks/arms.py --arms ur10 panda planar2r --max-iter 200
+    python benchmarks/arms.py --held-out   # transfers 3-5 of the seven arms (42 cases)
 
 ``--arms`` takes the group names ur3 ur5 ur10 panda kinova z1 xarm7 cartesian ma23 long
 planar2r. Crocoddyl integrates by semi-implicit Euler, so the default ``--integrator`` is
@@ -229,11 +230,13 @@ def erd_transfers(name: str, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return [random_transfer(robot(name), rng) for _ in range(n)]
 
 
-def erd_cases(name: str, n: int, integrator: str) -> list[Case]:
-    """Group 1: n random transfers of one arm, each in every duration of DURATIONS."""
+def erd_cases(name: str, n: int, integrator: str, first: int = 0) -> list[Case]:
+    """Group 1: random transfers ``first .. n-1`` of one arm, each in every duration."""
     r = robot(name)
     cases = []
     for i, (q0, q_end) in enumerate(erd_transfers(name, n)):
+        if i < first:
+            continue
         for duration in DURATIONS:
             p = make_problem(
                 r, q0, q_end, duration, dt=DT, integrator=integrator, **effort_bounds(r)
@@ -373,12 +376,22 @@ def planar2r_cases(
     return cases
 
 
-def build_cases(groups: Sequence[str], quick: bool, integrator: str, folder: Path) -> list[Case]:
-    """Every case of the selected groups, in GROUPS order."""
+def build_cases(
+    groups: Sequence[str], quick: bool, integrator: str, folder: Path, held_out: bool = False
+) -> list[Case]:
+    """Every case of the selected groups, in GROUPS order.
+
+    ``held_out``: only the example-robot-data arms, with their next TRANSFERS transfers
+    (3-5 of the same seeds): cases the solver's constants were not chosen on.
+    """
     n = 1 if quick else TRANSFERS
     cases: list[Case] = []
     for g in GROUPS:
         if g not in groups:
+            continue
+        if held_out:
+            if g in ERD_ARMS:
+                cases += erd_cases(g, 2 * TRANSFERS, integrator, first=TRANSFERS)
             continue
         if g in ERD_ARMS:
             cases += erd_cases(g, n, integrator)
@@ -572,6 +585,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         choices=ddp_pin.INTEGRATORS,
         help="ddp-pin's integrator; Crocoddyl runs only with semi-implicit",
     )
+    ap.add_argument(
+        "--held-out",
+        action="store_true",
+        help="the example-robot-data arms' transfers 3-5 instead of the suite (cases the "
+        "solver's constants were not chosen on; docs/findings.md)",
+    )
     ap.add_argument("--no-crocoddyl", action="store_true", help="run ddp-pin only")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     return ap.parse_args(argv)
@@ -590,7 +609,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             croc, croc_note = load_crocoddyl(args.max_iter or CROCODDYL_MAX_ITER)
     with tempfile.TemporaryDirectory(prefix="ddp_pin_arms_") as tmp:
         try:
-            cases = build_cases(args.arms, args.quick, args.integrator, Path(tmp))
+            cases = build_cases(args.arms, args.quick, args.integrator, Path(tmp), args.held_out)
             worst = None
             if croc is not None:
                 worst = croc.compare.check_same_dynamics(croc.crocoddyl, [c.problem for c in cases])

@@ -226,11 +226,12 @@ def test_bounds_active_on_a_nonlinear_arm(ma23):
     assert abs(res.cost - L_ref) <= 1e-6 * L_ref
 
 
-def test_merit_decreases_and_each_multiplier_update_divides_the_error(cartesian):
+@pytest.mark.parametrize("c", [1e2, 1e3])
+def test_merit_decreases_and_each_multiplier_update_divides_the_error(cartesian, c):
     """On the linear model the preconditioned multiplier method converges at the rate
-    ~1/(1 + c) per update (c = penalty0 = 1e3): every update divides |e| by >= 100."""
+    ~1/(1 + c) per update (c = penalty0): every update divides |e| by >= (1 + c) / 5."""
     p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
-    res = solve(p, terminal_tol=1e-10)
+    res = solve(p, terminal_tol=1e-10, penalty0=c)
     recs = res.iterations
     # every accepted step decreases the merit; the merit changes at multiplier updates,
     # so compare only between them (the first step closes the gaps of the quintic start)
@@ -244,7 +245,7 @@ def test_merit_decreases_and_each_multiplier_update_divides_the_error(cartesian)
     ends = [a.terminal_error for a, r in zip(recs, recs[1:]) if r.updates != a.updates]
     ends.append(recs[-1].terminal_error)
     ratios = np.array(ends[1:]) / np.array(ends[:-1])
-    assert len(ratios) >= 1 and np.all(ratios < 1e-2), ratios
+    assert len(ratios) >= 1 and np.all(ratios < 5.0 / (1.0 + c)), ratios
     assert res.terminal_error < 1e-10
     # the gradient (the Newton step max|alpha|) at the last iterations falls with it
     steps = [r.step for r in recs]
