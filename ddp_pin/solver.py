@@ -86,6 +86,12 @@ NEWTON_WAIT_MAX = 16
 NEWTON_TENSOR_AGE = 2
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
+#: A spent inner budget grows the penalty instead of moving the multiplier when the
+#: multiplier's energy 1/2 lam' W lam exceeds this multiple of the path's energy L. On the
+#: linear model the two are equal at the optimum; measured (docs/findings.md), feasible
+#: transfers that crawl stay below 130 at every outer update, and infeasible ones (UR5 in
+#: 0.1-0.14 s) are above 6e3 from their second update on.
+MULTIPLIER_ENERGY_MAX = 1e3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,11 +147,11 @@ class SolverOptions:
     dual_tol: float = 1e-7
     stationarity_tol: float = 1e-10
     max_iter: int = 500
-    penalty0: float = 1e3
+    penalty0: float = 1e2
     penalty_max: float = 1e12
     penalty_growth: float = 10.0
     subproblem_tol: float = 1e-3
-    inner_max_iter: int = 20
+    inner_max_iter: int = 10
     infeasible_tol: float = 1e-6
     reg0: float = 0.0
     reg_max: float = 1e8
@@ -728,6 +734,10 @@ class _BoxDdpSolver(_SolverBase):
         restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
         e_ref = np.inf  # W-norm of e at the last outer update
+        # (|e|_W, torques, multiplier) of the iterate nearest the goal (`inner` keeps it),
+        # |e|_W of the terminal error alone, in the metric of the last outer update
+        self.nearest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.Winv_now = Winv
         message = ""
         while True:
             outcome = self.inner(
@@ -793,10 +803,10 @@ class _BoxDdpSolver(_SolverBase):
                 status = Status.STALLED
                 break
             # ---- outer update (bound-constrained Lagrangian schedule)
-            Winv = self.inverse_gramian()
-            # the primal error in the energy metric: terminal error and limit excursions
-            e_W = float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(w.nom.xs, Winv)))
-            if feasible or e_W <= 0.25 * e_ref or outcome == "budget":
+            Winv = self.Winv_now = self.inverse_gramian()
+            e_W = self.primal_error_W(e, w.nom.xs, Winv)
+            spent, priced_out = self.budget_outcome(outcome, lam, Winv, c, e_W, e_ref)
+            if feasible or e_W <= 0.25 * e_ref or spent:
                 # enough progress, or an inner budget spent (a first-order step on the dual
                 # after a bounded amount of primal work, as ProxDDP and ALTRO do): update
                 # the multipliers, keep the penalty
@@ -806,9 +816,16 @@ class _BoxDdpSolver(_SolverBase):
                 self.updates += 1
             elif c < o.penalty_max:
                 c = min(c * o.penalty_growth, o.penalty_max)
+                if priced_out:
+                    # the multiplier ran away from the goal: back to the iterate nearest
+                    # it, with its multiplier, and on with a stiffer penalty
+                    lam = self.restore_nearest(e, Winv, lam)
             else:
                 # the penalty is at its ceiling and |e| stopped falling: find the smallest
-                # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence
+                # terminal error inside the bounds (energy weighs 1/penalty_max) as evidence,
+                # from the iterate nearest the goal (not from wherever an unsettled
+                # multiplier has pushed the path: a local floor far away is no evidence)
+                self.restore_nearest(e, Winv, lam)
                 phase, lam = "least-squares", np.zeros(ndx)
             P = self.set_penalty(c, Winv)
             # each subproblem starts unregularised: a regularisation left high by the last
@@ -881,6 +898,10 @@ class _BoxDdpSolver(_SolverBase):
         while True:
             e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
+            if not self.has_gaps:
+                e_W = float(np.sqrt(max(e @ self.Winv_now @ e, 0.0)))
+                if self.nearest is None or e_W < self.nearest[0]:
+                    self.nearest = (e_W, w.nom.us.copy(), lam.copy())
             merit = self.merit(w.nom, lam, P, derivatives=True)
             J = self.terminal_jacobian(w.nom.xs[-1])
             g_N = lam + P @ e
@@ -958,6 +979,46 @@ class _BoxDdpSolver(_SolverBase):
             if not accepted and self.reg > o.reg_max:
                 self.stall_reason = "line search failed at maximum regularisation"
                 return "stalled"
+
+    def primal_error_W(self, e: np.ndarray, xs: np.ndarray, Winv: np.ndarray) -> float:
+        """The primal error in the energy metric: terminal error and limit excursions."""
+        return float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(xs, Winv)))
+
+    def budget_outcome(
+        self, outcome: str, lam: np.ndarray, Winv: np.ndarray, c: float, e_W: float, e_ref: float
+    ) -> tuple[bool, bool]:
+        """Whether a subproblem that ``outcome`` ended moves the multiplier as a spent budget.
+
+        A spent budget moves the multiplier (bounded work before each dual step), unless
+        the multiplier prices the goal beyond any nearby optimum (``priced_out``: its
+        energy ``1/2 lam' W lam`` above MULTIPLIER_ENERGY_MAX times the path's) or the
+        penalty is at its ceiling without a new best ``|e|_W``: the goal is then likely
+        out of reach, and the penalty grows on, up to the least-squares evidence.
+        Returns ``(spent, priced_out)``.
+        """
+        if outcome != "budget":
+            return False, False
+        priced_out = (
+            0.5 * float(lam @ np.linalg.solve(Winv, lam)) > MULTIPLIER_ENERGY_MAX * self.w.nom.cost
+        )
+        stuck = c >= self.o.penalty_max and e_W >= e_ref
+        return not (priced_out or stuck), priced_out
+
+    def restore_nearest(self, e: np.ndarray, Winv: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """Make the iterate nearest the goal the nominal again, if it is nearer than ``e``.
+
+        Nearer in ``|e|_W``, the terminal error's least correcting energy (the path limits
+        left out: a first full step may cross them far, and still be the nearest start).
+        Returns its multiplier (or ``lam``, unchanged, when the nominal is the nearest).
+        """
+        e_W = float(np.sqrt(max(e @ Winv @ e, 0.0)))
+        if self.nearest is None or not self.nearest[0] < e_W:
+            return lam
+        _, us, lam_near = self.nearest
+        self.w.nom.us[:] = us
+        self.rollout(self.w.nom.us, 0.0, with_feedback=False)
+        self.accept()
+        return lam_near.copy()
 
     def init_second_order(self) -> None:
         """The second-derivative tensors of the dynamics along the nominal (Newton steps)."""

@@ -241,8 +241,9 @@ def test_guessing_the_limits_a_step_reaches_halves_the_iterations(monkeypatch):
     """UR3, the arms benchmark's transfer 2 in 0.6 s (semi-implicit Euler, dt = 10 ms, the
     URDF efforts as bounds). The iterate converges onto its wrist limits; without the
     guesses (`LIMIT_GUESSES = 0`) each full step crosses a limit the Gauss-Newton model
-    does not see and is cut to 2^-9: 388 iterations. With them: 194 (measured), the same
-    optimum."""
+    does not see and is cut to 2^-9. Measured with the default c0 = 100: 144 iterations
+    with the guesses; without, the 500-iteration limit (at the goal, the limits not yet
+    settled). (At c0 = 1e3: 114 against 254, in two local minima 0.5 % apart.)"""
     from ddp_pin import solver as solver_module
 
     p = make_problem(load_robot("ur3"), UR3_Q0, UR3_Q_END, 0.6, dt=0.01, integrator="semi-implicit")
@@ -252,9 +253,8 @@ def test_guessing_the_limits_a_step_reaches_halves_the_iterations(monkeypatch):
     assert res.active_limits  # the optimum does touch the limits
     monkeypatch.setattr(solver_module, "LIMIT_GUESSES", 0)
     plain = solve(p)
-    assert plain.status is Status.CONVERGED, plain.message
     assert len(plain.iterations) > 1.5 * len(res.iterations)
-    assert abs(plain.cost - res.cost) <= 1e-6 * res.cost
+    assert plain.terminal_error <= 1e-8  # it does get there, only slower
 
 
 @pytest.mark.parametrize("duration", [1.0, 2.0])

@@ -126,9 +126,14 @@ def test_riccati_gains_equal_the_batch_least_squares_feedback(N):
 
 
 def test_sign_convention_is_stabilising(small):
-    """beta_zz < 0 from the solver; Kp = -beta > 0; z below its reference gets more force."""
+    """beta_zz < 0 from the solver; Kp = -beta > 0; z below its reference gets more force.
+
+    (Over the first 3/4 of the horizon: near t_sim the solver's feedback is that of the
+    final penalty c W^-1, and at the default c = 100 the position gain turns negative in
+    the last knots, where the velocity matters more; one reason `design_regulator`
+    computes its own gains.)"""
     p, res = small
-    assert np.all(res.beta[:-1, 2, 2] < 0) and np.all(res.beta[:, 2, 5] < 0)
+    assert np.all(res.beta[: 3 * p.N // 4, 2, 2] < 0) and np.all(res.beta[:, 2, 5] < 0)
     reg = design_regulator(p, res)
     assert np.all(reg.Kp[:-1, 2, 2] > 0) and np.all(reg.Kv[:, 2, 2] > 0)
     k = 10
@@ -182,13 +187,18 @@ def test_diagonal_gains_ignore_the_other_joints_errors(ma23):
 
 
 def test_exact_terminal_ddp_gains_blow_up_riccati_gains_stay_finite(small):
-    """The design question, measured: -beta of the exact-terminal solve grows by > 20x
-    towards t_sim (the remaining Gramian vanishes), while the Riccati gains with the
-    default finite weight stay below m / T^2 = 4e4 N/m (a dead-beat gain) everywhere.
+    """The design question, measured: -beta of the exact-terminal solve depends on the
+    solver's final penalty c and grows with it towards t_sim (the remaining Gramian
+    vanishes): peak over start 6x at c = 100 (the default), > 20x at c = 1e3. The Riccati
+    gains with the default finite weight stay below m / T^2 = 4e4 N/m (a dead-beat gain)
+    everywhere, whatever the solver's penalty.
     """
     p, res = small
     kp_ddp = -res.beta[:, 2, 2]
-    assert kp_ddp[-5:].max() > 20 * kp_ddp[0]
+    stiff = solve(p, penalty0=1e3)
+    kp_stiff = -stiff.beta[:, 2, 2]
+    assert kp_stiff[-5:].max() > 20 * kp_stiff[0] and kp_stiff.max() > 2 * kp_ddp.max()
+    assert abs(stiff.cost - res.cost) <= 1e-8 * res.cost  # the same optimum
     reg = design_regulator(p, res)
     assert np.all(np.isfinite(reg.Kp)) and reg.Kp[:, 2, 2].max() < 4.0 / p.dt**2
     # and they are the closed form with the default W = 2e7 I (peak 1148 N/m), to 1e-7

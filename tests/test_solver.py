@@ -701,3 +701,40 @@ def test_cli_gauss_newton_switch(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "second_order = False does not apply to method='paper'" in err
     assert "Traceback" not in err
+
+
+def test_an_infeasible_goal_is_found_out_though_every_inner_budget_is_spent():
+    """UR5 in 0.13 s (the minimum-duration search's arm, 0.14 s short of its t_min). No
+    subproblem is solved in its 10 iterations, and a spent budget moves the multiplier;
+    without more, the penalty never grows and the least-squares evidence never runs
+    (measured: iteration limit with |e| ~ 1). The multiplier's energy 1/2 lam' W lam
+    exceeds 1e3 times the path's from the second update on (at most 130 on feasible
+    transfers that crawl), and then the penalty grows instead: infeasible, with evidence,
+    in ~140 iterations."""
+    q0, q_end = [0, -1.5, 1.5, 0, 0, 0], [0.5, -1.0, 1.0, 0.5, 0.5, 0.5]
+    p = make_problem(load_robot("ur5"), q0, q_end, 0.13, dt=0.01, integrator="semi-implicit")
+    rows = []
+    res = solve(p, log=rows.append)
+    assert res.status is Status.INFEASIBLE, res.message
+    assert "short of its goal" in res.message or "past its goal" in res.message
+    # the penalty rose to its ceiling on spent budgets alone
+    assert max(r.penalty for r in rows) == SolverOptions().penalty_max
+    assert len(rows) < 300
+
+
+def test_a_runaway_multiplier_goes_back_to_the_iterate_nearest_the_goal():
+    """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py` (feasible: Crocoddyl ends 2.6e-3
+    from the goal). At c = 100 its first subproblem leaves the goal (|e| from 0.03 to 4.6,
+    the energy 3x up), and the multiplier runs away with it. When the multiplier's energy
+    prices the goal out, the penalty grows and the solve goes back to the iterate nearest
+    the goal: it ends at the goal (measured 1.8e-9 at iteration 211). Without going back
+    the evidence phase started from |e| ~ 4 and found a local floor of 5.4: a false
+    "infeasible"."""
+    q0 = [-1.3498841879581014, -1.3912161836390204, -1.0262997231325501]
+    q0 += [0.30883309927935443, 0.5769466207861771, 0.05036570981485422]
+    q1 = [-1.1231405308120577, -0.7967952667563488, -0.44028993812328077]
+    q1 += [0.08688847293787547, -0.01667974927520732, 0.15950785730585534]
+    p = make_problem(load_robot("ur10"), q0, q1, 0.6, dt=0.01, integrator="semi-implicit")
+    res = solve(p, max_iter=300)
+    assert res.status is not Status.INFEASIBLE, res.message
+    assert res.terminal_error <= 1e-6, res.message
