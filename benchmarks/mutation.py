@@ -134,6 +134,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-penalty-solve-cut-at-inner-budget",
+        "solver",
+        "ddp_pin/solver.py",
+        'budget=o.max_iter if phase == "penalty" else o.inner_max_iter,',
+        "budget=o.inner_max_iter,",
+        "a penalty solve stops after inner_max_iter iterations and says converged",
+        "test_solver.py",
+    ),
+    _m(
         "solver-regularisation-carried-over",
         "solver",
         "ddp_pin/solver.py",

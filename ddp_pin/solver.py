@@ -745,7 +745,8 @@ class _BoxDdpSolver(_SolverBase):
                 P,
                 c,
                 final=phase in ("penalty", "least-squares"),
-                budget=o.inner_max_iter,
+                # the penalty problem has no outer loop: its one subproblem runs to the end
+                budget=o.max_iter if phase == "penalty" else o.inner_max_iter,
                 min_iter=1 if polish is not None else 0,
             )
             e = self.terminal_error_vec(w.nom.xs[-1])

@@ -738,3 +738,19 @@ def test_a_runaway_multiplier_goes_back_to_the_iterate_nearest_the_goal():
     res = solve(p, max_iter=300)
     assert res.status is not Status.INFEASIBLE, res.message
     assert res.terminal_error <= 1e-6, res.message
+
+
+def test_a_penalty_solve_runs_past_the_inner_budget_and_is_converged_only_when_solved(ma23):
+    """``terminal="penalty"`` has no outer loop: its one subproblem runs until it is solved,
+    not for ``inner_max_iter`` iterations (measured before the fix: MA23 in 3 s stopped at
+    the inner budget and was reported converged). Converged means stationary: restarted
+    from its own torques, the solve takes no step."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 3.0)
+    res = solve(p, terminal="penalty", penalty=1e6, inner_max_iter=5)
+    assert res.status is Status.CONVERGED, res.message
+    assert len(res.iterations) > 5
+    again = solve(p, terminal="penalty", penalty=1e6, initial_guess=res.u)
+    assert again.status is Status.CONVERGED and len(again.iterations) == 0
+    assert again.cost == res.cost
+    cut = solve(p, terminal="penalty", penalty=1e6, max_iter=5)
+    assert cut.status is Status.ITERATION_LIMIT, cut.message
