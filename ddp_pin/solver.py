@@ -999,9 +999,11 @@ class _BoxDdpSolver(_SolverBase):
         """
         if outcome != "budget":
             return False, False
-        priced_out = (
-            0.5 * float(lam @ np.linalg.solve(Winv, lam)) > MULTIPLIER_ENERGY_MAX * self.w.nom.cost
-        )
+        try:
+            lam_energy = 0.5 * float(lam @ np.linalg.solve(Winv, lam))
+        except np.linalg.LinAlgError:  # W^-1 is floored positive definite: not expected
+            lam_energy = 0.0
+        priced_out = lam_energy > MULTIPLIER_ENERGY_MAX * self.w.nom.cost
         stuck = c >= self.o.penalty_max and e_W >= e_ref
         return not (priced_out or stuck), priced_out
 
