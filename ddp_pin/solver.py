@@ -805,7 +805,7 @@ class _BoxDdpSolver(_SolverBase):
                 break
             # ---- outer update (bound-constrained Lagrangian schedule)
             Winv = self.Winv_now = self.inverse_gramian()
-            e_W = self.primal_error_W(e, w.nom.xs, Winv)
+            e_W = self.primal_error_W(e, Winv, w.nom.xs)
             spent, priced_out = self.budget_outcome(outcome, lam, Winv, c, e_W, e_ref)
             if feasible or e_W <= 0.25 * e_ref or spent:
                 # enough progress, or an inner budget spent (a first-order step on the dual
@@ -900,7 +900,7 @@ class _BoxDdpSolver(_SolverBase):
             e = self.terminal_error_vec(w.nom.xs[-1])
             err = float(np.abs(e).max())
             if not self.has_gaps:
-                e_W = float(np.sqrt(max(e @ self.Winv_now @ e, 0.0)))
+                e_W = self.primal_error_W(e, self.Winv_now)
                 if self.nearest is None or e_W < self.nearest[0]:
                     self.nearest = (e_W, w.nom.us.copy(), lam.copy())
             merit = self.merit(w.nom, lam, P, derivatives=True)
@@ -981,9 +981,12 @@ class _BoxDdpSolver(_SolverBase):
                 self.stall_reason = "line search failed at maximum regularisation"
                 return "stalled"
 
-    def primal_error_W(self, e: np.ndarray, xs: np.ndarray, Winv: np.ndarray) -> float:
-        """The primal error in the energy metric: terminal error and limit excursions."""
-        return float(np.sqrt(max(e @ Winv @ e, 0.0) + self.limit_excess(xs, Winv)))
+    def primal_error_W(
+        self, e: np.ndarray, Winv: np.ndarray, xs: np.ndarray | None = None
+    ) -> float:
+        """The primal error in the energy metric (``|e|_W``, with ``xs``'s limit excursions)."""
+        excess = 0.0 if xs is None else self.limit_excess(xs, Winv)
+        return float(np.sqrt(max(e @ Winv @ e, 0.0) + excess))
 
     def budget_outcome(
         self, outcome: str, lam: np.ndarray, Winv: np.ndarray, c: float, e_W: float, e_ref: float
@@ -1014,7 +1017,7 @@ class _BoxDdpSolver(_SolverBase):
         left out: a first full step may cross them far, and still be the nearest start).
         Returns its multiplier (or ``lam``, unchanged, when the nominal is the nearest).
         """
-        e_W = float(np.sqrt(max(e @ Winv @ e, 0.0)))
+        e_W = self.primal_error_W(e, Winv)
         if self.nearest is None or not self.nearest[0] < e_W:
             return lam
         _, us, lam_near = self.nearest
