@@ -134,6 +134,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-start-always-gapped",
+        "solver",
+        "ddp_pin/solver.py",
+        "return tracked if tracked is not None else gapped_start(problem, xs)",
+        "return gapped_start(problem, xs)",
+        "the start closes the quintic's gaps by feedback, far out of the velocity limits",
+        "test_solver.py",
+    ),
+    _m(
         "solver-penalty-solve-cut-at-inner-budget",
         "solver",
         "ddp_pin/solver.py",

@@ -9,9 +9,10 @@ Default method (``method="default"``), an outer loop around an inner DDP:
   may have gaps ``f(x_k, u_k) (-) x_{k+1}`` (FDDP, Mastalli et al. 2020): the LQ model
   carries them and a step ``a`` closes the fraction ``a`` of each.
 - **Start.** A rest-to-rest quintic in joint space from q0 to q_end (through
-  ``pin.integrate``, so continuous joints stay right), its torques by inverse dynamics
-  (``pin.rnea``) clipped to the bounds: a state trajectory that already ends at x_end, so
-  the first closed-loop rollout tracks it instead of drifting off under gravity.
+  ``pin.integrate``, so that continuous joints stay right), and the problem's own step
+  driven along it by inverse dynamics (``pin.rnea``; `tracking_rollout`): a trajectory
+  without gaps that ends at x_end. When its torques would leave the bounds, the quintic's
+  states with clipped torques, and gaps (`gapped_start`).
 - **Outer: a preconditioned augmented Lagrangian on ``e = x_N (-) x_end = 0``.** The
   merit is ``L + lam' e + 1/2 e' P e`` with ``P = c W^-1``, W the reachability Gramian
   of the linearised model (``1/2 e' W^-1 e`` is the least energy that moves x_N by e). So
@@ -307,18 +308,30 @@ _QUINTIC_D2 = np.hstack([_QUINTIC_D1[:, 1:] * np.arange(1, 6), np.zeros((3, 1))]
 
 
 def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray]:
-    """The default start: a quintic from x0 to x_end and its clipped inverse dynamics.
+    """The default start: a quintic from x0 to x_end (`quintic_states`) and its inverse dynamics.
+
+    When the quintic's torques fit the bounds, the start is `tracking_rollout`: the
+    problem's own step driven along the quintic by discrete inverse dynamics, a
+    trajectory without gaps (ending at x_end for both Euler steps, within the step's
+    O(T^3) of it for RK4). Otherwise `gapped_start`: the quintic's states themselves with
+    clipped torques; the solver then closes the gaps in its first step.
+
+    Returns:
+        ``(xs, us)``: states (N+1, nq+nv) and torques (N, nv).
+    """
+    xs = quintic_states(problem)
+    tracked = tracking_rollout(problem, xs[:, : problem.robot.nq])
+    return tracked if tracked is not None else gapped_start(problem, xs)
+
+
+def quintic_states(problem: TransferProblem) -> np.ndarray:
+    """The quintic from x0 to x_end at the knots: states (N+1, nq+nv), ending at x_end.
 
     ``q(t) = q0 (+) p(t/t_sim)`` with p the quintic Hermite interpolation of the tangent
     displacement ``q_end (-) q0`` (zero acceleration at both ends, the given boundary
     velocities), through ``pin.integrate`` so that continuous joints stay on their circle.
-    The torques are ``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)``, clipped to the bounds.
-
-    Returns:
-        ``(xs, us)``: states (N+1, nq+nv), ending exactly at x_end, and torques (N, nv).
-        The pair is not dynamically consistent: the solver starts with gaps.
     """
-    model, N, D, T = problem.robot.model, problem.N, problem.duration, problem.dt
+    model, N, D = problem.robot.model, problem.N, problem.duration
     dq = pin.difference(model, problem.q0, problem.q_end)
     h, d1, _ = quintic(np.arange(N + 1) / N)
     ps = np.outer(h[0], D * problem.v0) + np.outer(h[1], dq) + np.outer(h[2], D * problem.v_end)
@@ -330,13 +343,70 @@ def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray
     else:
         qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
     qs[-1], vs[0], vs[-1] = problem.q_end, problem.v0, problem.v_end
-    acc = np.diff(vs, axis=0) / T
+    return np.hstack([qs, vs])
+
+
+def gapped_start(problem: TransferProblem, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """States xs (N+1, nq+nv) with torques ``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)``.
+
+    The torques are clipped to the bounds. The pair is not dynamically consistent: a
+    multiple-shooting start, with gaps. Returns ``(xs, us)``, us of shape (N, nv).
+    """
+    model, N, T, nq = problem.robot.model, problem.N, problem.dt, problem.robot.nq
+    acc = np.diff(xs[:, nq:], axis=0) / T
     data, rnea = model.createData(), pin.rnea
     us = np.empty((N, model.nv))
     for k in range(N):
-        us[k] = rnea(model, data, qs[k], vs[k], acc[k])
+        us[k] = rnea(model, data, xs[k, :nq], xs[k, nq:], acc[k])
     np.clip(us, problem.u_min, problem.u_max, out=us)
-    return np.hstack([qs, vs]), us
+    return xs, us
+
+
+def tracking_rollout(
+    problem: TransferProblem, qs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The problem's own step, driven along the positions ``qs`` (N+1, nq) by inverse dynamics.
+
+    At each knot the torque is ``pin.rnea(q_k, v_k, (v_next - v_k) / T)`` from the state
+    actually reached, with ``v_next`` the velocity that reaches the next reference
+    position: ``(q_ref,k+1 (-) q_k) / T`` for semi-implicit Euler (``q+ = q (+) T v+``),
+    and for RK4, where it corrects at each step what RK4 adds to that; for explicit Euler
+    (``q+ = q (+) T v``: the torque sets the velocity one knot on) the velocity aimed at
+    the reference two knots on. The last step aims at ``v_end``, and the reference's
+    second-to-last position is moved so that it arrives at ``q_end``.
+
+    A gap-free start matters: closing gaps by feedback (the multiple-shooting start)
+    drives the light wrists of a UR10 through its high-gain LQ feedback into the
+    torque bounds, and measured, to 30-70 rad/s from a quintic that needs 2 rad/s.
+
+    Returns:
+        ``(xs, us)``: states (N+1, nq+nv), exactly the reference for both Euler steps,
+        and torques (N, nv); None when a torque would leave the bounds.
+    """
+    model, N, T = problem.robot.model, problem.N, problem.dt
+    nq = model.nq
+    dm = DiscreteModel(model, T, problem.integrator)
+    data = model.createData()
+    euler = problem.integrator == "euler"
+    if not euler and N >= 2:
+        qs = qs.copy()
+        qs[N - 1] = pin.integrate(model, qs[N], -T * problem.v_end)
+    xs = np.empty((N + 1, nq + model.nv))
+    us = np.empty((N, model.nv))
+    xs[0] = problem.x0
+    for k in range(N):
+        q, v = xs[k, :nq], xs[k, nq:]
+        if k == N - 1:
+            v_next = problem.v_end
+        elif euler:
+            v_next = pin.difference(model, pin.integrate(model, q, T * v), qs[k + 2]) / T
+        else:
+            v_next = pin.difference(model, q, qs[k + 1]) / T
+        us[k] = pin.rnea(model, data, q, v, (v_next - v) / T)
+        if np.any(us[k] < problem.u_min) or np.any(us[k] > problem.u_max):
+            return None
+        dm.step(xs[k], us[k], out=xs[k + 1])
+    return xs, us
 
 
 def solve(
@@ -364,7 +434,8 @@ def solve(
         problem: the transfer.
         options: solver options; keyword overrides (``method="paper"``, ...) apply on top.
         initial_guess: torques (N, nv) or a previous result to warm-start from; default
-            gravity compensation at q0.
+            `initial_trajectory` (a quintic and its inverse dynamics; for the paper's
+            method, gravity compensation at q0).
         log: called with each `IterationRecord` as it is made (e.g. `print_log_row`).
         **option_overrides: fields of `SolverOptions` to change (``method="paper"``, ...).
 
@@ -592,6 +663,10 @@ class _SolverBase:
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
         self.version += 1
+        if self.has_gaps and np.abs(self.gaps).max() <= 1e-12 * max(1.0, np.abs(xs0).max()):
+            # gaps of rounding only (a `tracking_rollout` start): its own rollout is the start
+            self.rollout(w.nom.us, 0.0, with_feedback=False)
+            self.accept()
 
     def accept(self) -> None:
         """Make the trial the nominal trajectory, with its Jacobians and gaps."""

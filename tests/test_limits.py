@@ -233,28 +233,54 @@ def test_min_duration_and_tradeoff_on_a_user_urdf(arm2r, tmp_path):
     assert main(args) == 0
 
 
-UR3_Q0 = [1.109683, -0.714051, -0.753237, 0.447237, -0.481453, -0.128942]
-UR3_Q_END = [0.884795, -1.114235, -0.584843, 0.155825, 0.006563, 0.045343]
+#: transfers 0, 1 and 3 of `benchmarks/arms.py` on UR3: (q0, q_end)
+UR3_TRANSFERS = [
+    (
+        [0.9853346558235923, 0.03841384930969438, 1.025243172936837]
+        + [1.3707780103600986, 0.22728164383354077, 0.9813118110743861],
+        [1.1891755608631658, 0.21305491085070452, 0.5807249330462714]
+        + [1.0580235116576104, -0.04182601240224726, 1.4579627434286246],
+    ),
+    (
+        [0.7367406331318125, 1.2195862683387806, -0.5810464034036286]
+        + [0.05350264085060896, 0.31759498745902803, 0.5359463205244288],
+        [0.5642432856636989, 1.3892619652726919, -0.05442652845082541]
+        + [-0.5314125432525519, 0.5588117460413679, 0.2690640921647597],
+    ),
+    (
+        [-0.38019232943912806, -1.1560669230625469, 1.4613728156702814]
+        + [1.028896932074772, 0.7160120251080171, -0.14779329972730748],
+        [-0.767301124390638, -1.5729794517435964, 1.944993324189645]
+        + [0.5248963924135917, 1.0444326784004354, 0.241434196572203],
+    ),
+]
 
 
-def test_guessing_the_limits_a_step_reaches_halves_the_iterations(monkeypatch):
-    """UR3, the arms benchmark's transfer 2 in 0.6 s (semi-implicit Euler, dt = 10 ms, the
-    URDF efforts as bounds). The iterate converges onto its wrist limits; without the
-    guesses (`LIMIT_GUESSES = 0`) each full step crosses a limit the Gauss-Newton model
-    does not see and is cut to 2^-9. Measured with the default c0 = 100: 144 iterations
-    with the guesses; without, the 500-iteration limit (at the goal, the limits not yet
-    settled). (At c0 = 1e3: 114 against 254, in two local minima 0.5 % apart.)"""
+def test_guessing_the_limits_a_step_reaches_saves_iterations(monkeypatch):
+    """UR3, three transfers of the arms benchmark in 0.6 s and 1 s (semi-implicit Euler,
+    dt = 10 ms, the URDF efforts as bounds), each converging onto 2-3 wrist limits.
+    Without the guesses (`LIMIT_GUESSES = 0`) a full step crosses a limit the
+    Gauss-Newton model does not see and is cut short. Measured: 517 iterations in all
+    with the guesses, 729 without (each of the six takes fewer with them). One transfer
+    alone is no measure: the counts of a single solve swing by 1.5x with the start."""
     from ddp_pin import solver as solver_module
 
-    p = make_problem(load_robot("ur3"), UR3_Q0, UR3_Q_END, 0.6, dt=0.01, integrator="semi-implicit")
-    res = solve(p)
-    assert res.status is Status.CONVERGED, res.message
-    assert len(res.iterations) <= 300
-    assert res.active_limits  # the optimum does touch the limits
+    r = load_robot("ur3")
+    problems = [
+        make_problem(r, q0, q1, T, dt=0.01, integrator="semi-implicit")
+        for q0, q1 in UR3_TRANSFERS
+        for T in (0.6, 1.0)
+    ]
+    guessed = [solve(p) for p in problems]
+    for res in guessed:
+        assert res.status is Status.CONVERGED, res.message
+        assert res.active_limits  # the optimum does touch the limits
     monkeypatch.setattr(solver_module, "LIMIT_GUESSES", 0)
-    plain = solve(p)
-    assert len(plain.iterations) > 1.5 * len(res.iterations)
-    assert plain.terminal_error <= 1e-8  # it does get there, only slower
+    plain = [solve(p) for p in problems]
+    assert all(res.terminal_error <= 1e-8 for res in plain)  # it does get there, slower
+    n_guessed = sum(len(res.iterations) for res in guessed)
+    n_plain = sum(len(res.iterations) for res in plain)
+    assert n_guessed < 0.85 * n_plain, (n_guessed, n_plain)
 
 
 @pytest.mark.parametrize("duration", [1.0, 2.0])

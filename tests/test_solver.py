@@ -660,21 +660,36 @@ def test_switches_must_be_booleans(cartesian, name):
         solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **{name: "yes"})
 
 
-def test_each_subproblem_starts_unregularised():
-    """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py` (Crocoddyl ends 2.6e-3 from the
-    goal). A subproblem that fails leaves the regularisation high (here up to 1e4). Carried
-    into the next subproblems, it shrank their steps, and with them the expected decrease,
-    until they passed as solved before any iteration. The penalty then ran to its ceiling
-    in 8 empty rounds, and the transfer was reported infeasible at iteration 131, 4.6 rad
-    from the goal. So every outer update resets the regularisation: the first iteration of
-    each subproblem runs at most a few failed backward passes above zero (<= 1e-6)."""
-    q0 = [-1.3498841879581014, -1.3912161836390204, -1.0262997231325501]
-    q0 += [0.30883309927935443, 0.5769466207861771, 0.05036570981485422]
-    q1 = [-1.1231405308120577, -0.7967952667563488, -0.44028993812328077]
-    q1 += [0.08688847293787547, -0.01667974927520732, 0.15950785730585534]
-    p = make_problem(load_robot("ur10"), q0, q1, 0.6, dt=0.01, integrator="semi-implicit")
+UR10_Q0 = [-1.3498841879581014, -1.3912161836390204, -1.0262997231325501]
+UR10_Q0 += [0.30883309927935443, 0.5769466207861771, 0.05036570981485422]
+UR10_Q1 = [-1.1231405308120577, -0.7967952667563488, -0.44028993812328077]
+UR10_Q1 += [0.08688847293787547, -0.01667974927520732, 0.15950785730585534]
+
+
+def _solve_from_the_gapped_quintic(p, **options):
+    """The default method started from the quintic's own states with gaps (`gapped_start`,
+    the start before `tracking_rollout`, and what a torque-bound quintic still gets)."""
+    import time
+
+    from ddp_pin import solver as solver_module
+
+    xs, us = solver_module.gapped_start(p, solver_module.quintic_states(p))
     rows = []
-    res = solve(p, max_iter=200, log=rows.append)
+    run = solver_module._BoxDdpSolver(p, SolverOptions(**options), rows.append, time.perf_counter())
+    return run.run(us, xs), rows
+
+
+def test_each_subproblem_starts_unregularised():
+    """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py`, from the gapped quintic (Crocoddyl
+    ends 2.6e-3 from the goal). A subproblem that fails leaves the regularisation high (here
+    up to 1e4). Carried into the next subproblems, it shrank their steps, and with them the
+    expected decrease, until they passed as solved before any iteration. The penalty then
+    ran to its ceiling in 8 empty rounds, and the transfer was reported infeasible at
+    iteration 131, 4.6 rad from the goal. So every outer update resets the regularisation:
+    the first iteration of each subproblem runs at most a few failed backward passes above
+    zero (<= 1e-6)."""
+    p = make_problem(load_robot("ur10"), UR10_Q0, UR10_Q1, 0.6, dt=0.01, integrator="semi-implicit")
+    res, rows = _solve_from_the_gapped_quintic(p, max_iter=200)
     assert res.status is not Status.INFEASIBLE, res.message
     starts = [
         (before.regularization, first.regularization)
@@ -723,21 +738,76 @@ def test_an_infeasible_goal_is_found_out_though_every_inner_budget_is_spent():
 
 
 def test_a_runaway_multiplier_goes_back_to_the_iterate_nearest_the_goal():
-    """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py` (feasible: Crocoddyl ends 2.6e-3
-    from the goal). At c = 100 its first subproblem leaves the goal (|e| from 0.03 to 4.6,
-    the energy 3x up), and the multiplier runs away with it. When the multiplier's energy
-    prices the goal out, the penalty grows and the solve goes back to the iterate nearest
-    the goal: it ends at the goal (measured 1.8e-9 at iteration 211). Without going back
-    the evidence phase started from |e| ~ 4 and found a local floor of 5.4: a false
-    "infeasible"."""
-    q0 = [-1.3498841879581014, -1.3912161836390204, -1.0262997231325501]
-    q0 += [0.30883309927935443, 0.5769466207861771, 0.05036570981485422]
-    q1 = [-1.1231405308120577, -0.7967952667563488, -0.44028993812328077]
-    q1 += [0.08688847293787547, -0.01667974927520732, 0.15950785730585534]
-    p = make_problem(load_robot("ur10"), q0, q1, 0.6, dt=0.01, integrator="semi-implicit")
-    res = solve(p, max_iter=300)
+    """UR10, transfer 2 in 0.6 s of `benchmarks/arms.py`, from the gapped quintic (feasible:
+    Crocoddyl ends 2.6e-3 from the goal). At c = 100 its first subproblem leaves the goal
+    (|e| from 0.03 to 4.6, the energy 3x up), and the multiplier runs away with it. When
+    the multiplier's energy prices the goal out, the penalty grows and the solve goes back
+    to the iterate nearest the goal: it ends at the goal (measured 1.8e-9 at iteration
+    211). Without going back the evidence phase started from |e| ~ 4 and found a local
+    floor of 5.4: a false "infeasible"."""
+    p = make_problem(load_robot("ur10"), UR10_Q0, UR10_Q1, 0.6, dt=0.01, integrator="semi-implicit")
+    res, _ = _solve_from_the_gapped_quintic(p, max_iter=300)
     assert res.status is not Status.INFEASIBLE, res.message
     assert res.terminal_error <= 1e-6, res.message
+
+
+@pytest.mark.parametrize("integrator", ["euler", "semi-implicit", "rk4"])
+def test_the_default_start_is_a_rollout_of_the_quintic(ur5, integrator):
+    """`tracking_rollout`: the problem's own step under the quintic's discrete inverse
+    dynamics. Checked against the model step by step (no gaps), against the quintic's
+    positions (both Euler steps follow it exactly; RK4 within its O(T^3) a step), and at
+    the ends, with boundary velocities, where both Euler steps arrive exactly."""
+    from ddp_pin import solver as solver_module
+    from ddp_pin.dynamics import DiscreteModel
+
+    q0, q_end = [0.0, -1.5, 1.5, 0.0, 0.3, 0.0], [0.4, -1.1, 1.2, 0.3, 0.0, 0.2]
+    v0, v_end = [0.1] * 6, [-0.2] * 6
+    p = make_problem(ur5, q0, q_end, 0.6, dt=0.01, integrator=integrator, v0=v0, v_end=v_end)
+    xs, us = solver_module.initial_trajectory(p)
+    dm = DiscreteModel(ur5.model, p.dt, integrator)
+    gaps = [np.abs(dm.step(xs[k], us[k]) - xs[k + 1]).max() for k in range(p.N)]
+    assert max(gaps) <= 1e-12
+    assert np.all(us <= p.u_max) and np.all(us >= p.u_min)
+    ref = solver_module.quintic_states(p)[:, :6]
+    inner = slice(2, p.N - 1)  # Euler moves q1, semi-implicit q_(N-1), to meet v0 and v_end
+    drift = np.abs(xs[inner, :6] - ref[inner]).max()
+    end = np.abs(xs[-1] - p.x_end).max()
+    if integrator == "rk4":
+        assert 1e-9 < drift < 1e-3 and end < 1e-3
+    else:
+        assert drift < 1e-12 and end < 1e-12
+    gapped = solver_module.gapped_start(p, solver_module.quintic_states(p))[0]
+    assert np.abs(gapped[-1] - p.x_end).max() == 0.0  # the fallback: the quintic's states
+
+
+@pytest.mark.parametrize(("integrator", "first"), [("semi-implicit", 0), ("rk4", 4)])
+def test_a_feasible_start_inside_the_velocity_limits_is_never_left_for_infeasible(
+    integrator, first
+):
+    """UR10 with its URDF velocity limits (2.2-3.2 rad/s), two transfers of
+    `benchmarks/arms.py` whose quintic fits every bound: transfer 2 in 0.6 s (semi-implicit
+    Euler) and transfer 4 in 1 s (RK4). From the gapped quintic, the first step closed the
+    gaps through the LQ feedback and left the limits by 3.5-73 rad/s (the wrists, light
+    and high-gain, driven into their torque bounds); both solves then ended `infeasible`,
+    1.1 and 16 from the goal. Started from the rollout of the quintic, a feasible point,
+    neither is: each ends at the goal, inside the limits."""
+    transfers = {
+        0: (UR10_Q0, UR10_Q1, 0.6),
+        4: (
+            [0.41257043539540006, -1.4809460156688012, -1.0517990286272556]
+            + [-0.17483236634146704, -0.339868099680229, 0.19168372473964723],
+            [-0.09453092418474507, -2.002322160572991, -0.9141677332105388]
+            + [0.2153201681652972, -0.4411749210560514, 0.32414205996754764],
+            1.0,
+        ),
+    }
+    q0, q1, duration = transfers[first]
+    r = load_robot("ur10")
+    p = make_problem(r, q0, q1, duration, dt=0.01, integrator=integrator, velocity_limits="urdf")
+    res = solve(p, max_iter=150)
+    assert res.status is not Status.INFEASIBLE, res.message
+    assert res.terminal_error <= 1e-4, res.message
+    assert np.abs(res.v).max() <= r.velocity_limit.max() + 1e-3
 
 
 def test_a_penalty_solve_runs_past_the_inner_budget_and_is_converged_only_when_solved(ma23):
