@@ -40,7 +40,9 @@ checks that Crocoddyl's next state equals ddp-pin's step on every robot of the s
 solve in the process (numba compilation) is a small untimed warm-up.
 
 How to read the output (also docs/benchmarks.md#armspy): one line per arm group (cases,
-ddp-pin converged, median and max iterations, total time; Crocoddyl within 1e-3 of the
+ddp-pin converged, how many of those the time step does not resolve (``unres``:
+``SolveResult.discretization_error`` above its threshold, a least-energy path that
+exploits the integrator), median and max iterations, total time; Crocoddyl within 1e-3 of the
 goal, iterations, time), the normalised costs of the 2R arm per scale, the costs of the
 bundled cases against the references, the list of cases ddp-pin did not solve, and last::
 
@@ -149,6 +151,9 @@ class Outcome:
     cost: float  # L(u) = 1/2 sum u' R u
     terminal_error: float  # max |x_N - x_end|
     message: str = ""
+    # the time step does not resolve the path (`SolveResult.discretization_error` above
+    # its threshold: the integrator's errors add up to half a joint's displacement)
+    unresolved: bool = False
 
     @property
     def converged(self) -> bool:
@@ -436,6 +441,7 @@ def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outco
     message = res.message
     if caught:
         message += f" [{len(caught)} {caught[0].category.__name__}: {caught[0].message}]"
+    limit = getattr(ddp_pin.result, "DISCRETIZATION_ERROR_MAX", math.inf)
     return Outcome(
         res.status.value,
         len(res.iterations),
@@ -443,6 +449,7 @@ def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outco
         float(res.cost),
         float(res.terminal_error),
         message,
+        bool(getattr(res, "discretization_error", 0.0) > limit),
     )
 
 
@@ -514,7 +521,8 @@ def case_line(case: Case, ours: Outcome, theirs: Outcome | None) -> str:
 def table(
     rows: list[tuple[str, list[tuple[Case, Outcome, Outcome | None]]]], with_croc: bool
 ) -> list[str]:
-    head = f"{'group':<10s} {'cases':>5s} {'conv':>5s} {'med_it':>6s} {'max_it':>6s} {'time':>8s}"
+    head = f"{'group':<10s} {'cases':>5s} {'conv':>5s} {'unres':>5s} {'med_it':>6s} {'max_it':>6s}"
+    head += f" {'time':>8s}"
     if with_croc:
         head += f" | {'croc<1e-3':>9s} {'med_it':>6s} {'max_it':>6s} {'time':>8s} {'ratio':>6s}"
     out = [head]
@@ -524,6 +532,7 @@ def table(
         t = sum(o.time for o in ours)
         line = (
             f"{name:<10s} {len(runs):>5d} {sum(o.converged for o in ours):>5d} "
+            f"{sum(o.converged and o.unresolved for o in ours):>5d} "
             f"{_g(statistics.median(its)):>6s} {max(its):>6d} {t:7.2f}s"
         )
         if with_croc:

@@ -143,6 +143,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "result-unresolved-path-not-said",
+        "solver",
+        "ddp_pin/result.py",
+        "if not ratio > DISCRETIZATION_ERROR_MAX:",
+        "if True:",
+        "a least-energy path that exploits the integrator is reported as the robot's",
+        "test_solver.py",
+    ),
+    _m(
         "solver-penalty-solve-cut-at-inner-budget",
         "solver",
         "ddp_pin/solver.py",

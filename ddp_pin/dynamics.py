@@ -157,6 +157,27 @@ class DiscreteModel:
         nq, nv = self.nq, self.nv
         return np.concatenate([self.integrate_q(x[:nq], dx[:nv]), x[nq:] + dx[nv:]])
 
+    def local_errors(self, xs: np.ndarray, us: np.ndarray, substeps: int = 10) -> np.ndarray:
+        """What each step of this model misses: RK4 at ``T / substeps`` from the same state.
+
+        ``e_k = x_fine,k+1 (-) step(x_k, u_k)``, the torque held over the period, for the
+        states xs (N+1, nq+nv) and torques us (N, nv): the local discretization error,
+        free of the growth an open-loop replay adds on an arm that gravity destabilises.
+        Returns shape (N, 2nv).
+        """
+        fine = DiscreteModel(self.model, self.dt / substeps, "rk4")
+        N = us.shape[0]
+        coarse = np.empty((N, self.nx))
+        ends = np.empty((N, self.nx))
+        x = np.empty(self.nx)
+        for k in range(N):
+            self.step(xs[k], us[k], out=coarse[k])
+            x[:] = xs[k]
+            for _ in range(substeps):
+                x[:] = fine.step(x, us[k])
+            ends[k] = x
+        return self.state_differences(coarse, ends)
+
     # ----------------------------------------------------------------- dynamics terms
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Forward dynamics ``q'' = D^-1 (u - h - g)`` [m/s^2 or rad/s^2], shape (nv,)."""

@@ -365,6 +365,23 @@ class TransferProblem:
         return DiscreteModel(self.robot.model, self.dt, self.integrator)
 
     @functools.cached_property
+    def joint_scales(self) -> np.ndarray:
+        """Each joint's displacement ``|q_end (-) q0|`` [m or rad], shape (nv,).
+
+        At least a tenth of the largest of its unit (a joint that barely moves is measured
+        against the transfer, not against its own tiny move); 1 where nothing of that
+        unit moves (a displacement whose square, over 100, underflows: below 1e-100).
+        """
+        dq = np.abs(self.model.difference_q(self.q0, self.q_end))
+        units = np.array(self.robot.units())
+        s = np.ones_like(dq)
+        for unit in set(units):
+            mask = units == unit
+            top = dq[mask].max()
+            s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 1e-100 else 1.0
+        return s
+
+    @functools.cached_property
     def path_bounds(self) -> PathBounds:
         """The state bounds held at every knot: position limits, then velocity limits."""
         r = self.robot

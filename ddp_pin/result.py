@@ -31,6 +31,13 @@ except importlib.metadata.PackageNotFoundError:  # pragma: no cover (run from a 
 #: passes, against 6 % (3.6 N m at 60 N m) on the MA23 transfer of issue 11, which does not.
 BOUND_RTOL = 1e-3
 
+#: A path whose integrator errors add up to more than this share of a joint's
+#: displacement (`SolveResult.discretization_error`) is not resolved by its time step;
+#: the solve's message says so. Measured at 10 ms (docs/findings.md): 1e-5-0.05 on RK4
+#: paths, 0.2-0.4 on UR5 and MA23 paths of both Euler steps, 1.3-15 where a light wrist
+#: whips at 100-1100 rad/s (and 0.6-1.4 for RK4 at 750-930 rad/s).
+DISCRETIZATION_ERROR_MAX = 0.5
+
 _ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
 _REQUIRED = (
     "problem",
@@ -232,6 +239,68 @@ class SolveResult:
             over = np.where(np.isfinite(hi), self.q - hi, 0.0).max()
             under = np.where(np.isfinite(lo), lo - self.q, 0.0).max()
         return float(max(0.0, over, under))
+
+    @property
+    def turn_per_period(self) -> tuple[int, float]:
+        """The revolute joint that turns most in one sampling period: (index, max |q'| T [rad]).
+
+        The integrators model the motion between knots; a joint that turns a good part of
+        a radian in one period (a light wrist whipped by its torque bound) is not
+        resolved, and the least-energy path of the discrete model then exploits the
+        integrator more than it describes the robot. ``(-1, 0.0)`` without revolute joints.
+        """
+        revolute = [i for i, unit in enumerate(self.problem.robot.units()) if unit == "rad"]
+        if not revolute or self.v.shape[0] == 0:
+            return -1, 0.0
+        turns = np.abs(self.v[:, revolute]).max(axis=0) * self.problem.dt
+        i = int(np.argmax(turns))
+        return revolute[i], float(turns[i])
+
+    @property
+    def discretization_error(self) -> float:
+        """How far the time step's errors along this path move a joint, over its displacement.
+
+        ``max_i max_k |sum_(j<k) e_j,i| / s_i``: e the position part of
+        `ddp_pin.dynamics.DiscreteModel.local_errors` (each step against RK4 at T/10 from
+        the same state), carried unchanged along the path (without the growth an
+        open-loop replay adds under gravity, and letting a first-order step's systematic
+        error cancel as it does), s_i `ddp_pin.problem.TransferProblem.joint_scales`.
+        Unit-free; near 1, the integrator alone moves a joint as far as the transfer, and
+        the discrete model's least-energy path is not the robot's.
+        """
+        from .dynamics import DiscreteModel
+
+        p = self.problem
+        if self.u.shape[0] == 0:
+            return 0.0
+        if not np.all(np.isfinite(self.x)):
+            return math.inf
+        dm = DiscreteModel(p.robot.model, p.dt, p.integrator)
+        drift = np.abs(np.cumsum(dm.local_errors(self.x, self.u)[:, : self.nv], axis=0))
+        return float((drift / p.joint_scales).max())
+
+    def resolution_note(self) -> str:
+        """A note for the message when `discretization_error` exceeds the threshold."""
+        ratio = self.discretization_error
+        if not ratio > DISCRETIZATION_ERROR_MAX:
+            return ""
+        i, turn = self.turn_per_period
+        whip = ""
+        if i >= 0:
+            r, dt = self.problem.robot, self.problem.dt
+            vmax = float(r.velocity_limit[i])
+            urdf = f", URDF limit {vmax:g} rad/s" if vmax > 0 else ""
+            speed = float(np.abs(self.v[:, i]).max())
+            whip = (
+                f"; joint {r.joint_names[i]!r} turns up to {turn:.3g} rad in one "
+                f"{dt * 1e3:g} ms period ({speed:.4g} rad/s{urdf})"
+            )
+        return (
+            f"; note: the time step does not resolve this path: the integrator's errors "
+            f"along it add up to {ratio:.3g} times a joint's displacement{whip}; the "
+            f"least-energy path of the discrete model is then not the robot's (try a smaller "
+            f"dt, integrator='rk4' or velocity_limits='urdf')"
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (arrays as nested lists, NaN and inf as None).

@@ -708,7 +708,7 @@ class _SolverBase:
 
     def make_result(self, xs, us, status: Status, message: str, lam: np.ndarray) -> SolveResult:
         e = self.terminal_error_vec(xs[-1])
-        return SolveResult(
+        res = SolveResult(
             problem=self.p,
             method=self.o.method,
             t=self.p.times,
@@ -727,6 +727,8 @@ class _SolverBase:
             active_limits=self.active_limits(xs),
             derivatives_path=self.dm.derivatives_path,
         )
+        res.message += res.resolution_note()
+        return res
 
     def active_limits(self, xs: np.ndarray) -> list[dict]:
         """The path bounds the states xs touch: none (the paper's method has none)."""
@@ -1511,14 +1513,7 @@ class _BoxDdpSolver(_SolverBase):
         """
         if self._floor is None:
             p = self.p
-            dq = np.abs(self.dm.difference_q(p.q0, p.q_end))
-            units = np.array(p.robot.units())
-            s = np.ones_like(dq)
-            for unit in set(units):
-                mask = units == unit
-                top = dq[mask].max()
-                # a displacement whose square (over 100) underflows is none: 1e-100 m or rad
-                s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 1e-100 else 1.0
+            s = p.joint_scales
             L0 = max(p.cost(self.w.nom.us), np.finfo(float).tiny)
             self._floor = FLOOR * np.concatenate([L0 / s**2, L0 * p.duration**2 / s**2])
         return self._floor

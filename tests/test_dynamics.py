@@ -288,6 +288,29 @@ def test_rk4_step_is_fourth_order(ma23):
     assert 20 < errors[0] / errors[1] < 64 and errors[1] < 1e-5, errors
 
 
+@pytest.mark.parametrize(
+    ("integrator", "sign"), [("euler", 0.5), ("semi-implicit", -0.5), ("rk4", 0)]
+)
+def test_local_errors_of_the_cartesian_robot_are_the_closed_form(cartesian, integrator, sign):
+    """Under a constant force the Cartesian axes accelerate uniformly, so the exact step is
+    ``q + T v + T^2 a / 2`` (RK4 at T/10 is exact on it): explicit Euler (``q + T v``) misses
+    ``+T^2 a / 2``, semi-implicit Euler (``q + T (v + T a)``) ``-T^2 a / 2``, RK4 nothing;
+    the velocity ``v + T a`` is exact in all three."""
+    dm = DiscreteModel(cartesian.model, 0.01, integrator)
+    rng = np.random.default_rng(3)
+    N = 5
+    us = rng.uniform(-50, 50, size=(N, 3))
+    xs = np.zeros((N + 1, 6))
+    xs[:, :3] = rng.uniform(0.2, 1.0, size=(N + 1, 3))
+    xs[:, 3:] = rng.uniform(-1, 1, size=(N + 1, 3))
+    e = dm.local_errors(xs, us)
+    assert e.shape == (N, 6)
+    for k in range(N):
+        a = pin.aba(cartesian.model, cartesian.model.createData(), xs[k, :3], xs[k, 3:], us[k])
+        np.testing.assert_allclose(e[k, :3], sign * 0.01**2 * a, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(e[k, 3:], 0.0, atol=1e-12)
+
+
 def test_bad_model_arguments(ma23):
     with pytest.raises(ProblemError, match="unknown integrator 'leapfrog'"):
         DiscreteModel(ma23.model, 0.01, "leapfrog")

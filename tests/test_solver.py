@@ -824,3 +824,25 @@ def test_a_penalty_solve_runs_past_the_inner_budget_and_is_converged_only_when_s
     assert again.cost == res.cost
     cut = solve(p, terminal="penalty", penalty=1e6, max_iter=5)
     assert cut.status is Status.ITERATION_LIMIT, cut.message
+
+
+def test_a_path_the_time_step_does_not_resolve_is_said_so():
+    """UR3, transfer 2 in 0.6 s of `benchmarks/arms.py`. Its least-energy path under
+    semi-implicit Euler at 10 ms whips wrist 3 up to 237 rad/s (URDF limit 3.2), 2.4 rad
+    in a period: the integrator's errors along it add up to 6.8 times a joint's
+    displacement, and the energy it reaches (1273) is below RK4's optimum (1668) by what
+    the integrator gives away. The result says so in its message; under RK4 the same
+    transfer is resolved (2e-4) and carries no note."""
+    r = load_robot("ur3")
+    q0 = [1.109683, -0.714051, -0.753237, 0.447237, -0.481453, -0.128942]
+    q1 = [0.884795, -1.114235, -0.584843, 0.155825, 0.006563, 0.045343]
+    semi = solve(make_problem(r, q0, q1, 0.6, dt=0.01, integrator="semi-implicit"))
+    rk4 = solve(make_problem(r, q0, q1, 0.6, dt=0.01, integrator="rk4"))
+    assert semi.converged and rk4.converged
+    assert semi.discretization_error > 2.0 and rk4.discretization_error < 0.01
+    joint, turn = semi.turn_per_period
+    assert r.joint_names[joint] == "wrist_3_joint" and turn > 1.0
+    assert "the time step does not resolve this path" in semi.message
+    assert "'wrist_3_joint' turns up to" in semi.message and "URDF limit" in semi.message
+    assert "does not resolve" not in rk4.message
+    assert semi.cost < 0.9 * rk4.cost
