@@ -152,6 +152,16 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-penalty-solve-returns-the-start",
+        "solver",
+        "ddp_pin/solver.py",
+        """            and phase != "penalty"
+            and self.best is not None""",
+        """            and self.best is not None""",
+        "a penalty solve cut short returns the start, which meets the goal, not its last iterate",
+        "test_solver.py",
+    ),
+    _m(
         "solver-penalty-solve-cut-at-inner-budget",
         "solver",
         "ddp_pin/solver.py",

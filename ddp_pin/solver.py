@@ -924,10 +924,12 @@ class _BoxDdpSolver(_SolverBase):
             message = f"converged: L = {p.cost(us):.10g}, max|x_N - x_end| = {err:.2e}"
         if (
             status is not Status.CONVERGED
+            and phase != "penalty"
             and self.best is not None
             and max(err, p.limit_violation(xs)) > o.terminal_tol
         ):
-            # keep the best iterate at the goal: a solve never returns a worse one
+            # keep the best iterate at the goal: a solve never returns a worse one (a
+            # penalty solve, whose merit only approaches the goal, returns its last)
             _, xs, us, lam = self.best
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         n_iter = len(self.history)

@@ -824,6 +824,12 @@ def test_a_penalty_solve_runs_past_the_inner_budget_and_is_converged_only_when_s
     assert again.cost == res.cost
     cut = solve(p, terminal="penalty", penalty=1e6, max_iter=5)
     assert cut.status is Status.ITERATION_LIMIT, cut.message
+    # cut short, it returns its last iterate, not the start (which meets the goal exactly,
+    # but is no better on the penalty's merit: L = 205761 against 80609 after 5 steps)
+    from ddp_pin.solver import initial_trajectory
+
+    start = p.cost(initial_trajectory(p)[1])
+    assert cut.cost == cut.iterations[-1].cost < 0.5 * start
 
 
 def test_a_path_the_time_step_does_not_resolve_is_said_so():
