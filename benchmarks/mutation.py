@@ -155,9 +155,8 @@ MUTANTS = (
         "solver-penalty-solve-returns-the-start",
         "solver",
         "ddp_pin/solver.py",
-        """            and phase != "penalty"
-            and self.best is not None""",
-        """            and self.best is not None""",
+        'if status is not Status.CONVERGED and phase != "penalty":\n            status, message,',
+        "if status is not Status.CONVERGED:\n            status, message,",
         "a penalty solve cut short returns the start, which meets the goal, not its last iterate",
         "test_solver.py",
     ),

@@ -806,7 +806,7 @@ class _BoxDdpSolver(_SolverBase):
                 lam = self.least_squares_multiplier(Winv)
         self.updates = 0
         # (cost, xs, us, lam) of the cheapest iterate at the goal
-        self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray, int] | None = None
         phase = "penalty" if penalty_only else "al"
         restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
@@ -922,15 +922,9 @@ class _BoxDdpSolver(_SolverBase):
             status = Status.CONVERGED
         if status is Status.CONVERGED and phase != "penalty":
             message = f"converged: L = {p.cost(us):.10g}, max|x_N - x_end| = {err:.2e}"
-        if (
-            status is not Status.CONVERGED
-            and phase != "penalty"
-            and self.best is not None
-            and max(err, p.limit_violation(xs)) > o.terminal_tol
-        ):
-            # keep the best iterate at the goal: a solve never returns a worse one (a
-            # penalty solve, whose merit only approaches the goal, returns its last)
-            _, xs, us, lam = self.best
+        returned = ""
+        if status is not Status.CONVERGED and phase != "penalty":
+            status, message, returned, xs, us, lam = self.back_to_best(status, message, xs, us, lam)
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         n_iter = len(self.history)
         if status is Status.INFEASIBLE:
@@ -942,7 +936,7 @@ class _BoxDdpSolver(_SolverBase):
         elif status is not Status.CONVERGED:
             message = (
                 f"{status.value} after {n_iter} iterations{': ' + message if message else ''}; "
-                f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g})"
+                f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g}){returned}"
             )
         viol = p.limit_violation(xs)
         if viol > o.terminal_tol and phase != "penalty":
@@ -950,6 +944,30 @@ class _BoxDdpSolver(_SolverBase):
             if status is Status.CONVERGED:
                 status = Status.STALLED
         return self.make_result(xs, us, status, message, lam)
+
+    def back_to_best(self, status: Status, message: str, xs, us, lam):
+        """The cheapest iterate that met the goal, if the final one (xs, us) does not.
+
+        A solve never returns a worse iterate than one it has met the goal with (a
+        penalty solve, whose merit only approaches the goal, returns its last; the caller
+        does not ask). An iterate at the goal also overrules an ``infeasible`` finding:
+        whatever the least-squares phase found, it is no evidence that the goal is out of
+        reach. Returns ``(status, message, note, xs, us, lam)``, the note for the message.
+        """
+        p, o = self.p, self.o
+        err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
+        if self.best is None or max(err, p.limit_violation(xs)) <= o.terminal_tol:
+            return status, message, "", xs, us, lam
+        last = f"the last one was {err:.3g} from the goal at L = {p.cost(us):.10g}"
+        L_best, xs, us, lam, k_best = self.best
+        note = (
+            f"; returned the cheapest iterate that met the goal (after iteration "
+            f"{k_best}, L = {L_best:.10g}); {last}"
+        )
+        if status is Status.INFEASIBLE:
+            status = Status.STALLED
+            message = "the least-squares phase ended away from a goal an iterate had met"
+        return status, message, note, xs, us, lam
 
     # ------------------------------------------------------------------ inner DDP
     def inner(
@@ -1012,7 +1030,13 @@ class _BoxDdpSolver(_SolverBase):
             at_goal = err <= o.terminal_tol and p.limit_violation(w.nom.xs) <= o.terminal_tol
             better = self.best is None or w.nom.cost < self.best[0]
             if at_goal and better and not self.has_gaps:
-                self.best = (w.nom.cost, w.nom.xs.copy(), w.nom.us.copy(), lam.copy())
+                self.best = (
+                    w.nom.cost,
+                    w.nom.xs.copy(),
+                    w.nom.us.copy(),
+                    lam.copy(),
+                    len(self.history),
+                )
             if not self.has_gaps:
                 if final or at_goal:
                     solved = expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
