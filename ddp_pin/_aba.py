@@ -726,6 +726,74 @@ def step(
 
 
 @njit
+def held_steps(
+    parents,
+    jtype,
+    axis,
+    rot,
+    trans,
+    inertia6,
+    armature,
+    gravity,
+    idx_v,
+    idx_q,
+    scheme,
+    T,
+    xs,
+    us,
+    substeps,
+    out,
+    a,
+    sv,
+    IA,
+    pose,
+    wvec,
+    wsc,
+    tmp,
+):
+    """``out[k]``: ``substeps`` steps of ``scheme`` (each of T [s]) from xs[k] under us[k].
+
+    xs (>= N, nq+nv), us (N, nv), out (N, nq+nv); the work arrays as for `step`. One
+    call for a whole path: what `ddp_pin.dynamics.DiscreteModel.local_errors` compares.
+    """
+    nx = out.shape[1]
+    x = np.empty(nx)
+    xn = np.empty(nx)
+    for k in range(us.shape[0]):
+        for i in range(nx):
+            x[i] = xs[k, i]
+        for _ in range(substeps):
+            _step(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                inertia6,
+                armature,
+                gravity,
+                idx_v,
+                idx_q,
+                scheme,
+                T,
+                x,
+                us[k],
+                xn,
+                a,
+                sv,
+                IA,
+                pose,
+                wvec,
+                wsc,
+                tmp,
+            )
+            for i in range(nx):
+                x[i] = xn[i]
+        for i in range(nx):
+            out[k, i] = x[i]
+
+
+@njit
 def rollout(
     parents,
     jtype,

@@ -157,7 +157,7 @@ class DiscreteModel:
         nq, nv = self.nq, self.nv
         return np.concatenate([self.integrate_q(x[:nq], dx[:nv]), x[nq:] + dx[nv:]])
 
-    def local_errors(self, xs: np.ndarray, us: np.ndarray, substeps: int = 10) -> np.ndarray:
+    def local_errors(self, xs: np.ndarray, us: np.ndarray, substeps: int = 4) -> np.ndarray:
         """What each step of this model misses: RK4 at ``T / substeps`` from the same state.
 
         ``e_k = x_fine,k+1 (-) step(x_k, u_k)``, the torque held over the period, for the
@@ -165,17 +165,25 @@ class DiscreteModel:
         free of the growth an open-loop replay adds on an arm that gravity destabilises.
         Returns shape (N, 2nv).
         """
-        fine = DiscreteModel(self.model, self.dt / substeps, "rk4")
         N = us.shape[0]
         coarse = np.empty((N, self.nx))
         ends = np.empty((N, self.nx))
-        x = np.empty(self.nx)
-        for k in range(N):
-            self.step(xs[k], us[k], out=coarse[k])
-            x[:] = xs[k]
-            for _ in range(substeps):
-                x[:] = fine.step(x, us[k])
-            ends[k] = x
+        if self.compiled_model is not None:  # the whole path in two compiled calls
+            xs, us = _f64(xs), _f64(us)
+            for out, scheme, T, m in (
+                (coarse, self.scheme, self.dt, 1),
+                (ends, 2, self.dt / substeps, substeps),
+            ):
+                _aba.held_steps(*self._args, scheme, T, xs, us, m, out, *self._sw)
+        else:
+            fine = DiscreteModel(self.model, self.dt / substeps, "rk4", compiled=False)
+            x = np.empty(self.nx)
+            for k in range(N):
+                self.step(xs[k], us[k], out=coarse[k])
+                x[:] = xs[k]
+                for _ in range(substeps):
+                    x[:] = fine.step(x, us[k])
+                ends[k] = x
         return self.state_differences(coarse, ends)
 
     # ----------------------------------------------------------------- dynamics terms

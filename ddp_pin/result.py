@@ -261,7 +261,7 @@ class SolveResult:
         """How far the time step's errors along this path move a joint, over its displacement.
 
         ``max_i max_k |sum_(j<k) e_j,i| / s_i``: e the position part of
-        `ddp_pin.dynamics.DiscreteModel.local_errors` (each step against RK4 at T/10 from
+        `ddp_pin.dynamics.DiscreteModel.local_errors` (each step against RK4 at T/4 from
         the same state), carried unchanged along the path (without the growth an
         open-loop replay adds under gravity, and letting a first-order step's systematic
         error cancel as it does), s_i `ddp_pin.problem.TransferProblem.joint_scales`.

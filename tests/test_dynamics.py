@@ -293,7 +293,7 @@ def test_rk4_step_is_fourth_order(ma23):
 )
 def test_local_errors_of_the_cartesian_robot_are_the_closed_form(cartesian, integrator, sign):
     """Under a constant force the Cartesian axes accelerate uniformly, so the exact step is
-    ``q + T v + T^2 a / 2`` (RK4 at T/10 is exact on it): explicit Euler (``q + T v``) misses
+    ``q + T v + T^2 a / 2`` (RK4 at T/4 is exact on it): explicit Euler (``q + T v``) misses
     ``+T^2 a / 2``, semi-implicit Euler (``q + T (v + T a)``) ``-T^2 a / 2``, RK4 nothing;
     the velocity ``v + T a`` is exact in all three."""
     dm = DiscreteModel(cartesian.model, 0.01, integrator)
@@ -309,6 +309,20 @@ def test_local_errors_of_the_cartesian_robot_are_the_closed_form(cartesian, inte
         a = pin.aba(cartesian.model, cartesian.model.createData(), xs[k, :3], xs[k, 3:], us[k])
         np.testing.assert_allclose(e[k, :3], sign * 0.01**2 * a, rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(e[k, 3:], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_local_errors_compiled_equal_pinocchio(integrator):
+    """The compiled path (`_aba.held_steps`, two calls for the whole path) against
+    Pinocchio's steps one by one, on UR5 at random states and torques."""
+    r = load_robot("ur5")
+    rng = np.random.default_rng(5)
+    xs = np.hstack([rng.uniform(-1.5, 1.5, (8, 6)), rng.uniform(-2, 2, (8, 6))])
+    us = rng.uniform(-20, 20, (7, 6))
+    fast = DiscreteModel(r.model, 0.01, integrator).local_errors(xs, us)
+    slow = DiscreteModel(r.model, 0.01, integrator, compiled=False).local_errors(xs, us)
+    assert np.abs(fast).max() > 1e-6  # a real error to compare
+    np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-12)
 
 
 def test_bad_model_arguments(ma23):
