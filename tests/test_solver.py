@@ -852,3 +852,21 @@ def test_a_path_the_time_step_does_not_resolve_is_said_so():
     assert "'wrist_3_joint' turns up to" in semi.message and "URDF limit" in semi.message
     assert "does not resolve" not in rk4.message
     assert semi.cost < 0.9 * rk4.cost
+
+
+def test_a_heavy_arm_converges_on_a_path_its_time_step_resolves():
+    """UR10 (control authority spread 2.2e4), transfer 1 in 0.6 s of `benchmarks/arms.py`,
+    under RK4. Measured: converged in 212 iterations, L = 55180.50046, the path resolved
+    (discretization error 9e-4); restarted from its result the solve stays there."""
+    q0 = [-0.23050561518513168, 1.2350017489103529, 0.42746813930388505]
+    q0 += [0.7340185412191671, 1.4898582282028148, 0.49401045255669773]
+    q1 = [0.172312058574571, 1.8225284380688165, 0.6337522165616326]
+    q1 += [0.8528198914158486, 1.2942460391181059, 0.1302905853072136]
+    p = make_problem(load_robot("ur10"), q0, q1, 0.6, dt=0.01, integrator="rk4")
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert len(res.iterations) <= 400
+    assert res.discretization_error < 0.01 and "does not resolve" not in res.message
+    again = solve(p, initial_guess=res)
+    assert again.converged and len(again.iterations) <= 20
+    assert again.cost == pytest.approx(res.cost, rel=1e-9)
