@@ -261,21 +261,19 @@ class SolveResult:
         """How far the time step's errors along this path move a joint, over its displacement.
 
         ``max_i max_k |sum_(j<k) e_j,i| / s_i``: e the position part of
-        `ddp_pin.dynamics.DiscreteModel.local_errors` (each step against RK4 at T/4 from
+        `ddp_pin.dynamics.DiscreteModel.local_errors` (each step against a finer RK4 from
         the same state), carried unchanged along the path (without the growth an
         open-loop replay adds under gravity, and letting a first-order step's systematic
         error cancel as it does), s_i `ddp_pin.problem.TransferProblem.joint_scales`.
         Unit-free; near 1, the integrator alone moves a joint as far as the transfer, and
         the discrete model's least-energy path is not the robot's.
         """
-        from .dynamics import DiscreteModel
-
         p = self.problem
         if self.u.shape[0] == 0:
             return 0.0
         if not np.all(np.isfinite(self.x)):
             return math.inf
-        dm = DiscreteModel(p.robot.model, p.dt, p.integrator)
+        dm = p.model.copy()  # scratch of its own: solves in threads share the problem
         drift = np.abs(np.cumsum(dm.local_errors(self.x, self.u)[:, : self.nv], axis=0))
         return float((drift / p.joint_scales).max())
 

@@ -293,7 +293,7 @@ def test_rk4_step_is_fourth_order(ma23):
 )
 def test_local_errors_of_the_cartesian_robot_are_the_closed_form(cartesian, integrator, sign):
     """Under a constant force the Cartesian axes accelerate uniformly, so the exact step is
-    ``q + T v + T^2 a / 2`` (RK4 at T/4 is exact on it): explicit Euler (``q + T v``) misses
+    ``q + T v + T^2 a / 2`` (RK4 is exact on it): explicit Euler (``q + T v``) misses
     ``+T^2 a / 2``, semi-implicit Euler (``q + T (v + T a)``) ``-T^2 a / 2``, RK4 nothing;
     the velocity ``v + T a`` is exact in all three."""
     dm = DiscreteModel(cartesian.model, 0.01, integrator)
