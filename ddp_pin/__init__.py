@@ -11,6 +11,7 @@ from .errors import (
 )
 from .problem import TransferProblem, make_problem
 from .regulator import GainFit, Regulator, design_regulator
+from .resolution import ResolutionCheck, check_resolution
 from .result import IterationRecord, SolveResult, Status, load_result
 from .robot import Robot, known_robot_names, load_robot
 from .simulate import ClosedLoopResult, predicted_static_error, simulate_closed_loop
@@ -29,6 +30,7 @@ __all__ = [
     "MissingDependencyError",
     "ProblemError",
     "Regulator",
+    "ResolutionCheck",
     "Robot",
     "RobotError",
     "SimulationError",
@@ -38,6 +40,7 @@ __all__ = [
     "SweepResult",
     "TradeoffResult",
     "TransferProblem",
+    "check_resolution",
     "design_regulator",
     "known_robot_names",
     "load_result",

@@ -117,6 +117,12 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
         help="the default method without its Newton pass (second_order=False): cheaper "
         "iterations, often more of them",
     )
+    p.add_argument(
+        "--check-resolution",
+        action="store_true",
+        help="solve again at half the period from the result and compare energies and "
+        "paths: does the answer depend on the time step?",
+    )
     _add_limit_options(p)
 
 
@@ -363,6 +369,10 @@ def _cmd_solve(args) -> int:
         print_log_header()
     res = solve(problem, options, log=None if args.quiet else print_log_row)
     print_summary(problem, res)
+    if getattr(args, "check_resolution", False):
+        from .resolution import check_resolution
+
+        print(check_resolution(res, max_iter=args.max_iter).summary())
     if args.out is not None:
         res.save(args.out)
         print(f"wrote {args.out}")

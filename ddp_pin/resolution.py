@@ -1,0 +1,103 @@
+"""Does the answer change when the time step is refined? A solve checked against a finer one.
+
+`SolveResult.discretization_error` says how far the integrator's local errors carry a
+path; it catches the gross cases (a wrist whipped at hundreds of rad/s), not every one.
+The sure test is the convergence study an engineer would run by hand: solve the same
+transfer again with the period divided by ``refine`` (the same physical torques, each held
+``refine`` times as long in knots), started from the first result, and compare the
+energies and the paths. A least-energy path that the time step resolves barely moves; one
+that feeds on the integrator's error moves far and costs much more
+(`docs/findings.md#least-energy-paths-that-exploit-the-integrator`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .errors import ProblemError
+from .result import SolveResult
+from .solver import solve
+
+#: A refined energy more than this far from the first one (relative) says the first
+#: answer is the time step's more than the robot's.
+ENERGY_CHANGE_MAX = 0.1
+
+
+@dataclasses.dataclass
+class ResolutionCheck:
+    """The first solve, the refined one, and how far apart they are.
+
+    Attributes:
+        coarse: the result checked.
+        fine: the same transfer at ``dt / refine``, warm-started from ``coarse``.
+        energy_change: ``E_fine / E_coarse - 1`` with ``E = L dt`` (the energy integral
+            ``1/2 int u' R u dt``, comparable across periods).
+        path_difference: largest ``|q_fine - q_coarse|`` at the coarse knots [m or rad].
+    """
+
+    coarse: SolveResult
+    fine: SolveResult
+    energy_change: float
+    path_difference: float
+
+    @property
+    def resolved(self) -> bool:
+        """True when both solves converged, within `ENERGY_CHANGE_MAX` of each other's energy."""
+        return (
+            self.coarse.converged
+            and self.fine.converged
+            and abs(self.energy_change) <= ENERGY_CHANGE_MAX
+        )
+
+    def summary(self) -> str:
+        """One line for a log or the command line."""
+        p = self.fine.problem
+        if self.resolved:
+            verdict = "resolved"
+        elif not self.coarse.converged:
+            verdict = f"no verdict: the first solve did not converge ({self.coarse.status.value})"
+        else:
+            verdict = "NOT resolved: the least-energy path depends on the time step"
+        return (
+            f"check at dt = {p.dt * 1e3:g} ms ({p.integrator}): {self.fine.status.value}, "
+            f"energy {self.energy_change:+.1%} ({self.fine.cost * p.dt:.6g} against "
+            f"{self.coarse.cost * self.coarse.problem.dt:.6g}), path moved by up to "
+            f"{self.path_difference:.3g}: {verdict}"
+        )
+
+
+def check_resolution(
+    result: SolveResult, refine: int = 2, integrator: str | None = None, **options
+) -> ResolutionCheck:
+    """Solve ``result``'s transfer again at ``dt / refine`` from it, and compare.
+
+    Args:
+        result: a solve of the default method.
+        refine: integer factor dividing the period (>= 2; 1 with another ``integrator``).
+        integrator: the refined solve's integrator (default: the result's).
+        **options: `ddp_pin.solver.SolverOptions` fields for the refined solve.
+
+    Returns:
+        The `ResolutionCheck`; ``.resolved`` is the verdict.
+    """
+    p = result.problem
+    if not isinstance(refine, int) or refine < 1:
+        raise ProblemError(f"refine = {refine!r}: give an integer >= 1")
+    integrator = integrator or p.integrator
+    if refine == 1 and integrator == p.integrator:
+        raise ProblemError(
+            "refine = 1 with the same integrator is the same problem: give refine >= 2 "
+            "or another integrator"
+        )
+    fine_problem = p.with_(dt=p.dt / refine, integrator=integrator)
+    guess = np.repeat(result.u, refine, axis=0)  # the same torques, held as long
+    fine = solve(fine_problem, initial_guess=guess, **options)
+    nq = p.robot.nq
+    moved = np.abs(fine.x[::refine, :nq] - result.x[:, :nq]).max()
+    change = (fine.cost * fine_problem.dt) / max(result.cost * p.dt, np.finfo(float).tiny) - 1
+    return ResolutionCheck(result, fine, float(change), float(moved))
+
+
+__all__ = ["ENERGY_CHANGE_MAX", "ResolutionCheck", "check_resolution"]

@@ -1,0 +1,63 @@
+"""`ddp_pin.check_resolution`: the same transfer solved again at a finer period."""
+
+import numpy as np
+import pytest
+
+from ddp_pin import ProblemError, check_resolution, load_robot, make_problem, solve
+from ddp_pin.resolution import ENERGY_CHANGE_MAX
+
+# UR3, transfer 2 of `benchmarks/arms.py` (its wrist 3 whips at 237 rad/s under
+# semi-implicit Euler at 10 ms: tests/test_solver.py)
+UR3_Q0 = [1.109683, -0.714051, -0.753237, 0.447237, -0.481453, -0.128942]
+UR3_Q1 = [0.884795, -1.114235, -0.584843, 0.155825, 0.006563, 0.045343]
+
+
+def test_a_path_that_feeds_on_the_integrator_moves_when_the_period_is_halved():
+    """Measured: at 5 ms the energy integral rises by 22 % (12.73 -> 15.49) and the path
+    moves by 2.9 rad; under RK4 the same transfer changes by less than 0.1 %."""
+    r = load_robot("ur3")
+    semi = solve(make_problem(r, UR3_Q0, UR3_Q1, 0.6, dt=0.01, integrator="semi-implicit"))
+    chk = check_resolution(semi)
+    assert chk.fine.problem.dt == 0.005 and chk.fine.problem.N == 2 * semi.problem.N
+    assert chk.fine.converged
+    assert chk.energy_change > 2 * ENERGY_CHANGE_MAX and chk.path_difference > 1.0
+    assert not chk.resolved and "NOT resolved" in chk.summary()
+    rk4 = solve(make_problem(r, UR3_Q0, UR3_Q1, 0.6, dt=0.01, integrator="rk4"))
+    good = check_resolution(rk4)
+    assert good.resolved and abs(good.energy_change) < 1e-3, good.summary()
+
+
+def test_the_cartesian_robot_is_resolved_at_half_the_period(cartesian):
+    """The Cartesian arm is a double integrator: halving the period changes its optimal
+    energy integral by O(T) only (measured 0.04 %), and the path by millimetres."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    chk = check_resolution(solve(p))
+    assert chk.resolved, chk.summary()
+    assert abs(chk.energy_change) < 0.01 and chk.path_difference < 0.01
+    # the energy integral: L dt, in both
+    assert chk.fine.cost * 0.005 == pytest.approx(chk.coarse.cost * 0.01, rel=0.01)
+
+
+def test_another_integrator_at_the_same_period(cartesian):
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    chk = check_resolution(solve(p), refine=1, integrator="rk4")
+    assert chk.fine.problem.integrator == "rk4" and chk.fine.problem.dt == p.dt
+    assert np.isfinite(chk.energy_change)
+
+
+@pytest.mark.parametrize("refine", [0, 1.5, -2])
+def test_bad_refinements_are_refused_by_name(cartesian, refine):
+    res = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4))
+    with pytest.raises(ProblemError, match="refine"):
+        check_resolution(res, refine=refine)
+    with pytest.raises(ProblemError, match="the same problem"):
+        check_resolution(res, refine=1)
+
+
+def test_cli_check_resolution(capsys):
+    from ddp_pin.cli import main
+
+    move = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5"]
+    assert main(["solve", *move, "--duration", "0.4", "--quiet", "--check-resolution"]) == 0
+    out = capsys.readouterr().out
+    assert "check at dt = 5 ms (euler): converged" in out and ": resolved" in out
