@@ -373,11 +373,15 @@ def tracking_rollout(
     and for RK4, where it corrects at each step what RK4 adds to that; for explicit Euler
     (``q+ = q (+) T v``: the torque sets the velocity one knot on) the velocity aimed at
     the reference two knots on. The last step aims at ``v_end``, and the reference's
-    second-to-last position is moved so that it arrives at ``q_end``.
+    second-to-last position is moved so that it arrives at ``q_end`` (for explicit Euler
+    its second one instead: ``q_1 = q_0 (+) T v0``, whatever the torque). Both Euler steps then
+    follow the reference exactly, so their states are written in closed form (one
+    ``pin.rnea`` per knot, no steps); RK4 is rolled out knot by knot.
 
     A gap-free start matters: closing gaps by feedback (the multiple-shooting start)
     drives the light wrists of a UR10 through its high-gain LQ feedback into the
-    torque bounds, and measured, to 30-70 rad/s from a quintic that needs 2 rad/s.
+    torque bounds: measured, 3.5-73 rad/s past their URDF velocity limits, from a
+    quintic that stays inside them.
 
     Returns:
         ``(xs, us)``: states (N+1, nq+nv), exactly the reference for both Euler steps,
@@ -385,27 +389,43 @@ def tracking_rollout(
     """
     model, N, T = problem.robot.model, problem.N, problem.dt
     nq = model.nq
-    dm = DiscreteModel(model, T, problem.integrator)
+    dm = problem.model.copy()
     data = model.createData()
-    euler = problem.integrator == "euler"
-    if not euler and N >= 2:
-        qs = qs.copy()
-        qs[N - 1] = pin.integrate(model, qs[N], -T * problem.v_end)
+    rnea = pin.rnea
     xs = np.empty((N + 1, nq + model.nv))
     us = np.empty((N, model.nv))
-    xs[0] = problem.x0
-    for k in range(N):
-        q, v = xs[k, :nq], xs[k, nq:]
-        if k == N - 1:
-            v_next = problem.v_end
-        elif euler:
-            v_next = pin.difference(model, pin.integrate(model, q, T * v), qs[k + 2]) / T
-        else:
-            v_next = pin.difference(model, q, qs[k + 1]) / T
-        us[k] = pin.rnea(model, data, q, v, (v_next - v) / T)
-        if np.any(us[k] < problem.u_min) or np.any(us[k] > problem.u_max):
-            return None
-        dm.step(xs[k], us[k], out=xs[k + 1])
+    qs = qs.copy()
+    if problem.integrator == "euler":
+        # q+ = q (+) T v: the first step moves by T v0, the others follow the reference
+        qs[1] = dm.integrate_q(qs[0], T * problem.v0)
+    elif N >= 2:
+        qs[N - 1] = dm.integrate_q(qs[N], -T * problem.v_end)
+    if problem.integrator != "rk4":
+        # both Euler steps follow the reference exactly: its states in closed form
+        dv = dm.difference_q
+        steps = (
+            (qs[1:] - qs[:-1])
+            if dm.euclidean
+            else np.array([dv(a, b) for a, b in zip(qs[:-1], qs[1:])])
+        )
+        xs[:, :nq] = qs
+        if problem.integrator == "euler":  # v_k = (q_k+1 (-) q_k) / T, k = 1 .. N-1
+            xs[1:N, nq:] = steps[1:] / T
+        else:  # v_k+1 = (q_k+1 (-) q_k) / T, k = 0 .. N-2
+            xs[1:N, nq:] = steps[:-1] / T
+        xs[0, nq:], xs[N, nq:] = problem.v0, problem.v_end
+        acc = np.diff(xs[:, nq:], axis=0) / T
+        for k in range(N):
+            us[k] = rnea(model, data, qs[k], xs[k, nq:], acc[k])
+    else:
+        xs[0] = problem.x0
+        for k in range(N):
+            q, v = xs[k, :nq], xs[k, nq:]
+            v_next = problem.v_end if k == N - 1 else dm.difference_q(q, qs[k + 1]) / T
+            us[k] = rnea(model, data, q, v, (v_next - v) / T)
+            dm.step(xs[k], us[k], out=xs[k + 1])
+    if np.any(us < problem.u_min) or np.any(us > problem.u_max) or not np.all(np.isfinite(xs)):
+        return None
     return xs, us
 
 
