@@ -120,7 +120,7 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
     p.add_argument(
         "--check-resolution",
         action="store_true",
-        help="solve again at half the period from the result and compare energies and "
+        help="solve again at half the period (same start) and compare energies and "
         "paths: does the answer depend on the time step?",
     )
     _add_limit_options(p)

@@ -3,10 +3,9 @@
 `SolveResult.discretization_error` says how far the integrator's local errors carry a
 path; it catches the gross cases (a wrist whipped at hundreds of rad/s), not every one.
 The sure test is the convergence study an engineer would run by hand: solve the same
-transfer again with the period divided by ``refine`` (the same physical torques, each held
-``refine`` times as long in knots), started from the first result, and compare the
-energies and the paths. A least-energy path that the time step resolves barely moves; one
-that feeds on the integrator's error moves far and costs much more
+transfer again with the period divided by ``refine``, from the same default start, and
+compare the energies and the paths. A least-energy path that the time step resolves
+barely moves; one that feeds on the integrator's error moves far and costs much more
 (`docs/findings.md#least-energy-paths-that-exploit-the-integrator`).
 """
 
@@ -31,7 +30,7 @@ class ResolutionCheck:
 
     Attributes:
         coarse: the result checked.
-        fine: the same transfer at ``dt / refine``, warm-started from ``coarse``.
+        fine: the same transfer at ``dt / refine``.
         energy_change: ``E_fine / E_coarse - 1`` with ``E = L dt`` (the energy integral
             ``1/2 int u' R u dt``, comparable across periods).
         path_difference: largest ``|q_fine - q_coarse|`` at the coarse knots [m or rad].
@@ -58,6 +57,8 @@ class ResolutionCheck:
             verdict = "resolved"
         elif not self.coarse.converged:
             verdict = f"no verdict: the first solve did not converge ({self.coarse.status.value})"
+        elif not self.fine.converged:
+            verdict = f"no verdict: the refined solve did not converge ({self.fine.status.value})"
         else:
             verdict = "NOT resolved: the least-energy path depends on the time step"
         return (
@@ -71,7 +72,12 @@ class ResolutionCheck:
 def check_resolution(
     result: SolveResult, refine: int = 2, integrator: str | None = None, **options
 ) -> ResolutionCheck:
-    """Solve ``result``'s transfer again at ``dt / refine`` from it, and compare.
+    """Solve ``result``'s transfer again at ``dt / refine``, and compare.
+
+    The refined solve starts as the first one did by default (the quintic), so that both
+    answers come the same way. Not from the first result's torques: on a Panda transfer
+    (four joints, 0.6 s) those, rolled out at half the period, drift 1.2 from the goal and
+    the solve stalls, where from the quintic it converges in 26 iterations.
 
     Args:
         result: a solve of the default method.
@@ -92,8 +98,7 @@ def check_resolution(
             "or another integrator"
         )
     fine_problem = p.with_(dt=p.dt / refine, integrator=integrator)
-    guess = np.repeat(result.u, refine, axis=0)  # the same torques, held as long
-    fine = solve(fine_problem, initial_guess=guess, **options)
+    fine = solve(fine_problem, **options)
     nq = p.robot.nq
     moved = np.abs(fine.x[::refine, :nq] - result.x[:, :nq]).max()
     change = (fine.cost * fine_problem.dt) / max(result.cost * p.dt, np.finfo(float).tiny) - 1

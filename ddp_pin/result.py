@@ -268,18 +268,33 @@ class SolveResult:
         Unit-free; near 1, the integrator alone moves a joint as far as the transfer, and
         the discrete model's least-energy path is not the robot's.
         """
+        return self.measure_discretization()
+
+    def measure_discretization(self, model=None) -> float:
+        """`discretization_error`, computed once.
+
+        ``model``: a `DiscreteModel` of the problem whose scratch memory it may use (the
+        solver's own); default a copy of the problem's.
+        """
+        cached = self.__dict__.get("_discretization")
+        if cached is not None:
+            return cached
         p = self.problem
         if self.u.shape[0] == 0:
-            return 0.0
-        if not np.all(np.isfinite(self.x)):
-            return math.inf
-        dm = p.model.copy()  # scratch of its own: solves in threads share the problem
-        drift = np.abs(np.cumsum(dm.local_errors(self.x, self.u)[:, : self.nv], axis=0))
-        return float((drift / p.joint_scales).max())
+            value = 0.0
+        elif not np.all(np.isfinite(self.x)):
+            value = math.inf
+        else:
+            # scratch of its own: solves in threads share the problem's model
+            dm = model if model is not None else p.model.copy()
+            drift = np.abs(np.cumsum(dm.local_errors(self.x, self.u)[:, : self.nv], axis=0))
+            value = float((drift / p.joint_scales).max())
+        self.__dict__["_discretization"] = value
+        return value
 
-    def resolution_note(self) -> str:
+    def resolution_note(self, model=None) -> str:
         """A note for the message when `discretization_error` exceeds the threshold."""
-        ratio = self.discretization_error
+        ratio = self.measure_discretization(model)
         if not ratio > DISCRETIZATION_ERROR_MAX:
             return ""
         i, turn = self.turn_per_period

@@ -747,7 +747,7 @@ class _SolverBase:
             active_limits=self.active_limits(xs),
             derivatives_path=self.dm.derivatives_path,
         )
-        res.message += res.resolution_note()
+        res.message += res.resolution_note(self.dm)
         return res
 
     def active_limits(self, xs: np.ndarray) -> list[dict]:

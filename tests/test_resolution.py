@@ -61,3 +61,24 @@ def test_cli_check_resolution(capsys):
     assert main(["solve", *move, "--duration", "0.4", "--quiet", "--check-resolution"]) == 0
     out = capsys.readouterr().out
     assert "check at dt = 5 ms (euler): converged" in out and ": resolved" in out
+
+
+def test_no_verdict_when_the_refined_solve_does_not_converge(cartesian):
+    res = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4))
+    chk = check_resolution(res, max_iter=2)
+    assert not chk.fine.converged and not chk.resolved
+    assert "no verdict: the refined solve did not converge (iteration limit)" in chk.summary()
+
+
+def test_a_panda_transfer_is_resolved_from_the_default_start():
+    """Four Panda joints in 0.6 s (notebook 03): from the quintic the refined solve
+    converges (26 iterations, the energy within 0.1 %); from the first result's torques,
+    rolled out at 5 ms, it stalled 1.2 from the goal."""
+    panda = load_robot(
+        "panda",
+        joints=["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4"],
+        locked_configuration={"panda_joint6": 1.57},
+    )
+    p = make_problem(panda, [0.0, -0.3, 0.0, -2.0], [0.6, 0.2, 0.3, -1.5], 0.6)
+    chk = check_resolution(solve(p))
+    assert chk.resolved and abs(chk.energy_change) < 0.01, chk.summary()
