@@ -353,6 +353,10 @@ def _cmd_solve(args) -> int:
 
     if args.out is not None:
         check_writable(args.out, (".json", ".npz"))  # before a solve that may take minutes
+    if getattr(args, "check_resolution", False) and args.method != "default":
+        raise DdpPinError(
+            f"--check-resolution compares solves of the default method, not --method {args.method}"
+        )
     problem = build_problem(args)
     options = SolverOptions(
         method=args.method,

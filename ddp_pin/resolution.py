@@ -89,6 +89,11 @@ def check_resolution(
         The `ResolutionCheck`; ``.resolved`` is the verdict.
     """
     p = result.problem
+    if result.method != "default":
+        raise ProblemError(
+            f"check_resolution compares solves of the default method; this result's method "
+            f"is {result.method!r} (its penalty and multipliers are not in the result)"
+        )
     if not isinstance(refine, int) or refine < 1:
         raise ProblemError(f"refine = {refine!r}: give an integer >= 1")
     integrator = integrator or p.integrator

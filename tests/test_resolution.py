@@ -82,3 +82,17 @@ def test_a_panda_transfer_is_resolved_from_the_default_start():
     p = make_problem(panda, [0.0, -0.3, 0.0, -2.0], [0.6, 0.2, 0.3, -1.5], 0.6)
     chk = check_resolution(solve(p))
     assert chk.resolved and abs(chk.energy_change) < 0.01, chk.summary()
+
+
+def test_a_paper_method_result_is_refused_by_name(cartesian, capsys):
+    from ddp_pin.cli import main
+
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    with pytest.raises(ProblemError, match="method is 'paper'"):
+        check_resolution(solve(p, method="paper"))
+    move = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5"]
+    args = ["solve", *move, "--duration", "0.4", "--method", "paper", "--check-resolution"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--check-resolution compares solves of the default method" in err
+    assert "Traceback" not in err
