@@ -825,7 +825,7 @@ class _BoxDdpSolver(_SolverBase):
             if lam0 is None and o.multiplier_estimate:
                 lam = self.least_squares_multiplier(Winv)
         self.updates = 0
-        # (cost, xs, us, lam) of the cheapest iterate at the goal
+        # (cost, xs, us, lam, iterations done) of the cheapest iterate at the goal
         self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray, int] | None = None
         phase = "penalty" if penalty_only else "al"
         restarted = False
