@@ -673,6 +673,7 @@ def solve_row(
         solve_time=None,
         peak_torque=None,
         saturated_fraction=None,
+        discretization_error=None,
         t_min=None,
         t_min_certified=None,
         worker=_worker_name(),
@@ -743,6 +744,7 @@ def solve_row(
                 terminal_error=result.terminal_error,
                 peak_torque=float(np.abs(result.u).max()) if result.u.size else 0.0,
                 saturated_fraction=result.saturated_fraction,
+                discretization_error=result.discretization_error,
             )
     except Exception as exc:  # noqa: BLE001 - a row's failure is data, not the sweep's end
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}")
@@ -788,7 +790,9 @@ def schema():
     Results: ``status`` (a `Status` value or ``error``), ``cost`` L = 1/2 sum u'Ru,
     ``terminal_error`` max|x_N - x_end|, ``iterations``, ``solve_time`` [s],
     ``peak_torque`` max |u| [N or N m], ``saturated_fraction`` (torque entries at a
-    bound), ``t_min`` [s] and ``t_min_certified`` (``min`` rows), ``worker``,
+    bound), ``discretization_error`` (`SolveResult.discretization_error`: above 0.5 the
+    time step does not resolve the path), ``t_min`` [s] and ``t_min_certified`` (``min``
+    rows), ``worker``,
     ``warm_start``, ``wall_time`` [s] (row on its worker, robot build included),
     ``error`` (text of an exception).
     """
@@ -820,6 +824,7 @@ def schema():
             ("solve_time", f64),
             ("peak_torque", f64),
             ("saturated_fraction", f64),
+            ("discretization_error", f64),
             ("t_min", f64),
             ("t_min_certified", pa.bool_()),
             ("worker", pa.string()),

@@ -251,6 +251,9 @@ def test_sweep_on_a_dask_cluster_equals_serial_solves(cluster, tmp_path, capsys)
         assert math.isclose(r["peak_torque"], np.abs(ref.u).max(), rel_tol=1e-9)
         at_bound = np.isclose(np.abs(ref.u), 100.0, rtol=0, atol=1e-4).mean()
         assert r["saturated_fraction"] == pytest.approx(at_bound, abs=1e-12)
+        # the Cartesian arm's paths are resolved at 10 ms (0.02-0.04)
+        assert r["discretization_error"] == pytest.approx(ref.discretization_error, rel=1e-6)
+        assert r["discretization_error"] < 0.5
         saved = SolveResult.load(traj / f"{r['id']}.npz")
         np.testing.assert_allclose(saved.u, ref.u, atol=1e-6)  # N, BLAS order as above
         np.testing.assert_allclose(saved.beta, ref.beta, atol=1e-6 * np.abs(ref.beta).max())
