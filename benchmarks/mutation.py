@@ -223,6 +223,7 @@ MUTANTS = (
         "better = self.best is None or w.nom.cost < self.best[0]",
         "better = self.best is None or w.nom.cost > self.best[0]",
         "the kept 'best' iterate at the goal is the most expensive one",
+        "test_mutants.py",
         "test_solver.py",
     ),
     # ----------------------------------------------------------------- kernels (numba)

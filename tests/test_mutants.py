@@ -220,3 +220,31 @@ def test_every_mutant_of_the_mutation_run_applies_to_the_sources(monkeypatch):
     monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses look it up
     spec.loader.exec_module(module)
     assert module.check_mutants(module.MUTANTS) == []
+
+
+# ----------------------------------------------------------------- best iterate at the goal
+def test_a_solve_cut_short_returns_the_cheapest_iterate_at_the_goal():
+    """UR10, transfer 0 in 0.6 s of `benchmarks/arms.py` without position limits, with a
+    loose goal (terminal_tol = 1e-2) and 60 iterations: its crawl passes the goal many
+    times, each time cheaper, and ends off it. The result is the cheapest iterate that met
+    the goal: never the start, which meets it exactly at the highest energy.
+
+    Mutant ``solver-best-iterate-worse`` (``<`` -> ``>`` in the comparison): the start
+    is returned (measured L = 537620 against 284629)."""
+    q0 = [1.420510014633512, 0.20003134622184682, -0.5402392809895915]
+    q0 += [0.3393112888485619, 0.7065312964000277, 1.2611768694667687]
+    q1 = [1.8677515797917177, 0.06195223066864594, -0.863069414093563]
+    q1 += [0.5528828301949843, 0.974474702863666, 1.0879288972896233]
+    r = load_robot("ur10")
+    p = make_problem(r, q0, q1, 0.6, dt=0.01, integrator="semi-implicit", position_limits=False)
+    from ddp_pin.solver import initial_trajectory
+
+    start = p.cost(initial_trajectory(p)[1])
+    rows = []
+    res = solve(p, terminal_tol=1e-2, max_iter=60, log=rows.append)
+    assert res.status is Status.ITERATION_LIMIT, res.message
+    at_goal = [row.cost for row in rows[:-1] if row.terminal_error <= 1e-2]
+    assert len(at_goal) >= 2  # the case does what the test is about
+    assert res.terminal_error <= 1e-2
+    assert res.cost <= min(at_goal) * (1 + 1e-9)
+    assert res.cost < 0.7 * start
