@@ -104,8 +104,9 @@ def check_resolution(
         )
     fine_problem = p.with_(dt=p.dt / refine, integrator=integrator)
     fine = solve(fine_problem, **options)
-    nq = p.robot.nq
-    moved = np.abs(fine.x[::refine, :nq] - result.x[:, :nq]).max()
+    # in the tangent space: a continuous joint's (cos, sin) compared as an angle
+    turns = p.model.state_differences(result.x, fine.x[::refine])[:, : p.robot.nv]
+    moved = np.abs(turns).max()
     change = (fine.cost * fine_problem.dt) / max(result.cost * p.dt, np.finfo(float).tiny) - 1
     return ResolutionCheck(result, fine, float(change), float(moved))
 

@@ -96,3 +96,21 @@ def test_a_paper_method_result_is_refused_by_name(cartesian, capsys):
     err = capsys.readouterr().err
     assert "--check-resolution compares solves of the default method" in err
     assert "Traceback" not in err
+
+
+def test_the_path_difference_of_a_continuous_joint_is_an_angle():
+    """double_pendulum_continuous: each joint a (cos, sin) pair. The path difference is
+    measured in the tangent space, as an angle (checked against the two paths' angles)."""
+    r = load_robot("double_pendulum_continuous")
+    q0 = np.array([np.cos(0.3), np.sin(0.3), np.cos(-0.2), np.sin(-0.2)])
+    q1 = np.array([np.cos(1.3), np.sin(1.3), np.cos(0.5), np.sin(0.5)])
+    p = make_problem(r, q0, q1, 1.0, integrator="semi-implicit", u_min=-50, u_max=50)
+    chk = check_resolution(solve(p))
+    assert chk.coarse.converged and chk.fine.converged
+
+    def angles(x):
+        return np.arctan2(x[:, [1, 3]], x[:, [0, 2]])
+
+    gap = angles(chk.fine.x[::2]) - angles(chk.coarse.x)
+    gap = (gap + np.pi) % (2 * np.pi) - np.pi
+    assert chk.path_difference == pytest.approx(np.abs(gap).max(), rel=1e-9)
