@@ -117,12 +117,6 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
         help="the default method without its Newton pass (second_order=False): cheaper "
         "iterations, often more of them",
     )
-    p.add_argument(
-        "--check-resolution",
-        action="store_true",
-        help="solve again at half the period (same start) and compare energies and "
-        "paths: does the answer depend on the time step?",
-    )
     _add_limit_options(p)
 
 
@@ -179,6 +173,12 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("solve", help="solve a minimum-energy transfer")
     _add_transfer_options(p)
+    p.add_argument(
+        "--check-resolution",
+        action="store_true",
+        help="solve again at half the period (same start) and compare energies and "
+        "paths: does the answer depend on the time step?",
+    )
     p.add_argument("--out", type=Path, metavar="FILE", help="write the result (.json or .npz)")
     p.add_argument("--quiet", action="store_true", help="no iteration table")
 
@@ -353,7 +353,7 @@ def _cmd_solve(args) -> int:
 
     if args.out is not None:
         check_writable(args.out, (".json", ".npz"))  # before a solve that may take minutes
-    if getattr(args, "check_resolution", False) and args.method != "default":
+    if args.check_resolution and args.method != "default":
         raise DdpPinError(
             f"--check-resolution compares solves of the default method, not --method {args.method}"
         )
@@ -373,7 +373,7 @@ def _cmd_solve(args) -> int:
         print_log_header()
     res = solve(problem, options, log=None if args.quiet else print_log_row)
     print_summary(problem, res)
-    if getattr(args, "check_resolution", False):
+    if args.check_resolution:
         from .resolution import check_resolution
 
         print(check_resolution(res, max_iter=args.max_iter).summary())

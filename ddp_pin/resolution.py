@@ -33,7 +33,8 @@ class ResolutionCheck:
         fine: the same transfer at ``dt / refine``.
         energy_change: ``E_fine / E_coarse - 1`` with ``E = L dt`` (the energy integral
             ``1/2 int u' R u dt``, comparable across periods).
-        path_difference: largest ``|q_fine - q_coarse|`` at the coarse knots [m or rad].
+        path_difference: largest ``|q_fine (-) q_coarse|`` at the coarse knots, in the
+            tangent space [m or rad].
     """
 
     coarse: SolveResult
@@ -94,7 +95,7 @@ def check_resolution(
             f"check_resolution compares solves of the default method; this result's method "
             f"is {result.method!r} (its penalty and multipliers are not in the result)"
         )
-    if not isinstance(refine, int) or refine < 1:
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 1:
         raise ProblemError(f"refine = {refine!r}: give an integer >= 1")
     integrator = integrator or p.integrator
     if refine == 1 and integrator == p.integrator:
@@ -102,6 +103,7 @@ def check_resolution(
             "refine = 1 with the same integrator is the same problem: give refine >= 2 "
             "or another integrator"
         )
+    refine = int(refine)
     fine_problem = p.with_(dt=p.dt / refine, integrator=integrator)
     fine = solve(fine_problem, **options)
     # in the tangent space: a continuous joint's (cos, sin) compared as an angle

@@ -40,12 +40,12 @@ def test_the_cartesian_robot_is_resolved_at_half_the_period(cartesian):
 
 def test_another_integrator_at_the_same_period(cartesian):
     p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
-    chk = check_resolution(solve(p), refine=1, integrator="rk4")
+    chk = check_resolution(solve(p), refine=np.int64(1), integrator="rk4")  # numpy ints too
     assert chk.fine.problem.integrator == "rk4" and chk.fine.problem.dt == p.dt
     assert np.isfinite(chk.energy_change)
 
 
-@pytest.mark.parametrize("refine", [0, 1.5, -2])
+@pytest.mark.parametrize("refine", [0, 1.5, -2, True])
 def test_bad_refinements_are_refused_by_name(cartesian, refine):
     res = solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4))
     with pytest.raises(ProblemError, match="refine"):
@@ -61,6 +61,11 @@ def test_cli_check_resolution(capsys):
     assert main(["solve", *move, "--duration", "0.4", "--quiet", "--check-resolution"]) == 0
     out = capsys.readouterr().out
     assert "check at dt = 5 ms (euler): converged" in out and ": resolved" in out
+    # only `solve` has it: the other transfer commands refuse it, not ignore it
+    with pytest.raises(SystemExit) as stop:
+        main(["min-duration", *move, "--check-resolution"])
+    assert stop.value.code == 2
+    assert "unrecognized arguments: --check-resolution" in capsys.readouterr().err
 
 
 def test_no_verdict_when_the_refined_solve_does_not_converge(cartesian):
