@@ -31,6 +31,7 @@ without Crocoddyl only ddp-pin runs)::
     python benchmarks/arms.py --quick -v # one transfer per arm and duration, fewer scales
     python benchmarks/arms.py --arms ur10 panda planar2r --max-iter 200
     python benchmarks/arms.py --held-out   # transfers 3-5 of the seven arms (42 cases)
+    python benchmarks/arms.py --velocity-limits --no-crocoddyl  # URDF velocity limits held
 
 ``--arms`` takes the group names ur3 ur5 ur10 panda kinova z1 xarm7 cartesian ma23 long
 planar2r. Crocoddyl integrates by semi-implicit Euler, so the default ``--integrator`` is
@@ -411,6 +412,43 @@ def build_cases(
     return cases
 
 
+def with_velocity_limits(case: Case) -> Case:
+    """The case with its robot's URDF velocity limits held at every knot."""
+    return dataclasses.replace(case, problem=case.problem.with_(velocity_limits="urdf"))
+
+
+def speed_bound(problem: ddp_pin.TransferProblem) -> tuple[int, float] | None:
+    """The joint a velocity limit makes too slow for the transfer, and the least time it needs.
+
+    Moving a joint by ``d`` at speeds ``<= v`` takes at least ``d / v``: when that exceeds the
+    duration the transfer is infeasible whatever the torques. None when every joint can
+    make it (or no velocity limit is held).
+    """
+    vmax = problem.velocity_limits
+    if vmax is None:
+        return None
+    need = np.abs(problem.model.difference_q(problem.q0, problem.q_end)) / vmax
+    i = int(np.argmax(need))
+    return (i, float(need[i])) if need[i] > problem.duration else None
+
+
+def print_too_slow(runs: Sequence[tuple[Case, Outcome]]) -> None:
+    """The cases the velocity limits alone make infeasible (`speed_bound`); ddp-pin's verdict."""
+    too_slow = [(c, o, b) for c, o in runs if (b := speed_bound(c.problem)) is not None]
+    if not too_slow:
+        return
+    print()
+    print(
+        f"Infeasible by the velocity limits alone ({len(too_slow)}: a joint's move at its "
+        "limit takes longer than the duration); ddp-pin's status:"
+    )
+    for case, ours, (i, t_min) in too_slow:
+        joint = case.problem.robot.joint_names[i]
+        print(f"  {case.group} {case.name}: joint {joint!r} needs >= {t_min:.3g} s; {ours.status}")
+    told = sum(o.status == "infeasible" for _, o, _ in too_slow)
+    print(f"  reported infeasible: {told}/{len(too_slow)}")
+
+
 # --------------------------------------------------------------------------- solvers
 def _accepts_max_iter() -> bool:
     params = inspect.signature(solve).parameters.values()
@@ -600,6 +638,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="the example-robot-data arms' transfers 3-5 instead of the suite (cases the "
         "solver's constants were not chosen on; docs/findings.md)",
     )
+    ap.add_argument(
+        "--velocity-limits",
+        action="store_true",
+        help="hold every robot's URDF velocity limits too (velocity_limits='urdf'); "
+        "Crocoddyl, which has no state bounds, is then not run",
+    )
     ap.add_argument("--no-crocoddyl", action="store_true", help="run ddp-pin only")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     return ap.parse_args(argv)
@@ -614,11 +658,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"not run: Crocoddyl integrates by semi-implicit Euler, ddp-pin by "
                 f"{args.integrator}"
             )
+        elif args.velocity_limits:
+            croc_note = "not run: its BoxFDDP has no state bounds (--velocity-limits)"
         else:
             croc, croc_note = load_crocoddyl(args.max_iter or CROCODDYL_MAX_ITER)
     with tempfile.TemporaryDirectory(prefix="ddp_pin_arms_") as tmp:
         try:
             cases = build_cases(args.arms, args.quick, args.integrator, Path(tmp), args.held_out)
+            if args.velocity_limits:
+                cases = [with_velocity_limits(c) for c in cases]
             worst = None
             if croc is not None:
                 worst = croc.compare.check_same_dynamics(croc.crocoddyl, [c.problem for c in cases])
@@ -651,6 +699,7 @@ def run_suite(
         f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}; pin {pin.__version__}, "
         f"numpy {np.__version__}; integrator {args.integrator}; max_iter "
         f"{args.max_iter if args.max_iter is not None else 'solver default'}; "
+        f"velocity limits {'held (URDF)' if args.velocity_limits else 'not held'}; "
         f"untimed warm-up {warm_up:.2f} s"
     )
     if warm_out.status.startswith("error"):
@@ -767,6 +816,7 @@ def run_suite(
                     f"err {theirs.terminal_error:.2e}, L {theirs.cost:.6g}"
                 )
 
+    print_too_slow([(c, o) for c, o, _ in everything])
     its = [o.iterations for _, o, _ in everything]
     conv = sum(o.converged for _, o, _ in everything)
     ratio = math.nan

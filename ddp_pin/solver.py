@@ -319,9 +319,17 @@ def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray
     Returns:
         ``(xs, us)``: states (N+1, nq+nv) and torques (N, nv).
     """
+    xs, us, _ = _default_start(problem)
+    return xs, us
+
+
+def _default_start(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray, bool]:
+    """`initial_trajectory`, and whether it is the gapped start (False: a rollout)."""
     xs = quintic_states(problem)
     tracked = tracking_rollout(problem, xs[:, : problem.robot.nq])
-    return tracked if tracked is not None else gapped_start(problem, xs)
+    if tracked is not None:
+        return *tracked, False
+    return *gapped_start(problem, xs), True
 
 
 def quintic_states(problem: TransferProblem) -> np.ndarray:
@@ -389,7 +397,8 @@ def tracking_rollout(
     """
     model, N, T = problem.robot.model, problem.N, problem.dt
     nq = model.nq
-    dm = problem.model.copy()
+    # the shared model's state helpers use no scratch memory; RK4's steps do: a copy
+    dm = problem.model.copy() if problem.integrator == "rk4" else problem.model
     data = model.createData()
     rnea = pin.rnea
     xs = np.empty((N + 1, nq + model.nv))
@@ -463,7 +472,9 @@ def solve(
         The `SolveResult`; its ``status`` says whether it converged.
     """
     try:
-        options = dataclasses.replace(options or SolverOptions(), **option_overrides)
+        options = options or SolverOptions()
+        if option_overrides:
+            options = dataclasses.replace(options, **option_overrides)
     except TypeError as exc:  # an unknown option name
         fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
         raise ProblemError(f"{exc}; valid options: {fields}") from None
@@ -472,7 +483,9 @@ def solve(
     xs0 = None
     if initial_guess is None:
         if options.method == "default":
-            xs0, us0 = initial_trajectory(problem)
+            xs0, us0, gapped = _default_start(problem)
+            if not gapped:
+                xs0 = None  # a rollout of its torques already: the solver rolls them out
         else:
             us0 = initial_torques(problem)
     else:
@@ -1454,14 +1467,16 @@ class _BoxDdpSolver(_SolverBase):
     def active_limits(self, xs: np.ndarray) -> list[dict]:
         """The bounds the path touches: joint and quantity, side, knots, largest multiplier."""
         lim = self.lim
-        out = []
-        for b in range(lim.it.size):
-            for side, mu, value in (
-                ("upper", self.mu_up, lim.upper),
-                ("lower", self.mu_lo, lim.lower),
-            ):
-                near = np.abs(xs[1:, lim.ix[b]] - value[b]) <= max(self.o.terminal_tol, 1e-12)
-                knots = np.flatnonzero((mu[:, b] > 0) | near) + 1
+        out: list[dict] = []
+        if lim.it.size == 0:
+            return out
+        z, tol = xs[1:, lim.ix], max(self.o.terminal_tol, 1e-12)
+        sides = (("upper", self.mu_up, lim.upper), ("lower", self.mu_lo, lim.lower))
+        # (N, nb) each: the knots where a limit's multiplier is positive or the path on it
+        hits = [(mu > 0) | (np.abs(z - value) <= tol) for _, mu, value in sides]
+        for b in np.flatnonzero(hits[0].any(axis=0) | hits[1].any(axis=0)):
+            for (side, mu, value), hit in zip(sides, hits):
+                knots = np.flatnonzero(hit[:, b]) + 1
                 if knots.size:
                     out.append(
                         {
