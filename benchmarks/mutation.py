@@ -143,6 +143,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-projection-not-kept",
+        "solver",
+        "ddp_pin/solver.py",
+        "if self.best is None or w.nom.cost < self.best[0]:",
+        "if False:",
+        "a solve cut short near the goal returns its start, not its last iterate projected",
+        "test_solver.py",
+    ),
+    _m(
         "result-unresolved-path-not-said",
         "solver",
         "ddp_pin/result.py",

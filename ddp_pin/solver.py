@@ -87,6 +87,10 @@ NEWTON_WAIT_MAX = 16
 NEWTON_TENSOR_AGE = 2
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
+#: steps at most of `_BoxDdpSolver.project_to_goal` (each one LQ pass and line search)
+PROJECTION_STEPS = 8
+#: its terminal penalty c (P = c W^-1): the correction weighs c times its least energy
+PROJECTION_PENALTY = 1e6
 #: A spent inner budget grows the penalty instead of moving the multiplier when the
 #: multiplier's energy 1/2 lam' W lam exceeds this multiple of the path's energy L. On the
 #: linear model the two are equal at the optimum; measured (docs/findings.md), feasible
@@ -135,6 +139,10 @@ class SolverOptions:
             of the Jacobians) weighted by the costate in the backward pass, wherever they
             keep every Quu positive definite; elsewhere the Gauss-Newton pass (default
             method).
+        projection: a solve cut short (iteration limit, stall) whose last iterate ends near
+            the goal projects it onto the goal and the path limits (a few Gauss-Newton
+            corrections of least energy) and returns it when it is cheaper than every
+            iterate that met them (default method; default True).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
@@ -164,6 +172,7 @@ class SolverOptions:
     compiled: bool = True
     multiplier_estimate: bool = False
     second_order: bool = True
+    projection: bool = True
 
     def __post_init__(self):
         self._check_types_and_ranges()
@@ -193,7 +202,7 @@ class SolverOptions:
             raise ProblemError(f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
-        for name in ("compiled", "multiplier_estimate", "second_order"):
+        for name in ("compiled", "multiplier_estimate", "second_order", "projection"):
             v = getattr(self, name)
             if not isinstance(v, (bool, np.bool_)):
                 raise ProblemError(f"{name} must be True or False, got {v!r}")
@@ -983,14 +992,20 @@ class _BoxDdpSolver(_SolverBase):
 
         A solve never returns a worse iterate than one it has met the goal with (a
         penalty solve, whose merit only approaches the goal, returns its last; the caller
-        does not ask). An iterate at the goal also overrules an ``infeasible`` finding:
+        does not ask). A last iterate cut short near the goal is first projected onto it
+        (`project_to_goal`). An iterate at the goal also overrules an ``infeasible`` finding:
         whatever the least-squares phase found, it is no evidence that the goal is out of
         reach. Returns ``(status, message, note, xs, us, lam)``, the note for the message.
         """
         p, o = self.p, self.o
+        projected = ""
+        stopped = status in (Status.ITERATION_LIMIT, Status.STALLED)
+        if o.projection and stopped and xs is self.w.nom.xs:
+            projected = self.project_to_goal()
+            xs, us = self.w.nom.xs, self.w.nom.us  # kept or restored, the nominal
         err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         if self.best is None or max(err, p.limit_violation(xs)) <= o.terminal_tol:
-            return status, message, "", xs, us, lam
+            return status, message, projected, xs, us, lam
         last = f"the last one was {err:.3g} from the goal at L = {p.cost(us):.10g}"
         L_best, xs, us, lam, k_best = self.best
         note = (
@@ -1001,6 +1016,133 @@ class _BoxDdpSolver(_SolverBase):
             status = Status.STALLED
             message = "the least-squares phase ended away from a goal an iterate had met"
         return status, message, note, xs, us, lam
+
+    def project_to_goal(self) -> str:
+        """Bring a last iterate that ends near the goal onto it; a note for the message.
+
+        A solve cut short (iteration limit, stall) may end a little off the goal and its
+        path limits, cheaper than any iterate that met them, which would then be returned
+        instead (often the start). Up to PROJECTION_STEPS Gauss-Newton projections move
+        it onto them (ALTRO's projection): each is the least correction
+        ``du = -R^-1 C' (C R^-1 C')^-1 r`` that the linearised model says cancels the
+        residuals r, the goal error and every path limit passed so far (held on the
+        bound), ``C`` their sensitivity to the torques not at a bound; it is rolled out
+        and halved until those residuals fall (in ``W^-1``). Near the goal the
+        correction is small and its linear model exact. The result is kept, as the new
+        nominal, only when it meets the goal and the limits to ``terminal_tol`` and costs
+        less than the cheapest iterate that met them so far; otherwise the nominal is
+        restored. Returns "" when nothing was kept.
+        """
+        o, p, w = self.o, self.p, self.w
+        if self.has_gaps:
+            return ""
+        err0 = float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max())
+        if max(err0, p.limit_violation(w.nom.xs)) <= o.terminal_tol:
+            return ""  # at the goal already
+        if self.best is not None and w.nom.cost >= self.best[0]:
+            return ""  # it could only come back dearer than an iterate at the goal
+        saved = w.nom.us.copy()
+        Winv = self.inverse_gramian()
+        trial_us = np.empty_like(saved)
+        held = np.zeros((p.N, self.lim.it.size), dtype=bool)  # the limits passed so far
+        for steps in range(1, PROJECTION_STEPS + 1):
+            e = self.terminal_error_vec(w.nom.xs[-1])
+            held |= self._excess(w.nom.xs) > 0
+            du = self._least_correction(e, held)
+            if du is None:
+                break
+            r_W, a = self._residual_W(w.nom.xs, held, Winv), 1.0
+            while a >= o.min_step:
+                np.clip(w.nom.us + a * du, p.u_min, p.u_max, out=trial_us)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    self.rollout(trial_us, 0.0, with_feedback=False)
+                if np.all(np.isfinite(w.trial.xs)):
+                    # the residuals of this step's model only: a limit it newly passes is
+                    # held from the next step on
+                    if self._residual_W(w.trial.xs, held, Winv) <= (1.0 - 0.5 * a) * r_W:
+                        break
+                a *= 0.5
+            if a < o.min_step:
+                break
+            self.accept()
+            err = float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max())
+            if max(err, p.limit_violation(w.nom.xs)) <= o.terminal_tol:
+                if self.best is None or w.nom.cost < self.best[0]:
+                    return (
+                        f"; the last iterate ended {err0:.3g} from the goal: projected onto "
+                        f"it in {steps} steps (L = {w.nom.cost:.10g})"
+                    )
+                break
+        w.nom.us[:] = saved
+        self.rollout(w.nom.us, 0.0, with_feedback=False)
+        self.accept()
+        return ""
+
+    def _residual_W(self, xs: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
+        """The goal error and the held limits' distances to their nearer bound, in ``W^-1``."""
+        lim = self.lim
+        e = self.terminal_error_vec(xs[-1])
+        knots, bounds = np.nonzero(held)
+        z = xs[knots + 1, lim.ix[bounds]]
+        gap = np.minimum(np.abs(z - lim.upper[bounds]), np.abs(z - lim.lower[bounds]))
+        weight = np.diag(Winv)[lim.it[bounds]]
+        return float(np.sqrt(max(e @ Winv @ e, 0.0) + (weight * gap**2).sum()))
+
+    def _least_correction(self, e: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+        """``du`` (N, nv) of least energy that cancels e and the held limits' residuals.
+
+        ``held`` (N, nb): the path limits (knot k+1, bound b) to bring onto their nearer
+        bound, on the linear model of the nominal. Torques at a bound (within 1e-9 of its
+        range) stay there. Two sweeps back along the path (the residuals' sensitivities
+        are not stored: memory O(rows^2)). None when the residuals cannot be cancelled (a
+        singular or overflowing system).
+        """
+        p, w, lim = self.p, self.w, self.lim
+        Fx, Fu, us, xs = w.nom.Fx, w.nom.Fu, w.nom.us, w.nom.xs
+        margin = 1e-9 * (p.u_max - p.u_min)
+        free = (us > p.u_min + margin) & (us < p.u_max - margin)
+        knots, bounds = np.nonzero(held)
+        z = xs[knots + 1, lim.ix[bounds]]
+        up, lo = lim.upper[bounds], lim.lower[bounds]
+        side = np.where(np.abs(z - up) <= np.abs(z - lo), up, lo)  # the nearer bound
+        residual = np.concatenate([e, z - side])
+        J = self.terminal_jacobian(xs[-1])
+        ndx = e.size
+
+        def sweep(visit) -> bool:
+            # rows: d (residual) / d x_k+1, backwards; a limit's row starts at its knot
+            G = np.zeros((residual.size, ndx))
+            G[:ndx] = np.eye(ndx) if J is None else J
+            for k in range(p.N - 1, -1, -1):
+                rows = np.flatnonzero(knots == k) + ndx
+                G[rows, lim.it[bounds[rows - ndx]]] = 1.0
+                visit(k, (G @ Fu[k]) * free[k])  # d residual / d u_k, held u zeroed
+                G = G @ Fx[k]
+                if not np.all(np.isfinite(G)):
+                    return False  # an unstable arm over a long horizon: no linear model
+            return True
+
+        W = np.zeros((residual.size, residual.size))
+
+        def gramian(k, C):
+            W[:] += C @ self.Rinv @ C.T
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not sweep(gramian):
+                return None
+            try:
+                nu = np.linalg.lstsq(W, residual, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                return None
+        if not np.all(np.isfinite(nu)):
+            return None
+        du = np.empty_like(us)
+
+        def correction(k, C):
+            du[k] = -self.Rinv @ (C.T @ nu)
+
+        sweep(correction)
+        return du
 
     # ------------------------------------------------------------------ inner DDP
     def inner(

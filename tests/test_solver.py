@@ -654,7 +654,7 @@ def test_newton_steps_reach_the_same_optimum_in_fewer_iterations(ma23):
     )
 
 
-@pytest.mark.parametrize("name", ["compiled", "multiplier_estimate", "second_order"])
+@pytest.mark.parametrize("name", ["compiled", "multiplier_estimate", "second_order", "projection"])
 def test_switches_must_be_booleans(cartesian, name):
     with pytest.raises(ProblemError, match=f"{name} must be True or False, got 'yes'"):
         solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **{name: "yes"})
@@ -870,3 +870,39 @@ def test_a_heavy_arm_converges_on_a_path_its_time_step_resolves():
     again = solve(p, initial_guess=res)
     assert again.converged and len(again.iterations) <= 20
     assert again.cost == pytest.approx(res.cost, rel=1e-9)
+
+
+# ----------------------------------------------------------------- projection onto the goal
+@pytest.mark.parametrize(("name", "max_iter"), [("cartesian", 8), ("ma23", 5)])
+def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
+    """0.1 -> 0.5 on every joint in 0.4 s, cut after a few iterations, ends off the goal
+    (2.7e-8 and 1e-3) and cheaper than the start. The result is that last iterate
+    projected onto the goal: at it to 1e-12, dynamically consistent, cheaper than the
+    start, and (one step from the optimum on the linear Cartesian model, two on MA23)
+    within 1e-6 of the converged cost. Without the projection (``projection=False``)
+    MA23 returns its start, which meets the goal exactly (L = 61368 against 42645), and
+    the Cartesian arm, whose start has gaps, its last iterate, off the goal.
+
+    Mutant ``solver-projection-not-kept``: those are returned."""
+    r = load_robot(name)
+    p = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4)
+    from ddp_pin.solver import initial_trajectory
+
+    start = p.cost(initial_trajectory(p)[1])
+    converged = solve(p)
+    assert converged.status is Status.CONVERGED
+    rows = []
+    res = solve(p, max_iter=max_iter, log=rows.append)
+    assert res.status is Status.ITERATION_LIMIT
+    assert rows[-1].terminal_error > 1e-8  # the last iterate missed the goal
+    assert "projected onto it" in res.message, res.message
+    assert res.terminal_error <= 1e-12
+    assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-12)
+    assert res.cost < start
+    assert abs(res.cost / converged.cost - 1) <= 1e-6, (res.cost, converged.cost)
+    raw = solve(p, max_iter=max_iter, projection=False)
+    assert "projected" not in raw.message
+    if name == "ma23":  # the cheapest iterate at the goal: the start
+        assert raw.cost == pytest.approx(start, rel=1e-12)
+    else:  # no iterate met it (the start has gaps: the quintic needs 115 N): the last one
+        assert raw.terminal_error == pytest.approx(rows[-1].terminal_error, rel=1e-9)
