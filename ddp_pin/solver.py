@@ -776,6 +776,12 @@ class _SolverBase:
         """The path bounds the states xs touch: none (the paper's method has none)."""
         return []
 
+    def held_limits_phrase(self) -> str:
+        """`` and the position and velocity limits`` (those the problem holds), for messages."""
+        labels = self.p.path_bounds.labels
+        held = [q for q in ("position", "velocity") if any(b.endswith(q) for b in labels)]
+        return f" and the {' and '.join(held)} limits" if held else ""
+
     def shortfall_message(self, xN: np.ndarray) -> str:
         """Which joints miss the goal and by how much (for an infeasible transfer)."""
         e = self.terminal_error_vec(xN)
@@ -971,7 +977,8 @@ class _BoxDdpSolver(_SolverBase):
         n_iter = len(self.history)
         if status is Status.INFEASIBLE:
             message = (
-                f"infeasible: the torque bounds do not let the robot reach x_end in "
+                f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
+                f"reach x_end in "
                 f"{p.duration:g} s; smallest max|x_N - x_end| reached {err:.4g}: "
                 + self.shortfall_message(xs[-1])
             )
@@ -1048,20 +1055,25 @@ class _BoxDdpSolver(_SolverBase):
         for steps in range(1, PROJECTION_STEPS + 1):
             e = self.terminal_error_vec(w.nom.xs[-1])
             held |= self._excess(w.nom.xs) > 0
-            du = self._least_correction(e, held)
-            if du is None:
+            found = self._least_correction(e, held, Winv)
+            if found is None:
                 break
+            du, predicted = found
             r_W, a = self._residual_W(w.nom.xs, held, Winv), 1.0
-            while a >= o.min_step:
+            # the fall the linear model promises (all of r_W where it cancels everything)
+            gain = max(r_W - self._measure_W(predicted, held, Winv), 0.0)
+            while a >= o.min_step and gain > 0.0:
                 np.clip(w.nom.us + a * du, p.u_min, p.u_max, out=trial_us)
                 with np.errstate(over="ignore", invalid="ignore"):
                     self.rollout(trial_us, 0.0, with_feedback=False)
                 if np.all(np.isfinite(w.trial.xs)):
                     # the residuals of this step's model only: a limit it newly passes is
                     # held from the next step on
-                    if self._residual_W(w.trial.xs, held, Winv) <= (1.0 - 0.5 * a) * r_W:
+                    if self._residual_W(w.trial.xs, held, Winv) <= r_W - 0.5 * a * gain:
                         break
                 a *= 0.5
+            if gain <= 0.0:
+                break
             if a < o.min_step:
                 break
             self.accept()
@@ -1081,26 +1093,36 @@ class _BoxDdpSolver(_SolverBase):
     def _residual_W(self, xs: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
         """The goal error and the held limits' distances to their nearer bound, in ``W^-1``."""
         lim = self.lim
-        e = self.terminal_error_vec(xs[-1])
         knots, bounds = np.nonzero(held)
         z = xs[knots + 1, lim.ix[bounds]]
         gap = np.minimum(np.abs(z - lim.upper[bounds]), np.abs(z - lim.lower[bounds]))
-        weight = np.diag(Winv)[lim.it[bounds]]
+        e = self.terminal_error_vec(xs[-1])
+        return self._measure_W(np.concatenate([e, gap]), held, Winv)
+
+    def _measure_W(self, residual: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
+        """``sqrt(e' W^-1 e + sum_j (W^-1)_jj g_j^2)`` of residuals ``(e, g)`` (`_residual_W`)."""
+        ndx = Winv.shape[0]
+        e, gap = residual[:ndx], residual[ndx:]
+        weight = np.diag(Winv)[self.lim.it[np.nonzero(held)[1]]]
         return float(np.sqrt(max(e @ Winv @ e, 0.0) + (weight * gap**2).sum()))
 
-    def _least_correction(self, e: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+    def _least_correction(
+        self, e: np.ndarray, held: np.ndarray, Winv: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """``du`` (N, nv) of least energy that cancels e and the held limits' residuals.
 
         ``held`` (N, nb): the path limits (knot k+1, bound b) to bring onto their nearer
-        bound, on the linear model of the nominal. Torques at a bound (within 1e-9 of its
-        range) stay there. Two sweeps back along the path (the residuals' sensitivities
-        are not stored: memory O(rows^2)). None when the residuals cannot be cancelled (a
-        singular or overflowing system).
+        bound, on the linear model of the nominal. A torque at a bound (within 1e-9 of its
+        range) stays there where the correction would push it out. Two sweeps back along
+        the path per pass (the residuals' sensitivities are not stored: memory
+        O(rows^2)). Returns ``du`` and the residuals the linear model predicts after it
+        (zero where they can all be cancelled), or None (an overflowing system).
         """
         p, w, lim = self.p, self.w, self.lim
         Fx, Fu, us, xs = w.nom.Fx, w.nom.Fu, w.nom.us, w.nom.xs
         margin = 1e-9 * (p.u_max - p.u_min)
-        free = (us > p.u_min + margin) & (us < p.u_max - margin)
+        at_upper, at_lower = us >= p.u_max - margin, us <= p.u_min + margin
+        free = np.ones(us.shape, dtype=bool)
         knots, bounds = np.nonzero(held)
         z = xs[knots + 1, lim.ix[bounds]]
         up, lo = lim.upper[bounds], lim.lower[bounds]
@@ -1108,6 +1130,9 @@ class _BoxDdpSolver(_SolverBase):
         residual = np.concatenate([e, z - side])
         J = self.terminal_jacobian(xs[-1])
         ndx = e.size
+        S = np.zeros((residual.size, residual.size))  # |S r|^2 = `_measure_W`'s square
+        S[:ndx, :ndx] = np.linalg.cholesky(Winv).T
+        S[ndx:, ndx:] = np.diag(np.sqrt(np.diag(Winv)[lim.it[bounds]]))
 
         def sweep(visit) -> bool:
             # rows: d (residual) / d x_k+1, backwards; a limit's row starts at its knot
@@ -1127,22 +1152,38 @@ class _BoxDdpSolver(_SolverBase):
         def gramian(k, C):
             W[:] += C @ self.Rinv @ C.T
 
-        with np.errstate(over="ignore", invalid="ignore"):
-            if not sweep(gramian):
-                return None
-            try:
-                nu = np.linalg.lstsq(W, residual, rcond=None)[0]
-            except np.linalg.LinAlgError:
-                return None
-        if not np.all(np.isfinite(nu)):
-            return None
         du = np.empty_like(us)
 
         def correction(k, C):
             du[k] = -self.Rinv @ (C.T @ nu)
 
-        sweep(correction)
-        return du
+        # a torque at a bound may move inwards: held only where the correction pushes it
+        # out (an active set, at most three passes)
+        for _ in range(3):
+            W[:] = 0.0
+            with np.errstate(over="ignore", invalid="ignore"):
+                if not sweep(gramian):
+                    return None
+                # least squares in the metric the projection measures its residuals in
+                # (`_measure_W`: S' S), after a diagonal scaling of the unknowns: the goal's
+                # rows, through an arm that gravity destabilises, can outweigh a limit's by
+                # many orders
+                d = np.sqrt(np.maximum(np.diag(W), 0.0))
+                d = np.maximum(d, 1e-150 + 1e-12 * d.max())
+                try:
+                    y = np.linalg.lstsq((S @ W) / d, S @ residual, rcond=None)[0]
+                except np.linalg.LinAlgError:
+                    return None
+                nu = y / d
+            if not np.all(np.isfinite(nu)):
+                return None
+            sweep(correction)
+            out = free & ((at_upper & (du > 0)) | (at_lower & (du < 0)))
+            if not out.any():
+                break
+            free &= ~out
+        du[~free] = 0.0
+        return du, residual - W @ nu
 
     # ------------------------------------------------------------------ inner DDP
     def inner(

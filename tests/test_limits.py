@@ -294,3 +294,18 @@ def test_a_goal_reached_before_the_limits_settle_is_not_convergence(duration):
     assert res.active_limits, "the transfer should press against a limit"
     tol = SolverOptions().terminal_tol
     assert p.limit_violation(res.x) <= tol and res.terminal_error <= tol
+
+
+def test_a_move_too_far_for_its_velocity_limits_is_infeasible_and_says_why():
+    """MA23, 0.4 rad on every joint at |q'| <= 0.5 rad/s: any path needs at least
+    0.4 / 0.5 = 0.8 s, whatever the torques. In 0.6 s the solve must report `infeasible`,
+    naming the velocity limits; in 1.2 s it converges, inside them (the torque bounds
+    alone allow the move in 0.4 s)."""
+    r = load_robot("ma23")
+    slow = make_problem(r, [0.1] * 3, [0.5] * 3, 0.6, velocity_limits=[0.5] * 3)
+    res = solve(slow)
+    assert res.status is Status.INFEASIBLE, res.message
+    assert "the torque bounds and the position and velocity limits do not let" in res.message
+    ok = solve(slow.with_(duration=1.2))
+    assert ok.status is Status.CONVERGED, ok.message
+    assert np.abs(ok.v).max() <= 0.5 + 1e-8
