@@ -87,10 +87,8 @@ NEWTON_WAIT_MAX = 16
 NEWTON_TENSOR_AGE = 2
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
-#: steps at most of `_BoxDdpSolver.project_to_goal` (each one LQ pass and line search)
+#: corrections at most of `_BoxDdpSolver.project_to_goal` (each rolled out and halved)
 PROJECTION_STEPS = 8
-#: its terminal penalty c (P = c W^-1): the correction weighs c times its least energy
-PROJECTION_PENALTY = 1e6
 #: A spent inner budget grows the penalty instead of moving the multiplier when the
 #: multiplier's energy 1/2 lam' W lam exceeds this multiple of the path's energy L. On the
 #: linear model the two are equal at the optimum; measured (docs/findings.md), feasible
@@ -1033,9 +1031,10 @@ class _BoxDdpSolver(_SolverBase):
         it onto them (ALTRO's projection): each is the least correction
         ``du = -R^-1 C' (C R^-1 C')^-1 r`` that the linearised model says cancels the
         residuals r, the goal error and every path limit passed so far (held on the
-        bound), ``C`` their sensitivity to the torques not at a bound; it is rolled out
-        and halved until those residuals fall (in ``W^-1``). Near the goal the
-        correction is small and its linear model exact. The result is kept, as the new
+        bound), ``C`` their sensitivity to the torques not at a bound (least squares in
+        the metric ``W^-1`` where they cannot all be cancelled); it is rolled out and
+        halved until the residuals fall by half of what its linear model promises. Near
+        the goal the correction is small and its linear model exact. The result is kept, as the new
         nominal, only when it meets the goal and the limits to ``terminal_tol`` and costs
         less than the cheapest iterate that met them so far; otherwise the nominal is
         restored. Returns "" when nothing was kept.
@@ -1131,7 +1130,10 @@ class _BoxDdpSolver(_SolverBase):
         J = self.terminal_jacobian(xs[-1])
         ndx = e.size
         S = np.zeros((residual.size, residual.size))  # |S r|^2 = `_measure_W`'s square
-        S[:ndx, :ndx] = np.linalg.cholesky(Winv).T
+        try:
+            S[:ndx, :ndx] = np.linalg.cholesky(Winv).T
+        except np.linalg.LinAlgError:  # W^-1 is floored positive definite: not expected
+            return None
         S[ndx:, ndx:] = np.diag(np.sqrt(np.diag(Winv)[lim.it[bounds]]))
 
         def sweep(visit) -> bool:
