@@ -367,6 +367,7 @@ class DiscreteModel:
         Txx: np.ndarray,
         Tux: np.ndarray,
         Tuu: np.ndarray | None = None,
+        scales: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """Second derivatives of `step` at every knot, by forward differences of `linearize`.
 
@@ -375,10 +376,12 @@ class DiscreteModel:
         2nv, 2nv, symmetrised), ``Tux[k, i, a, b] = d2 f_i / du_a dx_b`` (N, 2nv, nv, 2nv)
         and, when given, ``Tuu`` (N, 2nv, nv, nv); both Euler steps are linear in u, so
         theirs is zero. The step in each tangent direction is ``sqrt(eps)`` times that
-        variable's largest magnitude along xs (or us), so it follows the problem's units.
+        variable's largest magnitude (`second_derivative_scales`, of xs and us unless
+        ``scales`` gives them: a part of a path then gets the whole path's steps, and the
+        same tensors as computed in one go), so it follows the problem's units.
         """
         N = us.shape[0]
-        ndx, nv, nq = self.ndx, self.nv, self.nq
+        ndx, nv = self.ndx, self.nv
         if self._fd is None or self._fd[0].shape[0] != N:
             self._fd = (
                 np.zeros((N, ndx, ndx)),
@@ -389,12 +392,8 @@ class DiscreteModel:
         Fxp, Fup, xp, up = self._fd
         root_eps = np.sqrt(np.finfo(float).eps)
         x = xs[:N]
-        v_scale = np.abs(x[:, nq:]).max(axis=0)
-        if self.euclidean:
-            q_scale = np.abs(x[:, :nq]).max(axis=0)
-        else:
-            q_scale = np.ones(nv)  # angles of continuous joints, radians of the others
-        scale = np.concatenate([_nonzero(q_scale), _nonzero(v_scale)])
+        nq = self.nq
+        scale, u_scale = scales if scales is not None else self.second_derivative_scales(xs, us)
         for j in range(ndx):
             h = root_eps * scale[j]
             if self.euclidean or j >= nv:
@@ -411,7 +410,6 @@ class DiscreteModel:
         _core.symmetrise(Txx)
         if Tuu is None:
             return
-        u_scale = _nonzero(np.abs(us).max(axis=0))
         for b in range(nv):
             h = root_eps * u_scale[b]
             up[:] = us
@@ -419,6 +417,23 @@ class DiscreteModel:
             self.linearize(x, up, Fxp, Fup)
             _core.difference_quotient(Fup, Fu, h, Tuu, b)
         _core.symmetrise(Tuu)
+
+    def second_derivative_scales(
+        self, xs: np.ndarray, us: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The magnitudes (2nv,) and (nv,) that `second_derivatives` steps in.
+
+        The largest of each state and torque entry along xs (N+1 or N, nq+nv) and us (N, nv).
+        """
+        nq, nv = self.nq, self.nv
+        x = xs[: us.shape[0]]
+        v_scale = np.abs(x[:, nq:]).max(axis=0)
+        if self.euclidean:
+            q_scale = np.abs(x[:, :nq]).max(axis=0)
+        else:
+            q_scale = np.ones(nv)  # angles of continuous joints, radians of the others
+        scale = np.concatenate([_nonzero(q_scale), _nonzero(v_scale)])
+        return scale, _nonzero(np.abs(us).max(axis=0))
 
     # ----------------------------------------------------------------- internals
     def _dintegrate(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

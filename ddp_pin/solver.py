@@ -85,6 +85,9 @@ NEWTON_WAIT_MAX = 16
 #: nominals a set of second-derivative tensors serves (`lq_pass`): 2, the Hessian lags one
 #: step behind every other iteration (Shamanskii's modified Newton), for half the sweeps
 NEWTON_TENSOR_AGE = 2
+#: shares of the knots, the last ones, whose tensors are computed and probed before the
+#: others': a Newton pass that fails there is not worth the rest (`_newton_probe`)
+NEWTON_PROBES = (0.1, 0.25, 0.5)
 #: largest error of a guessed limit's model at the nominal, over the expected decrease
 LIMIT_GUESS_ERROR = 0.5
 #: corrections at most of `_BoxDdpSolver.project_to_goal` (each rolled out and halved)
@@ -1351,6 +1354,8 @@ class _BoxDdpSolver(_SolverBase):
         """The second-derivative tensors of the dynamics along the nominal (Newton steps)."""
         self.newton_step = False
         self._tensors_of = -1  # the nominal (version) the tensors belong to
+        self._tensors_from = 0  # they are there for knots _tensors_from .. N-1
+        self._tensor_scales: tuple[np.ndarray, np.ndarray] | None = None
         # after n failed Newton passes in a row (negative curvature), the next try waits
         # 2^(n-1) nominals (at most NEWTON_WAIT_MAX): the tensors cost 2nv Jacobian sweeps
         self._newton_fails = 0
@@ -1399,14 +1404,29 @@ class _BoxDdpSolver(_SolverBase):
         )
         self.newton_step = False
         if self.o.second_order and self.version >= self._newton_next:
-            if self._tensors_of < 0 or self.version - self._tensors_of >= NEWTON_TENSOR_AGE:
-                tuu = self.Tuu if self.Tuu.shape[0] else None
-                dm.second_derivatives(
-                    w.nom.xs, w.nom.us, w.nom.Fx, w.nom.Fu, self.Txx, self.Tux, tuu
-                )
-                self._tensors_of = self.version
             newton = _core.newton_backward_pass if self.o.compiled else _NEWTON_INTERPRETED
-            dV1, dV2, ok = newton(*args, self.Txx, self.Tux, self.Tuu)
+            if self._tensors_of < 0 or self.version - self._tensors_of >= NEWTON_TENSOR_AGE:
+                self._tensor_scales = dm.second_derivative_scales(w.nom.xs, w.nom.us)
+                self._tensors_from, self._tensors_of = p.N, self.version
+            # the tensors from the last knots back, in growing parts, each part probed:
+            # the recursion starts at knot N, and a Quu that is not positive definite
+            # there fails the whole pass before the other knots' tensors are computed
+            # (measured, where failures start: within the last tenth of the knots for 44 of
+            # 53 on UR10, spread evenly on Panda)
+            ok = True
+            for share in NEWTON_PROBES:
+                start = min(p.N - 1, int((1.0 - share) * p.N))
+                if start < self._tensors_from:
+                    self._tensors(start, self._tensors_from)
+                    self._tensors_from = start
+                    ok = self._newton_probe(newton, args)
+                    if not ok:
+                        break
+            if ok:
+                if self._tensors_from > 0:
+                    self._tensors(0, self._tensors_from)
+                    self._tensors_from = 0
+                dV1, dV2, ok = newton(*args, self.Txx, self.Tux, self.Tuu)
             if ok:
                 self.newton_step = True
                 self._newton_fails = 0
@@ -1415,6 +1435,37 @@ class _BoxDdpSolver(_SolverBase):
             wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
             self._newton_next = self.version + wait
         return backward(*args)
+
+    def _tensors(self, start: int, stop: int) -> None:
+        """The second-derivative tensors of knots start .. stop-1 along the nominal."""
+        w, k = self.w, slice(start, stop)
+        tuu = self.Tuu[k] if self.Tuu.shape[0] else None
+        self.dm.second_derivatives(
+            w.nom.xs[start : stop + 1],
+            w.nom.us[k],
+            w.nom.Fx[k],
+            w.nom.Fu[k],
+            self.Txx[k],
+            self.Tux[k],
+            tuu,
+            scales=self._tensor_scales,
+        )
+
+    def _newton_probe(self, newton, args: tuple) -> bool:
+        """The Newton recursion over the knots whose tensors are there (the last ones).
+
+        The backward pass from N down to ``_tensors_from`` reads those knots only, so a
+        ``Quu`` that is not positive definite there fails the whole pass: then the other
+        knots' tensors are not worth computing. Runs on copies of the gains.
+        """
+        s = slice(self._tensors_from, None)
+        (Fx, Fu, us, R, lo, hi, Vx, Vxx, reg, kff, K, gaps, Sreg, lx, lxx) = args
+        tuu = self.Tuu[s] if self.Tuu.shape[0] else self.Tuu
+        _, _, ok = newton(
+            Fx[s], Fu[s], us[s], R, lo, hi, Vx, Vxx, reg, kff[s].copy(), K[s].copy(),
+            gaps[s], Sreg, lx[s], lxx[s], self.Txx[s], self.Tux[s], tuu,
+        )  # fmt: skip
+        return bool(ok)
 
     def line_search(
         self, lam: np.ndarray, P: np.ndarray, merit: float, dV1: float, dV2: float

@@ -906,3 +906,23 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
         assert raw.cost == pytest.approx(start, rel=1e-12)
     else:  # no iterate met it (the start has gaps: the quintic needs 115 N): the last one
         assert raw.terminal_error == pytest.approx(rows[-1].terminal_error, rel=1e-9)
+
+
+def test_newton_tensors_in_probed_parts_equal_the_whole(monkeypatch):
+    """The second-derivative tensors are computed from the last knots back, in parts, each
+    part probed by the Newton recursion before the next is computed. With tensors fresh
+    at every nominal (no reuse), the solve is the same to the last bit as with the whole
+    path's tensors at once: the parts get the whole path's finite-difference steps, and a
+    probe leaves no trace (UR5, 0.1 -> 0.5 rad on every joint in 1 s, Newton steps taken)."""
+    from ddp_pin import solver as solver_module
+
+    r = load_robot("ur5")
+    q0 = r.neutral() + 0.1
+    p = make_problem(r, q0, q0 + 0.4, 1.0, integrator="semi-implicit")
+    monkeypatch.setattr(solver_module, "NEWTON_TENSOR_AGE", 1)
+    parts = solve(p, max_iter=60)
+    monkeypatch.setattr(solver_module, "NEWTON_PROBES", ())
+    whole = solve(p, max_iter=60)
+    assert any(rec.newton for rec in whole.iterations)
+    assert len(parts.iterations) == len(whole.iterations)
+    assert parts.cost == whole.cost and np.array_equal(parts.u, whole.u)
