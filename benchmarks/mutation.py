@@ -152,6 +152,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-newton-part-own-steps",
+        "solver",
+        "ddp_pin/solver.py",
+        "            scales=self._tensor_scales,",
+        "            scales=None,",
+        "each part of the Newton tensors takes finite-difference steps of its own knots",
+        "test_solver.py",
+    ),
+    _m(
         "result-unresolved-path-not-said",
         "solver",
         "ddp_pin/result.py",

@@ -1355,6 +1355,8 @@ class _BoxDdpSolver(_SolverBase):
         self.newton_step = False
         self._tensors_of = -1  # the nominal (version) the tensors belong to
         self._tensors_from = 0  # they are there for knots _tensors_from .. N-1
+        self._newton_failed = False  # a Newton pass has failed in this solve
+        self._probes = (0, 0)  # probed tries, and how many of them a probe found failing
         self._tensor_scales: tuple[np.ndarray, np.ndarray] | None = None
         # after n failed Newton passes in a row (negative curvature), the next try waits
         # 2^(n-1) nominals (at most NEWTON_WAIT_MAX): the tensors cost 2nv Jacobian sweeps
@@ -1414,7 +1416,11 @@ class _BoxDdpSolver(_SolverBase):
             # (measured, where failures start: within the last tenth of the knots for 44 of
             # 53 on UR10, spread evenly on Panda)
             ok = True
-            for share in NEWTON_PROBES:
+            # once a pass has failed in this solve, and while the probes catch failures
+            # (after 3 tries, at least one): where they do not, their extra calls only
+            # cost (MA23 in 0.4 s, N = 40: 14 % of its solve)
+            probing = self._newton_failed and (self._probes[0] < 3 or self._probes[1] > 0)
+            for share in NEWTON_PROBES if probing else ():
                 start = min(p.N - 1, int((1.0 - share) * p.N))
                 if start < self._tensors_from:
                     self._tensors(start, self._tensors_from)
@@ -1422,6 +1428,8 @@ class _BoxDdpSolver(_SolverBase):
                     ok = self._newton_probe(newton, args)
                     if not ok:
                         break
+            if probing:
+                self._probes = (self._probes[0] + 1, self._probes[1] + (not ok))
             if ok:
                 if self._tensors_from > 0:
                     self._tensors(0, self._tensors_from)
@@ -1432,6 +1440,7 @@ class _BoxDdpSolver(_SolverBase):
                 self._newton_fails = 0
                 return dV1, dV2, ok
             self._newton_fails += 1
+            self._newton_failed = True
             wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
             self._newton_next = self.version + wait
         return backward(*args)
