@@ -708,8 +708,13 @@ class _SolverBase:
         self.version += 1
         if self.has_gaps and np.abs(self.gaps).max() <= 1e-12 * max(1.0, np.abs(xs0).max()):
             # gaps of rounding only (a `tracking_rollout` start): its own rollout is the start
-            self.rollout(w.nom.us, 0.0, with_feedback=False)
-            self.accept()
+            self.set_nominal(w.nom.us)
+
+    def set_nominal(self, us: np.ndarray) -> None:
+        """The torques us (N, nv), rolled out without feedback (clipped), as the nominal."""
+        self.w.nom.us[:] = us
+        self.rollout(self.w.nom.us, 0.0, with_feedback=False)
+        self.accept()
 
     def accept(self) -> None:
         """Make the trial the nominal trajectory, with its Jacobians and gaps."""
@@ -833,11 +838,10 @@ class _BoxDdpSolver(_SolverBase):
     ) -> SolveResult:
         o, p, w = self.o, self.p, self.w
         ndx = self.dm.ndx
-        w.nom.us[:] = us0
         if xs0 is None:
-            self.rollout(w.nom.us, 0.0, with_feedback=False)
-            self.accept()
+            self.set_nominal(us0)
         else:
+            w.nom.us[:] = us0
             self.start_with_gaps(xs0)
         penalty_only = o.terminal == "penalty"
         lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
@@ -1087,9 +1091,7 @@ class _BoxDdpSolver(_SolverBase):
                         f"it in {steps} steps (L = {w.nom.cost:.10g})"
                     )
                 break
-        w.nom.us[:] = saved
-        self.rollout(w.nom.us, 0.0, with_feedback=False)
-        self.accept()
+        self.set_nominal(saved)
         return ""
 
     def _residual_W(self, xs: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
@@ -1345,9 +1347,7 @@ class _BoxDdpSolver(_SolverBase):
         if self.nearest is None or not self.nearest[0] < e_W:
             return lam
         _, us, lam_near = self.nearest
-        self.w.nom.us[:] = us
-        self.rollout(self.w.nom.us, 0.0, with_feedback=False)
-        self.accept()
+        self.set_nominal(us)
         return lam_near.copy()
 
     def init_second_order(self) -> None:
