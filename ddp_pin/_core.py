@@ -45,6 +45,33 @@ def drop_stale_cache(module_file: str, deps: tuple[str, ...]) -> None:
 
 
 @njit
+def abs_max(a):
+    """``max |a_i|`` over a contiguous array of any shape (0.0 when empty; NaN if any is).
+
+    One compiled call in place of ``float(np.abs(a).max())``, which costs a few us of
+    numpy dispatch on the small arrays the solver checks every iteration.
+    """
+    m = 0.0
+    for v in a.ravel():
+        if v != v:
+            return np.nan
+        m = max(m, abs(v))
+    return m
+
+
+@njit
+def box_excess(us, lo, hi):
+    """Largest excursion of the rows of us (N, n) past ``lo``, ``hi`` (n,), at least 0."""
+    m = 0.0
+    for k in range(us.shape[0]):
+        for i in range(us.shape[1]):
+            if us[k, i] != us[k, i]:
+                return np.nan
+            m = max(m, us[k, i] - hi[i], lo[i] - us[k, i])
+    return m
+
+
+@njit
 def _cholesky(A, L):
     """Lower Cholesky factor of the n x n SPD matrix A into L; False if not SPD."""
     n = A.shape[0]

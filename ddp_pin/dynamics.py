@@ -158,7 +158,11 @@ class DiscreteModel:
         return np.concatenate([self.integrate_q(x[:nq], dx[:nv]), x[nq:] + dx[nv:]])
 
     def local_errors(
-        self, xs: np.ndarray, us: np.ndarray, substeps: int | None = None
+        self,
+        xs: np.ndarray,
+        us: np.ndarray,
+        substeps: int | None = None,
+        steps: np.ndarray | None = None,
     ) -> np.ndarray:
         """What each step of this model misses: RK4 at ``T / substeps`` from the same state.
 
@@ -167,25 +171,28 @@ class DiscreteModel:
         free of the growth an open-loop replay adds on an arm that gravity destabilises.
         ``substeps`` defaults to a reference at least an order finer than the model: RK4
         at T for both Euler steps, RK4 at T/2 for RK4 (measured against T/10 on UR3,
-        UR5, xArm7, Kinova paths: the same error to 2 % and 14 %). Returns (N, 2nv).
+        UR5, xArm7, Kinova paths: the same error to 2 % and 14 %). ``steps``: this model's
+        steps ``step(x_k, u_k)`` (N, nq+nv) when the caller has them (``xs[1:]`` of a
+        rollout), else computed. Returns (N, 2nv).
         """
         if substeps is None:
             substeps = 2 if self.integrator == "rk4" else 1
         N = us.shape[0]
-        coarse = np.empty((N, self.nx))
+        coarse = np.empty((N, self.nx)) if steps is None else steps
         ends = np.empty((N, self.nx))
-        if self.compiled_model is not None:  # the whole path in two compiled calls
+        if self.compiled_model is not None:  # the whole path in (at most) two compiled calls
             xs, us = _f64(xs), _f64(us)
-            for out, scheme, T, m in (
-                (coarse, self.scheme, self.dt, 1),
-                (ends, 2, self.dt / substeps, substeps),
-            ):
+            runs = [(ends, 2, self.dt / substeps, substeps)]
+            if steps is None:
+                runs.append((coarse, self.scheme, self.dt, 1))
+            for out, scheme, T, m in runs:
                 _aba.held_steps(*self._args, scheme, T, xs, us, m, out, *self._sw)
         else:
             fine = DiscreteModel(self.model, self.dt / substeps, "rk4", compiled=False)
             x = np.empty(self.nx)
             for k in range(N):
-                self.step(xs[k], us[k], out=coarse[k])
+                if steps is None:
+                    self.step(xs[k], us[k], out=coarse[k])
                 x[:] = xs[k]
                 for _ in range(substeps):
                     x[:] = fine.step(x, us[k])

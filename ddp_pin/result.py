@@ -270,11 +270,13 @@ class SolveResult:
         """
         return self.measure_discretization()
 
-    def measure_discretization(self, model=None) -> float:
+    def measure_discretization(self, model=None, steps: np.ndarray | None = None) -> float:
         """`discretization_error`, computed once.
 
         ``model``: a `DiscreteModel` of the problem whose scratch memory it may use (the
-        solver's own); default a copy of the problem's.
+        solver's own); default a copy of the problem's. ``steps``: the model's steps from
+        ``x[k]`` under ``u[k]`` (N, nq+nv), when the caller knows them (``x[1:]`` for a
+        path without gaps).
         """
         cached = self.__dict__.get("_discretization")
         if cached is not None:
@@ -287,14 +289,18 @@ class SolveResult:
         else:
             # scratch of its own: solves in threads share the problem's model
             dm = model if model is not None else p.model.copy()
-            drift = np.abs(np.cumsum(dm.local_errors(self.x, self.u)[:, : self.nv], axis=0))
+            errors = dm.local_errors(self.x, self.u, steps=steps)
+            drift = np.abs(np.cumsum(errors[:, : self.nv], axis=0))
             value = float((drift / p.joint_scales).max())
         self.__dict__["_discretization"] = value
         return value
 
-    def resolution_note(self, model=None) -> str:
-        """A note for the message when `discretization_error` exceeds the threshold."""
-        ratio = self.measure_discretization(model)
+    def resolution_note(self, model=None, steps: np.ndarray | None = None) -> str:
+        """A note for the message when `discretization_error` exceeds the threshold.
+
+        ``model``, ``steps``: as for `measure_discretization`.
+        """
+        ratio = self.measure_discretization(model, steps)
         if not ratio > DISCRETIZATION_ERROR_MAX:
             return ""
         i, turn = self.turn_per_period

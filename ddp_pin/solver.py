@@ -73,6 +73,7 @@ _BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_p
 _NEWTON_INTERPRETED = getattr(_core.newton_backward_pass, "py_func", _core.newton_backward_pass)
 #: an absent second-derivative tensor (`_core.newton_backward_pass`)
 _NO_TENSOR = np.zeros((0, 1, 1, 1))
+_TINY = float(np.finfo(float).tiny)
 
 #: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
 FLOOR = 1e-2
@@ -333,10 +334,16 @@ def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray
     return xs, us
 
 
-def _default_start(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray, bool]:
-    """`initial_trajectory`, and whether it is the gapped start (False: a rollout)."""
+def _default_start(
+    problem: TransferProblem, dm: DiscreteModel | None = None
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """`initial_trajectory`, and whether it is the gapped start (False: a rollout).
+
+    ``dm``: a model of the problem with scratch memory of its own (the solver's), for
+    `tracking_rollout`.
+    """
     xs = quintic_states(problem)
-    tracked = tracking_rollout(problem, xs[:, : problem.robot.nq])
+    tracked = tracking_rollout(problem, xs[:, : problem.robot.nq], dm)
     if tracked is not None:
         return *tracked, False
     return *gapped_start(problem, xs), True
@@ -381,7 +388,7 @@ def gapped_start(problem: TransferProblem, xs: np.ndarray) -> tuple[np.ndarray, 
 
 
 def tracking_rollout(
-    problem: TransferProblem, qs: np.ndarray
+    problem: TransferProblem, qs: np.ndarray, dm: DiscreteModel | None = None
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The problem's own step, driven along the positions ``qs`` (N+1, nq) by inverse dynamics.
 
@@ -401,15 +408,21 @@ def tracking_rollout(
     torque bounds: measured, 3.5-73 rad/s past their URDF velocity limits, from a
     quintic that stays inside them.
 
+    ``dm`` is a `DiscreteModel` of the problem whose scratch memory (Pinocchio Data) this
+    may use; by default a copy of the problem's where it is needed.
+
     Returns:
         ``(xs, us)``: states (N+1, nq+nv), exactly the reference for both Euler steps,
         and torques (N, nv); None when a torque would leave the bounds.
     """
     model, N, T = problem.robot.model, problem.N, problem.dt
     nq = model.nq
-    # the shared model's state helpers use no scratch memory; RK4's steps do: a copy
-    dm = problem.model.copy() if problem.integrator == "rk4" else problem.model
-    data = model.createData()
+    if dm is None:
+        # the shared model's state helpers use no scratch memory; RK4's steps do: a copy
+        dm = problem.model.copy() if problem.integrator == "rk4" else problem.model
+        data = model.createData()
+    else:
+        data = dm.data
     rnea = pin.rnea
     xs = np.empty((N + 1, nq + model.nv))
     us = np.empty((N, model.nv))
@@ -491,9 +504,10 @@ def solve(
     options = _with_problem_terminal(options, problem)
     t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
+    solver = None if options.method == "paper" else _BoxDdpSolver(problem, options, log, t_start)
     if initial_guess is None:
-        if options.method == "default":
-            xs0, us0, gapped = _default_start(problem)
+        if solver is not None:
+            xs0, us0, gapped = _default_start(problem, solver.dm)
             if not gapped:
                 xs0 = None  # a rollout of its torques already: the solver rolls them out
         else:
@@ -508,9 +522,8 @@ def solve(
             )
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
-    if options.method == "paper":
+    if solver is None:
         return _PaperSolver(problem, options, log, t_start).run(us0)
-    solver = _BoxDdpSolver(problem, options, log, t_start)
     if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
         if initial_guess.method == "default" and options.terminal == "exact":
             # warm start the terminal multiplier and its penalty too
@@ -605,6 +618,7 @@ class _SolverBase:
             )
         self.w = _Workspace(problem)
         self.Rinv = np.linalg.inv(problem.R)
+        self.u_span = float(np.abs(problem.u_max - problem.u_min).max())
         self.reg = options.reg0
         self.dual = 0.0
         self.model_excess = 0.0
@@ -720,7 +734,7 @@ class _SolverBase:
         """Make the trial the nominal trajectory, with its Jacobians and gaps."""
         w = self.w
         self.gaps, self.gaps_t = self.gaps_t, self.gaps
-        self.has_gaps = bool(np.abs(self.gaps).max() > 0)
+        self.has_gaps = _core.abs_max(self.gaps) > 0.0
         self.version += 1
         w.swap()
         nom = w.nom
@@ -745,7 +759,8 @@ class _SolverBase:
         return J
 
     def bound_violation(self, us: np.ndarray) -> float:
-        return float(max(0.0, (us - self.p.u_max).max(), (self.p.u_min - us).max()))
+        """Largest excursion of the torques us (N, nv) past their bounds [N, N m]."""
+        return _core.box_excess(us, self.p.u_min, self.p.u_max)
 
     def record(self, **kw) -> IterationRecord:
         rec = IterationRecord(iteration=len(self.history) + 1, **kw)
@@ -775,7 +790,8 @@ class _SolverBase:
             active_limits=self.active_limits(xs),
             derivatives_path=self.dm.derivatives_path,
         )
-        res.message += res.resolution_note(self.dm)
+        # the model's own steps along a path without gaps are its next states
+        res.message += res.resolution_note(self.dm, None if self.has_gaps else xs[1:])
         return res
 
     def active_limits(self, xs: np.ndarray) -> list[dict]:
@@ -1217,13 +1233,14 @@ class _BoxDdpSolver(_SolverBase):
         Vx, Vxx = np.empty(ndx), np.empty((ndx, ndx))
         n_inner = 0
         while True:
-            e = self.terminal_error_vec(w.nom.xs[-1])
-            err = float(np.abs(e).max())
+            merit = self.merit(w.nom, lam, P, derivatives=True)
+            # the compiled merit wrote the terminal error of the nominal into _e
+            e = self._e.copy() if self.cm is not None else self.terminal_error_vec(w.nom.xs[-1])
+            err = _core.abs_max(e)
             if not self.has_gaps:
                 e_W = self.primal_error_W(e, self.Winv_now)
                 if self.nearest is None or e_W < self.nearest[0]:
                     self.nearest = (e_W, w.nom.us.copy(), lam.copy())
-            merit = self.merit(w.nom, lam, P, derivatives=True)
             J = self.terminal_jacobian(w.nom.xs[-1])
             g_N = lam + P @ e
             self.Sreg = P if J is None else J.T @ P @ J
@@ -1293,14 +1310,14 @@ class _BoxDdpSolver(_SolverBase):
                 merit=merit_t if accepted else merit,
                 rho=a if accepted else 0.0,
                 decrease=decrease,
-                terminal_error=float(np.abs(e).max()),
+                terminal_error=_core.abs_max(e),
                 bound_violation=self.bound_violation(w.nom.us),
                 regularization=self.reg,
                 penalty=c,
-                step=float(np.abs(w.k).max()),
+                step=_core.abs_max(w.k),
                 updates=self.updates,
                 dual_residual=self.dual,
-                gap=float(np.abs(self.gaps).max()),
+                gap=_core.abs_max(self.gaps) if self.has_gaps else 0.0,
                 newton=self.newton_step,
             )
             if not accepted and self.reg > o.reg_max:
@@ -1386,7 +1403,7 @@ class _BoxDdpSolver(_SolverBase):
         w, p, dm = self.w, self.p, self.dm
         Vx[:] = Vx_N + self.lx[-1]
         Vxx[:] = self.Sreg
-        Vxx[np.diag_indices(Vxx.shape[0])] += self.lxx[-1]
+        Vxx.flat[:: Vxx.shape[0] + 1] += self.lxx[-1]
         args = (
             w.nom.Fx,
             w.nom.Fu,
@@ -1742,10 +1759,9 @@ class _BoxDdpSolver(_SolverBase):
             w.nom.Fx, w.nom.Fu, w.nom.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
         )
         # torques all ~0 (a move without gravity that needs none): measure against the
-        # bounds instead, so the ratio stays finite and unit-free
-        span = float(np.abs(p.u_max - p.u_min).max())
-        with np.errstate(over="ignore"):
-            return float(g / max(u, 1e-9 * span, np.finfo(float).tiny))
+        # bounds instead, so the ratio stays finite and unit-free (Python floats: an
+        # overflow is inf, without a warning)
+        return float(g) / max(float(u), 1e-9 * self.u_span, _TINY)
 
     def least_squares_multiplier(self, Winv: np.ndarray) -> np.ndarray:
         """The terminal multiplier that best explains the nominal torques as optimal.

@@ -272,3 +272,19 @@ def test_compiled_merit_equals_the_python_merit_on_continuous_joints():
     assert fast == pytest.approx(plain, rel=1e-13)
     np.testing.assert_allclose(lx_fast, s.lx, rtol=1e-14)
     np.testing.assert_allclose(s._e, s.terminal_error_vec(s.w.nom.xs[-1]), atol=1e-14)
+
+
+def test_abs_max_and_box_excess_are_numpy_s():
+    """The compiled bookkeeping reductions equal numpy's, and a NaN is not hidden."""
+    rng = np.random.default_rng(4)
+    for shape in ((7,), (5, 3), (4, 3, 2)):
+        a = rng.standard_normal(shape)
+        assert _core.abs_max(a) == np.abs(a).max()
+    assert _core.abs_max(np.zeros((0, 3))) == 0.0
+    us = rng.uniform(-2, 2, (6, 3))
+    lo, hi = np.array([-1.0, -3.0, -1.5]), np.array([1.0, 3.0, 1.5])
+    assert _core.box_excess(us, lo, hi) == max(0.0, (us - hi).max(), (lo - us).max()) > 0
+    assert _core.box_excess(np.clip(us, lo, hi), lo, hi) == 0.0
+    a[1, 0, 1] = np.nan
+    us[2, 1] = np.nan
+    assert np.isnan(_core.abs_max(a)) and np.isnan(_core.box_excess(us, lo, hi))

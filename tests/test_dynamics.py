@@ -325,6 +325,25 @@ def test_local_errors_compiled_equal_pinocchio(integrator):
     np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_local_errors_of_a_rollout_from_its_own_steps(compiled):
+    """Given the model's steps (``xs[1:]`` of a rollout, as the solver passes them), the
+    errors are those it computes itself; given other steps, they measure against those."""
+    r = load_robot("ur5")
+    dm = DiscreteModel(r.model, 0.01, "semi-implicit", compiled=compiled)
+    rng = np.random.default_rng(8)
+    us = rng.uniform(-20, 20, (6, 6))
+    xs = dm.rollout(np.concatenate([r.neutral(), np.zeros(6)]), us)
+    np.testing.assert_allclose(
+        dm.local_errors(xs, us, steps=xs[1:]), dm.local_errors(xs, us), atol=1e-14
+    )
+    shifted = xs[1:] + 1e-3
+    shifted[:, :6] = xs[1:, :6]  # velocities off by 1e-3: the errors' velocity part moves
+    e = dm.local_errors(xs, us, steps=shifted) - dm.local_errors(xs, us)
+    np.testing.assert_allclose(e[:, 6:], -1e-3, rtol=1e-9)
+    np.testing.assert_allclose(e[:, :6], 0.0, atol=1e-14)
+
+
 def test_bad_model_arguments(ma23):
     with pytest.raises(ProblemError, match="unknown integrator 'leapfrog'"):
         DiscreteModel(ma23.model, 0.01, "leapfrog")
