@@ -93,6 +93,8 @@ NEWTON_PROBES = (0.1, 0.25, 0.5)
 LIMIT_GUESS_ERROR = 0.5
 #: corrections at most of `_BoxDdpSolver.project_to_goal` (each rolled out and halved)
 PROJECTION_STEPS = 8
+#: `tracking_rollout` checks the bounds every this many knots (and stops at a torque past them)
+TRACK_CHECK = 16
 #: A spent inner budget grows the penalty instead of moving the multiplier when the
 #: multiplier's energy 1/2 lam' W lam exceeds this multiple of the path's energy L. On the
 #: linear model the two are equal at the optimum; measured (docs/findings.md), feasible
@@ -449,16 +451,26 @@ def tracking_rollout(
         acc = np.diff(xs[:, nq:], axis=0) / T
         for k in range(N):
             us[k] = rnea(model, data, qs[k], xs[k, nq:], acc[k])
+            # a torque out of the bounds ends the attempt; checked every TRACK_CHECK knots
+            if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
+                return None
     else:
         xs[0] = problem.x0
         for k in range(N):
             q, v = xs[k, :nq], xs[k, nq:]
             v_next = problem.v_end if k == N - 1 else dm.difference_q(q, qs[k + 1]) / T
             us[k] = rnea(model, data, q, v, (v_next - v) / T)
+            if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
+                return None
             dm.step(xs[k], us[k], out=xs[k + 1])
-    if np.any(us < problem.u_min) or np.any(us > problem.u_max) or not np.all(np.isfinite(xs)):
+    if not _inside(us, problem) or not np.all(np.isfinite(xs)):
         return None
     return xs, us
+
+
+def _inside(us: np.ndarray, problem: TransferProblem) -> bool:
+    """Whether the torques us (K, nv) are inside the problem's bounds (False on NaN)."""
+    return bool(np.all(us >= problem.u_min) and np.all(us <= problem.u_max))
 
 
 def solve(
