@@ -37,7 +37,8 @@ constraint with exact sensitivities, the bounds, and at most as many iterations.
 The last line printed is ``ratios: per_iteration=X per_iteration_rk4=V hard_vs_penalty=Y
 scaling_1000_100=Z threads_2=W``:
 
-- X: median over the named cases (Cartesian small and large, MA23, UR5, Panda) of
+- X: median over the named cases (Cartesian small and large, MA23, UR5, Panda; with
+  ``--held-out``, one transfer on each of UR3, UR10, Kinova, Z1 and xArm7 instead) of
   ddp-pin's time per iteration over the faster of Crocoddyl's BoxDDP and BoxFDDP, both
   Gauss-Newton (ddp-pin with ``second_order=False``);
 - V: the same with RK4 on both sides (ddp-pin's ``rk4``, Crocoddyl's
@@ -163,6 +164,35 @@ def named_cases(integrator: str = "semi-implicit") -> list[Case]:
         Case("ur5 N=100", make_problem(ur5, q_ur5 + 0.1, q_ur5 + 0.5, 1.0, dt=0.01, **si)),
         Case("panda N=100", make_problem(panda, q_panda, q_panda + 0.4, 1.0, dt=0.01, **si)),
     ]
+
+
+#: ``--held-out``: arms the named cases do not contain, one transfer each, so that the
+#: ratios, easy to tune to five cases, are checked on others (issue 14)
+HELD_OUT_ARMS = ("ur3", "ur10", "kinova", "z1", "xarm7")
+HELD_OUT_MOVE = 0.3  # [rad] per joint
+
+
+def held_out_cases(integrator: str = "semi-implicit") -> list[Case]:
+    """One transfer per arm of HELD_OUT_ARMS, chosen without looking at any solve.
+
+    Every joint starts in the middle of its range (a joint of a full turn or more, or a
+    continuous one, at 0) and moves by HELD_OUT_MOVE in 1 s, dt = 10 ms, within its URDF
+    effort limits.
+    """
+    cases = []
+    for name in HELD_OUT_ARMS:
+        r = robot(name)
+        model = r.model
+        q0 = pin.neutral(model)
+        for jid in range(1, model.njoints):
+            j = model.joints[jid]
+            lo, hi = r.lower_limit[j.idx_q], r.upper_limit[j.idx_q]
+            if j.nq == 1 and np.isfinite(lo) and np.isfinite(hi) and hi - lo < 2 * np.pi:
+                q0[j.idx_q] = 0.5 * (lo + hi)
+        q_end = pin.integrate(model, q0, np.full(model.nv, HELD_OUT_MOVE))
+        problem = make_problem(r, q0, q_end, 1.0, dt=0.01, integrator=integrator)
+        cases.append(Case(f"{name} N=100", problem))
+    return cases
 
 
 def scaling_cases(Ns: Sequence[int]) -> list[Case]:
@@ -589,6 +619,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     ap.add_argument("--no-slsqp", action="store_true", help="skip the SciPy baseline")
     ap.add_argument(
+        "--held-out",
+        action="store_true",
+        help=f"the named cases replaced by one transfer on each of {', '.join(HELD_OUT_ARMS)} "
+        "(no SLSQP; 3 repeats unless --repeats)",
+    )
+    ap.add_argument(
         "--force",
         action="store_true",
         help="run with other Crocoddyl/pin versions if the xnext check passes",
@@ -599,7 +635,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     settings = Settings(
-        repeats=args.repeats or (3 if args.quick else 7),
+        repeats=args.repeats or (3 if args.quick or args.held_out else 7),
         budget=args.budget or (10.0 if args.quick else 60.0),
         max_iter=60 if args.quick else MAX_ITER,
         penalty=args.penalty,
@@ -608,10 +644,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     slsqp_cases = ("cartesian small", "cartesian large", "ma23")
     if not args.quick:
         slsqp_cases += ("ur5 N=100", "panda N=100")
+    cases_of = held_out_cases if args.held_out else named_cases
+    if args.held_out:
+        slsqp_cases = ()
     try:
         crocoddyl = import_crocoddyl(args.force)
-        named = named_cases()
-        named_rk4 = named_cases("rk4")
+        named = cases_of()
+        named_rk4 = cases_of("rk4")
         scaling = scaling_cases(Ns)
         worst = check_same_dynamics(crocoddyl, [c.problem for c in named + scaling])
         worst_rk4 = check_same_dynamics(crocoddyl, [c.problem for c in named_rk4])
