@@ -161,6 +161,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-least-squares-cut-short-silent",
+        "solver",
+        "ddp_pin/solver.py",
+        'message += (", " if message else "") + (',
+        'message += "" and (',
+        "an iteration limit in the least-squares phase does not say where the solve was",
+        "test_solver.py",
+    ),
+    _m(
         "result-unresolved-path-not-said",
         "solver",
         "ddp_pin/result.py",

@@ -913,7 +913,7 @@ class _BoxDdpSolver(_SolverBase):
             feasible = err <= o.terminal_tol and viol <= o.terminal_tol
             if outcome in ("limit", "stalled"):
                 status = Status.ITERATION_LIMIT if outcome == "limit" else Status.STALLED
-                message = self.stall_reason if outcome == "stalled" else ""
+                message = self.cut_short_message(outcome, phase)
                 break
             if phase == "penalty":
                 status = Status.CONVERGED
@@ -1026,6 +1026,20 @@ class _BoxDdpSolver(_SolverBase):
             if status is Status.CONVERGED:
                 status = Status.STALLED
         return self.make_result(xs, us, status, message, lam)
+
+    def cut_short_message(self, outcome: str, phase: str) -> str:
+        """Why the solve stopped (``limit``, ``stalled``), and where it was.
+
+        In the least-squares phase the message says so, and gives no verdict either way.
+        """
+        message = self.stall_reason if outcome == "stalled" else ""
+        if phase == "least-squares":
+            message += (", " if message else "") + (
+                f"the penalty at its ceiling ({self.o.penalty_max:g}) had not closed the "
+                f"goal, and the search for the smallest terminal error the bounds allow "
+                f"(the evidence of infeasibility) had not settled"
+            )
+        return message
 
     def back_to_best(self, status: Status, message: str, xs, us, lam):
         """The cheapest iterate that met the goal, if the final one (xs, us) does not.

@@ -265,6 +265,22 @@ def test_infeasible_transfer_is_reported(cartesian):
     assert np.mean(np.isclose(np.abs(res.u[:, 0]), 100.0)) > 0.9
 
 
+def test_a_solve_cut_short_while_seeking_infeasibility_evidence_says_so():
+    """An iteration limit inside the least-squares phase (the penalty at its ceiling, the
+    goal open) gives no verdict, and the message says where the solve was; a limit in the
+    first rounds does not claim that. A double pendulum swung 3 rad in 0.2 s at 1 N m
+    (measured: the penalty at its ceiling from iteration 121, the phase unsettled at 500)."""
+    p = make_problem(load_robot("double_pendulum"), [0, 0], [3, 3], 0.2, u_min=-1, u_max=1)
+    cut = solve(p, max_iter=300)
+    assert cut.iterations[-1].penalty == SolverOptions().penalty_max
+    assert cut.status is Status.ITERATION_LIMIT, cut.message
+    assert "the search for the smallest terminal error the bounds allow" in cut.message
+    assert "infeasible:" not in cut.message
+    early = solve(p, max_iter=3)
+    assert early.status is Status.ITERATION_LIMIT
+    assert "smallest terminal error" not in early.message
+
+
 def test_paper_method_behaves_as_its_table_1(cartesian):
     """The paper's method: J decreases at every iteration, rho is 1 or halved, the goal is
     only approached (penalty) and the bounds only met in the limit (multipliers)."""
