@@ -824,23 +824,18 @@ class _SolverBase:
         units = self.p.robot.units()
         parts = []
         scale = max(np.abs(e).max(), 1e-300)
+        # the move of each joint, in the tangent space (a continuous joint's angle)
+        move = self.dm.difference_q(self.p.q0, self.p.q_end)
         for i in np.argsort(-np.maximum(np.abs(e[:nv]), np.abs(e[nv:]))):
             if max(abs(e[i]), abs(e[nv + i])) < 0.01 * scale:
                 continue
-            where = "short of" if _short(e[i], self.p, i) else "past"
+            # short: the joint stopped before its goal, moving towards it
+            where = "short of" if e[i] * (np.sign(move[i]) or 1.0) < 0 else "past"
             parts.append(
                 f"joint {names[i]!r} ends {abs(e[i]):.4g} {units[i]} {where} its goal, "
                 f"velocity off by {e[nv + i]:+.4g} {units[i]}/s"
             )
         return "; ".join(parts)
-
-
-def _short(ei: float, p: TransferProblem, i: int) -> bool:
-    """True when the joint stopped before its goal (moving towards it)."""
-    if i >= p.q0.size or p.q0.size != p.q_end.size:
-        return True
-    direction = np.sign(p.q_end[i] - p.q0[i]) or 1.0
-    return ei * direction < 0
 
 
 _LimitState = tuple[
@@ -871,24 +866,12 @@ class _BoxDdpSolver(_SolverBase):
         else:
             w.nom.us[:] = us0
             self.start_with_gaps(xs0)
-        penalty_only = o.terminal == "penalty"
-        lam = np.zeros(ndx) if lam0 is None or penalty_only else np.array(lam0, float)
         self.init_limits()
         self.init_second_order()
-        if penalty_only:
-            c, Winv = float("nan"), np.eye(ndx)
-            P = 2.0 * o.penalty * np.eye(ndx)
-            self.rho[:] = 2.0 * o.penalty
-        else:
-            c = o.penalty0 if c0 is None else float(np.clip(c0, o.penalty0, o.penalty_max))
-            Winv = self.inverse_gramian()
-            P = self.set_penalty(c, Winv)
-            if lam0 is None and o.multiplier_estimate:
-                lam = self.least_squares_multiplier(Winv)
+        phase, c, Winv, P, lam = self.first_round(lam0, c0)
         self.updates = 0
         # (cost, xs, us, lam, iterations done) of the cheapest iterate at the goal
         self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray, int] | None = None
-        phase = "penalty" if penalty_only else "al"
         restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
         e_ref = np.inf  # W-norm of e at the last outer update
@@ -1008,7 +991,14 @@ class _BoxDdpSolver(_SolverBase):
             status, message, returned, xs, us, lam = self.back_to_best(status, message, xs, us, lam)
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         n_iter = len(self.history)
-        if status is Status.INFEASIBLE:
+        if self.proof:
+            # a proof, whatever the least-squares phase did (settled or cut short)
+            status = Status.INFEASIBLE
+            message = (
+                f"infeasible: {self.proof}; smallest max|x_N - x_end| reached {err:.4g}: "
+                + self.shortfall_message(xs[-1])
+            )
+        elif status is Status.INFEASIBLE:
             message = (
                 f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
                 f"reach x_end in "
@@ -1026,6 +1016,76 @@ class _BoxDdpSolver(_SolverBase):
             if status is Status.CONVERGED:
                 status = Status.STALLED
         return self.make_result(xs, us, status, message, lam)
+
+    def first_round(
+        self, lam0: np.ndarray | None, c0: float | None
+    ) -> tuple[str, float, np.ndarray, np.ndarray, np.ndarray]:
+        """The phase, penalty c, metric W^-1, terminal weight P and multiplier to start with.
+
+        A penalty problem has its one phase; a transfer that `speed_proof` rules out starts
+        with the least-squares phase, which finds how far it gets (the evidence); any other
+        with the augmented Lagrangian at ``penalty0`` (or the warm start's ``c0``, ``lam0``).
+        """
+        o, ndx = self.o, self.dm.ndx
+        self.proof = ""
+        if o.terminal == "penalty":
+            self.rho[:] = 2.0 * o.penalty
+            return (
+                "penalty",
+                float("nan"),
+                np.eye(ndx),
+                2.0 * o.penalty * np.eye(ndx),
+                np.zeros(ndx),
+            )
+        Winv = self.inverse_gramian()
+        self.proof = self.speed_proof()
+        if self.proof:  # out of reach whatever the torques: straight to the evidence
+            return (
+                "least-squares",
+                o.penalty_max,
+                Winv,
+                self.set_penalty(o.penalty_max, Winv),
+                np.zeros(ndx),
+            )
+        c = o.penalty0 if c0 is None else float(np.clip(c0, o.penalty0, o.penalty_max))
+        if lam0 is not None:
+            lam = np.array(lam0, float)
+        elif o.multiplier_estimate:
+            lam = self.least_squares_multiplier(Winv)
+        else:
+            lam = np.zeros(ndx)
+        return "al", c, Winv, self.set_penalty(c, Winv), lam
+
+    def speed_proof(self) -> str:
+        """Why the velocity limits alone rule the transfer out, or "" (Euler steps only).
+
+        Semi-implicit Euler moves joint i by ``T (v_1 + ... + v_N)``, with ``v_N = v_end``
+        at the goal; explicit Euler by ``T (v_0 + ... + v_N-1)``, with ``v_0 = v0``. With
+        ``|v_k| <= vmax_i`` held at knots 1..N and the goal met (both to ``terminal_tol``),
+        neither moves it farther than ``T (|v_end_i| + tol + (N - 1) (vmax_i + tol))``
+        (explicit: ``T (|v0_i| + (N - 1) (vmax_i + tol))``): a goal farther than that, by
+        more than the goal's tolerance (the tangent distance, the short way round a
+        continuous joint), is out of reach whatever the torques. RK4's stages move between
+        the knots: no bound.
+        """
+        p, tol = self.p, self.o.terminal_tol
+        vmax = p.velocity_limits
+        if vmax is None or p.integrator == "rk4":
+            return ""
+        dq = np.abs(self.dm.difference_q(p.q0, p.q_end))
+        end = np.abs(p.v0) if p.integrator == "euler" else np.abs(p.v_end) + tol
+        reach = p.dt * (end + (p.N - 1) * (vmax + tol))
+        short = np.where(np.isfinite(vmax), dq - reach - tol - 1e-9 * dq, -np.inf)
+        i = int(np.argmax(short))
+        if not short[i] > 0.0:
+            return ""
+        unit = p.robot.units()[i]
+        return (
+            f"the velocity limits alone rule it out: joint {p.robot.joint_names[i]!r} must "
+            f"move {dq[i]:.4g} {unit} in {p.duration:g} s, and at its limit of "
+            f"{vmax[i]:.4g} {unit}/s the {p.integrator} steps move it {reach[i]:.4g} {unit} "
+            f"at most"
+        )
 
     def cut_short_message(self, outcome: str, phase: str) -> str:
         """Why the solve stopped (``limit``, ``stalled``), and where it was.

@@ -305,7 +305,60 @@ def test_a_move_too_far_for_its_velocity_limits_is_infeasible_and_says_why():
     slow = make_problem(r, [0.1] * 3, [0.5] * 3, 0.6, velocity_limits=[0.5] * 3)
     res = solve(slow)
     assert res.status is Status.INFEASIBLE, res.message
-    assert "the torque bounds and the position and velocity limits do not let" in res.message
+    # explicit Euler (the default): q_N - q_0 = T (v_0 + v_1 + ... + v_N-1), at most
+    # (N - 1) T 0.5 = 0.295 rad from rest: a proof, and the least-squares phase's evidence
+    assert "the velocity limits alone rule it out: joint " in res.message
+    assert "must move 0.4 rad in 0.6 s" in res.message and "0.295 rad at most" in res.message
+    assert "smallest max|x_N - x_end| reached" in res.message
+    assert res.terminal_error >= 0.4 - 0.295 - 1e-6  # it cannot do better than the proof
+    # RK4's stages move between the knots: no proof, the least-squares evidence alone
+    rk4 = solve(slow.with_(integrator="rk4"))
+    assert rk4.status is Status.INFEASIBLE, rk4.message
+    assert "the torque bounds and the position and velocity limits do not let" in rk4.message
     ok = solve(slow.with_(duration=1.2))
     assert ok.status is Status.CONVERGED, ok.message
     assert np.abs(ok.v).max() <= 0.5 + 1e-8
+
+
+@pytest.mark.parametrize("integrator", ["euler", "semi-implicit"])
+def test_the_speed_proof_fires_only_past_the_reach_of_the_steps(integrator):
+    """The velocity-limit proof is exact for the Euler steps: from rest to rest both move a
+    joint by at most (N - 1) T vmax (the end velocity is 0 at the goal for semi-implicit
+    Euler, the start velocity for explicit Euler). A move 10 % short of that reach gets
+    no proof, and converges; 1 % past it is proved infeasible, and misses the goal by at
+    least that 1 %."""
+    r = load_robot("ma23")
+    N, dt, vmax = 100, 0.01, 0.5
+    reach = (N - 1) * dt * vmax
+    q0 = np.array([0.1, 0.1, 0.1])
+
+    def problem(move):
+        return make_problem(
+            r, q0, q0 + [move, 0.0, 0.0], N * dt, dt=dt, integrator=integrator,
+            velocity_limits=[vmax] * 3,
+        )  # fmt: skip
+
+    inside = solve(problem(0.9 * reach))
+    assert inside.status is Status.CONVERGED, inside.message
+    past = solve(problem(1.01 * reach))
+    assert past.status is Status.INFEASIBLE, past.message
+    assert f"joint {r.joint_names[0]!r} must move" in past.message
+    assert past.terminal_error >= 0.01 * reach * (1 - 1e-6)
+
+
+def test_a_continuous_joint_before_it_does_not_turn_short_into_past():
+    """The shortfall names a joint that stopped before its goal "short of" it, read in the
+    tangent space: on the double pendulum with continuous joints (cos, sin: two
+    coordinates for joint 1), joint 2 swung 1 rad in 0.2 s at |q'| <= 1 rad/s gets at most
+    0.19 rad along, and is short of its goal, moving towards it either way."""
+    r = load_robot("double_pendulum_continuous")
+    for sign in (1.0, -1.0):
+        p = make_problem(
+            r, [0.3, 0.2], [0.3, 0.2 + sign], 0.2, u_min=-50, u_max=50,
+            velocity_limits=[10.0, 1.0],
+        )  # fmt: skip
+        res = solve(p)
+        assert res.status is Status.INFEASIBLE, res.message
+        assert "joint 'joint2' must move 1 rad in 0.2 s" in res.message
+        assert "joint 'joint2' ends" in res.message
+        assert res.message.split("joint 'joint2' ends")[1].split(";")[0].find("short of") > 0
