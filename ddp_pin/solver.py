@@ -630,7 +630,8 @@ class _SolverBase:
             )
         self.w = _Workspace(problem)
         self.Rinv = np.linalg.inv(problem.R)
-        self.u_span = float(np.abs(problem.u_max - problem.u_min).max())
+        # the dual residual's floor under the torque scale (`dual_residual`), from the start
+        self.u_floor: float | None = None
         self.reg = options.reg0
         self.dual = 0.0
         self.model_excess = 0.0
@@ -1844,10 +1845,15 @@ class _BoxDdpSolver(_SolverBase):
         g, u = _core.projected_gradient(
             w.nom.Fx, w.nom.Fu, w.nom.us, p.R, self.Rinv, p.u_min, p.u_max, Vx_N, self.lx
         )
-        # torques all ~0 (a move without gravity that needs none): measure against the
-        # bounds instead, so the ratio stays finite and unit-free (Python floats: an
+        # torques all ~0 (a move without gravity that needs none): measure against a
+        # billionth of the first nominal's torques instead, so the ratio stays finite and
+        # unit-free. Not against the bounds: they may be infinite or far from the torques
+        # the move needs (at +-1e20 N m a MA23 solve stopped at its fourth iteration, 44 %
+        # above the optimum), and they are not in the metric of R (Python floats: an
         # overflow is inf, without a warning)
-        return float(g) / max(float(u), 1e-9 * self.u_span, _TINY)
+        if self.u_floor is None:
+            self.u_floor = max(1e-9 * float(u), _TINY)
+        return float(g) / max(float(u), self.u_floor)
 
     def least_squares_multiplier(self, Winv: np.ndarray) -> np.ndarray:
         """The terminal multiplier that best explains the nominal torques as optimal.

@@ -77,6 +77,22 @@ def _missing_effort(c):
     return make_problem(load_robot(c.file("noeffort.urdf", slide_urdf("0"))), [0.0], [0.5], 0.4)
 
 
+#: a continuous joint may omit <limit>: Pinocchio then reads an infinite effort limit
+CONTINUOUS_NO_LIMIT = """<?xml version="1.0"?>
+<robot name="wheel">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="continuous"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 1 0"/></joint>
+</robot>
+"""
+
+
+def _infinite_effort(c):
+    return make_problem(load_robot(c.file("wheel.urdf", CONTINUOUS_NO_LIMIT)), [0.0], [1.0], 1.0)
+
+
 def _with(c, **changes) -> str:
     """The JSON of the shared result with some top-level entries changed."""
     return json.dumps({**c.result.to_dict(), **changes})
@@ -118,7 +134,13 @@ ROWS = {
     "effort-missing": (
         _missing_effort,
         ProblemError,
-        r"no effort limit \(0\) for joints \['slide'\]; give u_min/u_max",
+        r"no finite effort limit for joints \['slide \(0\)'\]; give the torque bounds "
+        r"u_min/u_max \(--umin/--umax on the command line\)",
+    ),
+    "effort-infinite": (
+        _infinite_effort,
+        ProblemError,
+        r"no finite effort limit for joints \['j1 \(inf\)'\]; give the torque bounds",
     ),
     # load_robot
     "root-not-robot": (

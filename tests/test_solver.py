@@ -525,6 +525,26 @@ def test_dual_residual_is_reported_and_small_at_convergence(cartesian):
 
 
 @pytest.mark.parametrize(
+    "bound, scale", [(1e4, 1.0), (1e20, 1.0), (1e300, 1.0), (1e4, 1e-100), (1e4, 1e100)]
+)
+def test_the_dual_residual_reads_the_torques_the_move_needs(ma23, bound, scale):
+    """Bounds far from active and the weight R in other units leave the optimum alone.
+
+    The dual residual is measured against the torques, with a floor for a move that needs
+    none; that floor once came from the bounds (a billionth of their span, in N m): at
+    +-1e20 N m it drowned the gradient, and the solve stopped after 4 iterations, 44 %
+    above the optimum; so did R = 1e-100 (the torques' scale in the metric of R)."""
+    q0, qf = [0.1] * 3, [0.5] * 3
+    ref = solve(make_problem(ma23, q0, qf, 0.4, u_min=-100.0, u_max=100.0))
+    p = make_problem(ma23, q0, qf, 0.4, u_min=-bound, u_max=bound, R=scale * np.eye(3))
+    res = solve(p)
+    assert ref.converged and res.converged
+    assert np.max(np.abs(ref.u)) < 90.0  # +-100 N m is not active either
+    assert res.cost / scale == pytest.approx(ref.cost, rel=1e-9)
+    np.testing.assert_allclose(res.u, ref.u, atol=1e-6 * np.abs(ref.u).max())
+
+
+@pytest.mark.parametrize(
     "options, match",
     [
         (dict(max_iter=2.5), "max_iter must be an integer >= 1, got 2.5"),
