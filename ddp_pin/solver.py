@@ -782,8 +782,12 @@ class _SolverBase:
             self.log(rec)
         return rec
 
-    def make_result(self, xs, us, status: Status, message: str, lam: np.ndarray) -> SolveResult:
-        e = self.terminal_error_vec(xs[-1])
+    def make_result(
+        self, xs, us, status: Status, message: str, lam: np.ndarray, err: float | None = None
+    ) -> SolveResult:
+        """The result of the path (xs, us); ``err`` overrides its goal error (`without_gaps`)."""
+        if err is None:
+            err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
         res = SolveResult(
             problem=self.p,
             method=self.o.method,
@@ -793,7 +797,7 @@ class _SolverBase:
             alpha=self.w.k.copy(),
             beta=self.w.K.copy(),
             cost=self.p.cost(us),
-            terminal_error=float(np.abs(e).max()),
+            terminal_error=err,
             status=status,
             message=message,
             iterations=list(self.history),
@@ -991,6 +995,9 @@ class _BoxDdpSolver(_SolverBase):
         if status is not Status.CONVERGED and phase != "penalty":
             status, message, returned, xs, us, lam = self.back_to_best(status, message, xs, us, lam)
             err = float(np.abs(self.terminal_error_vec(xs[-1])).max())
+            if self.has_gaps and xs is w.nom.xs:
+                xs, err, note = self.without_gaps(us)
+                returned += note
         n_iter = len(self.history)
         if self.proof:
             # a proof, whatever the least-squares phase did (settled or cut short)
@@ -1016,7 +1023,7 @@ class _BoxDdpSolver(_SolverBase):
             message += f"; the path leaves the joint limits by {viol:.3g}"
             if status is Status.CONVERGED:
                 status = Status.STALLED
-        return self.make_result(xs, us, status, message, lam)
+        return self.make_result(xs, us, status, message, lam, err)
 
     def first_round(
         self, lam0: np.ndarray | None, c0: float | None
@@ -1101,6 +1108,32 @@ class _BoxDdpSolver(_SolverBase):
                 f"(the evidence of infeasibility) had not settled"
             )
         return message
+
+    def without_gaps(self, us: np.ndarray) -> tuple[np.ndarray, float, str]:
+        """The states the torques us reach from x0, for a nominal whose gaps never closed.
+
+        A multiple-shooting nominal ends at x_end by construction, whatever its torques do:
+        its goal error says nothing. Returns the rollout of us, its goal error and a note
+        for the message; when that rollout diverges, the nominal's states with an infinite
+        error (the note says where it diverges).
+        """
+        gap = _core.abs_max(self.gaps)
+        with np.errstate(all="ignore"):
+            rolled = self.dm.rollout(self.p.x0, us)
+        bad = np.flatnonzero(~np.isfinite(rolled).all(axis=1))
+        if bad.size == 0:
+            err = float(np.abs(self.terminal_error_vec(rolled[-1])).max())
+            note = (
+                f"; its multiple-shooting gaps never closed (largest {gap:.3g}): the path "
+                "returned is what its torques do from x0"
+            )
+            return rolled, err, note
+        note = (
+            f"; its multiple-shooting gaps never closed (largest {gap:.3g}), and its "
+            f"torques' rollout from x0 diverges at knot {bad[0]}: the states returned are "
+            "the multiple-shooting guess, not a path of its torques"
+        )
+        return self.w.nom.xs, float("inf"), note
 
     def back_to_best(self, status: Status, message: str, xs, us, lam):
         """The cheapest iterate that met the goal, if the final one (xs, us) does not.

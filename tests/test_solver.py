@@ -524,6 +524,21 @@ def test_dual_residual_is_reported_and_small_at_convergence(cartesian):
     assert all(r.dual_residual >= 0 for r in res.iterations)
 
 
+def test_a_solve_whose_gaps_never_close_does_not_claim_the_goal(ma23):
+    """MA23 started at 300 rad/s (URDF limit 3): no finite step closes the gaps of the
+    quintic start, whose states end at x_end by construction. The goal error is that of
+    the torques' rollout (it diverges: inf), not the guess's 0, and the message says so."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, v0=[300.0, 0.0, 0.0])
+    res = solve(p, max_iter=20)
+    assert res.iterations[-1].gap > 1.0  # the gaps stayed open
+    assert not res.converged
+    assert res.terminal_error == np.inf
+    assert "gaps never closed (largest 562)" in res.message
+    assert "torques' rollout from x0 diverges at knot 11" in res.message
+    with np.errstate(all="ignore"):
+        assert not np.isfinite(p.model.rollout(p.x0, res.u)).all()
+
+
 @pytest.mark.parametrize(
     "bound, scale", [(1e4, 1.0), (1e20, 1.0), (1e300, 1.0), (1e4, 1e-100), (1e4, 1e100)]
 )
