@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Literal, get_args
 
 import numpy as np
@@ -506,6 +506,20 @@ def solve(
     Returns:
         The `SolveResult`; its ``status`` says whether it converged.
     """
+    if not isinstance(problem, TransferProblem):
+        raise ProblemError(
+            f"problem = {problem!r} ({type(problem).__name__}): give a TransferProblem "
+            "(ddp_pin.make_problem)"
+        )
+    if isinstance(options, Mapping):
+        raise ProblemError(
+            f"options = {dict(options)!r} is a dict: give SolverOptions(...) or the options "
+            "as keywords, e.g. solve(problem, max_iter=3)"
+        )
+    if options is not None and not isinstance(options, SolverOptions):
+        raise ProblemError(
+            f"options = {options!r} ({type(options).__name__}): give SolverOptions(...) or None"
+        )
     try:
         options = options or SolverOptions()
         if option_overrides:
@@ -526,7 +540,13 @@ def solve(
             us0 = initial_torques(problem)
     else:
         us0 = initial_guess.u if isinstance(initial_guess, SolveResult) else initial_guess
-        us0 = np.array(us0, dtype=float)
+        try:
+            us0 = np.array(us0, dtype=float)
+        except (TypeError, ValueError):
+            raise ProblemError(
+                f"initial guess {initial_guess!r} is not torques: give an array (N, nv) = "
+                f"({problem.N}, {problem.robot.nv}), a SolveResult or None"
+            ) from None
         if us0.shape != (problem.N, problem.robot.nv):
             raise ProblemError(
                 f"initial guess has shape {us0.shape}; expected (N, nv) = "
@@ -2082,4 +2102,15 @@ class _PaperSolver(_SolverBase):
             f"largest bound violation {viol:.3g}"
         )
         message = base + (f" ({message})" if message else "")
+        # eqn 14 bounds the torques only: a path it finds may leave the joint limits the
+        # problem holds, and then it has not solved the problem
+        limits = p.limit_violation(w.nom.xs)
+        if limits > o.terminal_tol:
+            message += (
+                f"; the path leaves the joint limits by {limits:.3g}: the paper's method does "
+                "not hold them (the default method does; position_limits=False drops them)"
+            )
+            if status is Status.CONVERGED:
+                status = Status.STALLED
+                message = message.replace("paper method converged", "paper method stalled", 1)
         return self.make_result(w.nom.xs, w.nom.us, status, message, np.zeros(ndx))

@@ -305,6 +305,41 @@ def test_paper_method_behaves_as_its_table_1(cartesian):
     assert res.bound_violation < 0.1 * recs[1].bound_violation
 
 
+#: a double pendulum whose elbow may bend 0.05 rad either way
+TIGHT_ELBOW = """<?xml version="1.0"?>
+<robot name="tight_elbow">
+<link name="base"/>
+<link name="l1"><inertial><origin xyz="0 0 -0.25"/><mass value="1.0"/>
+<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<link name="l2"><inertial><origin xyz="0 0 -0.25"/><mass value="1.0"/>
+<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/>
+<limit lower="-0.1" upper="1.1" effort="50" velocity="5"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+<origin xyz="0 0 -0.5"/><axis xyz="0 1 0"/>
+<limit lower="-0.05" upper="0.05" effort="50" velocity="5"/></joint>
+</robot>
+"""
+
+
+def test_the_paper_method_is_not_converged_on_a_path_outside_the_joint_limits(tmp_path):
+    """Eqn 14 bounds the torques only. Swinging the shoulder 1 rad bends the elbow 0.15 rad
+    on the paper's path, past its 0.05 rad limit: that is no solution of the problem
+    (which holds the limits), and the result says so; the default method holds them."""
+    path = tmp_path / "tight_elbow.urdf"
+    path.write_text(TIGHT_ELBOW)
+    p = make_problem(load_robot(path), [0.0, 0.0], [1.0, 0.0], 1.0)
+    paper = solve(p, method="paper")
+    assert paper.status is Status.STALLED
+    assert paper.position_limit_violation > 0.05
+    assert "the path leaves the joint limits by" in paper.message
+    assert "the paper's method does not hold them" in paper.message
+    default = solve(p)
+    assert default.converged and default.position_limit_violation <= 1e-8
+    free = solve(p.with_(position_limits=False), method="paper")
+    assert free.status is Status.CONVERGED
+
+
 def test_warm_start_from_a_result(cartesian):
     p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
     first = solve(p)
