@@ -586,7 +586,12 @@ def _cmd_play(args) -> int:
             )
         result = load_result(args.robot)  # one line for a missing, foreign or stale file
     else:
-        result = solve(build_problem(args), SolverOptions(method=args.method))
+        problem = build_problem(args)
+        if args.loads is not None:
+            from .scenarios import perturbed_robots
+
+            perturbed_robots(problem.robot, args.loads)  # a bad load refused before the solve
+        result = solve(problem, SolverOptions(method=args.method))
     print(result.message)
     tracks = closed_loop_tracks(result, args.loads)
     if args.with_min_duration:

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ProblemError
-from .problem import TransferProblem, make_problem
+from .problem import MAX_STEPS, TransferProblem, make_problem
 from .result import SolveResult, Status
 from .robot import Robot
 from .solver import SolverOptions, solve
@@ -162,6 +162,11 @@ def min_duration(
         max_duration = max(10.0, 100.0 * guess) if math.isfinite(guess) else 10.0
     if not (np.isfinite(max_duration) and max_duration >= dt):
         raise ProblemError(f"max_duration = {max_duration} s: must be >= dt = {dt} s")
+    if not max_duration / dt <= MAX_STEPS:
+        raise ProblemError(
+            f"max_duration {max_duration:g} s / dt {dt:g} s = {max_duration / dt:.3g} steps, "
+            f"more than {MAX_STEPS:.0e}: use a larger dt"
+        )
     N_max = max(1, int(math.floor(max_duration / dt + 1e-9)))
     solves: list[DurationSolve] = []
     results: dict[int, SolveResult] = {}

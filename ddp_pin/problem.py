@@ -75,6 +75,31 @@ def _scalar(name: str, value, unit: str) -> float:
     return float(value)
 
 
+def _weight(R, nv: int) -> np.ndarray:
+    """The torque weight R of ``L = 1/2 sum u' R u``: identity if None, else checked."""
+    if R is None:
+        return np.eye(nv)
+    need = f"give a symmetric positive definite {nv}x{nv} matrix (default: the identity)"
+    try:
+        arr = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise ProblemError(f"R = {R!r} is not a matrix of numbers; {need}") from None
+    if arr.shape != (nv, nv):
+        hint = f", e.g. {arr.item():g} * np.eye({nv})" if arr.size == 1 else ""
+        raise ProblemError(f"R has shape {arr.shape}; {need}{hint}")
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError(f"R = {arr.tolist()} has non-finite entries; {need}")
+    if not np.allclose(arr, arr.T):
+        raise ProblemError(f"R = {arr.tolist()} is not symmetric; {need}")
+    smallest = float(np.linalg.eigvalsh(arr).min())
+    if smallest <= 0:
+        raise ProblemError(
+            f"R = {arr.tolist()} is not positive definite (smallest eigenvalue {smallest:g}); "
+            + need
+        )
+    return arr
+
+
 def _vector(name: str, value, size: int, what: str) -> np.ndarray:
     if value is None:
         raise ProblemError(f"{name} is None; give {size} numbers ({what})")
@@ -137,6 +162,10 @@ class PathBounds:
     lower: np.ndarray
     upper: np.ndarray
     labels: tuple[str, ...]
+
+
+#: most time steps a problem may have (far past any memory: the memory check refuses less)
+MAX_STEPS = 10**9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,6 +266,11 @@ class TransferProblem:
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ProblemError(f"duration = {self.duration} s: must be > 0")
         n_steps = self.duration / self.dt
+        if not n_steps <= MAX_STEPS:
+            raise ProblemError(
+                f"duration {self.duration:g} s / dt {self.dt:g} s = {n_steps:.3g} steps, more "
+                f"than {MAX_STEPS:.0e} (a solve stores every step): use a larger dt"
+            )
         if abs(n_steps - round(n_steps)) > 1e-6 or round(n_steps) < 1:
             raise ProblemError(
                 f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s "
@@ -298,10 +332,7 @@ class TransferProblem:
             )
         setf("u_min", u_min)
         setf("u_max", u_max)
-        R = np.eye(nv) if self.R is None else np.asarray(self.R, dtype=float)
-        if R.shape != (nv, nv) or not np.allclose(R, R.T) or np.linalg.eigvalsh(R).min() <= 0:
-            raise ProblemError(f"R must be a symmetric positive definite {nv}x{nv} matrix")
-        setf("R", R)
+        setf("R", _weight(self.R, nv))
         if not isinstance(self.position_limits, (bool, np.bool_)):
             raise ProblemError(
                 f"position_limits must be True or False, got {self.position_limits!r}"
@@ -316,7 +347,13 @@ class TransferProblem:
                 vmax = r.velocity_limit
                 vmax = np.where(vmax > 0, vmax, np.inf)
             else:
-                vmax = np.atleast_1d(np.asarray(vl, dtype=float)).ravel()
+                try:
+                    vmax = np.atleast_1d(np.asarray(vl, dtype=float)).ravel()
+                except (TypeError, ValueError):
+                    raise ProblemError(
+                        f"velocity_limits = {vl!r}: give 'urdf', {nv} numbers > 0 (one per "
+                        f"joint of {joints}, inf for none), or None"
+                    ) from None
                 if vmax.shape != (nv,) or np.any(np.isnan(vmax)) or np.any(vmax <= 0):
                     raise ProblemError(
                         f"velocity_limits = {vmax.tolist()}: need {nv} values > 0 "

@@ -468,6 +468,8 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
             base_dir, source, text = path.parent.resolve(), str(path), path.read_text()
         elif isinstance(spec, str) and ("\n" in text or "=" in text):
             source = "<text>"
+        elif path.is_dir():
+            raise SpecError(f"sweep spec {text!r} is a folder (give a .toml file)")
         else:
             raise SpecError(f"sweep spec {text!r} does not exist (give a .toml file)")
         try:
@@ -1099,8 +1101,12 @@ def sweep(
                 "--resume to continue that sweep, or another --out"
             )
     done_ids = set() if before is None else set(before.column("id").to_pylist())
-    out.mkdir(parents=True, exist_ok=True)
     traj_dir = None if trajectories is None else Path(trajectories)
+    if traj_dir is not None and traj_dir.exists() and not traj_dir.is_dir():
+        raise DdpPinError(
+            f"trajectories {str(traj_dir)!r} is a file: give a folder for the <id>.npz results"
+        )
+    out.mkdir(parents=True, exist_ok=True)
     if traj_dir is not None:
         traj_dir.mkdir(parents=True, exist_ok=True)
     todo = [r for r in sw.rows if r["id"] not in done_ids]

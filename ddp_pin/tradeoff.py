@@ -151,10 +151,12 @@ def tradeoff(
     durations = sorted(float(d) for d in durations)
     if not durations or not all(math.isfinite(d) and d > 0 for d in durations):
         raise ProblemError(f"durations = {durations}: need positive numbers of seconds")
+    # every duration checked before the first solve (one off the dt grid fails at once,
+    # not after the solves before it)
+    problems = [make_problem(robot, q0, q_end, d, dt=dt, **problem_kwargs) for d in durations]
     rows, results = [], []
     previous = None
-    for d in durations:
-        problem = make_problem(robot, q0, q_end, d, dt=dt, **problem_kwargs)
+    for d, problem in zip(durations, problems, strict=True):
         guess = None
         if warm_start and previous is not None:
             guess = np.clip(resample(previous.u, problem.N), problem.u_min, problem.u_max)

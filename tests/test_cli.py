@@ -62,6 +62,8 @@ def test_infeasible_exits_nonzero_and_still_writes(tmp_path, capsys):
         (["--joints", "x", "wrist"], "unknown joint"),
         (["--velocity-limits", "1", "fast", "1"], "--velocity-limits 1 fast 1: give 'urdf' or"),
         (["--velocity-limits", "1", "1"], r"velocity_limits = [1.0, 1.0]: need 3 values > 0"),
+        (["--dt", "1e-320"], "= inf steps, more than 1e+09"),
+        (["--dt", "1e-300"], "= 4e+299 steps, more than 1e+09"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, change, match):
@@ -138,3 +140,44 @@ def test_simulation_error_is_a_ddp_pin_error():
     from ddp_pin import DdpPinError, SimulationError
 
     assert issubclass(SimulationError, DdpPinError) and issubclass(SimulationError, RuntimeError)
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["sweep", "{tmp}", "--out", "{tmp}/o.parquet"], "is a folder (give a .toml file)"),
+        (
+            ["sweep", "{spec}", "--out", "{tmp}/o.parquet", "--workers", "0",
+             "--trajectories", "{spec}"],
+            "is a file: give a folder for the <id>.npz results",
+        ),
+        (["min-duration", *SMALL[:-2], "--dt", "1e-320"], "= inf steps, more than 1e+09"),
+        (
+            ["tradeoff", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5",
+             "0.5", "--durations", "0.3", "0.305", "--out", "{tmp}/t"],
+            "duration 0.305 s is not a whole number of periods",
+        ),
+        (
+            ["play", *SMALL, "--loads", "-1", "--html", "{tmp}/p.html"],
+            "must be > 0 kg, got -1.0",
+        ),
+    ],
+    ids=["sweep-spec-folder", "sweep-trajectories-file", "min-duration-steps", "tradeoff-grid",
+         "play-load"],
+)  # fmt: skip
+def test_bad_input_of_the_other_commands_is_one_line_before_any_solve(
+    tmp_path, capsys, argv, match
+):
+    """Each is refused before the work starts: nothing solved, nothing written."""
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'dt = 0.01\n[[transfer]]\nrobot = "cartesian"\nq0 = [0.1, 0.1, 0.1]\n'
+        "q_end = [0.5, 0.5, 0.5]\nduration = 0.4\n"
+    )
+    argv = [a.format(tmp=tmp_path, spec=spec) for a in argv]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert match in captured.err and "Traceback" not in captured.err
+    assert captured.err.count("\n") == 1
+    assert "converged" not in captured.out  # no solve before the refusal
+    assert not (tmp_path / "o.parquet").exists() and not (tmp_path / "t").exists()

@@ -107,6 +107,48 @@ ROWS = {
         r"initial guess has shape \(3, 3\); expected \(N, nv\) = \(40, 3\)",
     ),
     "guess-nan": (_nan_guess, ProblemError, "initial guess has non-finite torques"),
+    "guess-not-numbers": (
+        lambda c: solve(c.problem, initial_guess="abc"),
+        ProblemError,
+        r"initial guess 'abc' is not torques: give an array \(N, nv\) = \(40, 3\)",
+    ),
+    "solve-not-a-problem": (
+        lambda c: solve("cartesian"),
+        ProblemError,
+        r"problem = 'cartesian' \(str\): give a TransferProblem",
+    ),
+    "solve-options-dict": (
+        lambda c: solve(c.problem, options={"max_iter": 3}),
+        ProblemError,
+        r"options = \{'max_iter': 3\} is a dict: give SolverOptions\(\.\.\.\) or the options "
+        r"as keywords",
+    ),
+    # TransferProblem: the torque weight R
+    "R-not-numbers": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, R="abc"),
+        ProblemError,
+        r"R = 'abc' is not a matrix of numbers; give a symmetric positive definite 3x3",
+    ),
+    "R-scalar": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, R=2.0),
+        ProblemError,
+        r"R has shape \(\); give .* 3x3 matrix \(default: the identity\), e\.g\. 2 \* np\.eye",
+    ),
+    "R-indefinite": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, R=np.diag([1.0, -2.0, 1.0])),
+        ProblemError,
+        r"is not positive definite \(smallest eigenvalue -2\)",
+    ),
+    "velocity-limits-not-numbers": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, velocity_limits=["a"] * 3),
+        ProblemError,
+        r"velocity_limits = \['a', 'a', 'a'\]: give 'urdf', 3 numbers > 0",
+    ),
+    "steps-overflow": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, dt=1e-320),
+        ProblemError,
+        r"= inf steps, more than 1e\+09 \(a solve stores every step\): use a larger dt",
+    ),
     "guess-inf-result": (
         lambda c: solve(
             c.problem,

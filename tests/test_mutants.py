@@ -134,7 +134,7 @@ def test_warm_start_from_a_loaded_result_stays_at_the_optimum(solved, tmp_path, 
 )
 def test_R_must_be_symmetric_positive_definite(cartesian, R):
     """Mutant: the check removed; ``R = -I`` then "converges" with a negative cost."""
-    with pytest.raises(ProblemError, match="R must be a symmetric positive definite 3x3"):
+    with pytest.raises(ProblemError, match="give a symmetric positive definite 3x3 matrix"):
         make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4, R=R)
 
 
