@@ -64,8 +64,9 @@ class ResolutionCheck:
             verdict = "NOT resolved: the least-energy path depends on the time step"
         return (
             f"check at dt = {p.dt * 1e3:g} ms ({p.integrator}): {self.fine.status.value}, "
-            f"energy {self.energy_change:+.1%} ({self.fine.cost * p.dt:.6g} against "
-            f"{self.coarse.cost * self.coarse.problem.dt:.6g}), path moved by up to "
+            f"energy {self.energy_change:+.1%} (L dt, the integral of u'Ru/2 over time: "
+            f"{self.fine.cost * p.dt:.6g} against {self.coarse.cost * self.coarse.problem.dt:.6g}"
+            f"), path moved by up to "
             f"{self.path_difference:.3g}: {verdict}"
         )
 

@@ -387,9 +387,15 @@ class Robot:
             j = self.model.joints[jid]
             sl = slice(j.idx_q, j.idx_q + j.nq)
             vs = j.idx_v
+            lo, hi = self.lower_limit[sl], self.upper_limit[sl]
+            if j.nq == 2:  # a continuous joint: its bounds are Pinocchio's on (cos, sin)
+                q_range = "q any angle (continuous)"
+            elif not (np.isfinite(lo).all() and np.isfinite(hi).all()) or np.all(lo >= hi):
+                q_range = "q unlimited"  # no limit, or lower == upper in the URDF
+            else:
+                q_range = f"q in [{_fmt(lo)}, {_fmt(hi)}]"
             lines.append(
-                f"  {self.model.names[jid]:<22s} {j.shortname():<22s} "
-                f"q in [{_fmt(self.lower_limit[sl])}, {_fmt(self.upper_limit[sl])}]  "
+                f"  {self.model.names[jid]:<22s} {j.shortname():<22s} {q_range}  "
                 f"|u| <= {self.effort_limit[vs]:g}  body mass {self.model.inertias[jid].mass:g} kg"
             )
         lines.append(f"  tool frame {self.tool_frame!r}, total mass {_total_mass(self.model):g} kg")
