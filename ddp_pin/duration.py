@@ -213,9 +213,13 @@ def min_duration(
             if ok(cand):
                 hi = cand
                 step *= 2
-            else:
+            elif results[cand].status is Status.INFEASIBLE:
                 lo = cand
                 break
+            else:
+                # stalled or cut short: no verdict, and a shorter duration may still be
+                # feasible (MA23: 0.64 s stalled where 0.45 s converges); look further down
+                step *= 2
     else:
         lo, hi = start, None
         step = 1
@@ -265,9 +269,12 @@ def min_duration(
         certified = False
         why = f"{(hi - 1) * dt:g} s ended {status}, not a proof of infeasibility"
     elapsed = time.perf_counter() - t0
-    certificate = "certified" if certified else "NOT certified"
-    message = (
-        f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; {certificate}: {why}); "
-        f"{len(solves)} solves in {elapsed:.2f} s"
-    )
+    if certified:
+        head = f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; certified: {why})"
+    else:
+        head = (
+            f"t_min = {hi * dt:.6g} s at most (N = {hi} periods of {dt:g} s; NOT certified: "
+            f"{why}: a shorter duration may be feasible)"
+        )
+    message = f"{head}; {len(solves)} solves in {elapsed:.2f} s"
     return MinDurationResult(hi * dt, hi, dt, certified, result, below, solves, elapsed, message)

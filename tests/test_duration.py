@@ -11,6 +11,8 @@ from scipy.optimize import linprog
 from ddp_pin import ProblemError, Status
 from ddp_pin.cli import main
 from ddp_pin.duration import min_duration, resample
+from ddp_pin.problem import make_problem
+from ddp_pin.solver import solve
 
 
 def reach(N: int, a_hi: float, a_lo: float, T: float) -> float:
@@ -192,3 +194,17 @@ def test_min_duration_is_below_the_time_scaled_quintic(name, q0, q_end):
     assert out.certified, out.message
     bound = quintic_upper_bound(robot, q0, q_end, -robot.effort_limit, robot.effort_limit, 0.01)
     assert out.t_min <= bound + 0.01, (out.t_min, bound)
+
+
+def test_a_stalled_solve_does_not_stop_the_search_for_shorter_durations(ma23):
+    """Only an infeasible verdict bounds the search from below. On this MA23 move at
+    +-60 N m a solve at 0.64 s stalls though 0.45 s converges (an audit; the downward
+    search stopped at the stall and reported 0.65 s); the search now looks past it, and an
+    answer it cannot certify says it is an upper bound."""
+    q0, q_end = [-0.708, -1.399, 1.265], [-0.482, 1.915, 0.36]
+    bounds = dict(u_min=-60.0, u_max=60.0)
+    out = min_duration(ma23, q0, q_end, 0.01, **bounds)
+    assert out.t_min <= 0.5, out.message
+    assert solve(make_problem(ma23, q0, q_end, out.t_min, **bounds)).converged
+    if not out.certified:
+        assert "at most" in out.message and "a shorter duration may be feasible" in out.message
