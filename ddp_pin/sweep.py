@@ -237,8 +237,26 @@ class _RobotCache:
         self.size = size
         self.robots: dict[tuple, Robot] = {}
 
-    def get(self, spec: str, joints: list[str] | None, payload: float = 0.0) -> Robot:
+    def get(
+        self, spec: str, joints: list[str] | None, payload: float = 0.0, model: str | None = None
+    ) -> Robot:
+        """The robot of (spec, joints) with the payload, loaded once per process.
+
+        ``model``: the fingerprint (`Robot.fingerprint`) its unloaded model must have. A
+        cached robot whose file has changed since is loaded again; a file that differs from
+        ``model`` then is refused.
+        """
         key = (spec, None if joints is None else tuple(joints), float(payload))
+        if model is not None:
+            base = self.get(spec, joints)
+            if base.fingerprint() != model:
+                for k in [k for k in self.robots if k[:2] == key[:2]]:
+                    del self.robots[k]
+                if self.get(spec, joints).fingerprint() != model:
+                    raise RobotError(
+                        f"{spec}: the robot changed since the sweep spec was read (its model "
+                        "fingerprint differs); run the sweep again"
+                    )
         robot = self.robots.get(key)
         if robot is None:
             if payload != 0.0:
@@ -419,7 +437,11 @@ class SweepSpec:
 
 
 def row_id(row: Mapping[str, Any]) -> str:
-    """The id of a row: 16 hex digits of a SHA-1 of its inputs (not its label)."""
+    """The id of a row: 16 hex digits of a SHA-1 of its inputs (not its label).
+
+    The inputs include the robot's model fingerprint (`Robot.fingerprint`), so that a
+    resumed sweep solves again the rows of a URDF changed since.
+    """
     keys = (
         "robot",
         "joints_spec",
@@ -437,6 +459,8 @@ def row_id(row: Mapping[str, Any]) -> str:
         "max_iter",
         "terminal_tol",
         "max_duration",
+        # the model itself: a URDF edited since an earlier run gives other rows (resume)
+        "model",
     )
     text = json.dumps([row[k] for k in keys])
     return hashlib.sha1(text.encode()).hexdigest()[:16]
@@ -537,6 +561,7 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
             "block": b,
             "name": name,
             "robot": spec_str,
+            "model": robot.fingerprint(),
             "joints_spec": block.get("joints"),
             "joints": list(robot.joint_names),
             "dt": s["dt"],
@@ -684,7 +709,7 @@ def solve_row(
     )
     result = None
     try:
-        robot = _CACHE.get(row["robot"], row["joints_spec"], row["payload"])
+        robot = _CACHE.get(row["robot"], row["joints_spec"], row["payload"], row.get("model"))
         kw = dict(
             dt=row["dt"],
             u_min=np.asarray(row["u_min"]),

@@ -735,3 +735,38 @@ def test_read_results_json_roundtrip(tmp_path):
     assert json.loads(json.dumps(rows, default=str))[0]["id"] == rows[0]["id"]
     assert res.table.schema.field("q0").type.value_type.bit_width == 64
     assert os.path.basename(str(res.out)) == "r.parquet"
+
+
+SLIDER = """<?xml version="1.0"?>
+<robot name="slider">
+  <link name="base"/>
+  <link name="cart"><inertial><mass value="{mass}"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="x" type="prismatic"><parent link="base"/><child link="cart"/>
+    <axis xyz="1 0 0"/><limit lower="-5" upper="5" effort="10" velocity="10"/></joint>
+</robot>
+"""
+
+
+def test_a_resumed_sweep_solves_again_the_rows_of_a_changed_urdf(tmp_path):
+    """Row ids hash the robot's model, not only its path: after the URDF's mass doubles, a
+    resumed sweep solves its rows again (an audit found the old, lighter answers kept)."""
+    urdf = tmp_path / "slider.urdf"
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        f'[[transfer]]\nrobot = "{urdf}"\nq0 = [0.0]\nq_end = [1.0]\nduration = [1.0, 2.0]\n'
+    )
+    out = tmp_path / "r.parquet"
+    urdf.write_text(SLIDER.format(mass=2.0))
+    first = sweep(spec, out, workers=0, progress=False)
+    urdf.write_text(SLIDER.format(mass=4.0))
+    again = sweep(spec, out, workers=0, progress=False, resume=True)
+    assert (first.new, again.new, again.skipped) == (2, 2, 0)
+    from ddp_pin.sweep import load_spec
+
+    ids = {r["id"] for r in load_spec(spec).rows}  # the spec's rows on the heavy slider
+    heavy = {r["duration"]: r["cost"] for r in again.table.to_pylist() if r["id"] in ids}
+    ref = solve(make_problem(load_robot(urdf), [0.0], [1.0], 1.0))
+    assert heavy[1.0] == pytest.approx(ref.cost, rel=1e-9)
+    unchanged = sweep(spec, out, workers=0, progress=False, resume=True)
+    assert (unchanged.new, unchanged.skipped) == (0, 2)
