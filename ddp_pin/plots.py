@@ -131,10 +131,27 @@ def _labels_of(objs: Any, labels: Sequence[str] | None, prefix: str) -> tuple[li
 
 
 def _split_state(traj: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t, q, v, u) of a trajectory object (``.t``, ``.x``, ``.u``)."""
+    """(t, q, v, u) of a trajectory object (``.t``, ``.x``, ``.u``), one column per joint.
+
+    A continuous joint is stored as (cos, sin): its column of q is then its angle, unwrapped
+    along the path, from the robot of the result's problem.
+    """
     t, x, u = np.asarray(traj.t, float), np.asarray(traj.x, float), np.asarray(traj.u, float)
     nv = u.shape[1]
-    return t, x[:, : x.shape[1] - nv], x[:, x.shape[1] - nv :], u
+    q, v = x[:, : x.shape[1] - nv], x[:, x.shape[1] - nv :]
+    if q.shape[1] != nv:
+        robot = getattr(getattr(traj, "problem", None), "robot", None)
+        if robot is None or not hasattr(robot, "angles_from_q"):
+            raise ValueError(
+                f"{type(traj).__name__} has {q.shape[1]} configuration entries for {nv} joints "
+                "(continuous joints, as cos and sin): plot a SolveResult, whose problem "
+                "knows its robot"
+            )
+        m = robot.model
+        turning = [m.joints[j].idx_v for j in range(1, m.njoints) if m.joints[j].nq == 2]
+        q = np.array([robot.angles_from_q(qk) for qk in q])
+        q[:, turning] = np.unwrap(q[:, turning], axis=0)
+    return t, q, v, u
 
 
 def _bounds_of(traj: Any) -> tuple[np.ndarray, np.ndarray] | None:

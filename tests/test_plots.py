@@ -1,3 +1,5 @@
+import types
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -197,3 +199,21 @@ def test_tool_error_lines_and_end_of_transfer(cart_case):
     np.testing.assert_array_equal(lines[0].get_ydata(), run.tool_error)
     assert lines[1].get_xdata()[0] == pytest.approx(p.duration)  # t_sim, dotted
     plots.plt.close(fig)
+
+
+def test_plot_joint_draws_a_continuous_joints_angle():
+    """A continuous joint is (cos, sin) in x: its position curve is its angle, unwrapped
+    (an audit found joint 1's curve to be sin of joint 0's angle)."""
+    from ddp_pin import load_robot
+
+    robot = load_robot("double_pendulum_continuous")
+    res = solve(make_problem(robot, [0.0, 3.0], [1.0, -3.0], 0.8, u_min=-20, u_max=20))
+    angles = np.array([robot.angles_from_q(x[: robot.nq]) for x in res.x])
+    for joint in (0, 1):
+        y = plots.plot_joint(res, joint, "position").axes[0].lines[0].get_ydata()
+        assert np.abs(np.angle(np.exp(1j * (y - angles[:, joint])))).max() < 1e-9
+        assert np.abs(np.diff(y)).max() < 1.0  # no jump of 2 pi
+    assert y[0] == pytest.approx(3.0) and y[-1] == pytest.approx(-3.0 + 2 * np.pi)
+    bare = types.SimpleNamespace(t=res.t, x=res.x, u=res.u)  # no problem, so no robot
+    with pytest.raises(ValueError, match="continuous joints, as cos and sin"):
+        plots.plot_joint(bare, 1, "position")
