@@ -401,7 +401,7 @@ class SolveResult:
         except RobotError as exc:
             raise DdpPinError(f"{path}: cannot rebuild its robot: {exc}") from None
         try:
-            return cls(
+            res = cls(
                 problem=problem,
                 method=d["method"],
                 t=np.asarray(d["t"], float),
@@ -424,6 +424,33 @@ class SolveResult:
             raise
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {exc})") from None
+        _check_arrays(res, path)
+        return res
+
+
+def _check_arrays(res: SolveResult, path: Path) -> None:
+    """Refuse a loaded result whose arrays do not fit its problem (a broken file)."""
+    p = res.problem
+    N, nq, nv = p.N, p.robot.nq, p.robot.nv
+    expected = {
+        "t": (N + 1,),
+        "x": (N + 1, nq + nv),
+        "u": (N, nv),
+        "alpha": (N, nv),
+        "beta": (N, nv, 2 * nv),
+        "terminal_multiplier": (2 * nv,),
+    }
+    for name, shape in expected.items():
+        got = np.shape(getattr(res, name))
+        if got != shape:
+            raise DdpPinError(
+                f"{path}: broken result: {name} has shape {got}, its problem (N = {N}, "
+                f"nq = {nq}, nv = {nv}) needs {shape}"
+            )
+    if not np.all(np.isfinite(res.u)):
+        raise DdpPinError(f"{path}: broken result: u has non-finite entries")
+    if res.converged and not np.all(np.isfinite(res.x)):
+        raise DdpPinError(f"{path}: broken result: a converged x has non-finite entries")
 
 
 def load_result(path: str | Path) -> SolveResult:

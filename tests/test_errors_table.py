@@ -279,6 +279,19 @@ ROWS = {
         DdpPinError,
         r"status\.json: not a ddp-pin result \(missing or bad 'done' is not",
     ),
+    "load-json-x-short": (
+        lambda c: SolveResult.load(c.file("short.json", _with(c, x=c.result.to_dict()["x"][:-3]))),
+        DdpPinError,
+        r"short\.json: broken result: x has shape \(38, 6\), its problem \(N = 40, nq = 3, "
+        r"nv = 3\) needs \(41, 6\)",
+    ),
+    "load-json-u-null": (
+        lambda c: SolveResult.load(
+            c.file("unull.json", _with(c, u=[[None] * 3] + c.result.to_dict()["u"][1:]))
+        ),
+        DdpPinError,
+        r"unull\.json: broken result: u has non-finite entries",
+    ),
     # Regulator
     "regulator-u-min-above-u-max": (
         lambda c: dataclasses.replace(c.regulator, u_min=c.regulator.u_max + 1.0),
