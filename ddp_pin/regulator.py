@@ -467,6 +467,16 @@ def _check_result(problem: TransferProblem, result: SolveResult) -> None:
             )
     if not (np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.u))):
         raise ProblemError("result has non-finite states or torques; cannot design a regulator")
+    if not result.converged:
+        # its path is a reference all the same, but not the transfer asked for: the hold
+        # target (the goal) is then not where the reference ends
+        warnings.warn(
+            f"designing a regulator on a result that is {result.status.value}, not converged: "
+            f"its reference ends {result.terminal_error:.3g} from the goal "
+            f"({result.message[:120]})",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 def _linearise(dm: DiscreteModel, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -54,6 +54,9 @@ def pendulum():
     return r, p, solve(p)
 
 
+# the paper's method at a low penalty stops short of the goal (stalled): the gains are
+# what is compared
+@pytest.mark.filterwarnings("ignore:designing a regulator on a result that is stalled")
 @pytest.mark.parametrize("penalty", [1e2, 1e4, 1e6])
 def test_riccati_reproduces_paper_beta(cartesian, penalty):
     """Riccati gains with W = 2p I are -beta of the paper-method solve with penalty p.
@@ -149,6 +152,9 @@ def test_sign_convention_is_stabilising(small):
     assert np.allclose(u, reg.u_ref[k] + beta @ dx, rtol=0, atol=1e-12)
 
 
+# the paper's method at a low penalty stops short of the goal (stalled): the gains are
+# what is compared
+@pytest.mark.filterwarnings("ignore:designing a regulator on a result that is stalled")
 @pytest.mark.parametrize("penalty", [1e3, 1e5])
 def test_ddp_gains_are_the_feedback_of_the_penalised_problem(cartesian, penalty):
     """gains="ddp" (eqn 35) of the paper-method solve with penalty p: on the linear
@@ -397,3 +403,14 @@ def test_riccati_gains_equal_the_numpy_recursion_on_random_systems():
         K = riccati_gains(Fx, Fu, R, W)
         K_ref = riccati_gains_reference(Fx, Fu, R, W)
         assert np.abs(K - K_ref).max() <= 1e-10 * np.abs(K_ref).max()
+
+
+def test_a_regulator_on_a_result_that_did_not_converge_warns(cartesian):
+    """An infeasible transfer's path ends short of the goal: a regulator on it is allowed
+    (a reference all the same) but says what it stands on (an audit found it silent)."""
+    from ddp_pin import make_problem, solve
+
+    res = solve(make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.4))
+    assert res.status.value == "infeasible"
+    with pytest.warns(RuntimeWarning, match="result that is infeasible, not converged: its "):
+        design_regulator(res)
