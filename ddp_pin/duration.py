@@ -121,7 +121,7 @@ def resample(us: np.ndarray, N: int) -> np.ndarray:
 
 
 def min_duration(
-    robot: Robot,
+    robot: Robot | str,
     q0,
     q_end,
     dt: float = 0.01,
@@ -135,7 +135,7 @@ def min_duration(
     """The shortest duration, a whole number of periods dt, for a feasible transfer.
 
     Args:
-        robot: the robot.
+        robot: the robot, or a robot name or URDF path (`load_robot`).
         q0: start configuration, shape (nq,).
         q_end: goal configuration, shape (nq,).
         dt: sampling period [s].
@@ -154,8 +154,9 @@ def min_duration(
     if "duration" in problem_kwargs:
         raise ProblemError("min_duration finds the duration: do not give one")
     t0 = time.perf_counter()
-    # validate everything once, on a one-period problem
+    # validate everything once, on a one-period problem (a robot name or URDF path loaded)
     probe = make_problem(robot, q0, q_end, dt, dt=dt, **problem_kwargs)
+    robot = probe.robot
     options = options or SolverOptions()
     guess = lower_estimate(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
     if max_duration is None:

@@ -174,6 +174,10 @@ class GainFit:
         }
 
 
+#: most periods of the hold phase's Riccati pass (`design_regulator`'s hold_horizon)
+MAX_HOLD_STEPS = 100_000
+
+
 def fit_gains(tau: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> GainFit:
     """Least-squares line through each gain entry against normalised time.
 
@@ -548,11 +552,19 @@ def design_regulator(
     # hold: receding-horizon gains on the model linearised at the goal, at rest
     x_goal = np.concatenate([problem.q_end, np.zeros(nv)])
     u_hold = dm.gravity(problem.q_end)
-    horizon = problem.duration if hold_horizon is None else float(hold_horizon)
-    n_hold = round(horizon / problem.dt)
-    if not (np.isfinite(horizon) and n_hold >= 1):
+    try:
+        horizon = problem.duration if hold_horizon is None else float(hold_horizon)
+    except (TypeError, ValueError):
+        raise ProblemError(f"hold_horizon = {hold_horizon!r}: give a number of seconds") from None
+    if not (np.isfinite(horizon) and round(horizon / problem.dt) >= 1):
         raise ProblemError(
             f"hold_horizon = {hold_horizon} s must be at least one period dt = {problem.dt} s"
+        )
+    n_hold = round(horizon / problem.dt)
+    if n_hold > MAX_HOLD_STEPS:
+        raise ProblemError(
+            f"hold_horizon = {hold_horizon} s is {n_hold} periods, more than {MAX_HOLD_STEPS}: "
+            "the hold gains settle long before (each period stores a gain), give a shorter one"
         )
     A, B = np.zeros((ndx, ndx)), np.zeros((ndx, nv))
     dm.derivatives(x_goal, u_hold, A, B)

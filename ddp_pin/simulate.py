@@ -224,8 +224,12 @@ def simulate_closed_loop(
         raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
     if int(substeps) != substeps or substeps < 1:
         raise ProblemError(f"substeps must be a whole number >= 1, got {substeps}")
-    if not (np.isfinite(settle_time) and settle_time >= 0):
-        raise ProblemError(f"settle_time = {settle_time} s must be >= 0")
+    if not (
+        isinstance(settle_time, (int, float, np.integer, np.floating))
+        and np.isfinite(settle_time)
+        and settle_time >= 0
+    ):
+        raise ProblemError(f"settle_time = {settle_time!r} s must be a number >= 0")
     dm = regulator.model
     T, N, nq, nv = dm.dt, regulator.N, dm.nq, dm.nv
     K = N + int(round(settle_time / T))

@@ -20,6 +20,7 @@ from ddp_pin import (
     design_regulator,
     load_robot,
     make_problem,
+    simulate_closed_loop,
     solve,
 )
 
@@ -292,7 +293,22 @@ ROWS = {
         DdpPinError,
         r"unull\.json: broken result: u has non-finite entries",
     ),
-    # Regulator
+    # Regulator and closed loop
+    "hold-horizon-nan": (
+        lambda c: design_regulator(c.result, hold_horizon=float("nan")),
+        ProblemError,
+        r"hold_horizon = nan s must be at least one period dt = 0\.01 s",
+    ),
+    "hold-horizon-huge": (
+        lambda c: design_regulator(c.result, hold_horizon=1e4),
+        ProblemError,
+        r"hold_horizon = 10000\.0 s is 1000000 periods, more than 100000",
+    ),
+    "settle-time-none": (
+        lambda c: simulate_closed_loop(c.regulator, c.robot, settle_time=None),
+        ProblemError,
+        r"settle_time = None s must be a number >= 0",
+    ),
     "regulator-u-min-above-u-max": (
         lambda c: dataclasses.replace(c.regulator, u_min=c.regulator.u_max + 1.0),
         ProblemError,
