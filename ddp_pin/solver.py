@@ -75,6 +75,12 @@ _NEWTON_INTERPRETED = getattr(_core.newton_backward_pass, "py_func", _core.newto
 _NO_TENSOR = np.zeros((0, 1, 1, 1))
 _TINY = float(np.finfo(float).tiny)
 
+#: how an infeasible message quotes the least-squares evidence: a local search (an audit
+#: found SciPy's least_squares 3x nearer the goal on a MA23 transfer), in the metric W^-1
+_LS_END = (
+    "the least-squares phase ends at max|x_N - x_end| = {err:.4g} (a local minimum of the "
+    "goal error, in the energy metric)"
+)
 #: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
 FLOOR = 1e-2
 #: smallest non-zero state regularisation, relative to the terminal metric P
@@ -1023,15 +1029,14 @@ class _BoxDdpSolver(_SolverBase):
             # a proof, whatever the least-squares phase did (settled or cut short)
             status = Status.INFEASIBLE
             message = (
-                f"infeasible: {self.proof}; smallest max|x_N - x_end| reached {err:.4g}: "
+                f"infeasible: {self.proof}; {_LS_END.format(err=err)}: "
                 + self.shortfall_message(xs[-1])
             )
         elif status is Status.INFEASIBLE:
             message = (
                 f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
                 f"reach x_end in "
-                f"{p.duration:g} s; smallest max|x_N - x_end| reached {err:.4g}: "
-                + self.shortfall_message(xs[-1])
+                f"{p.duration:g} s; {_LS_END.format(err=err)}: " + self.shortfall_message(xs[-1])
             )
         elif status is not Status.CONVERGED:
             message = (

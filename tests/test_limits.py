@@ -309,7 +309,7 @@ def test_a_move_too_far_for_its_velocity_limits_is_infeasible_and_says_why():
     # (N - 1) T 0.5 = 0.295 rad from rest: a proof, and the least-squares phase's evidence
     assert "the velocity limits alone rule it out: joint " in res.message
     assert "must move 0.4 rad in 0.6 s" in res.message and "0.295 rad at most" in res.message
-    assert "smallest max|x_N - x_end| reached" in res.message
+    assert "the least-squares phase ends at max|x_N - x_end| = " in res.message
     assert res.terminal_error >= 0.4 - 0.295 - 1e-6  # it cannot do better than the proof
     # RK4's stages move between the knots: no proof, the least-squares evidence alone
     rk4 = solve(slow.with_(integrator="rk4"))
