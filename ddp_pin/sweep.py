@@ -466,6 +466,28 @@ def row_id(row: Mapping[str, Any]) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
+def _durations(where: str, value: Any, robot: Robot, q0, s: Mapping[str, Any]) -> list:
+    """The block's durations [s] and "min"s, each checked on the block's robot and dt."""
+    durations = _as_list(value)
+    if not durations:
+        raise _fail(where, "duration", value, 'need at least one duration or "min"')
+    for d in durations:
+        if d == "min":
+            md = s["max_duration"]
+            if md is not None and md < s["dt"]:
+                raise _fail(
+                    where, "max_duration", md, f"need at least one period dt = {s['dt']:g} s"
+                )
+            continue
+        if not _is_number(d):
+            raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
+        try:
+            make_problem(robot, q0, q0, float(d), dt=s["dt"])
+        except ProblemError as exc:
+            raise _fail(where, "duration", d, str(exc)) from None
+    return durations
+
+
 def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
     """Read and check a sweep spec: a TOML file path, TOML text, or the parsed mapping.
 
@@ -533,16 +555,7 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
                 except ProblemError as exc:
                     label = key if len(configs) == 1 else f"{key}[{i}]"
                     raise _fail(where, label, q, str(exc)) from None
-        durations = _as_list(block["duration"])
-        for d in durations:
-            if d == "min":
-                continue
-            if not _is_number(d):
-                raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
-            try:
-                make_problem(robot, q0s[0], q0s[0], float(d), dt=s["dt"])
-            except ProblemError as exc:
-                raise _fail(where, "duration", d, str(exc)) from None
+        durations = _durations(where, block["duration"], robot, q0s[0], s)
         payloads = _as_list(block.get("payload", 0.0))
         for p in payloads:
             if not _is_number(p) or not math.isfinite(p):

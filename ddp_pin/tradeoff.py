@@ -38,7 +38,7 @@ class TradeoffRow:
     Attributes:
         duration: transfer time [s].
         N: periods of dt.
-        cost: energy L [N^2 s or N^2 m^2 s, as the torques' units].
+        cost: energy L [N^2 or (N m)^2, as the torques' units; docs/problem.md].
         status: the solve's status.
         peak_torque: largest |u| over joints and knots [N or N m].
         saturated_fraction: share of torques at a bound (`SolveResult.saturated_fraction`).

@@ -492,6 +492,16 @@ def test_urdf_path_is_relative_to_the_spec(tmp_path):
 
 BAD_SPECS = [
     (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = []\n",
+        '[[transfer]] 1: duration = []: need at least one duration or "min"',
+    ),
+    (
+        "max_duration = 0.001\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = [0.5, 0.5, 0.5]\nduration = 'min'\n",
+        "max_duration = 0.001: need at least one period dt = 0.01 s",
+    ),
+    (
         "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
         "duration = 0.4\n",
         "[[transfer]] 1: q0 = [0.1, 0.1]: need 3 numbers",
