@@ -230,6 +230,11 @@ class Robot:
         f = self.model.frames[self.model.getFrameId(frame)]
         model = self.model.copy()
         jid = f.parentJoint
+        if jid == 0:
+            raise RobotError(
+                f"frame {frame!r} is fixed to the universe: a payload there moves with no joint "
+                "and changes nothing; give a frame of a moving body (default the tool frame)"
+            )
         point = pin.Inertia(abs(mass), np.zeros(3), np.zeros((3, 3)))
         placed = point.se3Action(f.placement)
         total = model.inertias[jid] + placed if mass >= 0 else model.inertias[jid] - placed

@@ -293,6 +293,12 @@ ROWS = {
         DdpPinError,
         r"unull\.json: broken result: u has non-finite entries",
     ),
+    # payloads
+    "payload-on-the-universe": (
+        lambda c: load_robot("ma23").with_payload(1.0, frame="universe"),
+        RobotError,
+        r"frame 'universe' is fixed to the universe: a payload there moves with no joint",
+    ),
     # Regulator and closed loop
     "hold-horizon-nan": (
         lambda c: design_regulator(c.result, hold_horizon=float("nan")),
