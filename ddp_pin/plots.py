@@ -447,6 +447,17 @@ def plot_sweep(
         title: figure title.
     """
     n = len(panels)
+    if len(x) == 0 or n == 0:
+        raise ValueError(
+            f"plot_sweep got {len(x)} parameter values and {n} panels: nothing to plot"
+        )
+    for ylabel, series in panels:
+        for label, values in series.items():
+            if len(values) != len(x):
+                raise ValueError(
+                    f"plot_sweep: series {label!r} of {ylabel!r} has {len(values)} values for "
+                    f"{len(x)} parameter values"
+                )
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.8), layout="constrained", squeeze=False)
     ylogs = [ylog] * n if isinstance(ylog, bool) else list(ylog)
     for ax, (ylabel, series), logv in zip(axes[0], panels, ylogs):

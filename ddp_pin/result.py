@@ -386,6 +386,12 @@ class SolveResult:
             raise DdpPinError(f"cannot load {str(path)!r}: use a .json or .npz file")
         d = _read(path)
         missing = [k for k in _REQUIRED if k not in d]
+        if missing and isinstance(d.get("result"), Mapping) and "t_min" in d:
+            raise DdpPinError(
+                f"{path}: a minimum-duration search (ddp-pin min-duration --out), not one "
+                "solve; its solve at t_min is its 'result' entry (json) or "
+                "ddp_pin.MinDurationResult.result"
+            )
         if missing:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {missing[0]!r})")
         fmt = d.get("format", 1)

@@ -984,15 +984,15 @@ class SweepResult:
 
     def summary(self) -> str:
         """A few lines: rows, counts per status, total and per-row time."""
-        per_row = self.elapsed / self.new if self.new else math.nan
         solve_times = [t for t in self.table.column("solve_time").to_pylist() if t is not None]
-        med = float(np.median(solve_times)) if solve_times else math.nan
+        med = f"{float(np.median(solve_times)):.4f} s" if solve_times else "none"
+        per_row = f"{self.elapsed / self.new:.4f} s per row" if self.new else "no row solved now"
         lines = [
             f"sweep: {self.table.num_rows} rows in {self.out} ({self.new} solved now, "
             f"{self.skipped} already there, {self.lost} lost); {len(self.workers)} "
             f"worker{'s' if len(self.workers) != 1 else ''}",
             "  " + ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items())),
-            f"  {self.elapsed:.2f} s in all, {per_row:.4f} s per row, median solve {med:.4f} s",
+            f"  {self.elapsed:.2f} s in all, {per_row}, median solve {med}",
         ]
         return "\n".join(lines)
 

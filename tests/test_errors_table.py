@@ -280,6 +280,13 @@ ROWS = {
         DdpPinError,
         r"status\.json: not a ddp-pin result \(missing or bad 'done' is not",
     ),
+    "load-json-min-duration": (
+        lambda c: SolveResult.load(
+            c.file("md.json", json.dumps({"t_min": 0.3, "result": c.result.to_dict()}))
+        ),
+        DdpPinError,
+        r"md\.json: a minimum-duration search \(ddp-pin min-duration --out\), not one solve",
+    ),
     "load-json-x-short": (
         lambda c: SolveResult.load(c.file("short.json", _with(c, x=c.result.to_dict()["x"][:-3]))),
         DdpPinError,

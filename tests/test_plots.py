@@ -217,3 +217,10 @@ def test_plot_joint_draws_a_continuous_joints_angle():
     bare = types.SimpleNamespace(t=res.t, x=res.x, u=res.u)  # no problem, so no robot
     with pytest.raises(ValueError, match="continuous joints, as cos and sin"):
         plots.plot_joint(bare, 1, "position")
+
+
+def test_plot_sweep_refuses_nothing_to_plot_and_ragged_series():
+    with pytest.raises(ValueError, match="got 0 parameter values and 1 panels: nothing to plot"):
+        plots.plot_sweep([], [("L", {"a": []})], xlabel="W")
+    with pytest.raises(ValueError, match="series 'a' of 'L' has 1 values for 2 parameter"):
+        plots.plot_sweep([1.0, 2.0], [("L", {"a": [1.0]})], xlabel="W")
