@@ -395,7 +395,11 @@ class SolveResult:
         if missing:
             raise DdpPinError(f"{path}: not a ddp-pin result (missing or bad {missing[0]!r})")
         fmt = d.get("format", 1)
-        if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt > FORMAT_VERSION:
+        if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt < 1:
+            raise DdpPinError(
+                f"{path}: result format {fmt!r} is not a format number (1 .. {FORMAT_VERSION})"
+            )
+        if fmt > FORMAT_VERSION:
             raise DdpPinError(
                 f"{path}: result format {fmt!r} (ddp-pin {d.get('ddp_pin_version', '?')}) is "
                 f"newer than this ddp-pin {VERSION} reads (format <= {FORMAT_VERSION})"

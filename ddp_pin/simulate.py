@@ -237,9 +237,14 @@ def simulate_closed_loop(
     if x0 is None:
         x[0] = regulator.x_ref[0]
     else:
-        x0 = np.asarray(x0, float)
+        try:
+            x0 = np.asarray(x0, float)
+        except (TypeError, ValueError):
+            raise ProblemError(f"x0 = {x0!r}: give {dm.nx} numbers (q, q')") from None
         if x0.shape != (dm.nx,):
             raise ProblemError(f"x0 has shape {x0.shape}; expected ({dm.nx},) = (nq + nv,)")
+        if not np.all(np.isfinite(x0)):
+            raise ProblemError(f"x0 = {x0.tolist()} has non-finite entries")
         x[0] = x0
     u = np.empty((K, nv))
     u_req = np.empty((K, nv))

@@ -317,6 +317,11 @@ ROWS = {
         ProblemError,
         r"hold_horizon = 10000\.0 s is 1000000 periods, more than 100000",
     ),
+    "closed-loop-x0-nan": (
+        lambda c: simulate_closed_loop(c.regulator, c.robot, x0=[float("nan")] * 6),
+        ProblemError,
+        r"x0 = \[nan, nan, nan, nan, nan, nan\] has non-finite entries",
+    ),
     "settle-time-none": (
         lambda c: simulate_closed_loop(c.regulator, c.robot, settle_time=None),
         ProblemError,
