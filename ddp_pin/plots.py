@@ -44,8 +44,11 @@ def _select_backend() -> None:
 _select_backend()
 
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
+import pinocchio as pin  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
+from .robot import joint_units  # noqa: E402
 
 #: figure size [in] of a single-axes figure.
 FIGSIZE = (6.4, 4.0)
@@ -80,8 +83,19 @@ def unit(quantity: str, dof_unit: str) -> str:
         ) from None
 
 
-def _unit_list(units: Any, n: int) -> tuple[str, ...]:
-    """Per-dof units from a Robot, a sequence, a single string or None (metres)."""
+def _unit_list(units: Any, n: int, item: Any = None) -> tuple[str, ...]:
+    """Per-dof units from a Robot, a sequence, a single string, or None.
+
+    None: those of the plotted item's robot (a `SolveResult`'s problem, a `Regulator`'s
+    model), else metres.
+    """
+    if units is None and item is not None:
+        robot = getattr(getattr(item, "problem", None), "robot", None)
+        model = getattr(getattr(item, "model", None), "model", None)
+        if hasattr(robot, "units"):
+            units = robot.units()
+        elif isinstance(model, pin.Model):
+            units = joint_units(model)
     if units is None:
         return ("m",) * n
     if hasattr(units, "units"):
@@ -221,7 +235,8 @@ def plot_joint(
         joint: index of the joint (in q, v and u; one-dof joints, so nq = nv).
         quantity: ``position``, ``velocity`` or ``torque``.
         labels: legend entry of each trajectory (default from the mapping, or numbered).
-        units: per-dof units (``m``/``rad``), a `Robot`, or one string; default ``m``.
+        units: per-dof units (``m``/``rad``), a `Robot`, or one string; default those of
+            the first trajectory's robot (a `SolveResult`'s), else ``m``.
         joint_name: name shown in the axis label; default ``joint <index>``.
         bounds: torque bounds (lower, upper) to draw dashed; default those of the first
             trajectory (torque only).
@@ -238,7 +253,7 @@ def plot_joint(
     fig, ax = _axes(ax)
     name = joint_name or f"joint {joint}"
     nv = np.asarray(items[0].u).shape[1]
-    dof_unit = _unit_list(units, nv)[joint]
+    dof_unit = _unit_list(units, nv, items[0])[joint]
     for i, (traj, label) in enumerate(zip(items, labels)):
         t, q, v, u = _split_state(traj)
         style = LINESTYLES[i % len(LINESTYLES)]
@@ -295,7 +310,7 @@ def plot_gains(
         labels: names of the regulators in the legend (prefixed to the joint names
             when there are several).
         joints: joint indices to draw; default all.
-        units: per-dof units; default ``m``.
+        units: per-dof units; default those of the regulator's robot.
         fit: draw the linear fit.
         logy: logarithmic gain axis.
         ax: axes to draw on; default a new figure.
@@ -306,7 +321,7 @@ def plot_gains(
     regs, labels = _labels_of(regulators, labels, "regulator")
     fig, ax = _axes(ax)
     nv = regs[0].Kp.shape[1]
-    dofs = _unit_list(units, nv)
+    dofs = _unit_list(units, nv, regs[0])
     joints = list(range(nv)) if joints is None else list(joints)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for r_i, (reg, label) in enumerate(zip(regs, labels)):
@@ -351,7 +366,7 @@ def plot_alpha(
             mapping label -> result; successive results get successive line styles.
         labels: legend names of the results.
         joint_names: names of the joints; default ``joint <i>``.
-        units: per-dof units; default ``m`` (alpha in N).
+        units: per-dof units; default those of the result's robot (alpha in N or N m).
         ax: axes to draw on; default a new figure.
         title: axes title.
     """
@@ -374,7 +389,7 @@ def plot_alpha(
                 drawstyle="steps-post",
                 label=f"{prefix}{names[j]}",
             )
-    _finish(ax, title, ylabel=f"alpha [{_label_unit('alpha', _unit_list(units, nv))}]")
+    _finish(ax, title, ylabel=f"alpha [{_label_unit('alpha', _unit_list(units, nv, items[0]))}]")
     return fig
 
 

@@ -86,6 +86,17 @@ FLOATING_BASE_ROBOTS = (
 _MOVABLE = ("revolute", "continuous", "prismatic")
 
 
+def joint_units(model: pin.Model) -> tuple[str, ...]:
+    """Unit of each degree of freedom of a Pinocchio model: ``m`` (prismatic) or ``rad``."""
+    out = []
+    for jid in range(1, model.njoints):
+        j = model.joints[jid]
+        kind = j.shortname()
+        prismatic = kind.startswith("JointModelP") and "Planar" not in kind
+        out += ["m" if prismatic else "rad"] * j.nv
+    return tuple(out)
+
+
 @dataclasses.dataclass(frozen=True)
 class Robot:
     """A fixed-base arm ready for the discrete model.
@@ -147,13 +158,7 @@ class Robot:
 
     def units(self) -> tuple[str, ...]:
         """Unit of each degree of freedom: ``m`` (prismatic) or ``rad``, length nv."""
-        out = []
-        for jid in range(1, self.model.njoints):
-            j = self.model.joints[jid]
-            kind = j.shortname()
-            prismatic = kind.startswith("JointModelP") and "Planar" not in kind
-            out += ["m" if prismatic else "rad"] * j.nv
-        return tuple(out)
+        return joint_units(self.model)
 
     def neutral(self) -> np.ndarray:
         """Pinocchio's neutral configuration, shape (nq,)."""

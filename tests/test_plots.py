@@ -224,3 +224,11 @@ def test_plot_sweep_refuses_nothing_to_plot_and_ragged_series():
         plots.plot_sweep([], [("L", {"a": []})], xlabel="W")
     with pytest.raises(ValueError, match="series 'a' of 'L' has 1 values for 2 parameter"):
         plots.plot_sweep([1.0, 2.0], [("L", {"a": [1.0]})], xlabel="W")
+
+
+def test_units_default_to_the_plotted_robots(ma23):
+    """MA23's gains are in N m/rad without units= (an audit found them labelled N/m)."""
+    res = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))
+    assert plots.plot_gains(design_regulator(res)).axes[0].get_ylabel().endswith("[N m/rad]")
+    assert plots.plot_joint(res, 0, "torque").axes[0].get_ylabel().endswith("[N m]")
+    assert plots.plot_alpha(res).axes[0].get_ylabel() == "alpha [N m]"
