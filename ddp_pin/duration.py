@@ -186,7 +186,7 @@ def min_duration(
         results[N] = res
         rec = DurationSolve(
             N,
-            N * dt,
+            round(N * dt, 12),
             res.status.value,
             res.terminal_error,
             len(res.iterations),
@@ -278,4 +278,6 @@ def min_duration(
             f"{why}: a shorter duration may be feasible)"
         )
     message = f"{head}; {len(solves)} solves in {elapsed:.2f} s"
-    return MinDurationResult(hi * dt, hi, dt, certified, result, below, solves, elapsed, message)
+    return MinDurationResult(
+        round(hi * dt, 12), hi, dt, certified, result, below, solves, elapsed, message
+    )
