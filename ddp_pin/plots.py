@@ -90,9 +90,9 @@ def _unit_list(units: Any, n: int, item: Any = None) -> tuple[str, ...]:
     model), else metres.
     """
     if units is None and item is not None:
-        robot = getattr(getattr(item, "problem", None), "robot", None)
+        robot: Any = getattr(getattr(item, "problem", None), "robot", None)
         model = getattr(getattr(item, "model", None), "model", None)
-        if hasattr(robot, "units"):
+        if robot is not None and hasattr(robot, "units"):
             units = robot.units()
         elif isinstance(model, pin.Model):
             units = joint_units(model)
