@@ -86,14 +86,17 @@ FLOATING_BASE_ROBOTS = (
 _MOVABLE = ("revolute", "continuous", "prismatic")
 
 
+def joint_units_of(model: pin.Model, jid: int) -> str:
+    """Unit of joint ``jid`` of a Pinocchio model: ``m`` (prismatic) or ``rad``."""
+    kind = model.joints[jid].shortname()
+    return "m" if kind.startswith("JointModelP") and "Planar" not in kind else "rad"
+
+
 def joint_units(model: pin.Model) -> tuple[str, ...]:
     """Unit of each degree of freedom of a Pinocchio model: ``m`` (prismatic) or ``rad``."""
-    out = []
+    out: list[str] = []
     for jid in range(1, model.njoints):
-        j = model.joints[jid]
-        kind = j.shortname()
-        prismatic = kind.startswith("JointModelP") and "Planar" not in kind
-        out += ["m" if prismatic else "rad"] * j.nv
+        out += [joint_units_of(model, jid)] * model.joints[jid].nv
     return tuple(out)
 
 
@@ -247,6 +250,17 @@ class Robot:
             raise RobotError(
                 f"payload {mass} kg leaves body of joint {model.names[jid]!r} with mass "
                 f"{total.mass:.3g} kg; it must stay > 0"
+            )
+        # removing mass the body does not have where the payload sits can leave an inertia
+        # no rigid body has (a negative principal moment about its centre of mass); it
+        # matters where a revolute joint turns the body (not on a Cartesian arm)
+        turned = any(joint_units_of(model, j) == "rad" for j in list(model.supports[jid])[1:])
+        moments = np.linalg.eigvalsh(total.inertia)
+        if turned and moments.min() < -INERTIA_RTOL * max(moments.max(), np.finfo(float).tiny):
+            raise RobotError(
+                f"payload {mass} kg at {frame!r} leaves body of joint {model.names[jid]!r} with "
+                f"principal moments {_fmt(moments)} kg m^2 about its centre of mass, a "
+                "negative one: remove less mass, or where the body has it"
             )
         model.inertias[jid] = total
         edit = {"kind": "payload", "mass": float(mass), "frame": frame}

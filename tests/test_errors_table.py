@@ -301,6 +301,11 @@ ROWS = {
         r"unull\.json: broken result: u has non-finite entries",
     ),
     # payloads
+    "payload-negative-inertia": (
+        lambda c: load_robot("ur5").with_payload(-0.18),
+        RobotError,
+        r"leaves body of joint 'wrist_3_joint' with principal moments .* a negative one",
+    ),
     "payload-on-the-universe": (
         lambda c: load_robot("ma23").with_payload(1.0, frame="universe"),
         RobotError,
