@@ -2101,21 +2101,21 @@ class _PaperSolver(_SolverBase):
             J_old = J_upd
         err = float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max())
         viol = self.bound_violation(w.nom.us)
+        # eqn 14 bounds the torques only: a path it finds may leave the joint limits the
+        # problem holds, and then it has not solved the problem
+        limits = p.limit_violation(w.nom.xs)
+        outside = limits > o.terminal_tol
+        if outside and status is Status.CONVERGED:
+            status = Status.STALLED
         base = (
             f"paper method {status.value} after {len(self.history) - 1} iterations: "
             f"L = {p.cost(w.nom.us):.10g}, max|x_N - x_end| = {err:.3g} with penalty p = {P:g}, "
             f"largest bound violation {viol:.3g}"
         )
         message = base + (f" ({message})" if message else "")
-        # eqn 14 bounds the torques only: a path it finds may leave the joint limits the
-        # problem holds, and then it has not solved the problem
-        limits = p.limit_violation(w.nom.xs)
-        if limits > o.terminal_tol:
+        if outside:
             message += (
                 f"; the path leaves the joint limits by {limits:.3g}: the paper's method does "
                 "not hold them (the default method does; position_limits=False drops them)"
             )
-            if status is Status.CONVERGED:
-                status = Status.STALLED
-                message = message.replace("paper method converged", "paper method stalled", 1)
         return self.make_result(w.nom.xs, w.nom.us, status, message, np.zeros(ndx))
