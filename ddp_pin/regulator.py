@@ -460,15 +460,9 @@ def _own_problem(result, problem) -> tuple[SolveResult, TransferProblem]:
 
 
 def _check_result(problem: TransferProblem, result: SolveResult) -> None:
-    N, nv, nx = problem.N, problem.robot.nv, problem.model.nx
-    expected = {"x": (N + 1, nx), "u": (N, nv), "beta": (N, nv, 2 * nv), "t": (N + 1,)}
-    for name, shape in expected.items():
-        got = getattr(result, name).shape
-        if got != shape:
-            raise ProblemError(
-                f"result.{name} has shape {got}; the problem ({problem.robot.name!r}, N = {N}, "
-                f"nv = {nv}) needs {shape}: was the result solved for another problem?"
-            )
+    misfit = result.misfit()
+    if misfit:
+        raise ProblemError(f"result.{misfit}: was the result solved for another problem?")
     if not (np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.u))):
         raise ProblemError("result has non-finite states or torques; cannot design a regulator")
     if not result.converged:

@@ -374,6 +374,27 @@ class SolveResult:
             raise DdpPinError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
         return path
 
+    def misfit(self) -> str:
+        """The first array whose shape does not fit the problem, said in words, or ""."""
+        p = self.problem
+        N, nq, nv = p.N, p.robot.nq, p.robot.nv
+        expected = {
+            "t": (N + 1,),
+            "x": (N + 1, nq + nv),
+            "u": (N, nv),
+            "alpha": (N, nv),
+            "beta": (N, nv, 2 * nv),
+            "terminal_multiplier": (2 * nv,),
+        }
+        for name, shape in expected.items():
+            got = np.shape(getattr(self, name))
+            if got != shape:
+                return (
+                    f"{name} has shape {got}, its problem (N = {N}, nq = {nq}, nv = {nv}) "
+                    f"needs {shape}"
+                )
+        return ""
+
     @classmethod
     def load(cls, path: str | Path) -> SolveResult:
         """Read a result written by `save`; its ``problem`` is rebuilt (`load_result`)."""
@@ -440,23 +461,9 @@ class SolveResult:
 
 def _check_arrays(res: SolveResult, path: Path) -> None:
     """Refuse a loaded result whose arrays do not fit its problem (a broken file)."""
-    p = res.problem
-    N, nq, nv = p.N, p.robot.nq, p.robot.nv
-    expected = {
-        "t": (N + 1,),
-        "x": (N + 1, nq + nv),
-        "u": (N, nv),
-        "alpha": (N, nv),
-        "beta": (N, nv, 2 * nv),
-        "terminal_multiplier": (2 * nv,),
-    }
-    for name, shape in expected.items():
-        got = np.shape(getattr(res, name))
-        if got != shape:
-            raise DdpPinError(
-                f"{path}: broken result: {name} has shape {got}, its problem (N = {N}, "
-                f"nq = {nq}, nv = {nv}) needs {shape}"
-            )
+    misfit = res.misfit()
+    if misfit:
+        raise DdpPinError(f"{path}: broken result: {misfit}")
     if not np.all(np.isfinite(res.u)):
         raise DdpPinError(f"{path}: broken result: u has non-finite entries")
     if res.converged and not np.all(np.isfinite(res.x)):
