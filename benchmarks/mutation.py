@@ -152,6 +152,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-projection-open-loop",
+        "solver",
+        "ddp_pin/solver.py",
+        "for K in (closed, self._zero_K)",
+        "for K in (self._zero_K,)",
+        "the projection onto the goal rolls out open loop: on an unstable path it fails",
+        "test_solver.py",
+    ),
+    _m(
         "solver-newton-part-own-steps",
         "solver",
         "ddp_pin/solver.py",

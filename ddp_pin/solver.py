@@ -1196,16 +1196,15 @@ class _BoxDdpSolver(_SolverBase):
         A solve cut short (iteration limit, stall) may end a little off the goal and its
         path limits, cheaper than any iterate that met them, which would then be returned
         instead (often the start). Up to PROJECTION_STEPS Gauss-Newton projections move
-        it onto them (ALTRO's projection): each is the least correction
-        ``du = -R^-1 C' (C R^-1 C')^-1 r`` that the linearised model says cancels the
-        residuals r, the goal error and every path limit passed so far (held on the
-        bound), ``C`` their sensitivity to the torques not at a bound (least squares in
-        the metric ``W^-1`` where they cannot all be cancelled); it is rolled out and
-        halved until the residuals fall by half of what its linear model promises. Near
-        the goal the correction is small and its linear model exact. The result is kept, as the new
-        nominal, only when it meets the goal and the limits to ``terminal_tol`` and costs
-        less than the cheapest iterate that met them so far; otherwise the nominal is
-        restored. Returns "" when nothing was kept.
+        it onto them (ALTRO's projection): each is the least correction that the
+        linearised model says cancels the residuals, the goal error and every path limit
+        passed so far (held on the bound), in closed loop on the last backward pass's
+        gains (`_least_correction`), open loop where no closed-loop step passes
+        (`_projection_step`). Near the goal the correction is small and its linear model
+        exact. The result is kept, as the new nominal, only when it meets the goal and
+        the limits to ``terminal_tol`` and costs less than the cheapest iterate that met
+        them so far; otherwise the nominal is restored. The gains ``w.K`` and ``w.k`` are
+        restored either way. Returns "" when nothing was kept.
         """
         o, p, w = self.o, self.p, self.w
         if self.has_gaps:
@@ -1215,45 +1214,60 @@ class _BoxDdpSolver(_SolverBase):
             return ""  # at the goal already
         if self.best is not None and w.nom.cost >= self.best[0]:
             return ""  # it could only come back dearer than an iterate at the goal
-        saved = w.nom.us.copy()
+        saved, saved_k, saved_K = w.nom.us.copy(), w.k.copy(), w.K.copy()
+        # the feedback of the closed-loop steps: the last gains, none on a torque at its
+        # bound; an open-loop step (no feedback) where a closed-loop one fails
+        margin = 1e-9 * (p.u_max - p.u_min)
+        closed = saved_K.copy()
+        closed[(w.nom.us >= p.u_max - margin) | (w.nom.us <= p.u_min + margin)] = 0.0
         Winv = self.inverse_gramian()
-        trial_us = np.empty_like(saved)
         held = np.zeros((p.N, self.lim.it.size), dtype=bool)  # the limits passed so far
+        note = ""
         for steps in range(1, PROJECTION_STEPS + 1):
-            e = self.terminal_error_vec(w.nom.xs[-1])
             held |= self._excess(w.nom.xs) > 0
-            found = self._least_correction(e, held, Winv)
-            if found is None:
-                break
-            du, predicted = found
-            r_W, a = self._residual_W(w.nom.xs, held, Winv), 1.0
-            # the fall the linear model promises (all of r_W where it cancels everything)
-            gain = max(r_W - self._measure_W(predicted, held, Winv), 0.0)
-            while a >= o.min_step and gain > 0.0:
-                np.clip(w.nom.us + a * du, p.u_min, p.u_max, out=trial_us)
-                with np.errstate(over="ignore", invalid="ignore"):
-                    self.rollout(trial_us, 0.0, with_feedback=False)
-                if np.all(np.isfinite(w.trial.xs)):
-                    # the residuals of this step's model only: a limit it newly passes is
-                    # held from the next step on
-                    if self._residual_W(w.trial.xs, held, Winv) <= r_W - 0.5 * a * gain:
-                        break
-                a *= 0.5
-            if gain <= 0.0:
-                break
-            if a < o.min_step:
+            if not any(self._projection_step(K, held, Winv) for K in (closed, self._zero_K)):
                 break
             self.accept()
             err = float(np.abs(self.terminal_error_vec(w.nom.xs[-1])).max())
             if max(err, p.limit_violation(w.nom.xs)) <= o.terminal_tol:
                 if self.best is None or w.nom.cost < self.best[0]:
-                    return (
+                    note = (
                         f"; the last iterate ended {err0:.3g} from the goal: projected onto "
                         f"it in {steps} steps (L = {w.nom.cost:.10g})"
                     )
                 break
-        self.set_nominal(saved)
-        return ""
+        w.k[:], w.K[:] = saved_k, saved_K
+        if not note:
+            self.set_nominal(saved)
+        return note
+
+    def _projection_step(self, K: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> bool:
+        """One projection step on the gains K (N, nv, ndx) into the trial; whether it holds.
+
+        The least correction (`_least_correction`) is rolled out in closed loop on K and
+        halved until the residuals (the goal error and the ``held`` limits, in ``W^-1``)
+        fall by half of what its linear model promises. Leaves ``w.k``, ``w.K`` set.
+        """
+        o, w = self.o, self.w
+        w.K[:] = K
+        found = self._least_correction(self.terminal_error_vec(w.nom.xs[-1]), held)
+        if found is None:
+            return False
+        w.k[:], predicted = found
+        r_W, a = self._residual_W(w.nom.xs, held, Winv), 1.0
+        # the fall the linear model promises (all of r_W where it cancels everything)
+        gain = max(r_W - self._measure_W(predicted, held, Winv), 0.0)
+        while a >= o.min_step and gain > 0.0:
+            with np.errstate(over="ignore", invalid="ignore"):
+                self.rollout(w.nom.us, a, with_feedback=True)
+            # the residuals of this step's model only: a limit it newly passes is held
+            # from the next step on
+            if np.all(np.isfinite(w.trial.xs)) and (
+                self._residual_W(w.trial.xs, held, Winv) <= r_W - 0.5 * a * gain
+            ):
+                return True
+            a *= 0.5
+        return False
 
     def _residual_W(self, xs: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
         """The goal error and the held limits' distances to their nearer bound, in ``W^-1``."""
@@ -1272,19 +1286,26 @@ class _BoxDdpSolver(_SolverBase):
         return float(np.sqrt(max(e @ Winv @ e, 0.0) + (weight * gap**2).sum()))
 
     def _least_correction(
-        self, e: np.ndarray, held: np.ndarray, Winv: np.ndarray
+        self, e: np.ndarray, held: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """``du`` (N, nv) of least energy that cancels e and the held limits' residuals.
+        """Feedforward ``dk`` (N, nv) of least energy that cancels e and the held limits.
 
         ``held`` (N, nb): the path limits (knot k+1, bound b) to bring onto their nearer
-        bound, on the linear model of the nominal. A torque at a bound (within 1e-9 of its
-        range) stays there where the correction would push it out. Two sweeps back along
-        the path per pass (the residuals' sensitivities are not stored: memory
-        O(rows^2)). Returns ``du`` and the residuals the linear model predicts after it
-        (zero where they can all be cancelled), or None (an overflowing system).
+        bound. On the linear model of the nominal in closed loop, with the last backward
+        pass's gains K (``du_k = dk_k + K_k dx_k``): through an arm whose path is unstable
+        (Fx up to 4e3 in one step on a whipping Kinova wrist) the open-loop sensitivities
+        of ``x_N`` to the early torques reach 1e18 and every row of the system points the
+        same way; the feedback holds them to the size of the residuals' own. Energy is
+        measured on ``dk`` (``|dk|_R``). A torque at a bound (within 1e-9 of its range)
+        stays there where the correction would push it out (an active set, at most three
+        passes). ``dk = R^-1 C' nu`` with ``(C R^-1 C') nu = -r``, least squares on that
+        Gramian scaled to a unit diagonal (where all residuals can be cancelled the scaling
+        changes nothing; where they cannot, every scaled row weighs alike). Returns ``dk``
+        and the residuals the linear model predicts after it (zero where they can all be
+        cancelled), or None (an overflowing system).
         """
         p, w, lim = self.p, self.w, self.lim
-        Fx, Fu, us, xs = w.nom.Fx, w.nom.Fu, w.nom.us, w.nom.xs
+        Fx, Fu, K, us, xs = w.nom.Fx, w.nom.Fu, w.K, w.nom.us, w.nom.xs
         margin = 1e-9 * (p.u_max - p.u_min)
         at_upper, at_lower = us >= p.u_max - margin, us <= p.u_min + margin
         free = np.ones(us.shape, dtype=bool)
@@ -1295,63 +1316,60 @@ class _BoxDdpSolver(_SolverBase):
         residual = np.concatenate([e, z - side])
         J = self.terminal_jacobian(xs[-1])
         ndx = e.size
-        S = np.zeros((residual.size, residual.size))  # |S r|^2 = `_measure_W`'s square
-        try:
-            S[:ndx, :ndx] = np.linalg.cholesky(Winv).T
-        except np.linalg.LinAlgError:  # W^-1 is floored positive definite: not expected
-            return None
-        S[ndx:, ndx:] = np.diag(np.sqrt(np.diag(Winv)[lim.it[bounds]]))
+        # rows d residual / d x_k+1, swept back along the closed loop Fx + Fu K (a limit's
+        # row starts at its knot); C_k = d residual / d dk_k. Two sweeps per pass, the
+        # sensitivities not stored (memory rows^2, not rows x N x nv)
 
         def sweep(visit) -> bool:
-            # rows: d (residual) / d x_k+1, backwards; a limit's row starts at its knot
             G = np.zeros((residual.size, ndx))
             G[:ndx] = np.eye(ndx) if J is None else J
             for k in range(p.N - 1, -1, -1):
                 rows = np.flatnonzero(knots == k) + ndx
                 G[rows, lim.it[bounds[rows - ndx]]] = 1.0
-                visit(k, (G @ Fu[k]) * free[k])  # d residual / d u_k, held u zeroed
-                G = G @ Fx[k]
+                visit(k, (G @ Fu[k]) * free[k])  # held torques' columns zeroed
+                G = G @ (Fx[k] + Fu[k] @ K[k])
                 if not np.all(np.isfinite(G)):
-                    return False  # an unstable arm over a long horizon: no linear model
+                    return False
             return True
 
         W = np.zeros((residual.size, residual.size))
+        predicted = np.empty_like(residual)
+        dk, du, dx = np.zeros_like(us), np.empty_like(us), np.zeros(ndx)
 
         def gramian(k, C):
             W[:] += C @ self.Rinv @ C.T
 
-        du = np.empty_like(us)
-
         def correction(k, C):
-            du[k] = -self.Rinv @ (C.T @ nu)
+            dk[k] = self.Rinv @ (C.T @ nu)
+            predicted[:] += C @ dk[k]
 
-        # a torque at a bound may move inwards: held only where the correction pushes it
-        # out (an active set, at most three passes)
         for _ in range(3):
             W[:] = 0.0
             with np.errstate(over="ignore", invalid="ignore"):
                 if not sweep(gramian):
                     return None
-                # least squares in the metric the projection measures its residuals in
-                # (`_measure_W`: S' S), after a diagonal scaling of the unknowns: the goal's
-                # rows, through an arm that gravity destabilises, can outweigh a limit's by
-                # many orders
+                # rows and columns scaled to a unit diagonal: in closed loop the scaled
+                # Gramian's condition number was 4e2-8e3 on the hard arms' paths
                 d = np.sqrt(np.maximum(np.diag(W), 0.0))
-                d = np.maximum(d, 1e-150 + 1e-12 * d.max())
+                d = np.maximum(d, 1e-300 + 1e-12 * d.max())
                 try:
-                    y = np.linalg.lstsq((S @ W) / d, S @ residual, rcond=None)[0]
+                    y = np.linalg.lstsq(W / d[:, None] / d[None, :], -residual / d, rcond=None)[0]
                 except np.linalg.LinAlgError:
                     return None
                 nu = y / d
             if not np.all(np.isfinite(nu)):
                 return None
+            predicted[:] = residual
             sweep(correction)
+            dx[:] = 0.0
+            for k in range(p.N):  # the torques' change along the linear closed loop
+                du[k] = dk[k] + K[k] @ dx
+                dx = Fx[k] @ dx + Fu[k] @ du[k]
             out = free & ((at_upper & (du > 0)) | (at_lower & (du < 0)))
             if not out.any():
                 break
             free &= ~out
-        du[~free] = 0.0
-        return du, residual - W @ nu
+        return dk, predicted
 
     # ------------------------------------------------------------------ inner DDP
     def inner(

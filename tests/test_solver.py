@@ -994,6 +994,32 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
         assert raw.terminal_error == pytest.approx(rows[-1].terminal_error, rel=1e-9)
 
 
+def test_a_solve_cut_short_on_an_unstable_path_is_projected_in_closed_loop():
+    """Kinova, a move of 0.1-0.4 rad per joint in 0.6 s, cut after 30 iterations: the last
+    iterate ends 0.035 from the goal on a path that whips the wrists, where one step's
+    Jacobian reaches 4e3 and the open-loop sensitivities of x_N 1e18. Projected in closed
+    loop on the last gains, it meets the goal to 1e-8 within 3 % of its own cost (the start,
+    the cheapest iterate at the goal, costs 5 times more).
+
+    Mutant ``solver-projection-open-loop``: the start is returned."""
+    r = load_robot("kinova")
+    q0 = r.q_from_angles([0.86, 2.67, 1.04, 0.2, 3.6, -0.74])
+    q_end = r.q_from_angles([0.75, 2.29, 1.27, 0.52, 4.03, -0.45])
+    p = make_problem(r, q0, q_end, 0.6)
+    from ddp_pin.solver import initial_trajectory
+
+    start = p.cost(initial_trajectory(p)[1])
+    rows = []
+    res = solve(p, max_iter=30, log=rows.append)
+    assert res.status is Status.ITERATION_LIMIT
+    assert rows[-1].terminal_error > 1e-2  # the last iterate missed the goal
+    assert "projected onto it" in res.message, res.message
+    assert res.terminal_error <= 1e-8 and p.limit_violation(res.x) <= 1e-8
+    assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-9)
+    assert abs(res.cost / rows[-1].cost - 1) <= 0.03, (res.cost, rows[-1].cost)
+    assert res.cost < start / 4
+
+
 def test_newton_tensors_in_probed_parts_equal_the_whole(monkeypatch):
     """The second-derivative tensors are computed from the last knots back, in parts, each
     part probed by the Newton recursion before the next is computed. With tensors fresh
