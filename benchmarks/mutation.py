@@ -161,6 +161,15 @@ MUTANTS = (
         "test_solver.py",
     ),
     _m(
+        "solver-projection-held-distance",
+        "solver",
+        "ddp_pin/solver.py",
+        "excess = np.maximum(0.0, np.maximum(z - lim.upper[bounds], lim.lower[bounds] - z))",
+        "excess = np.minimum(np.abs(z - lim.upper[bounds]), np.abs(z - lim.lower[bounds]))",
+        "a held limit brought inside its bound counts against the projection's step",
+        "test_solver.py",
+    ),
+    _m(
         "solver-newton-part-own-steps",
         "solver",
         "ddp_pin/solver.py",

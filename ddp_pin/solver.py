@@ -1270,13 +1270,18 @@ class _BoxDdpSolver(_SolverBase):
         return False
 
     def _residual_W(self, xs: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
-        """The goal error and the held limits' distances to their nearer bound, in ``W^-1``."""
+        """The goal error and the held limits' excursions past their bounds, in ``W^-1``.
+
+        A held limit counts by how far it is out, not by its distance to the bound the
+        correction aims at: a step that brings it inside is no worse than one that leaves
+        it on the bound (measured on UR10: such steps were refused, 2.8e-6 from the goal).
+        """
         lim = self.lim
         knots, bounds = np.nonzero(held)
         z = xs[knots + 1, lim.ix[bounds]]
-        gap = np.minimum(np.abs(z - lim.upper[bounds]), np.abs(z - lim.lower[bounds]))
+        excess = np.maximum(0.0, np.maximum(z - lim.upper[bounds], lim.lower[bounds] - z))
         e = self.terminal_error_vec(xs[-1])
-        return self._measure_W(np.concatenate([e, gap]), held, Winv)
+        return self._measure_W(np.concatenate([e, excess]), held, Winv)
 
     def _measure_W(self, residual: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> float:
         """``sqrt(e' W^-1 e + sum_j (W^-1)_jj g_j^2)`` of residuals ``(e, g)`` (`_residual_W`)."""
@@ -1369,6 +1374,9 @@ class _BoxDdpSolver(_SolverBase):
             if not out.any():
                 break
             free &= ~out
+        # the held limits' predicted excursions past their bounds (`_residual_W`)
+        g = predicted[ndx:]
+        predicted[ndx:] = np.where(side == up, np.maximum(g, 0.0), np.maximum(-g, 0.0))
         return dk, predicted
 
     # ------------------------------------------------------------------ inner DDP

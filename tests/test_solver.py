@@ -1020,6 +1020,31 @@ def test_a_solve_cut_short_on_an_unstable_path_is_projected_in_closed_loop():
     assert res.cost < start / 4
 
 
+def test_the_projection_counts_a_held_limit_by_its_excursion_only():
+    """The projection's residual (`_residual_W`) counts a held path limit by how far it is
+    out of its bounds: a step that brings it inside is no worse than one that leaves it on
+    the bound. Counted by its distance to the bound, such steps were refused (UR10,
+    transfer 3 in 1 s of ``arms.py --held-out``: 2.85e-6 from the goal, the start returned,
+    L = 316768 where the projection gives 119501)."""
+    from ddp_pin import solver as solver_module
+
+    r = load_robot("ma23")
+    p = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4)
+    run = solver_module._BoxDdpSolver(p, SolverOptions(), None)
+    run.init_limits()
+    xs = p.model.rollout(p.x0, solver_module.initial_torques(p))
+    held = np.zeros((p.N, run.lim.it.size), dtype=bool)
+    held[10, 0] = True  # the first joint's upper position limit at knot 11
+    Winv = np.eye(p.model.ndx)
+    base = run._residual_W(xs, held, Winv)
+    upper = r.upper_limit[0]
+    inside, out = xs.copy(), xs.copy()
+    inside[11, 0] = upper - 0.3
+    out[11, 0] = upper + 0.3
+    assert run._residual_W(inside, held, Winv) == pytest.approx(base, rel=1e-12)
+    assert run._residual_W(out, held, Winv) == pytest.approx(np.hypot(base, 0.3), rel=1e-12)
+
+
 def test_newton_tensors_in_probed_parts_equal_the_whole(monkeypatch):
     """The second-derivative tensors are computed from the last knots back, in parts, each
     part probed by the Newton recursion before the next is computed. With tensors fresh
