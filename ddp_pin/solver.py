@@ -539,9 +539,9 @@ def solve(
     solver = None if options.method == "paper" else _BoxDdpSolver(problem, options, log, t_start)
     if initial_guess is None:
         if solver is not None:
-            xs0, us0, gapped = _default_start(problem, solver.dm)
-            if not gapped:
-                xs0 = None  # a rollout of its torques already: the solver rolls them out
+            # the states too, gapped or not: a tracked start's own rollout may drift away
+            # from them on an unstable arm (`_BoxDdpSolver.start_with_gaps`)
+            xs0, us0, _ = _default_start(problem, solver.dm)
         else:
             us0 = initial_torques(problem)
     else:
@@ -759,9 +759,17 @@ class _SolverBase:
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
         self.version += 1
-        if self.has_gaps and np.abs(self.gaps).max() <= 1e-12 * max(1.0, np.abs(xs0).max()):
-            # gaps of rounding only (a `tracking_rollout` start): its own rollout is the start
-            self.set_nominal(w.nom.us)
+        scale = max(1.0, np.abs(xs0).max())
+        if self.has_gaps and np.abs(self.gaps).max() <= 1e-12 * scale:
+            # gaps of rounding only (a `tracking_rollout` start): its own rollout is the
+            # start, unless the arm is unstable enough that rounding grows along it (a
+            # random 3-joint chain: x 100 every 8 steps, 1e165 at knot 120): then the
+            # gaps stay, and the first steps close them under the LQ feedback
+            with np.errstate(over="ignore", invalid="ignore"):
+                self.rollout(w.nom.us, 0.0, with_feedback=False)
+                drift = np.abs(w.trial.xs - xs0).max()
+            if drift <= 1e-6 * scale:
+                self.accept()
 
     def set_nominal(self, us: np.ndarray) -> None:
         """The torques us (N, nv), rolled out without feedback (clipped), as the nominal."""

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -1018,6 +1020,35 @@ def test_a_solve_cut_short_on_an_unstable_path_is_projected_in_closed_loop():
     assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-9)
     assert abs(res.cost / rows[-1].cost - 1) <= 0.03, (res.cost, rows[-1].cost)
     assert res.cost < start / 4
+
+
+#: a random 4-joint chain (prismatic, revolute, continuous, revolute; a 28 kg last link on
+#: a 0.03 kg one) whose open-loop rollout grows rounding 100-fold every 8 steps
+_UNSTABLE_CHAIN = Path(__file__).parent / "data" / "unstable_chain.urdf"
+
+
+def test_a_tracked_start_on_an_unstable_arm_keeps_its_states():
+    """The quintic tracked by inverse dynamics is a consistent start up to rounding, but on
+    this chain its torques rolled out open loop reach 1e165 by knot 120: the solve stalled
+    at iteration 0 there. The start keeps the tracked states (gaps of rounding, closed
+    under the LQ feedback): the solve's path stays bounded and its torques reproduce it.
+    Found by a fuzz of random chains (session 10)."""
+    r = load_robot(str(_UNSTABLE_CHAIN))
+    q0 = [-0.004628190825796771, -0.7523131293816289, -2.47414198344773, 1.23687925225751]
+    q_end = [0.036217780590401046, 1.447475351416582, -3.973500713592733, -0.32595635500852016]
+    p = make_problem(r, q0, q_end, 2.4, dt=0.02, integrator="semi-implicit")
+    assert not np.all(np.abs(p.model.rollout(p.x0, solver_module_start_torques(p))) < 1e3)
+    res = solve(p, max_iter=20)
+    assert res.status is not Status.STALLED, res.message
+    assert np.abs(res.x).max() < 10.0
+    assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-6)
+
+
+def solver_module_start_torques(p):
+    """The default start's torques (the quintic tracked by inverse dynamics)."""
+    from ddp_pin.solver import _default_start
+
+    return _default_start(p)[1]
 
 
 def test_the_projection_counts_a_held_limit_by_its_excursion_only():
