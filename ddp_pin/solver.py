@@ -746,10 +746,20 @@ class _SolverBase:
     def start_with_gaps(self, xs0: np.ndarray) -> None:
         """Take the states xs0 (N+1, nx) and the torques in ``w.nom.us`` as the nominal.
 
-        A multiple-shooting start: Jacobians at every knot and the gaps
-        ``f(x_k, u_k) (-) x_{k+1}``.
+        The torques are rolled out first: where that rollout stays within 1e-6 of xs0
+        (a `tracking_rollout` start, consistent up to rounding) it is the nominal. Where
+        it drifts away (torques clipped to the bounds, or an arm unstable enough that
+        rounding grows along the rollout: a random 3-joint chain, x 100 every 8 steps,
+        1e165 at knot 120), a multiple-shooting start: Jacobians at every knot and the
+        gaps ``f(x_k, u_k) (-) x_{k+1}``, closed under the LQ feedback.
         """
         w, dm = self.w, self.dm
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.rollout(w.nom.us, 0.0, with_feedback=False)
+            drift = np.abs(w.trial.xs - xs0).max()
+        if drift <= 1e-6 * max(1.0, np.abs(xs0).max()):
+            self.accept()
+            return
         w.nom.xs[:] = xs0
         w.nom.xs[0] = self.p.x0
         xnext = np.empty((self.p.N, dm.nx))
@@ -759,17 +769,6 @@ class _SolverBase:
         w.nom.linearized = True
         self.has_gaps = bool(np.abs(self.gaps).max() > 0)
         self.version += 1
-        scale = max(1.0, np.abs(xs0).max())
-        if self.has_gaps and np.abs(self.gaps).max() <= 1e-12 * scale:
-            # gaps of rounding only (a `tracking_rollout` start): its own rollout is the
-            # start, unless the arm is unstable enough that rounding grows along it (a
-            # random 3-joint chain: x 100 every 8 steps, 1e165 at knot 120): then the
-            # gaps stay, and the first steps close them under the LQ feedback
-            with np.errstate(over="ignore", invalid="ignore"):
-                self.rollout(w.nom.us, 0.0, with_feedback=False)
-                drift = np.abs(w.trial.xs - xs0).max()
-            if drift <= 1e-6 * scale:
-                self.accept()
 
     def set_nominal(self, us: np.ndarray) -> None:
         """The torques us (N, nv), rolled out without feedback (clipped), as the nominal."""
