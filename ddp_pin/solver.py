@@ -749,7 +749,7 @@ class _SolverBase:
         The torques are rolled out first: where that rollout stays within 1e-6 of xs0
         (a `tracking_rollout` start, consistent up to rounding) it is the nominal. Where
         it drifts away (torques clipped to the bounds, or an arm unstable enough that
-        rounding grows along the rollout: a random 3-joint chain, x 100 every 8 steps,
+        rounding grows along the rollout: a random 4-joint chain, x 100 every 8 steps,
         1e165 at knot 120), a multiple-shooting start: Jacobians at every knot and the
         gaps ``f(x_k, u_k) (-) x_{k+1}``, closed under the LQ feedback.
         """
