@@ -326,35 +326,26 @@ _QUINTIC_D1 = np.hstack([_QUINTIC[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
 _QUINTIC_D2 = np.hstack([_QUINTIC_D1[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
 
 
-def initial_trajectory(problem: TransferProblem) -> tuple[np.ndarray, np.ndarray]:
+def initial_trajectory(
+    problem: TransferProblem, dm: DiscreteModel | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The default start: a quintic from x0 to x_end (`quintic_states`) and its inverse dynamics.
 
     When the quintic's torques fit the bounds, the start is `tracking_rollout`: the
     problem's own step driven along the quintic by discrete inverse dynamics, a
     trajectory without gaps (ending at x_end for both Euler steps, within the step's
     O(T^3) of it for RK4). Otherwise `gapped_start`: the quintic's states themselves with
-    clipped torques; the solver then closes the gaps in its first step.
+    clipped torques; the solver then closes the gaps in its first step. ``dm``: a model
+    of the problem with scratch memory of its own (the solver's), for `tracking_rollout`.
 
     Returns:
         ``(xs, us)``: states (N+1, nq+nv) and torques (N, nv).
     """
-    xs, us, _ = _default_start(problem)
-    return xs, us
-
-
-def _default_start(
-    problem: TransferProblem, dm: DiscreteModel | None = None
-) -> tuple[np.ndarray, np.ndarray, bool]:
-    """`initial_trajectory`, and whether it is the gapped start (False: a rollout).
-
-    ``dm``: a model of the problem with scratch memory of its own (the solver's), for
-    `tracking_rollout`.
-    """
     xs = quintic_states(problem)
     tracked = tracking_rollout(problem, xs[:, : problem.robot.nq], dm)
     if tracked is not None:
-        return *tracked, False
-    return *gapped_start(problem, xs), True
+        return tracked
+    return gapped_start(problem, xs)
 
 
 def quintic_states(problem: TransferProblem) -> np.ndarray:
@@ -541,7 +532,7 @@ def solve(
         if solver is not None:
             # the states too, gapped or not: a tracked start's own rollout may drift away
             # from them on an unstable arm (`_BoxDdpSolver.start_with_gaps`)
-            xs0, us0, _ = _default_start(problem, solver.dm)
+            xs0, us0 = initial_trajectory(problem, solver.dm)
         else:
             us0 = initial_torques(problem)
     else:

@@ -1037,18 +1037,13 @@ def test_a_tracked_start_on_an_unstable_arm_keeps_its_states():
     q0 = [-0.004628190825796771, -0.7523131293816289, -2.47414198344773, 1.23687925225751]
     q_end = [0.036217780590401046, 1.447475351416582, -3.973500713592733, -0.32595635500852016]
     p = make_problem(r, q0, q_end, 2.4, dt=0.02, integrator="semi-implicit")
-    assert not np.all(np.abs(p.model.rollout(p.x0, solver_module_start_torques(p))) < 1e3)
+    from ddp_pin.solver import initial_trajectory
+
+    assert not np.all(np.abs(p.model.rollout(p.x0, initial_trajectory(p)[1])) < 1e3)
     res = solve(p, max_iter=20)
     assert res.status is not Status.STALLED, res.message
     assert np.abs(res.x).max() < 10.0
     assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-6)
-
-
-def solver_module_start_torques(p):
-    """The default start's torques (the quintic tracked by inverse dynamics)."""
-    from ddp_pin.solver import _default_start
-
-    return _default_start(p)[1]
 
 
 def test_the_projection_counts_a_held_limit_by_its_excursion_only():
