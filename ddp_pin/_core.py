@@ -709,3 +709,46 @@ def reachability_gramian(Fx, Fu, Rinv, W):
             s = 0.5 * (W[i, j] + W[j, i])
             W[i, j] = s
             W[j, i] = s
+
+
+@njit
+def open_loop_gain(Fx, scale):
+    """``max_k |D^-1 Phi(N, k) D|_F``: how much a state error at a knot grows by the goal.
+
+    Fx (N, ndx, ndx) the step Jacobians along a path, ``Phi(N, k) = Fx_N-1 ... Fx_k``, D =
+    diag(scale) (ndx,) the state's own scales (each joint's move, over the duration for
+    its velocity): unit-free. By the backward sweep ``G <- G D^-1 Fx_k D``, renormalised
+    on the way (a log kept) so that a gain past 1e300 does not overflow; returns log10 of
+    the gain (at least 0: an error at knot N itself; inf if a Jacobian is not finite).
+    """
+    N, ndx, _ = Fx.shape
+    G = np.eye(ndx)
+    T = np.empty((ndx, ndx))
+    log_g = 0.0  # log10 of the factor taken out of G
+    best = 0.0
+    for k in range(N - 1, -1, -1):
+        A = Fx[k]
+        for i in range(ndx):
+            for j in range(ndx):
+                s = 0.0
+                for p in range(ndx):
+                    s += G[i, p] * A[p, j] * (scale[j] / scale[p])
+                T[i, j] = s
+        f = 0.0
+        for i in range(ndx):
+            for j in range(ndx):
+                G[i, j] = T[i, j]
+                f += T[i, j] * T[i, j]
+        if not f < np.inf:
+            return np.inf
+        if f == 0.0:
+            return best  # every earlier error is cancelled
+        lf = 0.5 * np.log10(f)
+        best = max(best, log_g + lf)
+        if lf > 100.0 or lf < -100.0:
+            c = 10.0**-lf
+            for i in range(ndx):
+                for j in range(ndx):
+                    G[i, j] *= c
+            log_g += lf
+    return best

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from .errors import DdpPinError, ProblemError, RobotError
 from .problem import FORMAT_VERSION, ProblemSummary, TransferProblem, problem_from_summary
 
@@ -37,6 +38,14 @@ BOUND_RTOL = 1e-3
 #: paths, 0.2-0.4 on UR5 and MA23 paths of both Euler steps, 1.3-15 where a light wrist
 #: whips at 100-1100 rad/s (and 0.6-1.4 for RK4 at 750-930 rad/s).
 DISCRETIZATION_ERROR_MAX = 0.5
+
+#: A path whose open-loop gain (`SolveResult.open_loop_gain`) exceeds this is so
+#: sensitive that rounding alone (1e-16 of the state) moves its end by about the terminal
+#: tolerance (1e-8 of the move): the solve's message says to play it with its feedback.
+#: Measured (session 11): 1e0.5-1e5.8 on the Cartesian arm, MA23, UR5, UR10, Panda and
+#: xArm7 in 0.6 s, where Pinocchio's `aba` replays the torques to 1e-9 of the goal or
+#: nearer; 1e10.6-1e11.5 on Kinova and xArm7 in 1 s, whose replays miss by 1e-6-1e-4.
+OPEN_LOOP_GAIN_MAX = 1e8
 
 _ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
 _REQUIRED = (
@@ -294,6 +303,60 @@ class SolveResult:
             value = float((drift / p.joint_scales).max())
         self.__dict__["_discretization"] = value
         return value
+
+    @property
+    def open_loop_gain(self) -> float:
+        """How much an error in the state at one knot grows by the goal, open loop.
+
+        ``max_k |D^-1 Phi(N, k) D|`` (Frobenius), ``Phi(N, k)`` the product of the step
+        Jacobians from knot k to N along this path and D the state's scales (each joint's
+        move, over the duration for its velocity): unit-free. Above `OPEN_LOOP_GAIN_MAX`
+        the torques alone do not reproduce the path outside the solver's own arithmetic
+        (a gravity-unstable or whipping arm); its feedback (`beta`, `design_regulator`)
+        does. inf when the gain overflows.
+        """
+        return self.measure_open_loop_gain()
+
+    def measure_open_loop_gain(self, model=None, Fx: np.ndarray | None = None) -> float:
+        """`open_loop_gain`, computed once.
+
+        ``model``: a `DiscreteModel` of the problem whose scratch memory it may use;
+        ``Fx`` (N, 2nv, 2nv): the step Jacobians along ``x``, ``u``, when the caller has
+        them (the solver's nominal).
+        """
+        cached = self.__dict__.get("_open_loop_gain")
+        if cached is not None:
+            return cached
+        p = self.problem
+        if self.u.shape[0] == 0:
+            value = 1.0
+        elif not np.all(np.isfinite(self.x)):
+            value = math.inf
+        else:
+            if Fx is None:
+                dm = model if model is not None else p.model.copy()
+                Fx = np.zeros((p.N, dm.ndx, dm.ndx))
+                dm.linearize(self.x, self.u, Fx, np.zeros((p.N, dm.ndx, dm.nv)))
+            s = p.joint_scales
+            log_gain = _core.open_loop_gain(Fx, np.concatenate([s, s / p.duration]))
+            value = 10.0**log_gain if log_gain < 300.0 else math.inf
+        self.__dict__["_open_loop_gain"] = value
+        return value
+
+    def sensitivity_note(self, model=None, Fx: np.ndarray | None = None) -> str:
+        """A note for the message when `open_loop_gain` exceeds `OPEN_LOOP_GAIN_MAX`.
+
+        ``model``, ``Fx``: as for `measure_open_loop_gain`.
+        """
+        gain = self.measure_open_loop_gain(model, Fx)
+        if not gain > OPEN_LOOP_GAIN_MAX:
+            return ""
+        return (
+            f"; note: open loop these torques are hypersensitive: an error in the state at "
+            f"one knot grows up to {gain:.2g} times by the goal (relative to the move), so "
+            f"rounding alone can move x_N by more than the tolerance: play them with their "
+            f"feedback (design_regulator, simulate_closed_loop), not open loop"
+        )
 
     def resolution_note(self, model=None, steps: np.ndarray | None = None) -> str:
         """A note for the message when `discretization_error` exceeds the threshold.

@@ -833,6 +833,11 @@ class _SolverBase:
         )
         # the model's own steps along a path without gaps are its next states
         res.message += res.resolution_note(self.dm, None if self.has_gaps else xs[1:])
+        # the nominal's Jacobians are current (`accept`); another iterate is linearised
+        nom = self.w.nom
+        res.message += res.sensitivity_note(
+            self.dm, nom.Fx if xs is nom.xs and nom.linearized else None
+        )
         return res
 
     def active_limits(self, xs: np.ndarray) -> list[dict]:

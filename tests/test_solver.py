@@ -1046,6 +1046,57 @@ def test_a_tracked_start_on_an_unstable_arm_keeps_its_states():
     assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-6)
 
 
+def _open_loop_gains(p, res):
+    """|D^-1 Phi(N, k) D|_F for k = 0..N-1, Phi from Pinocchio's own Jacobians (numpy)."""
+    from ddp_pin import DiscreteModel
+
+    dm = DiscreteModel(p.robot.model, p.dt, p.integrator, compiled=False)
+    Fx = np.zeros((p.N, dm.ndx, dm.ndx))
+    dm.linearize(res.x, res.u, Fx, np.zeros((p.N, dm.ndx, dm.nv)))
+    D = np.concatenate([p.joint_scales, p.joint_scales / p.duration])
+    G, gains = np.eye(dm.ndx), []
+    for k in range(p.N - 1, -1, -1):
+        G = G @ Fx[k]
+        gains.append(np.linalg.norm(G * D[None, :] / D[:, None]))
+    return np.array(gains[::-1])
+
+
+def test_the_open_loop_gain_is_how_a_state_error_grows_and_a_large_one_is_reported():
+    """`SolveResult.open_loop_gain` against the product of Pinocchio's step Jacobians, and
+    against what an error at the worst knot does in a rollout of the torques; on the
+    unstable chain (rounding x 100 every 8 steps) the message says to play the torques
+    with their feedback, on MA23 it does not."""
+    from ddp_pin.result import OPEN_LOOP_GAIN_MAX
+
+    r = load_robot("ma23")
+    p = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p)
+    gains = _open_loop_gains(p, res)
+    assert res.open_loop_gain == pytest.approx(gains.max(), rel=1e-9)
+    assert 1.0 < res.open_loop_gain < 1e3 and "hypersensitive" not in res.message
+    # an error of 1e-7 of the scales at the worst knot k, along Phi(N, k)'s top direction
+    k = int(np.argmax(gains))
+    dm, D = p.model, np.concatenate([p.joint_scales, p.joint_scales / p.duration])
+    Fx = np.zeros((p.N, dm.ndx, dm.ndx))
+    dm.linearize(res.x, res.u, Fx, np.zeros((p.N, dm.ndx, dm.nv)))
+    Phi = np.linalg.multi_dot([Fx[j] for j in range(p.N - 1, k - 1, -1)] + [np.eye(dm.ndx)])
+    direction = np.linalg.svd(Phi * D[None, :] / D[:, None])[2][0]
+    x = dm.state_integrate(res.x[k], 1e-7 * D * direction)
+    moved = dm.rollout(x, res.u[k:])[-1]
+    growth = np.linalg.norm(dm.state_difference(res.x[-1], moved) / D) / 1e-7
+    assert res.open_loop_gain / np.sqrt(dm.ndx) <= growth * 1.01
+    assert growth <= res.open_loop_gain * 1.01
+
+    chain = load_robot(str(_UNSTABLE_CHAIN))
+    q0 = [-0.004628190825796771, -0.7523131293816289, -2.47414198344773, 1.23687925225751]
+    q_end = [0.036217780590401046, 1.447475351416582, -3.973500713592733, -0.32595635500852016]
+    pc = make_problem(chain, q0, q_end, 2.4, dt=0.02, integrator="semi-implicit")
+    rc = solve(pc, max_iter=20)
+    assert rc.open_loop_gain > OPEN_LOOP_GAIN_MAX and "hypersensitive" in rc.message
+    log_gains = np.log10(_open_loop_gains(pc, rc))
+    assert np.log10(rc.open_loop_gain) == pytest.approx(log_gains.max(), rel=1e-6)
+
+
 def test_the_projection_counts_a_held_limit_by_its_excursion_only():
     """The projection's residual (`_residual_W`) counts a held path limit by how far it is
     out of its bounds: a step that brings it inside is no worse than one that leaves it on
