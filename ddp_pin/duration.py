@@ -8,7 +8,7 @@ solve's torques, resampled in normalised time: measured on six transfers of the
 cartesian, ma23, ur5 and panda arms, that saved nothing, 2078 iterations against 1870).
 The answer comes with a certificate on both sides: the solve at ``t_min`` converged, the
 one at ``t_min - dt`` is ``infeasible`` with its evidence (the smallest terminal error
-the bounds allow, from the solver's least-squares phase).
+inside the bounds that the solver's least-squares phase and SciPy's search after it found).
 """
 
 from __future__ import annotations
@@ -262,8 +262,8 @@ def min_duration(
     elif below is not None and below.status is Status.INFEASIBLE:
         certified = True
         why = (
-            f"{(hi - 1) * dt:g} s is infeasible: its least-squares phase ends at "
-            f"max|x_N - x_end| = {below.terminal_error:.3g}"
+            f"{(hi - 1) * dt:g} s is infeasible: the nearest its searches got inside the "
+            f"bounds is max|x_N - x_end| = {below.terminal_error:.3g}"
         )
     else:
         status = below.status.value if below is not None else "not solved"

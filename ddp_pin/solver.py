@@ -55,7 +55,7 @@ from typing import Literal, get_args
 import numpy as np
 import pinocchio as pin
 
-from . import _aba, _core, _trial
+from . import _aba, _core, _trial, feasibility
 from .dynamics import DiscreteModel
 from .errors import ProblemError
 from .problem import TransferProblem
@@ -80,6 +80,12 @@ _TINY = float(np.finfo(float).tiny)
 _LS_END = (
     "the least-squares phase ends at max|x_N - x_end| = {err:.4g} (a local minimum of the "
     "goal error, in the energy metric)"
+)
+#: the same after SciPy's bounded least squares went nearer the goal (`search_goal`)
+_SEARCH_END = (
+    "SciPy's bounded least squares on the goal error, from the least-squares phase's end "
+    "and from the start, ends at max|x_N - x_end| = {err:.4g} (a local minimum, in the "
+    "energy metric)"
 )
 #: weight of the floor under the terminal metric (`_BoxDdpSolver.error_floor`)
 FLOOR = 1e-2
@@ -900,6 +906,8 @@ class _BoxDdpSolver(_SolverBase):
         else:
             w.nom.us[:] = us0
             self.start_with_gaps(xs0)
+        self.us_start = w.nom.us.copy()
+        self.evidence = _LS_END  # what the infeasible message quotes (`search_goal`)
         self.init_limits()
         self.init_second_order()
         phase, c, Winv, P, lam = self.first_round(lam0, c0)
@@ -944,21 +952,21 @@ class _BoxDdpSolver(_SolverBase):
                     # evidence of infeasibility is a solved least-squares phase, never a
                     # spent budget: keep at it (max_iter still bounds the whole solve)
                     continue
-                if max(err, viol) > max(o.infeasible_tol, 1e-4 * self.move_scale()):
+                verdict, message = self.least_squares_verdict(err, viol, feasible, restarted)
+                if verdict == "infeasible":
                     status = Status.INFEASIBLE
                     break
-                if not feasible:
-                    # a floor of numerical precision, not evidence that the goal is out of
-                    # reach (1e-4 of the move)
+                if verdict == "stalled":
                     status = Status.STALLED
-                    message = f"terminal error stopped falling at {err:.3g}"
                     break
-                if restarted:
-                    status = Status.STALLED
-                    message = "the augmented Lagrangian did not settle after a feasible restart"
-                    break
-                # the least-squares phase reached the goal: it was feasible after all
-                restarted, phase, lam, c = True, "al", np.zeros(ndx), o.penalty0
+                # the least-squares phase (or the search after it) reached the goal: it was
+                # feasible after all. After the search the penalty stays at its ceiling:
+                # the softer ones already let the solve leave the goal (measured on a
+                # tight-bound 3-joint chain of the fuzz: from penalty0, the solve left the
+                # search's point for 16 off the goal and stalled; from the ceiling it
+                # converged in one iteration)
+                restarted, phase, lam = True, "al", np.zeros(ndx)
+                c = c if verdict == "searched" else o.penalty0
                 Winv = self.inverse_gramian()
                 P, e_ref = self.set_penalty(c, Winv), np.inf
                 continue
@@ -1032,14 +1040,15 @@ class _BoxDdpSolver(_SolverBase):
             # a proof, whatever the least-squares phase did (settled or cut short)
             status = Status.INFEASIBLE
             message = (
-                f"infeasible: {self.proof}; {_LS_END.format(err=err)}: "
+                f"infeasible: {self.proof}; {self.evidence.format(err=err)}: "
                 + self.shortfall_message(xs[-1])
             )
         elif status is Status.INFEASIBLE:
             message = (
                 f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
                 f"reach x_end in "
-                f"{p.duration:g} s; {_LS_END.format(err=err)}: " + self.shortfall_message(xs[-1])
+                f"{p.duration:g} s; {self.evidence.format(err=err)}: "
+                + self.shortfall_message(xs[-1])
             )
         elif status is not Status.CONVERGED:
             message = (
@@ -1064,6 +1073,7 @@ class _BoxDdpSolver(_SolverBase):
         """
         o, ndx = self.o, self.dm.ndx
         self.proof = ""
+        self.searched = False  # `search_goal` runs once per solve
         if o.terminal == "penalty":
             self.rho[:] = 2.0 * o.penalty
             return (
@@ -1091,6 +1101,87 @@ class _BoxDdpSolver(_SolverBase):
         else:
             lam = np.zeros(ndx)
         return "al", c, Winv, self.set_penalty(c, Winv), lam
+
+    def least_squares_verdict(
+        self, err: float, viol: float, feasible: bool, restarted: bool
+    ) -> tuple[str, str]:
+        """What a solved least-squares phase says: ``(verdict, message)``.
+
+        The phase ended ``err`` from the goal and ``viol`` past the path limits.
+
+        ``infeasible``: farther than ``max(infeasible_tol, 1e-4 of the move)``, and
+        `search_goal` found no way nearer. ``stalled``: within that floor but not at the
+        goal (a floor of numerical precision, not evidence), or after a restart already.
+        ``reached`` (the phase met the goal) and ``searched`` (the search did): the
+        augmented Lagrangian starts again.
+        """
+        o = self.o
+        floor = max(o.infeasible_tol, 1e-4 * self.move_scale())
+        verdict = "reached"
+        if max(err, viol) > floor:
+            # a local minimum of DDP's: weak evidence on its own (`search_goal`)
+            if not self.search_goal(max(err, viol), floor):
+                return "infeasible", ""
+            verdict = "searched"
+        if not feasible and verdict == "reached":
+            return "stalled", f"terminal error stopped falling at {err:.3g}"
+        if restarted:
+            return "stalled", "the augmented Lagrangian did not settle after a feasible restart"
+        return verdict, ""
+
+    def search_goal(self, err: float, floor: float) -> bool:
+        """SciPy's bounded least squares on the goal error, after the least-squares phase.
+
+        That phase ends at a local minimum of DDP's (weak evidence on tight-bound chains:
+        `ddp_pin.feasibility`). From its end and from the solve's start, once per solve,
+        and not after a `speed_proof`: `feasibility.nearest_to_goal`, in the phase's own
+        energy metric. An end nearer the goal in that metric (the goal error and the path
+        limits' excursions) becomes the nominal, the evidence the message then quotes.
+        Returns True when it is within ``floor`` of the goal (``err`` the phase's
+        distance, in the same units): the transfer is feasible after all.
+        """
+        if self.searched or self.proof or self.linear_dynamics():
+            return False
+        self.searched = True
+        Winv = self.inverse_gramian()
+        e_W = self.primal_error_W(self.terminal_error_vec(self.w.nom.xs[-1]), Winv, self.w.nom.xs)
+        found = feasibility.nearest_to_goal(
+            self.p,
+            self.dm,
+            [self.w.nom.us.copy(), self.us_start],
+            self.terminal_error_vec,
+            self.terminal_jacobian,
+            Winv,
+            goal=self.o.terminal_tol,
+        )
+        # nearer in the phase's own metric (the energy metric), or within the floor
+        if found is None or not (found[1] <= floor or found[2] < e_W):
+            return False
+        self.set_nominal(found[0])
+        self.evidence = _SEARCH_END
+        return found[1] <= floor
+
+    def linear_dynamics(self) -> bool:
+        """Whether the step is affine, as far as two paths show (then no search is needed).
+
+        True when the model is Euclidean and the step Jacobians are the same, to 1e-12 of
+        their size, at every knot of the nominal and of the start's rollout (the Cartesian
+        arm's). The least-squares phase is then a convex problem (a quadratic in u, the
+        path limits linear), whose minimum is the global one: `search_goal` would only
+        confirm it (measured: 0.33 s on each infeasible row of the README's sweep, 540
+        rows in 64 s instead of 25).
+        """
+        if not self.euclidean:
+            return False
+        w, dm = self.w, self.dm
+        Fx, Fu = np.empty_like(w.nom.Fx), np.empty_like(w.nom.Fu)
+        with np.errstate(all="ignore"):
+            dm.linearize(dm.rollout(self.p.x0, self.us_start), self.us_start, Fx, Fu)
+        for A in (w.nom.Fx, w.nom.Fu, Fx, Fu):
+            ref = w.nom.Fx[0] if A.shape == w.nom.Fx.shape else w.nom.Fu[0]
+            if not np.all(np.abs(A - ref) <= 1e-12 * max(1.0, _core.abs_max(ref))):
+                return False
+        return True
 
     def speed_proof(self) -> str:
         """Why the velocity limits alone rule the transfer out, or "" (Euler steps only).

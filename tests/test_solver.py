@@ -283,6 +283,80 @@ def test_a_solve_cut_short_while_seeking_infeasibility_evidence_says_so():
     assert "smallest terminal error" not in early.message
 
 
+_TIGHT_CHAIN = Path(__file__).parent / "data" / "tight_chain.urdf"
+_EVIDENCE_CHAIN = Path(__file__).parent / "data" / "evidence_chain.urdf"
+
+
+def _no_search(monkeypatch):
+    """The solver without SciPy's search after its least-squares phase (as before it)."""
+    from ddp_pin import solver as solver_module
+
+    monkeypatch.setattr(solver_module._BoxDdpSolver, "search_goal", lambda self, err, floor: False)
+
+
+def test_a_feasible_tight_transfer_the_least_squares_phase_misses_converges(monkeypatch):
+    """A 3-joint chain of session 11's fuzz at 0.76-0.84 of the quintic's peak torques,
+    explicit Euler: the least-squares phase settles 9e-5 from the goal (a local minimum),
+    and that was reported infeasible. SciPy's bounded least squares from that end reaches
+    the goal inside the bounds and the position limits, and the solve converges there."""
+    r = load_robot(str(_TIGHT_CHAIN))
+    q0 = [-0.49423435927671866, -0.3302156203997383, 0.5836063855568905]
+    q_end = [-0.1192343999201837, 0.31035439913715257, 1.1529747706326985]
+    u_max = np.array([17.974124122830045, 80.76793043569546, 4.6428490239793385])
+    p = make_problem(
+        r, q0, q_end, 1.49, dt=1.49 / 37, u_min=-u_max, u_max=u_max, integrator="euler"
+    )
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert res.terminal_error <= 1e-8 and p.limit_violation(res.x) <= 1e-8
+    assert res.bound_violation == 0.0 and res.saturated_fraction > 0.15
+    assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-12)
+    _no_search(monkeypatch)
+    before = solve(p)
+    assert before.status is Status.INFEASIBLE and 1e-5 < before.terminal_error < 1e-3
+
+
+def test_the_search_for_the_goal_is_skipped_on_an_affine_model_only(cartesian, monkeypatch):
+    """The Cartesian arm's step is affine: its least-squares phase is convex and its end
+    the global minimum, so SciPy's search is not run (0.33 s a row of the README's sweep);
+    on MA23 (0.1 -> 0.5 rad in 0.2 s, out of reach at its 100 N m) it is."""
+    from ddp_pin import feasibility
+
+    calls = []
+    search = feasibility.nearest_to_goal
+    monkeypatch.setattr(
+        feasibility, "nearest_to_goal", lambda *a, **k: calls.append(1) or search(*a, **k)
+    )
+    assert solve(make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.4)).status is Status.INFEASIBLE
+    assert calls == []
+    res = solve(make_problem(load_robot("ma23"), [0.1] * 3, [0.5] * 3, 0.2))
+    assert res.status is Status.INFEASIBLE and calls == [1]
+
+
+def test_the_infeasible_evidence_is_the_nearest_end_either_search_found(monkeypatch):
+    """On a chain of the fuzz whose goal is out of reach (RK4, bounds of 6e-3 to 0.5), the
+    least-squares phase ends 1.56 from the goal; SciPy's search from it, in the same
+    energy metric, ends 1.19 away. The verdict quotes that, and it is what the returned
+    torques do."""
+    r = load_robot(str(_EVIDENCE_CHAIN))
+    q0 = [-0.2713068837812057, -1.2342966198548455, 1.3181804957742032]
+    q_end = [-0.18314036849819373, -0.6310798026203253, 0.356261504574108]
+    u_max = np.array([0.5065721647530442, 0.15222240363901715, 0.006134074774838651])
+    p = make_problem(r, q0, q_end, 1.33, dt=1.33 / 33, u_min=-u_max, u_max=u_max, integrator="rk4")
+    res = solve(p)
+    assert res.status is Status.INFEASIBLE
+    assert "SciPy's bounded least squares" in res.message
+    rolled = p.model.rollout(p.x0, res.u)
+    assert np.allclose(rolled, res.x, rtol=0, atol=1e-12)
+    err = np.abs(p.model.state_difference(p.x_end, rolled[-1])).max()
+    assert res.terminal_error == pytest.approx(err, rel=1e-12)
+    assert f"{err:.4g}" in res.message
+    _no_search(monkeypatch)
+    before = solve(p)
+    assert before.status is Status.INFEASIBLE and "SciPy" not in before.message
+    assert res.terminal_error < 0.8 * before.terminal_error
+
+
 def test_paper_method_behaves_as_its_table_1(cartesian):
     """The paper's method: J decreases at every iteration, rho is 1 or halved, the goal is
     only approached (penalty) and the bounds only met in the limit (multipliers)."""
