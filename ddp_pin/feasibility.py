@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import scipy.optimize
+import threadpoolctl
 
 from . import _core
 from .dynamics import DiscreteModel
@@ -138,6 +139,23 @@ def nearest_to_goal(
     width = hi - lo
     scale = np.where(np.isfinite(width) & (width > 0), 0.5 * width, 1.0)
     residual = _GoalResidual(problem, dm, error, error_jacobian, metric)
+    # one BLAS thread for the trust-region SVDs: on these sizes (a few hundred columns) a
+    # second thread gains nothing, and beside other busy processes multithreaded OpenBLAS
+    # took 16-60 times longer (1.46 s against 0.09 s for one SVD of 474 x 234, measured
+    # on 2 cores with three other processes running)
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        return _search(residual, starts, lo, hi, scale, goal)
+
+
+def _search(
+    residual: _GoalResidual,
+    starts: Sequence[np.ndarray],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    scale: np.ndarray,
+    goal: float,
+) -> tuple[np.ndarray, float, float] | None:
+    """`nearest_to_goal`'s loop over the starts (its arguments flattened, in N nv)."""
 
     def at_goal(u_flat: np.ndarray) -> None:
         if residual.distance(u_flat) <= goal:
