@@ -132,12 +132,13 @@ def nearest_to_goal(
     limits' excursions); ``goal``: the distance ``max(max |x_N (-) x_end|, the largest
     excursion)`` at which a start's search stops, the goal met. Returns ``(us, distance,
     |r|)`` of the end found with the least ``|r|`` (the first at the goal), or None when
-    no start has a finite rollout.
+    no start has a finite rollout or a torque's bounds are equal (no search).
     """
     lo = np.broadcast_to(problem.u_min, (problem.N, dm.nv)).ravel()
     hi = np.broadcast_to(problem.u_max, (problem.N, dm.nv)).ravel()
-    width = hi - lo
-    scale = np.where(np.isfinite(width) & (width > 0), 0.5 * width, 1.0)
+    if not np.all(hi > lo):
+        return None  # a torque held fixed (u_min = u_max): SciPy needs open boxes
+    scale = 0.5 * (hi - lo)  # the problem's bounds are finite
     residual = _GoalResidual(problem, dm, error, error_jacobian, metric)
     # one BLAS thread for the trust-region SVDs: on these sizes (a few hundred columns) a
     # second thread gains nothing, and beside other busy processes multithreaded OpenBLAS

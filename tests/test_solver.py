@@ -333,6 +333,15 @@ def test_the_search_for_the_goal_is_skipped_on_an_affine_model_only(cartesian, m
     assert res.status is Status.INFEASIBLE and calls == [1]
 
 
+def test_a_torque_held_at_zero_gets_a_verdict_without_the_search(ma23):
+    """u_min = u_max = 0 on the shoulder: SciPy's bounded least squares needs open boxes,
+    so the search is skipped (it raised ValueError) and the phase's end is the evidence."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.2, u_min=[-100, 0, -100], u_max=[100, 0, 100])
+    res = solve(p)
+    assert res.status is Status.INFEASIBLE and "the least-squares phase ends" in res.message
+    assert np.all(res.u[:, 1] == 0.0)
+
+
 def test_the_infeasible_evidence_is_the_nearest_end_either_search_found(monkeypatch):
     """On a chain of the fuzz whose goal is out of reach (RK4, bounds of 6e-3 to 0.5), the
     least-squares phase ends 1.56 from the goal; SciPy's search from it, in the same
