@@ -81,6 +81,10 @@ _LS_END = (
     "the least-squares phase ends at max|x_N - x_end| = {err:.4g} (a local minimum of the "
     "goal error, in the energy metric)"
 )
+#: the same after SciPy's bounded least squares found no end nearer (`search_goal`)
+_LS_END_CONFIRMED = _LS_END[:-1] + (
+    "; SciPy's bounded least squares from there and from the start found none nearer)"
+)
 #: the same after SciPy's bounded least squares went nearer the goal (`search_goal`)
 _SEARCH_END = (
     "SciPy's bounded least squares on the goal error, from the least-squares phase's end "
@@ -914,7 +918,7 @@ class _BoxDdpSolver(_SolverBase):
         self.updates = 0
         # (cost, xs, us, lam, iterations done) of the cheapest iterate at the goal
         self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray, int] | None = None
-        restarted = False
+        restarted = stiff_restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
         e_ref = np.inf  # W-norm of e at the last outer update
         # (|e|_W, torques, multiplier) of the iterate nearest the goal (`inner` keeps it),
@@ -960,16 +964,32 @@ class _BoxDdpSolver(_SolverBase):
                     status = Status.STALLED
                     break
                 # the least-squares phase (or the search after it) reached the goal: it was
-                # feasible after all. After the search the penalty stays at its ceiling:
-                # the softer ones already let the solve leave the goal (measured on a
-                # tight-bound 3-joint chain of the fuzz: from penalty0, the solve left the
-                # search's point for 16 off the goal and stalled; from the ceiling it
-                # converged in one iteration)
-                restarted, phase, lam = True, "al", np.zeros(ndx)
-                c = c if verdict == "searched" else o.penalty0
+                # feasible after all; the augmented Lagrangian starts again from there. From
+                # penalty0, not at the ceiling: at c = 1e12 the subproblem's model is so
+                # stiff that its expected decrease passes the stationarity test far from a
+                # minimum (a tight-bound chain of the fuzz: "converged" at L = 80680 with a
+                # dual residual of 707; from penalty0: L = 80677)
+                restarted, phase, lam, c = True, "al", np.zeros(ndx), o.penalty0
                 Winv = self.inverse_gramian()
                 P, e_ref = self.set_penalty(c, Winv), np.inf
                 continue
+            if feasible and outcome == "solved" and polish is None and self.stiff(c):
+                # stationary in a model too stiff to tell (`stiff`): once, the augmented
+                # Lagrangian starts again from this iterate at penalty0, as a warm start
+                # would; a second time, no claim of convergence
+                if not stiff_restarted:
+                    stiff_restarted, lam, c = True, np.zeros(ndx), o.penalty0
+                    Winv = self.inverse_gramian()
+                    P, e_ref = self.set_penalty(c, Winv), np.inf
+                    self.reg = o.reg0
+                    continue
+                status = Status.STALLED
+                message = (
+                    f"at the goal, stationary only in the model at the ceiling penalty "
+                    f"({o.penalty_max:g}): the projected gradient is {self.dual:.3g} of the "
+                    f"torque scale (tolerance {o.dual_tol:g})"
+                )
+                break
             if feasible and outcome == "solved":
                 if polish is None and err > 0:
                     # One more multiplier update while it is cheap: near the optimum it
@@ -1035,32 +1055,43 @@ class _BoxDdpSolver(_SolverBase):
             if self.has_gaps and xs is w.nom.xs:
                 xs, err, note = self.without_gaps(us)
                 returned += note
-        n_iter = len(self.history)
-        if self.proof:
-            # a proof, whatever the least-squares phase did (settled or cut short)
-            status = Status.INFEASIBLE
-            message = (
-                f"infeasible: {self.proof}; {self.evidence.format(err=err)}: "
-                + self.shortfall_message(xs[-1])
-            )
-        elif status is Status.INFEASIBLE:
-            message = (
-                f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
-                f"reach x_end in "
-                f"{p.duration:g} s; {self.evidence.format(err=err)}: "
-                + self.shortfall_message(xs[-1])
-            )
-        elif status is not Status.CONVERGED:
-            message = (
-                f"{status.value} after {n_iter} iterations{': ' + message if message else ''}; "
-                f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g}){returned}"
-            )
+        status, message = self.verdict_message(status, message, xs, err, returned)
         viol = p.limit_violation(xs)
         if viol > o.terminal_tol and phase != "penalty":
             message += f"; the path leaves the joint limits by {viol:.3g}"
             if status is Status.CONVERGED:
                 status = Status.STALLED
         return self.make_result(xs, us, status, message, lam, err)
+
+    def verdict_message(
+        self, status: Status, message: str, xs: np.ndarray, err: float, returned: str
+    ) -> tuple[Status, str]:
+        """The final status and message of a solve that ended at the path xs, ``err`` off.
+
+        A velocity-limit proof makes it infeasible whatever the phase did (settled or cut
+        short); an infeasible one quotes its evidence and the joints that fall short; any
+        other unconverged one says after how many iterations, why and where it was
+        (``returned``: what was returned instead of the last iterate).
+        """
+        p, o = self.p, self.o
+        if self.proof:
+            return Status.INFEASIBLE, (
+                f"infeasible: {self.proof}; {self.evidence.format(err=err)}: "
+                + self.shortfall_message(xs[-1])
+            )
+        if status is Status.INFEASIBLE:
+            return status, (
+                f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
+                f"reach x_end in {p.duration:g} s; {self.evidence.format(err=err)}: "
+                + self.shortfall_message(xs[-1])
+            )
+        if status is not Status.CONVERGED:
+            return status, (
+                f"{status.value} after {len(self.history)} iterations"
+                f"{': ' + message if message else ''}; "
+                f"max|x_N - x_end| = {err:.3g} (tolerance {o.terminal_tol:g}){returned}"
+            )
+        return status, message
 
     def first_round(
         self, lam0: np.ndarray | None, c0: float | None
@@ -1101,6 +1132,17 @@ class _BoxDdpSolver(_SolverBase):
         else:
             lam = np.zeros(ndx)
         return "al", c, Winv, self.set_penalty(c, Winv), lam
+
+    def stiff(self, c: float) -> bool:
+        """Whether a subproblem solved at penalty ``c`` proves nothing about stationarity.
+
+        At the ceiling penalty the terminal weight is so stiff that the LQ model's expected
+        decrease passes the stationarity test far from a minimum, while the projected
+        gradient (the dual residual) says otherwise: a tight-bound chain of session 11's
+        fuzz ended "converged" there at L = 80680 with a dual residual of 707, and a warm
+        start from it converges to L = 21847 (dual 8e-11).
+        """
+        return c >= self.o.penalty_max and not self.dual <= self.o.dual_tol
 
     def least_squares_verdict(
         self, err: float, viol: float, feasible: bool, restarted: bool
@@ -1156,6 +1198,7 @@ class _BoxDdpSolver(_SolverBase):
         )
         # nearer in the phase's own metric (the energy metric), or within the floor
         if found is None or not (found[1] <= floor or found[2] < e_W):
+            self.evidence = _LS_END_CONFIRMED
             return False
         self.set_nominal(found[0])
         self.evidence = _SEARCH_END

@@ -294,11 +294,18 @@ def _no_search(monkeypatch):
     monkeypatch.setattr(solver_module._BoxDdpSolver, "search_goal", lambda self, err, floor: False)
 
 
-def test_a_feasible_tight_transfer_the_least_squares_phase_misses_converges(monkeypatch):
+def test_a_feasible_tight_transfer_the_least_squares_phase_misses_is_not_infeasible(
+    monkeypatch,
+):
     """A 3-joint chain of session 11's fuzz at 0.76-0.84 of the quintic's peak torques,
     explicit Euler: the least-squares phase settles 9e-5 from the goal (a local minimum),
     and that was reported infeasible. SciPy's bounded least squares from that end reaches
-    the goal inside the bounds and the position limits, and the solve converges there."""
+    the goal inside the bounds and the position limits, and the solve goes on from there.
+    It then stopped "converged" at the ceiling penalty with a projected gradient of 707
+    (L = 80680): stationary only in the stiff model. Now that is no convergence: the
+    solve restarts there at penalty0 and ends at the iteration limit at the goal; a warm
+    start from its result converges, with a gradient of 1e-10, to L = 21847 (SLSQP from
+    the old result: 21847.47)."""
     r = load_robot(str(_TIGHT_CHAIN))
     q0 = [-0.49423435927671866, -0.3302156203997383, 0.5836063855568905]
     q_end = [-0.1192343999201837, 0.31035439913715257, 1.1529747706326985]
@@ -307,10 +314,13 @@ def test_a_feasible_tight_transfer_the_least_squares_phase_misses_converges(monk
         r, q0, q_end, 1.49, dt=1.49 / 37, u_min=-u_max, u_max=u_max, integrator="euler"
     )
     res = solve(p)
-    assert res.status is Status.CONVERGED, res.message
+    assert res.status is Status.ITERATION_LIMIT, res.message
     assert res.terminal_error <= 1e-8 and p.limit_violation(res.x) <= 1e-8
-    assert res.bound_violation == 0.0 and res.saturated_fraction > 0.15
+    assert res.bound_violation == 0.0
     assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-12)
+    warm = solve(p, initial_guess=res.u)
+    assert warm.status is Status.CONVERGED and warm.dual_residual <= SolverOptions().dual_tol
+    assert warm.cost == pytest.approx(21847.47, rel=1e-6) and warm.cost < 0.3 * res.cost
     _no_search(monkeypatch)
     before = solve(p)
     assert before.status is Status.INFEASIBLE and 1e-5 < before.terminal_error < 1e-3
