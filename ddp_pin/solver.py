@@ -969,19 +969,16 @@ class _BoxDdpSolver(_SolverBase):
                 # stiff that its expected decrease passes the stationarity test far from a
                 # minimum (a tight-bound chain of the fuzz: "converged" at L = 80680 with a
                 # dual residual of 707; from penalty0: L = 80677)
-                restarted, phase, lam, c = True, "al", np.zeros(ndx), o.penalty0
-                Winv = self.inverse_gramian()
-                P, e_ref = self.set_penalty(c, Winv), np.inf
+                restarted, phase = True, "al"
+                lam, c, Winv, P, e_ref = self.restart_al()
                 continue
             if feasible and outcome == "solved" and polish is None and self.stiff(c):
                 # stationary in a model too stiff to tell (`stiff`): once, the augmented
                 # Lagrangian starts again from this iterate at penalty0, as a warm start
                 # would; a second time, no claim of convergence
                 if not stiff_restarted:
-                    stiff_restarted, lam, c = True, np.zeros(ndx), o.penalty0
-                    Winv = self.inverse_gramian()
-                    P, e_ref = self.set_penalty(c, Winv), np.inf
-                    self.reg = o.reg0
+                    stiff_restarted = True
+                    lam, c, Winv, P, e_ref = self.restart_al()
                     continue
                 status = Status.STALLED
                 message = (
@@ -1132,6 +1129,17 @@ class _BoxDdpSolver(_SolverBase):
         else:
             lam = np.zeros(ndx)
         return "al", c, Winv, self.set_penalty(c, Winv), lam
+
+    def restart_al(self) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, float]:
+        """The augmented Lagrangian started again from the nominal, as a warm start would.
+
+        Returns ``(lam, c, Winv, P, e_ref)``: no multiplier, ``c = penalty0``, the Gramian
+        of the nominal, and no reference error yet; the regularisation back at ``reg0``.
+        """
+        c = self.o.penalty0
+        Winv = self.Winv_now = self.inverse_gramian()
+        self.reg = self.o.reg0
+        return np.zeros(self.dm.ndx), c, Winv, self.set_penalty(c, Winv), np.inf
 
     def stiff(self, c: float) -> bool:
         """Whether a subproblem solved at penalty ``c`` proves nothing about stationarity.
@@ -1586,10 +1594,15 @@ class _BoxDdpSolver(_SolverBase):
                     len(self.history),
                 )
             if not self.has_gaps:
+                # a model that predicts a rise (an expected decrease below zero: rounding at
+                # a huge multiplier, the tight chain's solve at c = 1e8 with a merit of
+                # -3e13 and an expected decrease of -4.6e13) says nothing about stationarity
                 if final or at_goal:
-                    solved = expected <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
+                    solved = (
+                        abs(expected) <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
+                    )
                 else:
-                    solved = expected <= o.subproblem_tol * (
+                    solved = abs(expected) <= o.subproblem_tol * (
                         float(e @ P @ e) + self.limit_penalty(w.nom.xs)
                     )
                 if solved and n_inner >= min_iter:

@@ -164,3 +164,42 @@ def riccati_gains_reference(Fx, Fu, R, W):
         P = A.T @ P @ A - Qux.T @ K[k]
         P = 0.5 * (P + P.T)
     return K
+
+
+def kkt_residual(problem, xs: np.ndarray, us: np.ndarray, active_tol: float = 1e-7) -> float:
+    """How far a path is from a KKT point of the minimum-energy transfer, checked apart
+    from the solver's own multipliers.
+
+    The gradient of the energy ``R u`` (N nv) must be explained by multipliers on the
+    terminal state, on the position limits touched (within ``active_tol``) and on the
+    clamped torques. The terminal and limit multipliers are fitted by least squares on
+    the free torques, with the single-shooting sensitivities ``dx_k / du`` chained from
+    the model's step Jacobians; a clamped torque's residual counts only with the wrong
+    sign (pulling it into the box). Returns the unexplained part over ``|R u|``. In double
+    precision this is meaningful only where those sensitivities are well-conditioned
+    (the result's ``open_loop_gain`` below about 1e8).
+    """
+    dm, b = problem.model, problem.path_bounds
+    N, nv = us.shape
+    ndx = dm.ndx
+    Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
+    dm.linearize(xs, us, Fx, Fu)
+    D = np.zeros((ndx, N * nv))  # dx_k / du, k = 1..N in turn
+    rows = []
+    for k in range(N):
+        D = Fx[k] @ D
+        D[:, k * nv : (k + 1) * nv] += Fu[k]
+        z = xs[k + 1, b.ix]
+        touched = (z >= b.upper - active_tol) | (z <= b.lower + active_tol)
+        rows += [D[i].copy() for i in b.it[touched]]
+    A = np.vstack([D, *rows])  # the terminal error's Jacobian is the identity at e = 0
+    g = (us @ problem.R).ravel()
+    u = us.ravel()
+    lo, hi = np.tile(problem.u_min, N), np.tile(problem.u_max, N)
+    width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    at_hi, at_lo = u >= hi - 1e-9 * width, u <= lo + 1e-9 * width
+    free = ~(at_hi | at_lo)
+    lam = np.linalg.lstsq(A[:, free].T, -g[free], rcond=None)[0]
+    r = g + A.T @ lam
+    wrong = np.concatenate([r[free], np.maximum(r[at_hi], 0.0), np.minimum(r[at_lo], 0.0)])
+    return float(np.linalg.norm(wrong) / np.linalg.norm(g))

@@ -600,6 +600,74 @@ def test_a_solve_started_at_the_optimum_stays_there(ma23):
     assert again.terminal_error <= 1e-8
 
 
+def test_a_model_that_predicts_a_rise_proves_no_stationarity(ma23, monkeypatch):
+    """A backward pass whose expected decrease is negative (the LQ model predicts a rise:
+    rounding at a huge multiplier, the tight chain's solve at c = 1e8 with a merit of
+    -3e13 and an expected decrease of -4.6e13) passed the stationarity test, and its
+    iterate was "converged" far from a minimum. Here every pass predicts a rise by the
+    energy's size: the quintic start is at the goal, and was then returned "converged"
+    after one iteration. Now only the projected gradient can say so: the solve converges
+    to the SLSQP optimum, or does not claim convergence."""
+    from ddp_pin import solver as solver_module
+
+    lq_pass = solver_module._BoxDdpSolver.lq_pass
+
+    def rising(self, *args):
+        dV1, dV2, ok = lq_pass(self, *args)
+        return dV1 + dV2 + self.w.nom.cost, -dV2, ok
+
+    monkeypatch.setattr(solver_module._BoxDdpSolver, "lq_pass", rising)
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, max_iter=60)
+    if res.status is Status.CONVERGED:
+        assert res.dual_residual <= SolverOptions().dual_tol, res.message
+        _, L_ref = slsqp_reference(p)
+        assert res.cost == pytest.approx(L_ref, rel=1e-6)
+    else:
+        assert res.status is Status.ITERATION_LIMIT, res.message
+
+
+def _kkt_cases():
+    panda_q0 = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
+    ur3_q0 = [1.109683, -0.714051, -0.753237, 0.447237, -0.481453, -0.128942]
+    ur3_q1 = [0.884795, -1.114235, -0.584843, 0.155825, 0.006563, 0.045343]
+    return {
+        "cartesian at 100 N": lambda: make_problem(
+            load_robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4
+        ),
+        "ma23 at 45 N m": lambda: make_problem(
+            load_robot("ma23"), [0.1] * 3, [0.5] * 3, 0.4, u_min=-45, u_max=45
+        ),
+        "panda": lambda: make_problem(
+            load_robot("panda"),
+            panda_q0,
+            panda_q0 + np.array([0.3, 0.2, -0.3, 0.3, 0.2, -0.2, 0.3]),
+            0.6,
+        ),
+        "ur3 on its limits": lambda: make_problem(load_robot("ur3"), ur3_q0, ur3_q1, 0.6),
+    }
+
+
+@pytest.mark.parametrize("name", list(_kkt_cases()))
+def test_a_converged_solve_is_a_kkt_point_by_an_independent_check(name):
+    """ "converged" claims a KKT point. Checked apart from the solver's multipliers and its
+    stationarity tests (`reference.kkt_residual`): least-squares multipliers on the goal,
+    the position limits touched and the clamped torques explain the energy's gradient
+    to 1e-6 (measured on these: 3e-14 to 1e-11; on the arms of `benchmarks/arms.py` whose
+    open-loop gain is below 1e10, at most 2e-6). Cases with clamped torques (Cartesian,
+    MA23) and with limits touched (Panda, UR3)."""
+    from reference import kkt_residual
+
+    p = _kkt_cases()[name]()
+    res = solve(p)
+    assert res.status is Status.CONVERGED, res.message
+    assert res.open_loop_gain < 1e8  # where the check means something in double precision
+    assert kkt_residual(p, res.x, res.u) <= 1e-6
+    # and the check itself: a solve cut after one iteration is far from a KKT point
+    start = solve(p, max_iter=1)
+    assert kkt_residual(p, start.x, start.u) > 1e-3
+
+
 def test_tight_bounds_transfer_converges_to_the_slsqp_optimum(ma23):
     """MA23 0.1 -> 0.5 rad in 0.4 s at +-45 N m (the first release: 1115 iterations; at
     +-44 N m no convergence in 20000): converged, cost equal to SLSQP's to 1e-6."""
