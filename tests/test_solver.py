@@ -668,6 +668,30 @@ def test_a_converged_solve_is_a_kkt_point_by_an_independent_check(name):
     assert kkt_residual(p, start.x, start.u) > 1e-3
 
 
+def test_a_second_stationary_point_in_the_stiff_model_is_no_convergence(ma23, monkeypatch):
+    """A subproblem solved at the ceiling penalty with a projected gradient above
+    ``dual_tol`` (`_BoxDdpSolver.stiff`) proves nothing: the first time, the augmented
+    Lagrangian restarts from that iterate at ``penalty0``; the second time the solve stops
+    ``stalled`` and says why, with the path at the goal. Here every solved subproblem is
+    made to look stiff."""
+    from ddp_pin import solver as solver_module
+
+    restarts = []
+    restart_al = solver_module._BoxDdpSolver.restart_al
+    monkeypatch.setattr(
+        solver_module._BoxDdpSolver,
+        "restart_al",
+        lambda self: restarts.append(len(self.history)) or restart_al(self),
+    )
+    monkeypatch.setattr(solver_module._BoxDdpSolver, "stiff", lambda self, c: True)
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p)
+    assert len(restarts) == 1
+    assert res.status is Status.STALLED, res.message
+    assert "stationary only in the model at the ceiling penalty" in res.message
+    assert res.terminal_error <= 1e-8
+
+
 def test_tight_bounds_transfer_converges_to_the_slsqp_optimum(ma23):
     """MA23 0.1 -> 0.5 rad in 0.4 s at +-45 N m (the first release: 1115 iterations; at
     +-44 N m no convergence in 20000): converged, cost equal to SLSQP's to 1e-6."""
