@@ -476,13 +476,16 @@ def resolve_spec(spec: str | Path) -> tuple[str, Path, tuple[Path, ...]]:
         d = example_robot_data_dir()
         # package://example-robot-data/robots/... resolves against the share folder.
         return s, d / EXAMPLE_ROBOTS[s], (d.parent.parent, d.parent, d)
-    if s.split("_")[0] in FLOATING_BASE_ROBOTS or s in FLOATING_BASE_ROBOTS:
+    path = Path(s).expanduser()
+    looks_like_path = path.suffix.lower() in (".urdf", ".xml") or "/" in s or path.exists()
+    # a name, not a path: a user's own "human_arm.urdf" is no example-robot-data human
+    if not looks_like_path and (
+        s.split("_")[0] in FLOATING_BASE_ROBOTS or s in FLOATING_BASE_ROBOTS
+    ):
         raise RobotError(
             f"robot {s!r} has a floating base; ddp-pin handles fixed-base arms in free space "
             f"(the paper's setting). Fixed-base arms: {', '.join(known_robot_names())}"
         )
-    path = Path(s).expanduser()
-    looks_like_path = path.suffix.lower() in (".urdf", ".xml") or "/" in s or path.exists()
     if not looks_like_path:
         raise RobotError(
             f"unknown robot {s!r}: give a URDF path or one of {', '.join(known_robot_names())}"
@@ -737,6 +740,19 @@ def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
                     f"{where} has limit {key}={value:g}; "
                     + ("it must be a number" if key in ("lower", "upper") else "it must be >= 0")
                 )
+            if np.isinf(value):
+                # urdfdom, Pinocchio's URDF parser, cannot read inf (six lines of C++
+                # errors, then "not a valid URDF model")
+                raise RobotError(
+                    f"{where} has limit {key}={value:g}; Pinocchio's URDF parser reads only "
+                    "finite numbers: "
+                    + (
+                        'give a finite limit, or make an unlimited revolute joint type="continuous"'
+                        if key in ("lower", "upper")
+                        else "give a finite value, or 0 and the bounds to the problem "
+                        "(u_min/u_max, velocity_limits)"
+                    )
+                )
         if (
             j.type in ("revolute", "prismatic")
             and lim.lower is not None
@@ -906,6 +922,7 @@ def load_robot(
             locked_q = tuple(float(v) for v in q_ref)
     elif locked_configuration is not None:
         raise RobotError("locked_configuration given without joints: nothing is locked")
+    _check_mass_matrix(path, model)
     tool = _tool_frame(model)
     return Robot(
         name=name,
@@ -917,6 +934,66 @@ def load_robot(
         tool_frame=tool,
         locked_configuration=locked_q,
     )
+
+
+#: a mass matrix whose Cholesky pivot falls below this, relative to its largest diagonal
+#: entry, is singular: the articulated-body algorithm divides by that pivot
+MASS_PIVOT_RTOL = 1e-12
+
+
+def _check_mass_matrix(path: Path, model: pin.Model, samples: int = 3) -> None:
+    """Check that the joint-space inertia matrix is positive definite.
+
+    At the neutral configuration and at ``samples`` random ones (seeded): a joint that
+    moves no inertia about its own axis (a point mass on it) makes it singular
+    everywhere, and `aba` then divides by zero.
+
+    Raises `RobotError` naming the first joint whose pivot vanishes and the link it moves.
+    """
+    if model.nv == 0:
+        return
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    lo = np.maximum(model.lowerPositionLimit, -np.pi)
+    hi = np.minimum(model.upperPositionLimit, np.pi)
+    configurations = [pin.neutral(model)]
+    for _ in range(samples):
+        q = pin.neutral(model)
+        for j in model.joints[1:]:
+            if j.nq == 1:
+                a, b = (lo[j.idx_q], hi[j.idx_q]) if lo[j.idx_q] < hi[j.idx_q] else (-1.0, 1.0)
+                q[j.idx_q] = rng.uniform(a, b)
+            elif j.nq == 2 and j.nv == 1:  # continuous: (cos, sin)
+                t = rng.uniform(-np.pi, np.pi)
+                q[j.idx_q : j.idx_q + 2] = np.cos(t), np.sin(t)
+        configurations.append(q)
+    for q in configurations:
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        scale = float(np.abs(np.diag(M)).max())
+        # Cholesky pivots in turn: the first one that vanishes names its joint
+        L = np.zeros_like(M)
+        for i in range(model.nv):
+            d = M[i, i] - L[i, :i] @ L[i, :i]
+            if not d > MASS_PIVOT_RTOL * scale:
+                jid = next(
+                    k
+                    for k in range(1, model.njoints)
+                    if model.joints[k].idx_v <= i < model.joints[k].idx_v + model.joints[k].nv
+                )
+                link = next(
+                    (f.name for f in model.frames if f.parentJoint == jid and f.type == pin.BODY),
+                    "?",
+                )
+                raise RobotError(
+                    f"{path}: joint {model.names[jid]!r} moves no inertia about its own axis "
+                    f"(link {link!r} and what it carries): the mass matrix is singular at "
+                    f"q = ({_fmt(q)}) (pivot {d:.3g} against {scale:.3g}), and the "
+                    "dynamics divide by it. Give that link an <inertia> about the axis, or "
+                    "put its mass off the axis"
+                )
+            L[i, i] = np.sqrt(d)
+            L[i + 1 :, i] = (M[i + 1 :, i] - L[i + 1 :, :i] @ L[i, :i]) / L[i, i]
 
 
 def robot_from_recipe(recipe: Mapping) -> Robot:
@@ -1034,6 +1111,16 @@ def _place_mimic_joints(
                 f"locked_configuration puts joint {jname!r} at {q[j.idx_q]:g}, but it mimics "
                 f"{m.joint!r} at {q[p.idx_q]:g}: it must be "
                 f"{m.multiplier:g} * {q[p.idx_q]:g} + {m.offset:g} = {value:g}"
+            )
+        lo = model.lowerPositionLimit[j.idx_q]
+        hi = model.upperPositionLimit[j.idx_q]
+        if not given and lo < hi and not lo - 1e-9 <= value <= hi + 1e-9:
+            warnings.warn(
+                f"{name!r}: locked mimic joint {jname!r} sits at {m.multiplier:g} * "
+                f"{q[p.idx_q]:g} + {m.offset:g} = {value:g}, outside its URDF limits "
+                f"[{lo:g}, {hi:g}] (its <mimic> relation and limits disagree); "
+                "give locked_configuration to place the joint it mimics elsewhere",
+                stacklevel=3,
             )
         q[j.idx_q] = value
 

@@ -561,15 +561,24 @@ def solve(
             )
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
-    if solver is None:
-        return _PaperSolver(problem, options, log, t_start).run(us0)
-    if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
-        if initial_guess.method == "default" and options.terminal == "exact":
-            # warm start the terminal multiplier and its penalty too
-            lam0 = initial_guess.terminal_multiplier
-            if lam0.shape == (problem.model.ndx,):
-                return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
-    return solver.run(us0, xs0)
+    try:
+        if solver is None:
+            return _PaperSolver(problem, options, log, t_start).run(us0)
+        if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
+            if initial_guess.method == "default" and options.terminal == "exact":
+                # warm start the terminal multiplier and its penalty too
+                lam0 = initial_guess.terminal_multiplier
+                if lam0.shape == (problem.model.ndx,):
+                    return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
+        return solver.run(us0, xs0)
+    except ZeroDivisionError:
+        # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
+        # checks the mass matrix at a few configurations, not along every path
+        raise ProblemError(
+            f"the mass matrix of {problem.robot.name!r} is singular somewhere along the "
+            "solve's path (a division by zero in the dynamics): a joint there moves no "
+            "inertia about its axis; check the URDF's inertias"
+        ) from None
 
 
 def _with_problem_terminal(options: SolverOptions, problem: TransferProblem) -> SolverOptions:

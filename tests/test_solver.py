@@ -1325,3 +1325,16 @@ def test_newton_tensors_in_probed_parts_equal_the_whole(monkeypatch):
     assert any(rec.newton for rec in whole.iterations)
     assert len(parts.iterations) == len(whole.iterations)
     assert parts.cost == whole.cost and np.array_equal(parts.u, whole.u)
+
+
+def test_a_division_by_zero_in_the_dynamics_is_a_clear_error(ma23, monkeypatch):
+    """`load_robot` checks the mass matrix at a few configurations, not along every path:
+    where the compiled dynamics still divide by a zero pivot, the solve says so."""
+    from ddp_pin import solver as solver_module
+
+    def singular(self, *args):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(solver_module._BoxDdpSolver, "run", singular)
+    with pytest.raises(ProblemError, match="mass matrix of 'ma23' is singular somewhere"):
+        solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))

@@ -177,6 +177,21 @@ BAD = {
     ),
     "two-roots": (robot(link(), link("l2"), joint()), r"2 root links \['base', 'l2'\]"),
     "unknown-joint-type": (one_joint(jtype="ball"), r"joint 'j1'.*type"),
+    # a point mass on its joint's own axis: the mass matrix is 0, and `aba` divided by it
+    # (ZeroDivisionError from the compiled rollout)
+    "point-mass-on-its-axis": (
+        one_link(inertia=inertia(0, 0, 0)),
+        r"joint 'j1' moves no inertia about its own axis \(link 'l1'.*singular",
+    ),
+    # urdfdom cannot read inf: six lines of C++ errors, then "not a valid URDF model"
+    "inf-lower-limit": (
+        one_joint(limit='lower="-inf" upper="1" effort="10" velocity="1"'),
+        r"joint 'j1' has limit lower=-inf; .*finite.*continuous",
+    ),
+    "inf-effort": (
+        one_joint(limit='lower="-1" upper="1" effort="inf" velocity="1"'),
+        r"joint 'j1' has limit effort=inf; .*u_min/u_max",
+    ),
 }
 
 
@@ -192,8 +207,10 @@ def test_bad_urdf_is_refused(tmp_path, text, match):
 
 #: id -> URDF text that real files contain and that must stay accepted
 GOOD = {
-    "zero-inertia-point-mass": one_link(inertia=inertia(0, 0, 0)),
-    "thin-rod": one_link(inertia=inertia(0.1, 0.1, 0)),
+    "zero-inertia-point-mass": one_link(
+        inertial=f'<origin xyz="0.5 0 0"/><mass value="1"/><inertia {inertia(0, 0, 0)}/>'
+    ),
+    "thin-rod": one_link(inertia=inertia(0, 0.1, 0.1)),  # along x, turning about z
     "flat-plate": one_link(inertia=inertia(0.1, 0.2, 0.3)),
     # 1/24, 1/24, 1/12 rounded down to 4 digits: a + b < c by 6e-5 of the trace
     "rounded-disk": one_link(inertia=inertia(0.04166, 0.04166, 0.08333)),
@@ -310,3 +327,32 @@ def test_cli_refuses_bad_joint_list_with_one_line(capsys, joints, match):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert re.search(match, err)
+
+
+def test_a_file_named_like_a_floating_base_robot_loads_as_a_file(tmp_path, monkeypatch):
+    """'human_arm.urdf' is a user's file, not example-robot-data's floating-base 'human'
+    (the name's prefix was checked before the path)."""
+    (tmp_path / "human_arm.urdf").write_text(one_joint())
+    monkeypatch.chdir(tmp_path)
+    assert load_robot("human_arm.urdf").nv == 1
+    with pytest.raises(RobotError, match="'human' has a floating base"):
+        load_robot("human")
+
+
+def test_a_mimic_joint_placed_outside_its_limits_is_warned_about(tmp_path):
+    """Locked where its <mimic> relation puts it (10 * 0 + 5 = 5 rad), outside its own
+    limits [-1, 1]: the same value given explicitly is refused, so the default says so."""
+    mimic = '<mimic joint="j1" multiplier="10" offset="5"/>'
+    text = robot(
+        link("l1"),
+        link("l2"),
+        link("l3"),
+        joint("j0", "base", "l3"),
+        joint("j1", "l3", "l1", axis="0 1 0"),
+        joint("j2", "l1", "l2", axis="0 1 0", extra=mimic),
+    )
+    path = tmp_path / "mimic.urdf"
+    path.write_text(text)
+    with pytest.warns(UserWarning, match=r"'j2' sits at 10 \* 0 \+ 5 = 5, outside its URDF"):
+        r = load_robot(path)
+    assert r.joint_names == ("j0",)
