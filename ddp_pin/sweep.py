@@ -28,11 +28,27 @@ the goal varying fastest)::
     payload = [0.0, 1.5]                            # [kg] at the tool (Robot.with_payload)
     u_max = 60.0                # any top-level key but warm_start may be set per block
 
+A configuration has one value per joint [m or rad], as for ``ddp-pin solve`` and
+`make_problem`: an angle for a continuous joint (any real; 3.1 and 3.1 - 2 pi are the
+same configuration). Pinocchio's form, a (cos, sin) pair per continuous joint, is
+accepted too when each pair is a unit vector to 1e-9 (`Robot.q_from_angles`); it is
+turned into angles, so that rows, ids and the ``q0``/``q_end`` columns always hold one
+value per joint.
+
 A grid takes ``n_i`` evenly spaced values from ``low_i`` to ``high_i`` on each joint
 (``n_i = 1``: the midpoint), the last joint varying fastest; ``random = n`` draws n
 configurations uniformly in the box from ``numpy.random.default_rng(seed)`` (seed default
-0). ``low``/``high`` default to the URDF position limits; both forms need one-dof
-joints with finite limits. A URDF path is relative to the spec file's folder.
+0). Both work in the same space, one value per joint, so a continuous joint is sampled
+in angle. ``low``/``high`` default to the URDF position limits, and to [-pi, pi] for a
+continuous joint (a grid's two ends are then the same configuration: ``high = pi - 2 pi
+/ n`` gives n distinct ones). They must lie within the limits; a joint without limits (a
+continuous joint, or one whose URDF gives ``lower = upper``, as `TransferProblem` reads
+it) takes any finite values, and the latter kind has no default: give ``low`` and
+``high``. A URDF path is relative to the spec file's folder.
+
+Torque bounds: ``u_min``/``u_max`` default to the URDF effort limits; a robot whose URDF
+gives none (``effort = 0``, as example-robot-data's double pendulums) needs both, in
+the block or at the top level.
 
 Every key is checked before anything runs; a bad one raises `SpecError`, one line naming
 the block, the key and the value.
@@ -302,26 +318,56 @@ def _load_block_robot(where: str, block: Mapping, spec: str, cache: _RobotCache)
         raise _fail(where, "joints", joints, str(exc)) from None
 
 
+def _joint_limits(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Position limits and default sampling box per joint, in angle space, each (nv,).
+
+    Returns ``(lower, upper, low, high)`` [m or rad]: the limits (-inf, inf for a joint
+    with none: a continuous joint, or ``lower >= upper`` as `TransferProblem` reads
+    them), and the default ``low``/``high`` of a grid or random sample: the limits, or
+    [-pi, pi] for a continuous joint (nan where there is no default).
+    """
+    m = robot.model
+    qlo, qhi = robot.lower_limit, robot.upper_limit
+    nv = robot.nv
+    lower, upper = np.full(nv, -np.inf), np.full(nv, np.inf)
+    low, high = np.full(nv, np.nan), np.full(nv, np.nan)
+    for jid in range(1, m.njoints):
+        j = m.joints[jid]
+        if j.nq == 2 and j.nv == 1:  # continuous: an angle, any real
+            low[j.idx_v], high[j.idx_v] = -math.pi, math.pi
+        elif j.nq == 1 and j.nv == 1:
+            a, b = qlo[j.idx_q], qhi[j.idx_q]
+            if a < b:
+                lower[j.idx_v], upper[j.idx_v] = a, b
+                low[j.idx_v], high[j.idx_v] = a, b
+    return lower, upper, low, high
+
+
 def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
-    """The configurations of a ``{grid = ...}`` or ``{random = ...}`` table, shape (n, nq)."""
+    """The configurations of a ``{grid = ...}`` or ``{random = ...}`` table, shape (n, nv).
+
+    One value per joint, an angle for a continuous joint (see the module docstring).
+    """
     _unknown_keys(f"{where}: {key}", v, SAMPLE_KEYS)
     if ("grid" in v) == ("random" in v):
         raise _fail(where, key, v, "give exactly one of grid = [n, ...] or random = n")
-    nq = robot.nq
-    if robot.nq != robot.nv:
-        raise _fail(
-            where,
-            key,
-            v,
-            f"grids and random samples need one-dof joints; robot "
-            f"{robot.name!r} has nq = {nq} != nv = {robot.nv}: list configurations",
-        )
+    nv = robot.nv
     joints = ", ".join(robot.joint_names)
+    lower, upper, default_low, default_high = _joint_limits(robot)
     box = {}
-    for side, default in (("low", robot.lower_limit), ("high", robot.upper_limit)):
-        b = v.get(side, default.tolist())
-        if not (isinstance(b, list) and len(b) == nq and all(_is_number(x) for x in b)):
-            raise _fail(where, f"{key}.{side}", b, f"need {nq} numbers, one per joint of {joints}")
+    for side, default in (("low", default_low), ("high", default_high)):
+        b = v.get(side, [None if math.isnan(x) else float(x) for x in default])
+        if side not in v and any(x is None for x in b):
+            free = [robot.joint_names[i] for i in range(nv) if b[i] is None]
+            raise _fail(
+                where,
+                key,
+                v,
+                f"joints {free} have no position limits in the URDF: give {side} (and "
+                f"{'high' if side == 'low' else 'low'}), {nv} numbers, one per joint of {joints}",
+            )
+        if not (isinstance(b, list) and len(b) == nv and all(_is_number(x) for x in b)):
+            raise _fail(where, f"{key}.{side}", b, f"need {nv} numbers, one per joint of {joints}")
         b = np.asarray(b, float)
         if not np.all(np.isfinite(b)):
             raise _fail(
@@ -334,10 +380,10 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
         box[side] = b
     lo, hi = box["low"], box["high"]
     for side, b in box.items():
-        for i in range(nq):
-            below = b[i] < robot.lower_limit[i] - 1e-12
-            if below or b[i] > robot.upper_limit[i] + 1e-12:
-                limit = robot.lower_limit[i] if below else robot.upper_limit[i]
+        for i in range(nv):
+            below = b[i] < lower[i] - 1e-12
+            if below or b[i] > upper[i] + 1e-12:
+                limit = lower[i] if below else upper[i]
                 raise _fail(
                     where,
                     f"{key}.{side}",
@@ -356,17 +402,17 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
         )
     if "grid" in v:
         n = v["grid"]
-        counts = [n] * nq if isinstance(n, int) and not isinstance(n, bool) else n
+        counts = [n] * nv if isinstance(n, int) and not isinstance(n, bool) else n
         if not (
             isinstance(counts, list)
-            and len(counts) == nq
+            and len(counts) == nv
             and all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in counts)
         ):
             raise _fail(
                 where,
                 f"{key}.grid",
                 n,
-                f"need an integer >= 1 or {nq} of them, one per joint of {joints}",
+                f"need an integer >= 1 or {nv} of them, one per joint of {joints}",
             )
         if math.prod(counts) > MAX_ROWS:
             raise _fail(where, f"{key}.grid", n, f"{math.prod(counts)} points; at most {MAX_ROWS}")
@@ -381,11 +427,15 @@ def _sample(where: str, key: str, v: dict, robot: Robot) -> list[list[float]]:
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise _fail(where, f"{key}.seed", seed, "need an integer >= 0")
     rng = np.random.default_rng(seed)
-    return rng.uniform(lo, hi, size=(n, nq)).tolist()
+    return rng.uniform(lo, hi, size=(n, nv)).tolist()
 
 
 def _configurations(where: str, key: str, v: Any, robot: Robot) -> list[list[float]]:
-    """The configurations of ``q0`` or ``q_end``: one, a list of them, or a sample."""
+    """The configurations of ``q0`` or ``q_end``: one, a list of them, or a sample.
+
+    Each has one value per joint, shape (nv,): an angle [rad] for a continuous joint, as
+    given, or from Pinocchio's form (nq,) (`Robot.angles_from_q`, in (-pi, pi]).
+    """
     if isinstance(v, dict):
         return _sample(where, key, v, robot)
     if isinstance(v, list) and v and all(_is_number(x) for x in v):
@@ -400,17 +450,25 @@ def _configurations(where: str, key: str, v: Any, robot: Robot) -> list[list[flo
             "need a configuration [m or rad], a list of them, or a "
             "table { grid = [...] } / { random = n }",
         )
+    cont = robot.continuous_joints()
+    need = (
+        f"need {robot.nv} numbers, one per joint of {robot.name!r} ({', '.join(robot.joint_names)})"
+    )
+    if cont:
+        need += (
+            f", an angle [rad] for continuous joints {list(cont)} (or {robot.nq} in "
+            "Pinocchio's form, a unit (cos, sin) pair for each)"
+        )
     out = []
     for i, c in enumerate(configs):
         label = key if len(configs) == 1 else f"{key}[{i}]"
-        if not (all(_is_number(x) for x in c) and len(c) == robot.nq):
-            raise _fail(
-                where,
-                label,
-                c,
-                f"need {robot.nq} numbers, one per configuration "
-                f"entry of {robot.name!r} (joints {', '.join(robot.joint_names)})",
-            )
+        if not (all(_is_number(x) for x in c) and len(c) in (robot.nv, robot.nq)):
+            raise _fail(where, label, c, need)
+        if len(c) != robot.nv:  # Pinocchio's form: to one angle per continuous joint
+            try:
+                c = robot.angles_from_q(robot.q_from_angles(c, label)).tolist()
+            except RobotError as exc:
+                raise _fail(where, label, c, str(exc)) from None
         out.append([float(x) for x in c])
     return out
 
@@ -466,8 +524,13 @@ def row_id(row: Mapping[str, Any]) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def _durations(where: str, value: Any, robot: Robot, q0, s: Mapping[str, Any]) -> list:
-    """The block's durations [s] and "min"s, each checked on the block's robot and dt."""
+def _durations(
+    where: str, value: Any, robot: Robot, q0, s: Mapping[str, Any], bounds: Mapping[str, Any]
+) -> list:
+    """The block's durations [s] and "min"s, each checked on the block's robot and dt.
+
+    ``bounds``: the block's resolved ``u_min``/``u_max`` [N or N m], each shape (nv,).
+    """
     durations = _as_list(value)
     if not durations:
         raise _fail(where, "duration", value, 'need at least one duration or "min"')
@@ -482,7 +545,7 @@ def _durations(where: str, value: Any, robot: Robot, q0, s: Mapping[str, Any]) -
         if not _is_number(d):
             raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
         try:
-            make_problem(robot, q0, q0, float(d), dt=s["dt"])
+            make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds)
         except ProblemError as exc:
             raise _fail(where, "duration", d, str(exc)) from None
     return durations
@@ -545,17 +608,18 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
         if not isinstance(name, str):
             raise _fail(where, "name", name, "need a string")
         probe = _probe(where, robot, s, block)
+        bounds = {"u_min": probe.u_min, "u_max": probe.u_max}  # resolved (the URDF may have none)
         q0s = _configurations(where, "q0", block["q0"], robot)
         q_ends = _configurations(where, "q_end", block["q_end"], robot)
         for key, configs in (("q0", q0s), ("q_end", q_ends)):
             for i, q in enumerate(configs):
                 start, goal = (q, probe.q0) if key == "q0" else (probe.q0, q)
                 try:
-                    make_problem(robot, start, goal, s["dt"], dt=s["dt"])
+                    make_problem(robot, start, goal, s["dt"], dt=s["dt"], **bounds)
                 except ProblemError as exc:
                     label = key if len(configs) == 1 else f"{key}[{i}]"
                     raise _fail(where, label, q, str(exc)) from None
-        durations = _durations(where, block["duration"], robot, q0s[0], s)
+        durations = _durations(where, block["duration"], robot, q0s[0], s, bounds)
         payloads = _as_list(block.get("payload", 0.0))
         for p in payloads:
             if not _is_number(p) or not math.isfinite(p):
@@ -613,7 +677,9 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
     q = robot.neutral()
     ok = np.isfinite(lo) & np.isfinite(hi) & (lo <= hi)
     q[ok] = np.clip(q[ok], lo[ok], hi[ok])
-    kwargs: dict[str, Any] = {}
+    # until the bounds' own step, bounds that cannot fail: the URDF may give none
+    nv = robot.nv
+    kwargs: dict[str, Any] = {"u_min": -np.ones(nv), "u_max": np.ones(nv)}
     steps = (
         ("dt", ("dt",)),
         ("integrator", ("integrator",)),
@@ -623,6 +689,9 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
     )
     probe: TransferProblem | None = None
     for key, names in steps:
+        if key == "u_min":
+            del kwargs["u_min"], kwargs["u_max"]
+            _check_effort(where, robot, s)
         for name in names:
             if s[name] is not None:
                 kwargs[name] = np.asarray(s[name], float) if name in ("u_min", "u_max") else s[name]
@@ -633,6 +702,25 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
             raise _fail(where, label, s[label], str(exc)) from None
     assert probe is not None  # made at every step
     return probe
+
+
+def _check_effort(where: str, robot: Robot, s: Mapping[str, Any]) -> None:
+    """Refuse a block without u_min or u_max whose URDF gives no finite effort limit."""
+    missing = [k for k in ("u_min", "u_max") if s[k] is None]
+    effort = robot.effort_limit
+    # as TransferProblem reads them: 0 (no <limit effort>) or inf (no <limit>) is none
+    free = [
+        f"{robot.joint_names[i]} ({effort[i]:g})"
+        for i in range(robot.nv)
+        if not 0 < effort[i] < np.inf
+    ]
+    if missing and free:
+        raise SpecError(
+            f"{where}: {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} not "
+            f"given and the URDF gives no finite effort limit for joints {free}: give "
+            "u_min and u_max [N or N m] (a number or one per joint) in the [[transfer]] "
+            "block or at the top level"
+        )
 
 
 # ---------------------------------------------------------------------------- workers
@@ -823,7 +911,8 @@ def schema():
 
     Inputs: ``id`` (str), ``block`` (spec block, from 0), ``index`` (row in spec order),
     ``name``, ``robot`` (spec: name or URDF path), ``joints`` (controlled joints), ``q0``,
-    ``q_end`` [m or rad], ``duration`` [s] (``t_min`` for a ``min`` row, nan if none),
+    ``q_end`` [m or rad] (one value per joint, an angle for a continuous joint),
+    ``duration`` [s] (``t_min`` for a ``min`` row, nan if none),
     ``min_duration`` (bool), ``payload`` [kg], ``dt`` [s], ``integrator``, ``u_min``,
     ``u_max`` [N or N m] (resolved, one per joint), ``position_limits``,
     ``velocity_limits`` [m/s or rad/s] (resolved, or null).

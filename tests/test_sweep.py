@@ -587,6 +587,37 @@ BAD_SPECS = [
         "duration = 0.4\nmax_iter = 0\n",
         "[[transfer]] 1: max_iter = 0: max_iter must be an",
     ),
+    # a URDF without effort limits and no bounds: the message names u_min/u_max, not dt
+    (
+        "[[transfer]]\nrobot = 'double_pendulum'\nq0 = [0.5, 0.0]\nq_end = [0.3, 0.0]\n"
+        "duration = 1.0\n",
+        "[[transfer]] 1: u_min and u_max are not given and the URDF gives no finite effort "
+        "limit for joints ['joint1 (0)', 'joint2 (0)']: give u_min and u_max",
+    ),
+    (
+        "u_min = -5.0\n[[transfer]]\nrobot = 'double_pendulum'\nq0 = [0.5, 0.0]\n"
+        "q_end = [0.3, 0.0]\nduration = 1.0\n",
+        "[[transfer]] 1: u_max is not given and the URDF gives no finite effort limit",
+    ),
+    # continuous joints: one angle per joint, or Pinocchio's form, nothing else
+    (
+        "u_max = 5.0\nu_min = -5.0\n[[transfer]]\nrobot = 'double_pendulum_continuous'\n"
+        "q0 = [0.5, 0.0, 1.0]\nq_end = [0.3, 0.0]\nduration = 1.0\n",
+        "[[transfer]] 1: q0 = [0.5, 0.0, 1.0]: need 2 numbers, one per joint of "
+        "'double_pendulum_continuous' (joint1, joint2), an angle [rad] for continuous joints",
+    ),
+    (
+        "u_max = 5.0\nu_min = -5.0\n[[transfer]]\nrobot = 'double_pendulum_continuous'\n"
+        "q0 = [0.5, 0.0]\nq_end = [-0.99913, 0.04158, 1.0, 0.0]\nduration = 1.0\n",
+        "q_end = [-0.99913, 0.04158, 1.0, 0.0]: q_end[0:2] = (-0.99913, 0.04158) for "
+        "continuous joint 'joint1' is not a unit (cos, sin) pair",
+    ),
+    (
+        "u_max = 5.0\nu_min = -5.0\n[[transfer]]\nrobot = 'double_pendulum'\n"
+        "q0 = [0.5, 0.0]\nq_end = { grid = 3 }\nduration = 1.0\n",
+        "[[transfer]] 1: q_end = {\"grid\": 3}: joints ['joint1', 'joint2'] have no position "
+        "limits in the URDF: give low (and high), 2 numbers",
+    ),
     ("dt = 0.01\n", "top level: transfer = null: need one or more [[transfer]] blocks"),
     ("dt = [\n", "not valid TOML"),
 ]
@@ -600,6 +631,124 @@ def test_bad_spec_is_one_line_exit_2_before_anything_runs(tmp_path, capsys, text
     assert cap.err.startswith("ddp-pin: error: ") and cap.err.count("\n") == 1, cap.err
     assert match in cap.err, cap.err
     assert cap.out == "" and not out.exists()  # refused before any engine started
+
+
+# ------------------------------------------------ URDFs without effort limits, continuous joints
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "[[transfer]]\nrobot = 'double_pendulum'\nu_min = -5.0\nu_max = 5.0\n"
+        "q0 = [0.5, 0.0]\nq_end = [0.3, 0.0]\nduration = 1.0\n",
+        "u_min = -5.0\nu_max = [5.0, 5.0]\n[[transfer]]\nrobot = 'double_pendulum'\n"
+        "q0 = [0.5, 0.0]\nq_end = [0.3, 0.0]\nduration = 1.0\n",
+    ],
+    ids=["in-the-block", "at-the-top-level"],
+)
+def test_a_urdf_without_effort_limits_runs_with_the_spec_bounds(tmp_path, spec):
+    """example-robot-data's double pendulum has effort = 0: the spec's u_min/u_max are used
+    (a tester found every such spec refused, the message blaming dt)."""
+    res = sweep(spec, tmp_path / "r.parquet", workers=0, progress=False)
+    (row,) = res.table.to_pylist()
+    assert row["u_min"] == [-5.0, -5.0] and row["u_max"] == [5.0, 5.0]
+    ref = solve(make_problem("double_pendulum", [0.5, 0.0], [0.3, 0.0], 1.0, u_min=-5, u_max=5))
+    assert row["status"] == ref.status.value == "converged"
+    # the same problem and solver, deterministic: equal but for nothing
+    assert row["cost"] == pytest.approx(ref.cost, rel=1e-12)
+
+
+#: two continuous joints (nq = 4, nv = 2), effort limits given (the tester's cont.urdf)
+CONT = """<robot name="chain"><link name="base"/>
+  <link name="l0"><inertial><origin xyz="0 0 0.25"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j0" type="continuous"><parent link="base"/><child link="l0"/>
+    <origin xyz="0 0 0"/><axis xyz="0 1 0"/><limit effort="100" velocity="5"/></joint>
+  <link name="l1"><inertial><origin xyz="0 0 0.25"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="continuous"><parent link="l0"/><child link="l1"/>
+    <origin xyz="0 0 0.5"/><axis xyz="0 1 0"/><limit effort="100" velocity="5"/></joint>
+</robot>
+"""
+
+
+def test_continuous_joints_take_one_angle_per_joint(tmp_path):
+    """q0/q_end take one angle per continuous joint, as ``ddp-pin solve`` and make_problem
+    do (a tester found them refused, the message asking for exactly that); Pinocchio's
+    (cos, sin) form gives the same rows, in angles."""
+    urdf = tmp_path / "cont.urdf"
+    urdf.write_text(CONT)
+    q0, q_end = [3.1, -3.1], [-3.1, 3.1]
+    pin_form = [v for a in q0 for v in (math.cos(a), math.sin(a))]
+    spec = f'[[transfer]]\nrobot = "{urdf}"\nq0 = {q0}\nq_end = {q_end}\nduration = 1.0\n'
+    rows = load_spec(spec).rows
+    assert rows[0]["q0"] == q0 and rows[0]["q_end"] == q_end
+    (pin_row,) = load_spec(spec.replace(f"q0 = {q0}", f"q0 = {pin_form}")).rows
+    # atan2 of (cos, sin) rounds the angle by a few ulps
+    np.testing.assert_allclose(pin_row["q0"], q0, rtol=0, atol=1e-15)
+    res = sweep(spec, tmp_path / "r.parquet", workers=0, progress=False)
+    (row,) = res.table.to_pylist()
+    assert row["q0"] == q0 and row["q_end"] == q_end
+    ref = solve(make_problem(load_robot(urdf), q0, q_end, 1.0))
+    assert row["status"] == ref.status.value == "converged"
+    assert row["cost"] == pytest.approx(ref.cost, rel=1e-12)  # the same problem
+
+
+def test_grids_and_random_samples_over_continuous_joints_are_in_angle(tmp_path):
+    """A grid or random sample on a robot with continuous joints has one angle per joint,
+    [-pi, pi] by default on a continuous joint (they were refused for nq != nv)."""
+    head = "u_min = -5.0\nu_max = 5.0\n[[transfer]]\nrobot = 'double_pendulum_continuous'\n"
+    rows = load_spec(
+        head + "q0 = { random = 4, seed = 3, low = [-4.0, -1.0], high = [4.0, 1.0] }\n"
+        "q_end = { grid = [3, 2] }\nduration = 1.0\n"
+    ).rows
+    assert len(rows) == 4 * 6
+    goals = [r["q_end"] for r in rows[:6]]
+    assert goals == [[a, b] for a in (-math.pi, 0.0, math.pi) for b in (-math.pi, math.pi)]
+    starts = np.array([r["q0"] for r in rows[::6]])
+    np.testing.assert_array_equal(
+        starts, np.random.default_rng(3).uniform([-4.0, -1.0], [4.0, 1.0], size=(4, 2))
+    )
+    # a row of a grid solves the transfer between those angles
+    spec = (
+        head + "q0 = [0.5, 0.0]\nq_end = { grid = [1, 2], low = [0.3, -0.2], high = [0.3, 0.2] }\n"
+    )
+    spec += "duration = 1.0\n"
+    res = sweep(spec, tmp_path / "r.parquet", workers=0, progress=False)
+    for row in res.table.to_pylist():
+        assert row["q_end"] in ([0.3, -0.2], [0.3, 0.2])
+        ref = solve(
+            make_problem(
+                "double_pendulum_continuous", [0.5, 0.0], row["q_end"], 1.0, u_min=-5, u_max=5
+            )
+        )
+        assert row["status"] == ref.status.value
+        assert row["cost"] == pytest.approx(ref.cost, rel=1e-12)  # the same problem
+
+
+def test_samples_on_an_arm_with_continuous_joints():
+    """The Kinova arm (3 of its 6 joints continuous): its default box is its URDF limits
+    on the revolute joints and [-pi, pi] on the continuous ones, in angle."""
+    robot = load_robot("kinova")
+    m = robot.model
+    assert len(robot.continuous_joints()) == 3 and (robot.nq, robot.nv) == (9, 6)
+    low, high = [], []
+    for jid in range(1, m.njoints):
+        j = m.joints[jid]
+        if j.nq == 2:
+            low.append(-math.pi)
+            high.append(math.pi)
+        else:
+            low.append(robot.lower_limit[j.idx_q])
+            high.append(robot.upper_limit[j.idx_q])
+    sw = load_spec(
+        "[[transfer]]\nrobot = 'kinova'\nq0 = { random = 5, seed = 1 }\n"
+        "q_end = { grid = 1 }\nduration = 1.0\n"
+    )
+    starts = np.array([r["q0"] for r in sw.rows])
+    np.testing.assert_array_equal(starts, np.random.default_rng(1).uniform(low, high, (5, 6)))
+    mid = [(a + b) / 2 for a, b in zip(low, high)]
+    assert all(r["q_end"] == mid for r in sw.rows)
 
 
 def test_bad_spec_from_the_api_raises_spec_error():
