@@ -4,9 +4,10 @@ Every subcommand returns an exit code from `main` (0 on success), so tests call
 ``main([...])``. Errors of ddp-pin print one line ``ddp-pin: error: ...`` and exit 2.
 
 Exit codes: 0 converged (or done), 1 ran but did not converge (stalled, iteration limit,
-infeasible, bounds violated), 2 bad input (arguments, URDF, result file, an ``--out``
-that cannot be written: checked before solving), 130 interrupted, 141 the reader of
-stdout went away. Continuous joints take one angle [rad] on the command line.
+infeasible, bounds violated), 2 bad input (arguments, URDF, result file, an ``--out``,
+``--trajectories``, ``--plot`` or ``--html`` that cannot be written: checked before
+solving), 130 interrupted, 141 the reader of stdout went away. Continuous joints take
+one angle [rad] on the command line.
 """
 
 from __future__ import annotations
@@ -352,7 +353,7 @@ def _cmd_solve(args) -> int:
     from .solver import SolverOptions, print_log_header, print_log_row, solve
 
     if args.out is not None:
-        check_writable(args.out, (".json", ".npz"))  # before a solve that may take minutes
+        check_writable(args.out, (".json", ".npz"), "--out")  # before a minutes-long solve
     if args.check_resolution and args.method != "default":
         raise DdpPinError(
             f"--check-resolution compares solves of the default method, not --method {args.method}"
@@ -441,7 +442,7 @@ def _cmd_min_duration(args) -> int:
     if args.out is not None:
         from .result import check_writable
 
-        check_writable(args.out, (".json",))
+        check_writable(args.out, (".json",), "--out")
 
     def show(s) -> None:
         print(
@@ -489,8 +490,7 @@ def _cmd_tradeoff(args) -> int:
         raise DdpPinError("tradeoff takes --durations D1 D2 ... or --from-min K, not --duration")
     if args.durations is None and args.from_min is None:
         raise DdpPinError("give --durations D1 D2 ... or --from-min K")
-    if args.out.exists() and not args.out.is_dir():
-        raise DdpPinError(f"--out {args.out}: is a file, not a folder")
+    _check_out_folder(args.out)  # before the solves, not after them
 
     def show(r) -> None:
         print(
@@ -548,18 +548,44 @@ def _cmd_reproduce(args) -> int:
     return EXIT_OK
 
 
-def _check_out_folder(out: Path) -> None:
-    """An output folder that exists or can be made: not a file, under a folder."""
-    out = Path(out)
-    for p in (out, *out.parents):
-        if p.exists():
-            if not p.is_dir():
-                raise DdpPinError(f"--out {out}: {str(p)!r} is a file, not a folder")
-            import os
+def _check_out_folder(out: Path, option: str = "--out") -> None:
+    """An output folder that exists or can be made: not a file, under no file, writable.
 
-            if not os.access(p, os.W_OK):
-                raise DdpPinError(f"--out {out}: cannot write in {str(p)!r} (permission denied)")
-            return
+    The check of every command's output folder (``tradeoff``, ``sweep``, ``reproduce``),
+    made before the work; output files go through `ddp_pin.result.check_writable`.
+    """
+    from .result import check_folder
+
+    check_folder(out, f"{option} {str(out)!r}")
+
+
+def _check_plot(path: Path) -> None:
+    """A figure file matplotlib can write (by its suffix) in a folder that can be made."""
+    from matplotlib.figure import Figure
+
+    from .result import check_folder
+
+    formats = sorted(Figure().canvas.get_supported_filetypes())
+    where = f"--plot {str(path)!r}"
+    if path.is_dir():
+        raise DdpPinError(f"{where}: it is a directory; give a file name")
+    if path.suffix.lower().lstrip(".") not in formats:
+        what = f"a {path.suffix} file" if path.suffix else "a file without a suffix"
+        raise DdpPinError(
+            f"{where}: matplotlib cannot write {what}; use a "
+            f"{', '.join('.' + f for f in formats[:-1])} or .{formats[-1]} file"
+        )
+    check_folder(path.parent, where)
+
+
+def _cmd_sweep(args) -> int:
+    """``ddp-pin sweep``: its output paths checked here, before the spec's rows run."""
+    _check_out_folder(args.out)
+    if args.trajectories is not None:
+        _check_out_folder(args.trajectories, "--trajectories")
+    if args.plot is not None:
+        _check_plot(args.out.with_suffix(".png") if args.plot is True else args.plot)
+    return _run_sweep(args)
 
 
 #: ``play`` options that define a transfer: with a result file they could only disagree.
@@ -574,7 +600,7 @@ def _cmd_play(args) -> int:
     if args.port is not None and not 1 <= args.port <= 65535:
         raise DdpPinError(f"--port {args.port}: a TCP port is 1..65535")
     if args.html is not None:
-        check_writable(args.html, (".html", ".htm"))
+        check_writable(args.html, (".html", ".htm"), "--html")
     if Path(args.robot).suffix in (".json", ".npz"):
         given = [
             f"--{n.replace('_', '-')}" for n in _TRANSFER_OPTIONS if getattr(args, n) is not None
@@ -640,7 +666,7 @@ COMMANDS = {
     "tradeoff": _cmd_tradeoff,
     "reproduce": _cmd_reproduce,
     "play": _cmd_play,
-    "sweep": _run_sweep,
+    "sweep": _cmd_sweep,
 }
 
 

@@ -47,6 +47,11 @@ DISCRETIZATION_ERROR_MAX = 0.5
 #: nearer; 1e10.6-1e11.5 on Kinova and xArm7 in 1 s, whose replays miss by 1e-6-1e-4.
 OPEN_LOOP_GAIN_MAX = 1e8
 
+#: A saved knot time may differ from k dt by this share of dt (the solver writes
+#: ``arange(N + 1) * dt``, which JSON and NPZ keep exactly; 1e-6 leaves room for a
+#: ``linspace`` elsewhere, ~1e-16 of the duration, and still refuses any edited time).
+T_ATOL = 1e-6
+
 _ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
 _REQUIRED = (
     "problem",
@@ -527,6 +532,16 @@ def _check_arrays(res: SolveResult, path: Path) -> None:
     misfit = res.misfit()
     if misfit:
         raise DdpPinError(f"{path}: broken result: {misfit}")
+    # the knots' times: a regulator fitted on t (fit_gains) is singular on repeated times
+    dt = res.problem.dt
+    off = np.abs(res.t - dt * np.arange(res.t.size))
+    bad = ~(off <= T_ATOL * dt)  # NaN is bad too
+    if bad.any():
+        k = int(np.argmax(bad))  # the first
+        raise DdpPinError(
+            f"{path}: broken result: t must be 0, dt, 2 dt, ..., N dt with dt = {dt:g} s "
+            f"and N = {res.problem.N} (got t[{k}] = {res.t[k]:g} s, not {k * dt:g} s)"
+        )
     if not np.all(np.isfinite(res.u)):
         raise DdpPinError(f"{path}: broken result: u has non-finite entries")
     if res.converged and not np.all(np.isfinite(res.x)):
@@ -555,30 +570,80 @@ def load_result(path: str | Path) -> SolveResult:
     return SolveResult.load(path)
 
 
-def check_writable(path: Path, suffixes: tuple[str, ...]) -> None:
+def check_writable(path: Path, suffixes: tuple[str, ...], option: str | None = None) -> None:
     """Refuse, before any work, a file path that cannot be written.
+
+    Args:
+        path: the file to write.
+        suffixes: the suffixes it may have (``(".json", ".npz")``).
+        option: the command-line option that gave ``path`` (``"--out"``), named in the
+            message; None for a call from the API.
 
     Raises:
         DdpPinError: a suffix not in ``suffixes``, a directory, a missing folder, a
-            folder that is a file, or a folder without write permission.
+            folder that is a file, or a folder where no file can be made (permission,
+            a read-only or virtual file system such as /proc).
     """
     import os
 
     path = Path(path)
+    where = f"cannot write {str(path)!r}" if option is None else f"{option} {str(path)!r}"
     if path.is_dir():
-        raise DdpPinError(f"cannot write {str(path)!r}: it is a directory; give a file name")
+        raise DdpPinError(f"{where}: it is a directory; give a file name")
     if path.suffix not in suffixes:
-        raise DdpPinError(f"cannot write {str(path)!r}: use a {' or '.join(suffixes)} file")
+        raise DdpPinError(f"{where}: use a {_either(suffixes)} file")
     parent = path.parent
-    for p in (parent, *parent.parents):
-        if p.exists():
-            if not p.is_dir():
-                raise DdpPinError(f"cannot write {str(path)!r}: {str(p)!r} is a file, not a folder")
-            break
+    check_folder(parent, where)
     if not parent.is_dir():
-        raise DdpPinError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise DdpPinError(f"cannot write {str(path)!r}: permission denied")
+        raise DdpPinError(f"{where}: folder {str(parent)!r} does not exist")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise DdpPinError(f"{where}: permission denied")
+
+
+def check_folder(folder: str | Path, where: str) -> None:
+    """Refuse, before any work, a folder that cannot be made or written into.
+
+    The nearest existing one of ``folder`` and its parents must be a folder in which a
+    folder can be made: one is made there and removed again (the only test that also
+    catches a read-only or virtual file system, /proc, and root's permissions).
+
+    Args:
+        folder: the folder to write into, existing or to be made.
+        where: the head of the message (``"--out 'results/sub'"``).
+
+    Raises:
+        DdpPinError: one line: ``folder`` or a parent is a file, or nothing can be made
+            in the existing one.
+    """
+    import os
+    import tempfile
+
+    folder = Path(folder)
+    for p in (folder, *folder.parents):
+        if not p.exists():
+            continue
+        if not p.is_dir():
+            raise DdpPinError(f"{where}: {str(p)!r} is a file, not a folder")
+        if not os.access(p, os.W_OK):
+            raise DdpPinError(f"{where}: no file can be made in {str(p)!r} (permission denied)")
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".ddp-pin-probe-", dir=p))
+        except OSError as exc:
+            raise DdpPinError(
+                f"{where}: no file can be made in {str(p)!r} ({exc.strerror or exc})"
+            ) from None
+        return
+
+
+def _either(suffixes: tuple[str, ...]) -> str:
+    """``.json or .npz``; ``.a, .b, ... or .z`` for more than two."""
+    if len(suffixes) <= 2:
+        return " or ".join(suffixes)
+    return f"{', '.join(suffixes[:-1])} or {suffixes[-1]}"
+
+
+#: Why a JSON nested deeper than Python's recursion limit is not read (a result is 4 deep).
+_TOO_DEEP = "JSON nested too deeply to read: a result's arrays are at most 4 levels deep"
 
 
 def _read(path: Path) -> dict:
@@ -589,6 +654,8 @@ def _read(path: Path) -> dict:
             d = json.loads(path.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise DdpPinError(f"{foreign} ({_first_line(exc)})") from None
+        except RecursionError:
+            raise DdpPinError(f"{foreign} ({_TOO_DEEP})") from None
         if not isinstance(d, dict):
             raise DdpPinError(f"{foreign} (a JSON {type(d).__name__}, not an object)")
         return d
@@ -600,7 +667,10 @@ def _read(path: Path) -> dict:
             missing = [k for k in ("meta", *_ARRAYS) if k not in z.files]
             if missing:
                 raise DdpPinError(f"{foreign} (the archive lacks {', '.join(missing)})")
-            d = json.loads(str(z["meta"]))
+            try:
+                d = json.loads(str(z["meta"]))
+            except RecursionError:
+                raise DdpPinError(f"{foreign} (its meta is {_TOO_DEEP})") from None
             if not isinstance(d, dict):
                 raise DdpPinError(f"{foreign} (its meta is not a JSON object)")
             for k in _ARRAYS:

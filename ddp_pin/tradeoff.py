@@ -26,7 +26,7 @@ import numpy as np
 from .duration import MinDurationResult, min_duration, resample
 from .errors import DdpPinError, ProblemError
 from .problem import make_problem
-from .result import SolveResult, Status
+from .result import SolveResult, Status, check_folder
 from .robot import Robot
 from .solver import SolverOptions, solve
 
@@ -209,21 +209,28 @@ def tradeoff_figure(result: TradeoffResult, title: str | None = None):
 def write_tradeoff(
     result: TradeoffResult, out_dir: str | Path, title: str | None = None
 ) -> list[Path]:
-    """``tradeoff.csv``, ``tradeoff.json`` and ``tradeoff.png`` in out_dir; their paths."""
+    """``tradeoff.csv``, ``tradeoff.json`` and ``tradeoff.png`` in out_dir; their paths.
+
+    Raises:
+        DdpPinError: out_dir cannot be made or written (a file, under a file, no
+            permission), one line.
+    """
     from .plots import save_figure
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise DdpPinError(f"--out {out}: is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    check_folder(out, f"out_dir {str(out)!r}")
     fields = [f.name for f in dataclasses.fields(TradeoffRow)]
     csv_path = out / "tradeoff.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for r in result.rows:
-            writer.writerow(dataclasses.asdict(r))
     json_path = out / "tradeoff.json"
-    json_path.write_text(json.dumps(result.to_dict(), indent=1))
-    png = save_figure(tradeoff_figure(result, title), out / "tradeoff.png")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with csv_path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=fields)
+            writer.writeheader()
+            for r in result.rows:
+                writer.writerow(dataclasses.asdict(r))
+        json_path.write_text(json.dumps(result.to_dict(), indent=1))
+        png = save_figure(tradeoff_figure(result, title), out / "tradeoff.png")
+    except OSError as exc:
+        raise DdpPinError(f"cannot write in {str(out)!r}: {exc.strerror or exc}") from None
     return [csv_path, json_path, png]

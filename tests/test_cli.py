@@ -1,4 +1,5 @@
 import json
+import re
 
 import pytest
 
@@ -149,7 +150,7 @@ def test_simulation_error_is_a_ddp_pin_error():
         (
             ["sweep", "{spec}", "--out", "{tmp}/o.parquet", "--workers", "0",
              "--trajectories", "{spec}"],
-            "is a file: give a folder for the <id>.npz results",
+            "s.toml' is a file, not a folder",
         ),
         (["min-duration", *SMALL[:-2], "--dt", "1e-320"], "= inf steps, more than 1e+09"),
         (
@@ -181,3 +182,91 @@ def test_bad_input_of_the_other_commands_is_one_line_before_any_solve(
     assert captured.err.count("\n") == 1
     assert "converged" not in captured.out  # no solve before the refusal
     assert not (tmp_path / "o.parquet").exists() and not (tmp_path / "t").exists()
+
+
+#: The arrays of a result's .npz archive (beside its "meta" JSON).
+NPZ_ARRAYS = ("t", "x", "u", "alpha", "beta", "terminal_multiplier")
+
+
+@pytest.fixture(scope="module")
+def saved_result(tmp_path_factory):
+    """A converged result of the small transfer, as its JSON dict (N = 40, dt = 0.01 s)."""
+    from ddp_pin import make_problem, solve
+
+    p = make_problem("cartesian", [0.1] * 3, [0.5] * 3, 0.4)
+    return solve(p).to_dict()
+
+
+def _t_zeros(t):
+    return [0.0] * len(t)
+
+
+def _t_swapped(t):
+    return [*t[:3], t[4], t[3], *t[5:]]
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "match"),
+    [
+        (_t_zeros, r"\(got t\[1\] = 0 s, not 0\.01 s\)"),
+        (lambda t: t[::-1], r"\(got t\[0\] = 0\.4 s, not 0 s\)"),
+        (lambda t: [v + 0.01 for v in t], r"\(got t\[0\] = 0\.01 s, not 0 s\)"),
+        (lambda t: [2 * v for v in t], r"\(got t\[1\] = 0\.02 s, not 0\.01 s\)"),
+        (_t_swapped, r"\(got t\[3\] = 0\.04 s, not 0\.03 s\)"),
+        (lambda t: [*t[:7], None, *t[8:]], r"\(got t\[7\] = nan s, not 0\.07 s\)"),
+    ],
+    ids=["zeros", "reversed", "shifted", "dt-doubled", "swapped", "null"],
+)
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_play_refuses_a_result_whose_t_is_not_the_knots(
+    tmp_path, capsys, saved_result, corrupt, match, suffix
+):
+    """t must be 0, dt, ..., N dt: fit_gains on repeated times was a LinAlgError."""
+    import numpy as np
+
+    d = dict(saved_result, t=corrupt(saved_result["t"]))
+    path = tmp_path / f"r{suffix}"
+    if suffix == ".json":
+        path.write_text(json.dumps(d))
+    else:
+        arrays = {k: np.asarray(d.pop(k), float) for k in NPZ_ARRAYS}
+        np.savez(path, meta=np.asarray(json.dumps(d)), **arrays)
+    html = tmp_path / "p.html"
+    assert main(["play", str(path), "--html", str(html)]) == 2
+    captured = capsys.readouterr()
+    err = captured.err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"{path}: broken result: t must be 0, dt, 2 dt, ..., N dt with dt = 0.01 s" in err
+    assert re.search(match, err), err
+    assert captured.out == "" and not html.exists()
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[" * 200_000 + "]" * 200_000,
+        '{"problem": ' + "[" * 100_000 + "]" * 100_000 + "}",
+        '{"t": ' + '{"a": ' * 50_000 + "1" + "}" * 50_000 + "}",
+    ],
+    ids=["list", "problem", "t"],
+)
+def test_play_refuses_a_deeply_nested_json(tmp_path, capsys, text):
+    """Nesting beyond the recursion limit was a RecursionError traceback."""
+    path = tmp_path / "deep.json"
+    path.write_text(text)
+    assert main(["play", str(path), "--html", str(tmp_path / "p.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"{path}: not a ddp-pin result (JSON nested too deeply to read" in err
+
+
+def test_load_result_refuses_deep_npz_meta(tmp_path, saved_result):
+    import numpy as np
+
+    from ddp_pin import DdpPinError, load_result
+
+    path = tmp_path / "deep.npz"
+    arrays = {k: np.asarray(saved_result[k], float) for k in NPZ_ARRAYS}
+    np.savez(path, meta=np.asarray("[" * 100_000 + "]" * 100_000), **arrays)
+    with pytest.raises(DdpPinError, match=r"not a ddp-pin result \(its meta is JSON nested too"):
+        load_result(path)
