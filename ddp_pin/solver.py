@@ -1607,9 +1607,17 @@ class _BoxDdpSolver(_SolverBase):
                 # a huge multiplier, the tight chain's solve at c = 1e8 with a merit of
                 # -3e13 and an expected decrease of -4.6e13) says nothing about stationarity
                 if final or at_goal:
-                    solved = (
-                        abs(expected) <= o.stationarity_tol * abs(merit) or self.dual <= o.dual_tol
-                    )
+                    # at the goal, only an unregularised model's decrease: a regularisation
+                    # shrinks the step, and with it the expected decrease, however far from
+                    # a minimum (an so100 transfer of session 12's fuzz: line searches
+                    # failing at c = 1e11, reg up to 0.1, "converged" with a projected
+                    # gradient of 7.6e7, nothing of the energy's gradient explained by
+                    # multipliers). Off the goal (the least-squares phase) a failing search
+                    # under a growing regularisation is how its floor shows, and SciPy's
+                    # search checks that floor (`search_goal`)
+                    stationary = abs(expected) <= o.stationarity_tol * abs(merit)
+                    trusted = self.reg <= REG_STEP or not at_goal
+                    solved = (stationary and trusted) or self.dual <= o.dual_tol
                 else:
                     solved = abs(expected) <= o.subproblem_tol * (
                         float(e @ P @ e) + self.limit_penalty(w.nom.xs)

@@ -1338,3 +1338,30 @@ def test_a_division_by_zero_in_the_dynamics_is_a_clear_error(ma23, monkeypatch):
     monkeypatch.setattr(solver_module._BoxDdpSolver, "run", singular)
     with pytest.raises(ProblemError, match="mass matrix of 'ma23' is singular somewhere"):
         solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))
+
+
+def test_no_convergence_is_claimed_on_a_regularised_model():
+    """An so100 transfer of session 12's fuzz (euler, tight bounds at 0.66-1.14 of the
+    quintic's torques): its line searches failed at c = 1e11 while the regularisation
+    rose to 0.1, which shrank the step and its expected decrease until the stationarity
+    test passed: "converged" at L = 8.64047 with a projected gradient of 7.6e7, the
+    energy's gradient unexplained by any multipliers (`reference.kkt_residual` 0.79, with
+    an open-loop gain of 5e6, where the check holds). At the goal only an unregularised
+    model's decrease counts now."""
+    from reference import kkt_residual
+
+    q0 = [-1.8429494796185364, 2.9612098622365415, -1.2744878592371445]
+    q0 += [1.053941706103661, -2.652256102080123, 1.9424115807513997]
+    q1 = [-1.96998192438712, 2.875940765440147, -1.6577701185072966]
+    q1 += [1.1120132992905993, -3.1111738588404294, 1.5131669798063214]
+    u_max = np.array([0.009831799579396389, 0.6261303960254738, 0.059971259622076105])
+    u_max = np.r_[u_max, 0.130044718978101, 0.00306304981952285, 0.0031805140767331426]
+    p = make_problem(
+        load_robot("so100"), q0, q1, 0.87, dt=0.01, u_min=-u_max, u_max=u_max, integrator="euler"
+    )
+    res = solve(p)
+    if res.status is Status.CONVERGED:
+        assert res.open_loop_gain < 1e8 and kkt_residual(p, res.x, res.u) <= 1e-6, res.message
+    else:
+        assert res.status is Status.ITERATION_LIMIT, res.message
+        assert res.terminal_error <= 1e-8  # the cheapest iterate at the goal comes back
