@@ -32,8 +32,8 @@ Default method (``method="default"``), an outer loop around an inner DDP:
 Stopping criteria (default method), checked after each backward pass:
 
 1. converged: ``max |e| <= terminal_tol`` (the primal residual) and the subproblem
-   stationary: its expected decrease below ``stationarity_tol`` relative to the merit,
-   or the dual residual (the projected gradient of the Lagrangian in u, over the torque
+   stationary: its expected decrease below ``stationarity_tol`` relative to the merit
+   (in absolute value, and on an unregularised model), or the dual residual (the projected gradient of the Lagrangian in u, over the torque
    scale, both in the metric of R) below ``dual_tol``. Both residuals are in the log and
    the result;
 2. infeasible: as above;
