@@ -33,9 +33,9 @@ Stopping criteria (default method), checked after each backward pass:
 
 1. converged: ``max |e| <= terminal_tol`` (the primal residual) and the subproblem
    stationary: its expected decrease below ``stationarity_tol`` relative to the merit
-   (in absolute value, and on an unregularised model), or the dual residual (the projected gradient of the Lagrangian in u, over the torque
-   scale, both in the metric of R) below ``dual_tol``. Both residuals are in the log and
-   the result;
+   (in absolute value; at the goal, on an unregularised model), or the dual residual
+   (the projected gradient of the Lagrangian in u, over the torque scale, both in the
+   metric of R) below ``dual_tol``. Both residuals are in the log and the result;
 2. infeasible: as above;
 3. stalled: the line search fails with the regularisation at ``reg_max``;
 4. iteration limit: ``max_iter`` forward passes. The iterate returned is then the
