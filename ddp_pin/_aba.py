@@ -850,7 +850,11 @@ def rollout(
         for i in range(nv):
             s = ubar[k, i] + alpha * kff[k, i]
             for j in range(2 * nv):
-                s += K[k, i, j] * dx[j]
+                # a zero gain adds nothing, not 0 x inf: a rollout without feedback that
+                # overflows keeps its torques, clip(ubar)
+                g = K[k, i, j]
+                if g != 0.0:
+                    s += g * dx[j]
             us_out[k, i] = min(max(s, u_min[i]), u_max[i])
         u = us_out[k]
         for i in range(nv):

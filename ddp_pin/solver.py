@@ -561,6 +561,7 @@ def solve(
             )
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
+        check_guess_rollout(problem, us0)
     try:
         if solver is None:
             return _PaperSolver(problem, options, log, t_start).run(us0)
@@ -579,6 +580,44 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def overflow_knot(xs: np.ndarray) -> int:
+    """The first knot whose state is not finite (an overflowing rollout), or -1."""
+    bad = np.flatnonzero(~np.isfinite(xs).all(axis=1))
+    return int(bad[0]) if bad.size else -1
+
+
+def overflow_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
+    """Where a rollout xs (N+1, nx) overflows at knot k, and the fastest joint before it."""
+    nq, dt = problem.robot.nq, problem.dt
+    v = np.abs(xs[:k, nq:])
+    fastest = ""
+    if v.size:
+        i, j = np.unravel_index(int(np.argmax(v)), v.shape)
+        fastest = f"; joint {problem.robot.joint_names[j]!r} at {v[i, j]:.3g} rad/s at knot {i}"
+    return (
+        f"overflows at knot {k} (t = {k * dt:g} s){fastest}: under {problem.integrator} "
+        f"at dt = {dt:g} s the discrete model diverges along these torques (a smaller dt or "
+        "integrator='rk4' keeps a fast motion finite)"
+    )
+
+
+def check_guess_rollout(problem: TransferProblem, us0: np.ndarray) -> None:
+    """Refuse an initial guess whose rollout (torques clipped to the bounds) overflows.
+
+    Nothing can be linearised along such a rollout: the solve would stall before its first
+    step and return non-finite states. Raises ProblemError naming the knot and the cause.
+    """
+    us = np.clip(us0, problem.u_min, problem.u_max)
+    with np.errstate(all="ignore"):
+        xs = problem.model.copy().rollout(problem.x0, us)
+    k = overflow_knot(xs)
+    if k >= 0:
+        raise ProblemError(
+            f"the initial guess's rollout {overflow_phrase(problem, xs, k)}; give torques "
+            "whose rollout stays finite, or no initial guess (the default start)"
+        )
 
 
 def _with_problem_terminal(options: SolverOptions, problem: TransferProblem) -> SolverOptions:
@@ -850,6 +889,12 @@ class _SolverBase:
             active_limits=self.active_limits(xs),
             derivatives_path=self.dm.derivatives_path,
         )
+        k = overflow_knot(xs)
+        if k >= 0:
+            # the notes below measure a path: an overflowing one has none to measure
+            res.message += f"; the states returned {overflow_phrase(self.p, xs, k)}"
+            return res
+        res.message += self.gravity_note(status)
         # the model's own steps along a path without gaps are its next states
         res.message += res.resolution_note(self.dm, None if self.has_gaps else xs[1:])
         # the nominal's Jacobians are current (`accept`); another iterate is linearised
@@ -858,6 +903,27 @@ class _SolverBase:
             self.dm, nom.Fx if xs is nom.xs and nom.linearized else None
         )
         return res
+
+    def gravity_note(self, status: Status) -> str:
+        """For a solve from rest that did not converge: the joints the bounds cannot hold at q0.
+
+        Not evidence of infeasibility (the arm may fall and still arrive), but why a start
+        at rest moves at once, and a likely reason for a failed solve.
+        """
+        p = self.p
+        if status is Status.CONVERGED or np.any(p.v0 != 0.0):
+            return ""
+        g = self.dm.gravity(p.q0)
+        over = np.flatnonzero((g > p.u_max) | (g < p.u_min))
+        if over.size == 0:
+            return ""
+        i = int(over[np.argmax(np.abs(g[over]))])
+        bound = p.u_max[i] if g[i] > p.u_max[i] else p.u_min[i]
+        return (
+            f"; note: the torque bounds cannot hold the arm at rest at q0 against gravity "
+            f"({over.size} joint(s); joint {p.robot.joint_names[i]!r} needs {g[i]:.4g}, "
+            f"its bound is {bound:.4g})"
+        )
 
     def active_limits(self, xs: np.ndarray) -> list[dict]:
         """The path bounds the states xs touch: none (the paper's method has none)."""

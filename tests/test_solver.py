@@ -1365,3 +1365,70 @@ def test_no_convergence_is_claimed_on_a_regularised_model():
     else:
         assert res.status is Status.ITERATION_LIMIT, res.message
         assert res.terminal_error <= 1e-8  # the cheapest iterate at the goal comes back
+
+
+PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def test_an_initial_guess_whose_rollout_overflows_is_refused_naming_the_knot():
+    """Full torque on every Panda joint for 1 s spins the light wrists until semi-implicit
+    Euler at 10 ms overflows (knot 31). Nothing can be linearised along that rollout: the
+    solve stalled before its first step and returned NaN torques (0 x inf in the rollout
+    without feedback) with a message of "nan rad/s". Now the guess is refused, naming
+    the knot, the fastest joint and what keeps such a motion finite."""
+    p = make_problem(
+        load_robot("panda", joints=PANDA_ARM),
+        [0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8],
+        [0.4, 0.0, 0.4, -1.6, 0.4, 2.0, 1.2],
+        1.0,
+        dt=0.01,
+        integrator="semi-implicit",
+    )
+    us = np.tile(p.u_max, (p.N, 1))
+    with pytest.raises(
+        ProblemError,
+        match=r"the initial guess's rollout overflows at knot \d+ \(t = 0\.\d+ s\); joint "
+        r"'panda_joint\d' at .* rad/s at knot \d+: under semi-implicit at dt = 0\.01 s the "
+        r"discrete model diverges .* integrator='rk4'.*or no initial guess",
+    ):
+        solve(p, initial_guess=us)
+    # the default start of the same transfer still solves
+    assert solve(p, max_iter=3).status is Status.ITERATION_LIMIT
+
+
+def test_a_rollout_without_feedback_that_overflows_keeps_its_torques():
+    """The compiled rollout adds ``K dx`` to the torques; without feedback K is zero, and
+    once the states overflow ``0 x inf`` made every later torque NaN."""
+    import ddp_pin.solver as solver_module
+
+    p = make_problem(
+        load_robot("panda", joints=PANDA_ARM),
+        [0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8],
+        [0.4, 0.0, 0.4, -1.6, 0.4, 2.0, 1.2],
+        1.0,
+        dt=0.01,
+        integrator="semi-implicit",
+    )
+    run = solver_module._BoxDdpSolver(p, SolverOptions(), None)
+    us = np.tile(2.0 * p.u_max, (p.N, 1))  # beyond the bounds: clipped
+    with np.errstate(all="ignore"):
+        run.set_nominal(us)
+    assert not np.all(np.isfinite(run.w.nom.xs))
+    assert np.array_equal(run.w.nom.us, np.tile(p.u_max, (p.N, 1)))
+
+
+def test_a_failed_solve_from_rest_says_when_the_bounds_cannot_hold_the_start():
+    """MA23 at q0 = 0.1 rad needs 39.4 N m at the shoulder against gravity; with bounds of
+    20 N m the arm falls from its first step. Not proof of infeasibility, but the likely
+    reason a solve fails: the message says so, naming the joint. A converged solve, or
+    bounds that hold the start, get no such note."""
+    r = load_robot("ma23")
+    tight = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4, u_min=[-20.0] * 3, u_max=[20.0] * 3)
+    res = solve(tight, max_iter=5)
+    assert res.status is not Status.CONVERGED
+    assert (
+        "the torque bounds cannot hold the arm at rest at q0 against gravity (1 joint(s); "
+        "joint 'shoulder_elevation' needs 39.4, its bound is 20)" in res.message
+    ), res.message
+    held = solve(make_problem(r, [0.1] * 3, [0.5] * 3, 0.4), max_iter=5)
+    assert held.status is not Status.CONVERGED and "cannot hold" not in held.message
