@@ -185,6 +185,10 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("min-duration", help="the shortest feasible duration of a transfer")
     _add_transfer_options(p, required=False)
+    for action in p._actions:
+        if "--duration" in action.option_strings:
+            # what min-duration finds: kept only to refuse it with a clear message
+            action.help = argparse.SUPPRESS
     p.add_argument(
         "--max-duration",
         type=float,
@@ -246,15 +250,34 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("play", help="meshcat playback of a transfer and its perturbed loads")
     p.add_argument("robot", help="robot name or URDF, or a RESULT.json written by solve")
-    p.add_argument("--joints", nargs="+", metavar="NAME")
-    p.add_argument("--q0", nargs="+", type=float, metavar="Q")
-    p.add_argument("--q-end", "--qf", dest="qf", nargs="+", type=float, metavar="Q")
-    p.add_argument("--duration", type=float, metavar="S")
-    p.add_argument("--dt", type=float, default=0.01, metavar="S")
-    p.add_argument("--umin", nargs="+", type=float, metavar="U")
-    p.add_argument("--umax", nargs="+", type=float, metavar="U")
-    p.add_argument("--integrator", choices=INTEGRATORS, default="euler")
-    p.add_argument("--method", choices=METHODS, default="default")
+    solved = " (a robot to solve first; not with a RESULT.json)"
+    p.add_argument("--joints", nargs="+", metavar="NAME", help="joints to control" + solved)
+    p.add_argument(
+        "--q0", nargs="+", type=float, metavar="Q", help="start configuration [m or rad]" + solved
+    )
+    p.add_argument(
+        "--q-end",
+        "--qf",
+        dest="qf",
+        nargs="+",
+        type=float,
+        metavar="Q",
+        help="goal configuration [m or rad]" + solved,
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="transfer time [s]" + solved)
+    p.add_argument(
+        "--dt", type=float, default=0.01, metavar="S", help="sampling period [s] (default 0.01)"
+    )
+    p.add_argument(
+        "--umin", nargs="+", type=float, metavar="U", help="lower torque bounds" + solved
+    )
+    p.add_argument(
+        "--umax", nargs="+", type=float, metavar="U", help="upper torque bounds" + solved
+    )
+    p.add_argument(
+        "--integrator", choices=INTEGRATORS, default="euler", help="discrete model" + solved
+    )
+    p.add_argument("--method", choices=METHODS, default="default", help="solver" + solved)
     _add_limit_options(p)
     p.add_argument(
         "--with-min-duration",
@@ -387,9 +410,11 @@ def _cmd_solve(args) -> int:
 def print_summary(problem, res, file=None) -> None:
     """A few lines: status, cost, terminal error, peak torque against the bounds."""
     print(res.message, file=file)
+    # the paper method's log starts with its initial guess (row 0 of the paper's Table 1)
+    n_iter = len(res.iterations) - (1 if res.method == "paper" and res.iterations else 0)
     print(
         f"cost L = {res.cost:.6f}, max|x_N - x_end| = {res.terminal_error:.3g}, "
-        f"{len(res.iterations)} iterations, {res.solve_time:.3f} s",
+        f"{n_iter} iterations, {res.solve_time:.3f} s",
         file=file,
     )
     if res.position_limit_violation > 0 and not problem.position_limits:
@@ -452,6 +477,9 @@ def _cmd_min_duration(args) -> int:
             flush=True,
         )
 
+    if not args.dt > 0:
+        # before the header line, which would print the bad period
+        raise DdpPinError(f"--dt {args.dt} s: the sampling period must be > 0")
     print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, {args.integrator}")
     out = min_duration(
         robot,

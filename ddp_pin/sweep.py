@@ -547,7 +547,9 @@ def _durations(
         try:
             make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds)
         except ProblemError as exc:
-            raise _fail(where, "duration", d, str(exc)) from None
+            # the problem's message names the duration too: once is enough
+            why, prefix = str(exc), f"duration = {float(d)} s: "
+            raise _fail(where, "duration", d, why.removeprefix(prefix)) from None
     return durations
 
 
@@ -998,7 +1000,7 @@ def _write_part(out: Path, records: list[dict], token: str, n: int):
 
 
 class _Progress:
-    """A one-line bar on a terminal (rows done, failed, rate, ETA); lines at 10 % otherwise."""
+    """A one-line bar on a terminal (rows done, not converged, rate, ETA); else lines at 10 %."""
 
     def __init__(self, total: int, file=None, enabled: bool = True):
         self.total, self.done, self.failed = total, 0, 0
@@ -1029,7 +1031,7 @@ class _Progress:
             print(self.line(), file=self.file, flush=True)
 
     def line(self) -> str:
-        """``[####------]  12/24 rows  1 failed  3.1 rows/s  ETA 0:04``."""
+        """``[####------]  12/24 rows  1 not converged  3.1 rows/s  ETA 0:04``."""
         elapsed = time.perf_counter() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else math.inf
@@ -1038,7 +1040,7 @@ class _Progress:
         eta_s = "?" if not math.isfinite(eta) else f"{int(eta) // 60}:{int(eta) % 60:02d}"
         return (
             f"[{'#' * fill}{'-' * (width - fill)}] {self.done:>{len(str(self.total))}}"
-            f"/{self.total} rows  {self.failed} failed  {rate:.1f} rows/s  ETA {eta_s}"
+            f"/{self.total} rows  {self.failed} not converged  {rate:.1f} rows/s  ETA {eta_s}"
         )
 
 
@@ -1531,6 +1533,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
     """Run ``ddp-pin sweep``: 0 when every row ran, 1 when rows were lost or raised."""
     sw = load_spec(args.spec)  # a bad spec stops here, before any engine starts
+    if args.workers is not None and args.workers < 0:
+        # before the header line, which would name the bad count as the engine
+        raise DdpPinError(f"--workers {args.workers}: need an integer >= 0 (0: in this process)")
     engine = (
         f"scheduler {args.scheduler}"
         if args.scheduler

@@ -838,7 +838,7 @@ def test_progress_bar_on_a_terminal_and_in_a_log():
     bar.update([{"status": "infeasible"}])
     text = "".join(tty)
     assert text.startswith("\r[") and text.endswith("\n")
-    assert "4/4 rows  1 failed" in text and "ETA 0:00" in text
+    assert "4/4 rows  1 not converged" in text and "ETA 0:00" in text
 
     class Log(Tty):
         def isatty(self):
