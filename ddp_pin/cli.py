@@ -29,6 +29,14 @@ from .sweep import run_cli as _run_sweep
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
 
+def _add_q_end(p: argparse.ArgumentParser, required: bool, text: str) -> None:
+    """``--q-end`` (alias ``--qf``): the goal configuration, one value per joint."""
+    p.add_argument(
+        "--q-end", "--qf", dest="qf", nargs="+", type=float, required=required, metavar="Q",
+        help=text,
+    )  # fmt: skip
+
+
 def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> None:
     """Options that define a transfer (shared by ``solve`` and ``play``)."""
     p.add_argument(
@@ -51,16 +59,7 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
         help="start configuration [m or rad], one value per joint (one angle "
         "for a continuous joint)",
     )
-    p.add_argument(
-        "--q-end",
-        "--qf",
-        dest="qf",
-        nargs="+",
-        type=float,
-        required=required,
-        metavar="Q",
-        help="goal configuration [m or rad], one value per joint",
-    )
+    _add_q_end(p, required, "goal configuration [m or rad], one value per joint")
     p.add_argument(
         "--duration",
         type=float,
@@ -255,15 +254,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--q0", nargs="+", type=float, metavar="Q", help="start configuration [m or rad]" + solved
     )
-    p.add_argument(
-        "--q-end",
-        "--qf",
-        dest="qf",
-        nargs="+",
-        type=float,
-        metavar="Q",
-        help="goal configuration [m or rad]" + solved,
-    )
+    _add_q_end(p, False, "goal configuration [m or rad]" + solved)
     p.add_argument("--duration", type=float, metavar="S", help="transfer time [s]" + solved)
     p.add_argument(
         "--dt", type=float, default=0.01, metavar="S", help="sampling period [s] (default 0.01)"

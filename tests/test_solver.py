@@ -1370,13 +1370,9 @@ def test_no_convergence_is_claimed_on_a_regularised_model():
 PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
 
 
-def test_an_initial_guess_whose_rollout_overflows_is_refused_naming_the_knot():
-    """Full torque on every Panda joint for 1 s spins the light wrists until semi-implicit
-    Euler at 10 ms overflows (knot 31). Nothing can be linearised along that rollout: the
-    solve stalled before its first step and returned NaN torques (0 x inf in the rollout
-    without feedback) with a message of "nan rad/s". Now the guess is refused, naming
-    the knot, the fastest joint and what keeps such a motion finite."""
-    p = make_problem(
+def _panda_in_1s():
+    """The Panda's arm, a 0.4 rad move of every joint in 1 s, semi-implicit Euler at 10 ms."""
+    return make_problem(
         load_robot("panda", joints=PANDA_ARM),
         [0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8],
         [0.4, 0.0, 0.4, -1.6, 0.4, 2.0, 1.2],
@@ -1384,6 +1380,15 @@ def test_an_initial_guess_whose_rollout_overflows_is_refused_naming_the_knot():
         dt=0.01,
         integrator="semi-implicit",
     )
+
+
+def test_an_initial_guess_whose_rollout_overflows_is_refused_naming_the_knot():
+    """Full torque on every Panda joint for 1 s spins the light wrists until semi-implicit
+    Euler at 10 ms overflows (knot 31). Nothing can be linearised along that rollout: the
+    solve stalled before its first step and returned NaN torques (0 x inf in the rollout
+    without feedback) with a message of "nan rad/s". Now the guess is refused, naming
+    the knot, the fastest joint and what keeps such a motion finite."""
+    p = _panda_in_1s()
     us = np.tile(p.u_max, (p.N, 1))
     with pytest.raises(
         ProblemError,
@@ -1401,14 +1406,7 @@ def test_a_rollout_without_feedback_that_overflows_keeps_its_torques():
     once the states overflow ``0 x inf`` made every later torque NaN."""
     import ddp_pin.solver as solver_module
 
-    p = make_problem(
-        load_robot("panda", joints=PANDA_ARM),
-        [0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8],
-        [0.4, 0.0, 0.4, -1.6, 0.4, 2.0, 1.2],
-        1.0,
-        dt=0.01,
-        integrator="semi-implicit",
-    )
+    p = _panda_in_1s()
     run = solver_module._BoxDdpSolver(p, SolverOptions(), None)
     us = np.tile(2.0 * p.u_max, (p.N, 1))  # beyond the bounds: clipped
     with np.errstate(all="ignore"):
