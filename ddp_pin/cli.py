@@ -180,6 +180,14 @@ def _parser() -> argparse.ArgumentParser:
         "paths: does the answer depend on the time step?",
     )
     p.add_argument("--out", type=Path, metavar="FILE", help="write the result (.json or .npz)")
+    p.add_argument(
+        "--initial-guess",
+        type=Path,
+        metavar="RESULT",
+        help="start from a result of the same transfer written by --out (.json or .npz): "
+        "its torques and, for the default method, its terminal multiplier and penalty "
+        "(to go on after an iteration limit)",
+    )
     p.add_argument("--quiet", action="store_true", help="no iteration table")
 
     p = sub.add_parser("min-duration", help="the shortest feasible duration of a transfer")
@@ -373,6 +381,18 @@ def _cmd_solve(args) -> int:
             f"--check-resolution compares solves of the default method, not --method {args.method}"
         )
     problem = build_problem(args)
+    guess = None
+    if args.initial_guess is not None:
+        from .result import load_result
+
+        guess = load_result(args.initial_guess)  # one line for a missing or foreign file
+        expected = (problem.N, problem.robot.nv)
+        if guess.u.shape != expected:
+            raise DdpPinError(
+                f"--initial-guess {args.initial_guess}: its torques have shape "
+                f"{guess.u.shape}; this transfer needs (N, nv) = {expected} (a result of the "
+                "same robot, duration and dt)"
+            )
     options = SolverOptions(
         method=args.method,
         penalty=args.penalty,
@@ -386,7 +406,7 @@ def _cmd_solve(args) -> int:
     )
     if not args.quiet:
         print_log_header()
-    res = solve(problem, options, log=None if args.quiet else print_log_row)
+    res = solve(problem, options, initial_guess=guess, log=None if args.quiet else print_log_row)
     print_summary(problem, res)
     if args.check_resolution:
         from .resolution import check_resolution

@@ -895,6 +895,11 @@ class _SolverBase:
             res.message += f"; the states returned {overflow_phrase(self.p, xs, k)}"
             return res
         res.message += self.gravity_note(status)
+        if status is Status.ITERATION_LIMIT:
+            res.message += (
+                "; to go on, solve again from this result (initial_guess=result; CLI: "
+                "--initial-guess FILE) or with a larger max_iter"
+            )
         # the model's own steps along a path without gaps are its next states
         res.message += res.resolution_note(self.dm, None if self.has_gaps else xs[1:])
         # the nominal's Jacobians are current (`accept`); another iterate is linearised

@@ -270,3 +270,33 @@ def test_load_result_refuses_deep_npz_meta(tmp_path, saved_result):
     np.savez(path, meta=np.asarray("[" * 100_000 + "]" * 100_000), **arrays)
     with pytest.raises(DdpPinError, match=r"not a ddp-pin result \(its meta is JSON nested too"):
         load_result(path)
+
+
+def test_a_solve_cut_short_goes_on_from_its_saved_result(tmp_path, capsys):
+    """An iteration limit says how to go on; ``--initial-guess`` takes the saved result
+    (torques, terminal multiplier and penalty) and the solve converges from it in fewer
+    iterations than from scratch. A result of another transfer is refused before any
+    output."""
+    ma23 = ["ma23", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5", "--quiet"]
+    cut = tmp_path / "cut.json"
+    assert main(["solve", *ma23, "--duration", "0.4", "--max-iter", "3", "--out", str(cut)]) == 1
+    text = capsys.readouterr().out
+    assert "iteration limit after 3 iterations" in text
+    assert "to go on, solve again from this result" in text and "--initial-guess FILE" in text
+    fresh = tmp_path / "fresh.json"
+    assert main(["solve", *ma23, "--duration", "0.4", "--out", str(fresh)]) == 0
+    capsys.readouterr()
+    assert main(["solve", *ma23, "--duration", "0.4", "--initial-guess", str(cut)]) == 0
+    text = capsys.readouterr().out
+    n_fresh = len(json.loads(fresh.read_text())["iterations"])
+    n_more = int(re.search(r"^cost L = .*, (\d+) iterations, ", text, re.M).group(1))
+    assert re.search(r"^converged: L = ", text, re.M), text
+    assert n_more < n_fresh, text
+    assert main(["solve", *ma23, "--duration", "0.5", "--initial-guess", str(cut)]) == 2
+    err = capsys.readouterr()
+    assert err.out == ""
+    assert re.search(
+        r"--initial-guess .*cut\.json: its torques have shape \(40, 3\); this transfer needs "
+        r"\(N, nv\) = \(50, 3\)",
+        err.err,
+    )
