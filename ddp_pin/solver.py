@@ -595,7 +595,8 @@ def overflow_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
     fastest = ""
     if v.size:
         i, j = np.unravel_index(int(np.argmax(v)), v.shape)
-        fastest = f"; joint {problem.robot.joint_names[j]!r} at {v[i, j]:.3g} rad/s at knot {i}"
+        unit = problem.robot.units()[j]
+        fastest = f"; joint {problem.robot.joint_names[j]!r} at {v[i, j]:.3g} {unit}/s at knot {i}"
     return (
         f"overflows at knot {k} (t = {k * dt:g} s){fastest}: under {problem.integrator} "
         f"at dt = {dt:g} s the discrete model diverges along these torques (a smaller dt or "
