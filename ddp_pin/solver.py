@@ -561,10 +561,10 @@ def solve(
             )
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
-        check_guess_rollout(problem, us0)
     try:
         if solver is None:
-            return _PaperSolver(problem, options, log, t_start).run(us0)
+            paper = _PaperSolver(problem, options, log, t_start)
+            return paper.run(us0, guessed=initial_guess is not None)
         if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
             if initial_guess.method == "default" and options.terminal == "exact":
                 # warm start the terminal multiplier and its penalty too
@@ -602,23 +602,6 @@ def overflow_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
         f"at dt = {dt:g} s the discrete model diverges along these torques (a smaller dt or "
         "integrator='rk4' keeps a fast motion finite)"
     )
-
-
-def check_guess_rollout(problem: TransferProblem, us0: np.ndarray) -> None:
-    """Refuse an initial guess whose rollout (torques clipped to the bounds) overflows.
-
-    Nothing can be linearised along such a rollout: the solve would stall before its first
-    step and return non-finite states. Raises ProblemError naming the knot and the cause.
-    """
-    us = np.clip(us0, problem.u_min, problem.u_max)
-    with np.errstate(all="ignore"):
-        xs = problem.model.copy().rollout(problem.x0, us)
-    k = overflow_knot(xs)
-    if k >= 0:
-        raise ProblemError(
-            f"the initial guess's rollout {overflow_phrase(problem, xs, k)}; give torques "
-            "whose rollout stays finite, or no initial guess (the default start)"
-        )
 
 
 def _with_problem_terminal(options: SolverOptions, problem: TransferProblem) -> SolverOptions:
@@ -910,6 +893,23 @@ class _SolverBase:
         )
         return res
 
+    def refuse_overflow(self, xs: np.ndarray, guessed: bool) -> None:
+        """Refuse a start whose rollout xs (N+1, nx) overflows.
+
+        Nothing can be linearised along it: the solve would stall before its first step
+        and return non-finite states. Raises ProblemError naming the knot and the cause
+        (``guessed``: the user's initial guess, else the method's own start).
+        """
+        k = overflow_knot(xs)
+        if k < 0:
+            return
+        if guessed:
+            raise ProblemError(
+                f"the initial guess's rollout {overflow_phrase(self.p, xs, k)}; give torques "
+                "whose rollout stays finite, or no initial guess (the default start)"
+            )
+        raise ProblemError(f"the start's rollout {overflow_phrase(self.p, xs, k)}")
+
     def gravity_note(self, status: Status) -> str:
         """For a solve from rest that did not converge: the joints the bounds cannot hold at q0.
 
@@ -986,8 +986,10 @@ class _BoxDdpSolver(_SolverBase):
     ) -> SolveResult:
         o, p, w = self.o, self.p, self.w
         ndx = self.dm.ndx
-        if xs0 is None:
-            self.set_nominal(us0)
+        if xs0 is None:  # a torque guess (the default start comes with its states)
+            with np.errstate(over="ignore", invalid="ignore"):
+                self.set_nominal(us0)
+            self.refuse_overflow(w.nom.xs, guessed=True)
         else:
             w.nom.us[:] = us0
             self.start_with_gaps(xs0)
@@ -2259,7 +2261,7 @@ class _BoxDdpSolver(_SolverBase):
 class _PaperSolver(_SolverBase):
     """Bestaoui 1991, eqns 14-33: multipliers on bounds, penalty on the goal, frozen E."""
 
-    def run(self, us0: np.ndarray) -> SolveResult:
+    def run(self, us0: np.ndarray, guessed: bool = True) -> SolveResult:
         o, p, w, dm = self.o, self.p, self.w, self.dm
         ndx, nv, T, N = dm.ndx, dm.nv, p.dt, p.N
         R = p.R
@@ -2278,8 +2280,10 @@ class _PaperSolver(_SolverBase):
             )
 
         w.nom.us[:] = us0
-        self.rollout(w.nom.us, 0.0, with_feedback=False, clip=False)
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.rollout(w.nom.us, 0.0, with_feedback=False, clip=False)
         w.swap()
+        self.refuse_overflow(w.nom.xs, guessed)
         J_old = merit_of(w.nom.us, w.nom.xs[-1])
         self.record(
             cost=p.cost(w.nom.us),

@@ -1390,13 +1390,14 @@ def test_an_initial_guess_whose_rollout_overflows_is_refused_naming_the_knot():
     the knot, the fastest joint and what keeps such a motion finite."""
     p = _panda_in_1s()
     us = np.tile(p.u_max, (p.N, 1))
-    with pytest.raises(
-        ProblemError,
-        match=r"the initial guess's rollout overflows at knot \d+ \(t = 0\.\d+ s\); joint "
-        r"'panda_joint\d' at .* rad/s at knot \d+: under semi-implicit at dt = 0\.01 s the "
-        r"discrete model diverges .* integrator='rk4'.*or no initial guess",
-    ):
-        solve(p, initial_guess=us)
+    for method in ("default", "paper"):  # the paper method rolls it out unclipped: the same
+        with pytest.raises(
+            ProblemError,
+            match=r"the initial guess's rollout overflows at knot \d+ \(t = 0\.\d+ s\); joint "
+            r"'panda_joint\d' at .* rad/s at knot \d+: under semi-implicit at dt = 0\.01 s the "
+            r"discrete model diverges .* integrator='rk4'.*or no initial guess",
+        ):
+            solve(p, initial_guess=us, method=method)
     # the default start of the same transfer still solves
     assert solve(p, max_iter=3).status is Status.ITERATION_LIMIT
 
