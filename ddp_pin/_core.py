@@ -275,7 +275,27 @@ def backward_pass(Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, S
 def newton_backward_pass(
     Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, Txx, Tux, Tuu
 ):
-    """Backward pass of box DDP over all knots, with multiple-shooting gaps.
+    """Backward pass of box DDP over all knots: `stored_backward_pass` with nothing stored."""
+    ndx = Fx.shape[1]
+    return stored_backward_pass(
+        Fu.shape[0], Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx,
+        lxx, Txx, Tux, Tuu, np.zeros((0, ndx)), np.zeros((0, ndx, ndx)), np.zeros((0, 2)),
+    )  # fmt: skip
+
+
+@njit
+def stored_backward_pass(
+    top, Fx, Fu, us, R, u_min, u_max, Vx_N, Vxx_N, reg, kff, K, gaps, Sreg, lx, lxx, Txx, Tux,
+    Tuu, Vs, Vxxs, dVs,
+):  # fmt: skip
+    """Backward pass of box DDP over knots ``top - 1 .. 0``, with multiple-shooting gaps.
+
+    ``top = N`` starts from the terminal value ``Vx_N``, ``Vxx_N``; ``top < N`` resumes a
+    pass whose model has not changed at knots ``top .. N``, from the value it stored at
+    knot ``top`` (``Vs[top]``, ``Vxxs[top]``, and ``dVs[top]``, the expected change of
+    knots ``top .. N - 1``). The value at every knot of the pass is stored: ``Vs`` (N+1,
+    ndx), ``Vxxs`` (N+1, ndx, ndx), ``dVs`` (N+1, 2); stores of length 0 keep nothing (and
+    allow only ``top = N``). The gains of knots ``top .. N - 1`` are left as they are.
 
     The LQ model of knot k is ``dx+ = Fx dx + Fu du + gaps[k+1]`` (FDDP, Mastalli et al.
     2020): the next value gradient seen from knot k is ``V'x + V'xx gaps[k+1]``.
@@ -308,14 +328,33 @@ def newton_backward_pass(
         Tux: ``d2 f_i / du_a dx_b``, (N, ndx, nv, ndx).
         Tuu: ``d2 f_i / du_a du_b``, (N, ndx, nv, nv); shape (0, 1, 1, 1) when the step
             is linear in u, as both Euler steps are.
+        top: the pass covers knots ``top - 1 .. 0`` (N: all of them).
+        Vs: value gradient at each knot, (N+1, ndx), stored (and read at ``top``).
+        Vxxs: value Hessian at each knot, (N+1, ndx, ndx), likewise.
+        dVs: expected change of the knots from k on, (N+1, 2), likewise.
 
     Returns:
         (dV1, dV2, ok): expected change ``a dV1 + a^2 dV2`` for a step a; ok is False
         when a Quu was not positive definite.
     """
     N, ndx, nv = Fu.shape
-    Vx = Vx_N.copy()
-    Vxx = Vxx_N.copy()
+    store = Vs.shape[0] > 0
+    if top >= N or not store:
+        top = N
+        Vx = Vx_N.copy()
+        Vxx = Vxx_N.copy()
+        dV1 = 0.0
+        dV2 = 0.0
+        if store:
+            Vs[N] = Vx
+            Vxxs[N] = Vxx
+            dVs[N, 0] = 0.0
+            dVs[N, 1] = 0.0
+    else:
+        Vx = Vs[top].copy()
+        Vxx = Vxxs[top].copy()
+        dV1 = dVs[top, 0]
+        dV2 = dVs[top, 1]
     Qx = np.empty(ndx)
     Qu = np.empty(nv)
     FuV = np.empty((nv, ndx))
@@ -337,10 +376,8 @@ def newton_backward_pass(
     Vg = np.empty(ndx)
     SB = np.empty((nv, ndx))
     Quxr = np.empty((nv, ndx))
-    dV1 = 0.0
-    dV2 = 0.0
     second = Txx.shape[0] > 0
-    for k in range(N - 1, -1, -1):
+    for k in range(top - 1, -1, -1):
         A = Fx[k]
         B = Fu[k]
         u = us[k]
@@ -453,6 +490,11 @@ def newton_backward_pass(
                 qk += Quu[a, b] * kk[b]
             dV1 += kk[a] * Qu[a]
             dV2 += 0.5 * kk[a] * qk
+        if store:
+            Vs[k] = Vx
+            Vxxs[k] = Vxx
+            dVs[k, 0] = dV1
+            dVs[k, 1] = dV2
     return dV1, dV2, True
 
 
@@ -492,11 +534,12 @@ def guess_limits(xs, pred, ix, it, upper, lower, mu_up, mu_lo, rho, max_error, l
     ``mu + rho g`` the step makes positive gets its gradient ``+-(mu + rho g)`` and
     curvature ``rho`` in ``lx``, ``lxx`` (N+1, ndx), if the error this makes at the nominal,
     ``(mu + rho g)^2 / (2 rho)``, is at most ``max_error``. Returns (any added, the sum
-    of those errors).
+    of those errors, the last knot 1..N where one was added: 0 when none).
     """
     N, nb = pred.shape
     grown = False
     excess = 0.0
+    last = 0
     for k in range(N):
         for j in range(nb):
             col = it[j]
@@ -518,7 +561,8 @@ def guess_limits(xs, pred, ix, it, upper, lower, mu_up, mu_lo, rho, max_error, l
             lxx[k + 1, col] = rho[j]
             excess += error
             grown = True
-    return grown, excess
+            last = k + 1
+    return grown, excess, last
 
 
 @njit

@@ -1655,9 +1655,10 @@ class _BoxDdpSolver(_SolverBase):
                 self.dual = self.dual_residual(Vx)
             if ok and self.lim.it.size and not self.has_gaps and self.updates:
                 for _ in range(LIMIT_GUESSES):
-                    if not self.guess_limits(expected):
+                    changed_to = self.guess_limits(expected)
+                    if changed_to < 0:
                         break
-                    dV1, dV2, ok = self.lq_pass(backward, Vx_N, Vx, Vxx)
+                    dV1, dV2, ok = self.lq_pass(backward, Vx_N, Vx, Vxx, changed_to)
                     if not ok:
                         break
             if not ok:
@@ -1791,6 +1792,13 @@ class _BoxDdpSolver(_SolverBase):
         # 2^(n-1) nominals (at most NEWTON_WAIT_MAX): the tensors cost 2nv Jacobian sweeps
         self._newton_fails = 0
         self._newton_next = 0  # the first nominal (version) to try Newton on
+        # the value function of the last compiled pass at every knot, to resume a pass
+        # whose model changed at the first knots only (`lq_pass`: the limit guesses)
+        N, ndx = self.p.N, self.dm.ndx
+        self._Vs, self._Vxxs = np.empty((N + 1, ndx)), np.empty((N + 1, ndx, ndx))
+        self._dVs = np.empty((N + 1, 2))
+        # what made them: (Newton?, reg, the tensors' nominal, the nominal)
+        self._stored: tuple | None = None
         if not self.o.second_order:
             return
         N, ndx, nv = self.p.N, self.dm.ndx, self.dm.nv
@@ -1800,7 +1808,12 @@ class _BoxDdpSolver(_SolverBase):
         self.Tuu = np.zeros((N, ndx, nv, nv)) if self.dm.integrator == "rk4" else _NO_TENSOR
 
     def lq_pass(
-        self, backward, Vx_N: np.ndarray, Vx: np.ndarray, Vxx: np.ndarray
+        self,
+        backward,
+        Vx_N: np.ndarray,
+        Vx: np.ndarray,
+        Vxx: np.ndarray,
+        changed_to: int | None = None,
     ) -> tuple[float, float, bool]:
         """One backward pass of the LQ model at the nominal: gains into ``w.k``, ``w.K``.
 
@@ -1809,8 +1822,10 @@ class _BoxDdpSolver(_SolverBase):
         ``second_order``, the Newton pass first (`_core.newton_backward_pass`); where a
         ``Quu`` of it is not positive definite (negative curvature), the Gauss-Newton pass
         at the same regularisation. ``newton_step`` says which one made the gains.
-        Returns the expected-change coefficients and whether every ``Quu`` was positive
-        definite.
+        ``changed_to``: the model changed since the last pass at knots 0 .. changed_to only
+        (the same nominal, terminal value and regularisation): a compiled pass of the same
+        kind then resumes at that knot from the values it stored. Returns the
+        expected-change coefficients and whether every ``Quu`` was positive definite.
         """
         w, p, dm = self.w, self.p, self.dm
         Vx[:] = Vx_N + self.lx[-1]
@@ -1834,8 +1849,23 @@ class _BoxDdpSolver(_SolverBase):
             self.lxx,
         )
         self.newton_step = False
+        stored, self._stored = self._stored, None
+        top = p.N
+        if changed_to is not None and changed_to < p.N - 1 and self.o.compiled:
+            top = changed_to + 1
         if self.o.second_order and self.version >= self._newton_next:
             newton = _core.newton_backward_pass if self.o.compiled else _NEWTON_INTERPRETED
+            if top < p.N and stored == (True, self.reg, self._tensors_of, self.version):
+                # the tensors of the last (Newton) pass serve its resumption
+                dV1, dV2, ok = self._stored_pass(top, args, True)
+                if ok:
+                    self.newton_step = True
+                    return dV1, dV2, ok
+                self._newton_fails += 1
+                self._newton_failed = True
+                wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
+                self._newton_next = self.version + wait
+                return self._stored_pass(p.N, args, False)
             if self._tensors_of < 0 or self.version - self._tensors_of >= NEWTON_TENSOR_AGE:
                 self._tensor_scales = dm.second_derivative_scales(w.nom.xs, w.nom.us)
                 self._tensors_from, self._tensors_of = p.N, self.version
@@ -1863,7 +1893,10 @@ class _BoxDdpSolver(_SolverBase):
                 if self._tensors_from > 0:
                     self._tensors(0, self._tensors_from)
                     self._tensors_from = 0
-                dV1, dV2, ok = newton(*args, self.Txx, self.Tux, self.Tuu)
+                if self.o.compiled:
+                    dV1, dV2, ok = self._stored_pass(p.N, args, True)
+                else:
+                    dV1, dV2, ok = newton(*args, self.Txx, self.Tux, self.Tuu)
             if ok:
                 self.newton_step = True
                 self._newton_fails = 0
@@ -1872,7 +1905,26 @@ class _BoxDdpSolver(_SolverBase):
             self._newton_failed = True
             wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
             self._newton_next = self.version + wait
-        return backward(*args)
+            top = p.N
+        if not self.o.compiled:
+            return backward(*args)
+        if stored != (False, self.reg, None, self.version):
+            top = p.N
+        return self._stored_pass(top, args, False)
+
+    def _stored_pass(self, top: int, args: tuple, newton: bool) -> tuple[float, float, bool]:
+        """The compiled pass over knots top-1 .. 0 (`_core.stored_backward_pass`), storing.
+
+        ``newton``: with the second-derivative tensors. A pass that succeeds leaves its
+        values for the next one to resume from (``_stored`` says how they were made).
+        """
+        tensors = (self.Txx, self.Tux, self.Tuu) if newton else (_NO_TENSOR,) * 3
+        kernel: Callable[..., tuple[float, float, bool]] = _core.stored_backward_pass
+        out = kernel(top, *args, *tensors, self._Vs, self._Vxxs, self._dVs)
+        if out[2]:
+            tensors_of = self._tensors_of if newton else None
+            self._stored = (newton, self.reg, tensors_of, self.version)
+        return out
 
     def _tensors(self, start: int, stop: int) -> None:
         """The second-derivative tensors of knots start .. stop-1 along the nominal."""
@@ -2084,8 +2136,10 @@ class _BoxDdpSolver(_SolverBase):
             return 0.0
         return _core.limit_terms(xs, *self._limit_state(), derivatives, self.lx, self.lxx)
 
-    def guess_limits(self, expected: float) -> bool:
-        """Add to the LQ model the limits the step is predicted to reach; True if any.
+    def guess_limits(self, expected: float) -> int:
+        """Add to the LQ model the limits the step is predicted to reach; the last knot.
+
+        Returns the last knot (0 .. N) whose model changed, -1 when none did.
 
         The limits' Gauss-Newton model holds only the knots where a limit is active at
         the nominal. An iterate that converges onto a limit sits at the kink of
@@ -2106,7 +2160,7 @@ class _BoxDdpSolver(_SolverBase):
         _core.predict_step(
             w.nom.Fx, w.nom.Fu, w.nom.us, w.k, w.K, self.gaps, p.u_min, p.u_max, it, pred
         )
-        grown, excess = _core.guess_limits(
+        grown, excess, last = _core.guess_limits(
             w.nom.xs,
             pred,
             *self._limit_state(),
@@ -2115,7 +2169,7 @@ class _BoxDdpSolver(_SolverBase):
             self.lxx,
         )
         self.model_excess += excess
-        return grown
+        return last if grown else -1
 
     def limit_penalty(self, xs: np.ndarray) -> float:
         """``sum rho max(0, g)^2``: the limits' share of what an outer update is about."""

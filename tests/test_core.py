@@ -56,6 +56,61 @@ def assert_same_pass(a, b):
     assert np.isclose(a1, a2, rtol=1e-9) and np.isclose(b1, b2, rtol=1e-9)
 
 
+@pytest.mark.parametrize("second", [False, True])
+def test_a_pass_resumed_from_its_stored_values_equals_a_full_pass(second):
+    """`stored_backward_pass` from knot ``top``, after a change of the running terms at
+    knots 0 .. top - 1 only (what a limit guess does), equals the full pass on the changed
+    model; the knots above keep the first pass's gains, and the store is the full pass's."""
+    rng = np.random.default_rng(3)
+    nv, N = 3, 30
+    ndx = 2 * nv
+    Fx = np.eye(ndx) + 0.05 * rng.normal(size=(N, ndx, ndx))
+    Fu = 0.05 * rng.normal(size=(N, ndx, nv))
+    us = np.clip(rng.normal(scale=5.0, size=(N, nv)), -1.0, 1.0)  # bounds active
+    R, lo, hi = np.eye(nv), -np.ones(nv), np.ones(nv)
+    Vx = rng.normal(scale=100.0, size=ndx)
+    M = rng.normal(size=(ndx, ndx))
+    Vxx = 1e3 * (M @ M.T + np.eye(ndx))
+    gaps = rng.normal(scale=0.01, size=(N + 1, ndx))
+    lx, lxx = np.zeros((N + 1, ndx)), np.zeros((N + 1, ndx))
+    if second:
+        Txx = 1e-3 * rng.normal(size=(N, ndx, ndx, ndx))
+        Txx += Txx.transpose(0, 1, 3, 2)
+        tensors = (Txx, 1e-3 * rng.normal(size=(N, ndx, nv, ndx)), np.zeros((0, 1, 1, 1)))
+    else:
+        tensors = (np.zeros((0, 1, 1, 1)),) * 3
+
+    def stored(top, k, K, store):
+        args = (Fx, Fu, us, R, lo, hi, Vx, Vxx, 1e-3, k, K, gaps, Vxx / 1e3, lx, lxx)
+        dV1, dV2, ok = _core.stored_backward_pass(top, *args, *tensors, *store)
+        assert ok
+        return dV1, dV2
+
+    def new_store():
+        return np.zeros((N + 1, ndx)), np.zeros((N + 1, ndx, ndx)), np.zeros((N + 1, 2))
+
+    k, K, store = np.zeros((N, nv)), np.zeros((N, nv, ndx)), new_store()
+    first = stored(N, k, K, store)
+    assert np.allclose(store[0][N], Vx) and store[2][0] == pytest.approx(first)
+    top = 18  # the guess changes knots 3 and 17
+    lx[[3, top - 1], :2], lxx[[3, top - 1], :2] = 50.0, 1e2
+    k_first = k.copy()
+    resumed = stored(top, k, K, store)
+    kf, Kf, full_store = np.zeros((N, nv)), np.zeros((N, nv, ndx)), new_store()
+    full = stored(N, kf, Kf, full_store)
+    assert np.array_equal(k[top:], k_first[top:])
+    assert np.allclose(k, kf, rtol=1e-12, atol=1e-12 * np.abs(kf).max())
+    assert np.allclose(K, Kf, rtol=1e-12, atol=1e-12 * np.abs(Kf).max())
+    assert resumed == pytest.approx(full, rel=1e-12)
+    for a, b in zip(store, full_store, strict=True):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+    assert np.abs(k[:top] - k_first[:top]).max() > 1e-6  # the change moved the early gains
+    # nothing stored: the full pass, whatever top says
+    k2, K2 = np.zeros((N, nv)), np.zeros((N, nv, ndx))
+    empty = np.zeros((0, ndx)), np.zeros((0, ndx, ndx)), np.zeros((0, 2))
+    assert stored(5, k2, K2, empty) == pytest.approx(full, rel=1e-12)
+
+
 @pytest.mark.parametrize("with_uu", [False, True])
 @pytest.mark.parametrize("nv, active", [(3, False), (3, True), (7, True)])
 def test_newton_backward_pass_matches_numpy_reference(nv, active, with_uu):
