@@ -50,7 +50,10 @@ scaling_1000_100=Z threads_2=W``:
 - Z: ddp-pin's time per iteration at N = 1000 over N = 100, on the scaling series: the
   Cartesian small transfer in a fixed 0.4 s with T = 0.4 s / N shrinking (the same
   physical problem sampled finer, so the bound stays active and the work per knot stays
-  the same; a growing duration at fixed T would make the problem easier as N grows);
+  the same; a growing duration at fixed T would make the problem easier as N grows).
+  Every N runs the same number of iterations, the fewest any of them needs to converge
+  (N = 1000 converges in 2, N = 100 in 5): the solve's setup and result, divided by its
+  iterations, would otherwise weigh 2.5 times more on N = 1000's time per iteration;
 - W: two independent ddp-pin solves (UR5 N = 100, penalty) in two Python threads over the
   same two in sequence (0.5: perfect use of two cores; the kernels release the GIL), in
   a fresh process (this one's heap of results would make the garbage collector's
@@ -441,12 +444,19 @@ def ddp_pin_revision() -> str:
     return f"{where} ({rev})"
 
 
-def ddp_pin_runner(problem: TransferProblem, settings: Settings, hard: bool) -> Runner:
-    """ddp-pin's default solver: exact terminal state (hard), or the pure penalty."""
+def ddp_pin_runner(
+    problem: TransferProblem, settings: Settings, hard: bool, max_iter: int | None = None
+) -> Runner:
+    """ddp-pin's default solver: exact terminal state (hard), or the pure penalty.
+
+    ``max_iter`` overrides ``settings.max_iter`` (the scaling series runs every N for the
+    same number of iterations).
+    """
+    max_iter = settings.max_iter if max_iter is None else max_iter
     if hard:
-        opts, label = SolverOptions(max_iter=settings.max_iter), "ddp-pin hard"
+        opts, label = SolverOptions(max_iter=max_iter), "ddp-pin hard"
     else:
-        opts, label = penalty_options(settings.penalty, settings.max_iter), "ddp-pin"
+        opts, label = penalty_options(settings.penalty, max_iter), "ddp-pin"
 
     def once():
         with warnings.catch_warnings(record=True) as caught:
@@ -699,6 +709,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     scaling_runs: dict[int, Run] = {}
     # Each named case is timed as one interleaved group; the scaling series as another,
     # so that N = 100 and N = 1000 (the ratio Z) see the same load on the machine.
+    # The scaling series runs every N for the same number of iterations, the fewest any
+    # of its penalty solves needs (untimed solves first): the time per iteration of a solve
+    # of 2 iterations carries half its setup and result, one of 5 a fifth.
+    scaling_iters = min(
+        len(solve(c.problem, penalty_options(settings.penalty, settings.max_iter)).iterations)
+        for c in scaling
+    )
     for group in [[c] for c in named] + [scaling]:
         runners: list[Runner] = []
         crocs: list[CrocoddylRunner] = []
@@ -715,7 +732,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 CrocoddylRunner(crocoddyl, k, p, shooting, settings) for k in ("BoxFDDP", "BoxDDP")
             ]
             crocs += pair
-            runners += [ddp_pin_runner(p, settings, hard=False)] + [(c.kind, c) for c in pair]
+            cap = None if case.named else scaling_iters
+            runners += [ddp_pin_runner(p, settings, hard=False, max_iter=cap)]
+            runners += [(c.kind, c) for c in pair]
             if case.named:
                 runners.append(ddp_pin_runner(p, settings, hard=True))
                 if not args.no_slsqp and case.name in slsqp_cases:
@@ -789,7 +808,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
 
     print()
-    print("Scaling: Cartesian small transfer in 0.4 s, T = 0.4 s / N; ddp-pin penalty solve")
+    print(
+        "Scaling: Cartesian small transfer in 0.4 s, T = 0.4 s / N; ddp-pin penalty solve, "
+        f"{scaling_iters} iterations at every N (the fewest any N needs)"
+    )
     base = scaling_runs[100]
     for N, r in sorted(scaling_runs.items()):
         print(
