@@ -6,7 +6,8 @@ bounds in force: it brackets N from a lower estimate, then bisects. Each solve s
 from the solver's own quintic (``warm_start=True`` starts it from the nearest feasible
 solve's torques, resampled in normalised time: measured on six transfers of the
 cartesian, ma23, ur5 and panda arms, that saved nothing, 2078 iterations against 1870).
-The answer comes with a certificate on both sides: the solve at ``t_min`` converged, the
+The answer comes with a certificate on both sides: the solve at ``t_min`` reached the goal
+inside the bounds (converged, or cut short with torques that reach it: `reaches_goal`), the
 one at ``t_min - dt`` is ``infeasible`` with its evidence (the smallest terminal error
 inside the bounds that the solver's least-squares phase and SciPy's search after it found).
 """
@@ -49,8 +50,8 @@ class MinDurationResult:
         t_min: shortest feasible duration [s], ``N_min dt``; nan if none was found.
         N_min: its number of periods (0 if none).
         dt: the sampling period [s].
-        certified: True when the solve at N_min converged and the one at N_min - 1 is
-            infeasible (or N_min = 1).
+        certified: True when the solve at N_min reached the goal (`reaches_goal`) and the
+            one at N_min - 1 is infeasible (or N_min = 1).
         result: the solve at N_min (None if none was feasible).
         below: the solve at N_min - 1 (None when N_min = 1 or nothing was found).
         solves: every solve of the search, in order.
@@ -110,6 +111,27 @@ def lower_estimate(
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(d > 0, 2.0 * np.sqrt(d / np.where(a > 0, a, 1.0)), 0.0)
     return float(t.max())
+
+
+def reaches_goal(result: SolveResult, tol: float) -> bool:
+    """True when a solve shows its duration feasible: converged, or its torques reach it.
+
+    A solve cut short (iteration limit, stalled) proves it too when its torques, rolled
+    out again from x0, end within ``tol`` of the goal [m, rad, /s] inside the torque
+    bounds and the path bounds: a minimum duration asks for a feasible transfer, not for
+    the least energy along it.
+    """
+    if result.status is Status.CONVERGED:
+        return True
+    if result.status is Status.INFEASIBLE or result.bound_violation > 0.0:
+        return False
+    p = result.problem
+    with np.errstate(all="ignore"):
+        xs = p.model.rollout(p.x0, result.u)
+    if not np.isfinite(xs).all():
+        return False
+    err = float(np.abs(p.model.state_difference(p.x_end, xs[-1])).max())
+    return err <= tol and p.limit_violation(xs) <= tol
 
 
 def resample(us: np.ndarray, N: int) -> np.ndarray:
@@ -176,7 +198,7 @@ def min_duration(
         if N in results:
             return results[N]
         problem: TransferProblem = make_problem(robot, q0, q_end, N * dt, dt=dt, **problem_kwargs)
-        feasible = [n for n, r in results.items() if r.status is Status.CONVERGED]
+        feasible = [n for n, r in results.items() if reaches_goal(r, options.terminal_tol)]
         guess_u = None
         if warm_start and feasible:
             nearest = min(feasible, key=lambda n: abs(n - N))
@@ -199,7 +221,7 @@ def min_duration(
         return res
 
     def ok(N: int) -> bool:
-        return run(N).status is Status.CONVERGED
+        return reaches_goal(run(N), options.terminal_tol)
 
     # ---- bracket: lo infeasible (or 0), hi feasible
     start = min(N_max, max(1, int(math.ceil(guess / dt)) if math.isfinite(guess) else 1))
@@ -263,12 +285,20 @@ def min_duration(
         certified = True
         why = (
             f"{(hi - 1) * dt:g} s is infeasible: the nearest its searches got inside the "
-            f"bounds is max|x_N - x_end| = {below.terminal_error:.3g}"
+            f"bounds (nearest in the energy metric) is max|x_N - x_end| = "
+            f"{below.terminal_error:.3g}"
         )
     else:
         status = below.status.value if below is not None else "not solved"
         certified = False
         why = f"{(hi - 1) * dt:g} s ended {status}, not a proof of infeasibility"
+    if result.status is not Status.CONVERGED:
+        # feasible, not optimal: its torques reach the goal inside the bounds
+        why += (
+            f"; the solve at {hi * dt:g} s ended {result.status.value}, its torques at the "
+            f"goal inside the bounds (max|x_N - x_end| = {result.terminal_error:.3g}): "
+            "feasible, their energy not a minimum"
+        )
     elapsed = time.perf_counter() - t0
     if certified:
         head = f"t_min = {hi * dt:.6g} s (N = {hi} periods of {dt:g} s; certified: {why})"

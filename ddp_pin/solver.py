@@ -1025,7 +1025,7 @@ class _BoxDdpSolver(_SolverBase):
             feasible = err <= o.terminal_tol and viol <= o.terminal_tol
             if outcome in ("limit", "stalled"):
                 status = Status.ITERATION_LIMIT if outcome == "limit" else Status.STALLED
-                message = self.cut_short_message(outcome, phase)
+                message = self.cut_short_message(outcome, phase, feasible)
                 break
             if phase == "penalty":
                 status = Status.CONVERGED
@@ -1348,18 +1348,28 @@ class _BoxDdpSolver(_SolverBase):
             f"at most"
         )
 
-    def cut_short_message(self, outcome: str, phase: str) -> str:
+    def cut_short_message(self, outcome: str, phase: str, feasible: bool) -> str:
         """Why the solve stopped (``limit``, ``stalled``), and where it was.
 
-        In the least-squares phase the message says so, and gives no verdict either way.
+        In the least-squares phase the message says so, and gives no verdict either way;
+        ``feasible``: its last iterate is at the goal inside the limits (the transfer is
+        feasible, its energy not minimised).
         """
         message = self.stall_reason if outcome == "stalled" else ""
         if phase == "least-squares":
-            message += (", " if message else "") + (
-                f"the penalty at its ceiling ({self.o.penalty_max:g}) had not closed the "
-                f"goal, and the search for the smallest terminal error the bounds allow "
-                f"(the evidence of infeasibility) had not settled"
-            )
+            if feasible:
+                what = (
+                    "the search for the smallest terminal error the bounds allow (after "
+                    f"the penalty reached its ceiling, {self.o.penalty_max:g}) had reached "
+                    "the goal: the transfer is feasible, but its energy was not minimised"
+                )
+            else:
+                what = (
+                    f"the penalty at its ceiling ({self.o.penalty_max:g}) had not closed the "
+                    f"goal, and the search for the smallest terminal error the bounds allow "
+                    f"(the evidence of infeasibility) had not settled"
+                )
+            message += (", " if message else "") + what
         return message
 
     def without_gaps(self, us: np.ndarray) -> tuple[np.ndarray, float, str]:

@@ -1,5 +1,6 @@
 """Minimum duration (issue 13 item 2) against the closed form of the Cartesian arm."""
 
+import dataclasses
 import json
 import math
 
@@ -208,3 +209,53 @@ def test_a_stalled_solve_does_not_stop_the_search_for_shorter_durations(ma23):
     assert solve(make_problem(ma23, q0, q_end, out.t_min, **bounds)).converged
     if not out.certified:
         assert "at most" in out.message and "a shorter duration may be feasible" in out.message
+
+
+_LIMIT_R = 'lower="-3" upper="3" effort="{}" velocity="5"'
+_LIMIT_P = 'lower="-0.5" upper="0.5" effort="200" velocity="2"'
+_LINK = (
+    '<link name="{0}"><inertial><origin xyz="0 0 0.25"/><mass value="1.0"/>'
+    '<inertia ixx="0.02" iyy="0.02" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+)
+_JOINT = (
+    '<joint name="{0}" type="{1}"><parent link="{2}"/><child link="{3}"/>'
+    '<origin xyz="0 0 0.5"/><axis xyz="{4}"/><limit {5}/></joint>'
+)
+_RPR = (
+    '<?xml version="1.0"?><robot name="rpr"><link name="base"/>'
+    + _JOINT.format("j1", "revolute", "base", "l1", "0 0 1", _LIMIT_R.format(100))
+    + _LINK.format("l1")
+    + _JOINT.format("j2", "prismatic", "l1", "l2", "1 0 0", _LIMIT_P)
+    + _LINK.format("l2")
+    + _JOINT.format("j3", "revolute", "l2", "l3", "0 1 0", _LIMIT_R.format(50))
+    + _LINK.format("l3")
+    + "</robot>"
+)
+
+
+def test_a_solve_cut_short_at_the_goal_proves_its_duration_feasible(tmp_path):
+    """Session 14's audit: an R-P-R arm, 1 rad, 0.3 m, 0.5 rad in 6 periods of 20 ms.
+    The solve there ends at the iteration limit with torques that reach the goal to 2e-10
+    inside the bounds, and the search threw it away ("NOT certified", 0.14 s). A
+    feasible transfer needs no least energy: 0.12 s is t_min, certified by 0.1 s."""
+    from ddp_pin import load_robot
+    from ddp_pin.duration import reaches_goal
+
+    path = tmp_path / "rpr.urdf"
+    path.write_text(_RPR)
+    robot = load_robot(path)
+    found = min_duration(robot, [0.0, 0.0, 0.0], [1.0, 0.3, 0.5], dt=0.02)
+    assert found.certified and found.N_min == 6, found.message
+    assert found.below is not None and found.below.status is Status.INFEASIBLE
+    res = found.result
+    assert res is not None and reaches_goal(res, 1e-8)
+    p = res.problem
+    xs = p.model.rollout(p.x0, res.u)
+    assert np.abs(p.model.state_difference(p.x_end, xs[-1])).max() <= 1e-8
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+    if res.status is not Status.CONVERGED:
+        assert "feasible, their energy not a minimum" in found.message
+        assert "had reached the goal: the transfer is feasible" in res.message
+    # torques that miss the goal prove nothing
+    off = dataclasses.replace(res, u=res.u * 0.9, status=Status.ITERATION_LIMIT)
+    assert not reaches_goal(off, 1e-8)
