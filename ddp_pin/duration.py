@@ -284,8 +284,8 @@ def min_duration(
     elif below is not None and below.status is Status.INFEASIBLE:
         certified = True
         why = (
-            f"{(hi - 1) * dt:g} s is infeasible: the nearest its searches got inside the "
-            f"bounds (nearest in the energy metric) is max|x_N - x_end| = "
+            f"{(hi - 1) * dt:g} s is infeasible: the end nearest the goal (in the energy "
+            f"metric) its searches found inside the bounds is at max|x_N - x_end| = "
             f"{below.terminal_error:.3g}"
         )
     else:
