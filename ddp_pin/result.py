@@ -39,6 +39,10 @@ BOUND_RTOL = 1e-3
 #: whips at 100-1100 rad/s (and 0.6-1.4 for RK4 at 750-930 rad/s).
 DISCRETIZATION_ERROR_MAX = 0.5
 
+#: damping and friction torques (left out of the dynamics) above this share of a joint's
+#: peak torque along a path get a note in the solve's message (`SolveResult.friction_note`)
+FRICTION_SHARE_MAX = 0.01
+
 #: A path whose open-loop gain (`SolveResult.open_loop_gain`) exceeds this is so
 #: sensitive that rounding alone (1e-16 of the state) moves its end by about the terminal
 #: tolerance (1e-8 of the move): the solve's message says to play it with its feedback.
@@ -361,6 +365,35 @@ class SolveResult:
             f"one knot grows up to {gain:.2g} times by the goal (relative to the move), so "
             f"rounding alone can move x_N by more than the tolerance: play them with their "
             f"feedback (design_regulator, simulate_closed_loop), not open loop"
+        )
+
+    def friction_note(self) -> str:
+        """A note when the URDF's joint damping or friction would matter along this path.
+
+        Pinocchio's ``aba`` leaves ``model.damping`` and ``model.friction`` out, and so do
+        the solves. The note names the joint whose damping ``|d v|`` plus friction ``f``
+        (while it moves) is the largest share of its peak torque, when that share is
+        above `FRICTION_SHARE_MAX`.
+        """
+        m = self.problem.robot.model
+        d, f = np.asarray(m.damping), np.asarray(m.friction)
+        if not (np.any(d != 0.0) or np.any(f != 0.0)):
+            return ""
+        v = self.v
+        moving = np.abs(v).max(axis=0) > 0.0
+        lost = np.abs(d * v).max(axis=0) + np.where(moving, np.abs(f), 0.0)
+        peak = np.abs(self.u).max(axis=0)
+        share = lost / np.maximum(peak, np.finfo(float).tiny)
+        i = int(np.argmax(share))
+        if not share[i] > FRICTION_SHARE_MAX:
+            return ""
+        robot = self.problem.robot
+        unit = "N" if robot.units()[i] == "m" else "N m"
+        return (
+            f"; note: the URDF gives joint {robot.joint_names[i]!r} damping {d[i]:g} and "
+            f"friction {f[i]:g}, which the dynamics leave out: along this path they would "
+            f"take up to {lost[i]:.3g} {unit} more, {share[i]:.0%} of its peak torque, so on "
+            "the real joint these torques fall short of the goal"
         )
 
     def resolution_note(self, model=None, steps: np.ndarray | None = None) -> str:

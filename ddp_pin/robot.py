@@ -423,6 +423,12 @@ class Robot:
                 f"|u| <= {self.effort_limit[vs]:g}  body mass {self.model.inertias[jid].mass:g} kg"
             )
         lines.append(f"  tool frame {self.tool_frame!r}, total mass {_total_mass(self.model):g} kg")
+        m = self.model
+        if np.any(m.damping != 0.0) or np.any(m.friction != 0.0):
+            lines.append(
+                f"  URDF <dynamics>: damping [{_fmt(m.damping)}], friction [{_fmt(m.friction)}]"
+                " (left out of the dynamics: the solve's message says when they matter)"
+            )
         return "\n".join(lines)
 
 
@@ -554,6 +560,14 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise RobotError(f"{path}: not valid XML ({exc})") from None
+    try:
+        path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        # valid XML in another encoding: Pinocchio reads the names as UTF-8 and fails
+        raise RobotError(
+            f"{path}: not UTF-8 (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+            "Pinocchio reads URDF names as UTF-8: save the file as UTF-8"
+        ) from None
     if root.tag != "robot":
         raise RobotError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
     _check_elements(path, root)
@@ -1139,9 +1153,10 @@ def _locked_configuration(
     continuous joint's pair a unit vector.
     """
     q = pin.neutral(model)
+    given: set[str] = set()  # the joints the caller placed (the others: neutral, clipped)
     if locked is None:
-        return q
-    if isinstance(locked, Mapping):
+        pass
+    elif isinstance(locked, Mapping):
         for jname, value in locked.items():
             if not isinstance(jname, str) or not model.existJointName(jname):
                 raise RobotError(f"locked_configuration names unknown joint {jname!r} on {name!r}")
@@ -1158,6 +1173,7 @@ def _locked_configuration(
                         f"locked_configuration for {jname!r} is {v:g}; give a finite angle [rad]"
                     )
                 q[j.idx_q : j.idx_q + 2] = np.cos(v), np.sin(v)
+                given.add(jname)
                 continue
             if j.nq != 1:
                 raise RobotError(
@@ -1165,6 +1181,7 @@ def _locked_configuration(
                     "configuration vector instead"
                 )
             q[j.idx_q] = v
+            given.add(jname)
     else:
         try:
             arr = np.asarray(locked, dtype=float).ravel()
@@ -1177,13 +1194,22 @@ def _locked_configuration(
                 f"locked_configuration has {arr.size} entries; {name!r} needs nq={model.nq}"
             )
         q = arr.copy()
+        given = {model.names[jid] for jid in range(1, model.njoints)}
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    moved = []
     for jid in range(1, model.njoints):
         jname = model.names[jid]
         if jname in controlled:
             continue
         j = model.joints[jid]
         vals = q[j.idx_q : j.idx_q + j.nq]
+        if jname not in given and j.nq == 1:
+            # a joint nobody placed sits at its neutral 0, or at the nearest end of its
+            # range when 0 is outside it (a finger whose limits are [0.01, 0.04])
+            a, b = lo[j.idx_q], hi[j.idx_q]
+            if np.isfinite(a) and np.isfinite(b) and a < b and not a <= vals[0] <= b:
+                vals[0] = min(max(vals[0], a), b)
+                moved.append(f"{jname!r} at {vals[0]:g} (limits [{a:g}, {b:g}])")
         if not np.all(np.isfinite(vals)):
             raise RobotError(
                 f"locked_configuration puts joint {jname!r} at {_fmt(vals)}; give a finite value"
@@ -1202,6 +1228,13 @@ def _locked_configuration(
                     f"locked_configuration puts joint {jname!r} at {v:g}, outside its limits "
                     f"[{a:g}, {b:g}]"
                 )
+    if moved:
+        warnings.warn(
+            f"{name}: locked joint(s) {', '.join(moved)} put at the end of their range "
+            "nearest their neutral 0, which is outside it; give locked_configuration to "
+            "choose where they sit",
+            stacklevel=3,
+        )
     return q
 
 

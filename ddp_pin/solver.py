@@ -886,6 +886,7 @@ class _SolverBase:
             )
         # the model's own steps along a path without gaps are its next states
         res.message += res.resolution_note(self.dm, None if self.has_gaps else xs[1:])
+        res.message += res.friction_note()
         # the nominal's Jacobians are current (`accept`); another iterate is linearised
         nom = self.w.nom
         res.message += res.sensitivity_note(

@@ -356,3 +356,65 @@ def test_a_mimic_joint_placed_outside_its_limits_is_warned_about(tmp_path):
     with pytest.warns(UserWarning, match=r"'j2' sits at 10 \* 0 \+ 5 = 5, outside its URDF"):
         r = load_robot(path)
     assert r.joint_names == ("j0",)
+
+
+def test_a_locked_joint_whose_neutral_is_outside_its_limits_sits_at_the_nearest_end(tmp_path):
+    """Locked at 0 where its limits are [0.5, 1] (session 14's audit: silently outside,
+    while the same 0 given explicitly is refused): now at 0.5, and a warning says so."""
+    text = robot(
+        link("l1"),
+        link("l2"),
+        joint("j1", "base", "l1", limit='lower="0.5" upper="1" effort="10" velocity="1"'),
+        joint("j2", "l1", "l2", axis="0 1 0"),
+    )
+    path = tmp_path / "offset.urdf"
+    path.write_text(text)
+    with pytest.warns(UserWarning, match=r"'j1' at 0.5 \(limits \[0.5, 1\]\) put at the end"):
+        r = load_robot(path, joints=["j2"])
+    assert r.locked_configuration == (0.5, 0.0)
+    with pytest.raises(RobotError, match="puts joint 'j1' at 0, outside its limits"):
+        load_robot(path, joints=["j2"], locked_configuration={"j1": 0.0})
+
+
+def test_a_urdf_in_another_encoding_is_refused_naming_the_byte(tmp_path):
+    """Valid XML in Latin-1 (a joint 'gelénk'): Pinocchio's names are UTF-8, and reading
+    them raised a bare UnicodeDecodeError; now a RobotError, and the CLI exits 2."""
+    text = robot(link(), joint(name="gelénk")).replace(
+        '<?xml version="1.0"?>', '<?xml version="1.0" encoding="ISO-8859-1"?>'
+    )
+    path = tmp_path / "latin1.urdf"
+    path.write_bytes(text.encode("latin-1"))
+    with pytest.raises(RobotError, match=r"not UTF-8 \(byte 0xe9 at offset \d+\).*as UTF-8"):
+        load_robot(path)
+    assert main(["info", str(path)]) == 2
+
+
+def test_urdf_damping_left_out_of_the_dynamics_is_named_where_it_matters(tmp_path):
+    """Pinocchio reads <dynamics damping friction> and its aba leaves them out: `info`
+    lists them, and a solve along which they would take more than 1 % of a joint's peak
+    torque says so, naming the joint (damping 0.5 on a 2R arm: 112 % on j2)."""
+    from ddp_pin import make_problem, solve
+
+    dyn = '<dynamics damping="0.5" friction="0"/>'
+    text = robot(
+        link("l1"),
+        link("l2"),
+        joint("j1", "base", "l1", axis="0 1 0", extra=dyn),
+        joint("j2", "l1", "l2", axis="0 1 0", extra=dyn),
+    )
+    path = tmp_path / "damped.urdf"
+    path.write_text(text)
+    r = load_robot(path)
+    assert "URDF <dynamics>: damping [0.5, 0.5], friction [0, 0]" in r.describe()
+    res = solve(make_problem(r, [0.0, 0.0], [0.5, 0.5], 1.0, dt=0.02))
+    m = re.search(
+        r"joint '(j\d)' damping 0.5 and friction 0, .* up to ([\d.]+) N m more", res.message
+    )
+    assert m, res.message
+    i = r.joint_names.index(m.group(1))
+    assert float(m.group(2)) == pytest.approx(0.5 * np.abs(res.v[:, i]).max(), rel=1e-2)
+    (tmp_path / "plain.urdf").write_text(text.replace(dyn, ""))
+    plain = solve(
+        make_problem(load_robot(tmp_path / "plain.urdf"), [0.0, 0.0], [0.5, 0.5], 1.0, dt=0.02)
+    )
+    assert "damping" not in plain.message
