@@ -588,6 +588,35 @@ def overflow_knot(xs: np.ndarray) -> int:
     return int(bad[0]) if bad.size else -1
 
 
+#: a returned path whose state leaves the move's scale by this factor has diverged
+#: (`divergence_knot`): the whips of the hard arms' optima stay below 3e3 of it (UR10's
+#: wrist at 1155 rad/s on a move of 0.3 rad in 0.6 s)
+DIVERGED = 1e6
+
+
+def divergence_knot(problem: TransferProblem, xs: np.ndarray) -> int:
+    """The first knot of a finite path xs (N+1, nx) that has left the move's scale, or -1.
+
+    The scale is the largest of the move's displacements and the joints' finite ranges
+    [m, rad], ``d``: a position more than `DIVERGED` ``d`` from q0, or a speed above
+    `DIVERGED` ``d / duration``, is no motion of the robot (a blown-up step kept finite).
+    """
+    p, nq = problem, problem.robot.nq
+    dq = np.abs(p.model.state_differences(np.broadcast_to(p.x0, xs.shape), xs))
+    nv = dq.shape[1] // 2
+    move = float(np.abs(p.model.state_difference(p.x0, p.x_end))[:nv].max())
+    lo, hi = p.robot.lower_limit, p.robot.upper_limit
+    ranges = (hi - lo)[np.isfinite(hi - lo) & (hi > lo)]
+    scale = max(move, float(ranges.max()) if ranges.size else 0.0)
+    if not scale > 0.0:
+        return -1
+    out = (dq[:, :nv].max(axis=1) > DIVERGED * scale) | (
+        np.abs(xs[:, nq:]).max(axis=1) > DIVERGED * scale / p.duration
+    )
+    bad = np.flatnonzero(out)
+    return int(bad[0]) if bad.size else -1
+
+
 def overflow_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
     """Where a rollout xs (N+1, nx) overflows at knot k, and the fastest joint before it."""
     nq, dt = problem.robot.nq, problem.dt
@@ -601,6 +630,21 @@ def overflow_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
         f"overflows at knot {k} (t = {k * dt:g} s){fastest}: under {problem.integrator} "
         f"at dt = {dt:g} s the discrete model diverges along these torques (a smaller dt or "
         "integrator='rk4' keeps a fast motion finite)"
+    )
+
+
+def divergence_phrase(problem: TransferProblem, xs: np.ndarray, k: int) -> str:
+    """Where a finite path xs diverges (`divergence_knot` k), and its fastest joint."""
+    nq = problem.robot.nq
+    v = np.abs(xs[:, nq:])
+    i, j = np.unravel_index(int(np.argmax(v)), v.shape)
+    unit = problem.robot.units()[j]
+    return (
+        f"diverge from knot {k} (t = {k * problem.dt:g} s; joint "
+        f"{problem.robot.joint_names[j]!r} up to {v[i, j]:.3g} {unit}/s): {DIVERGED:.0e} times "
+        "the move's scale, no motion of the robot. The transfer may be too short for the "
+        "torque bounds (ddp-pin min-duration finds the shortest), or the time step too "
+        "coarse for it (a smaller dt or integrator='rk4')"
     )
 
 
@@ -877,6 +921,10 @@ class _SolverBase:
         if k >= 0:
             # the notes below measure a path: an overflowing one has none to measure
             res.message += f"; the states returned {overflow_phrase(self.p, xs, k)}"
+            return res
+        k = divergence_knot(self.p, xs)
+        if k >= 0:
+            res.message += f"; the states returned {divergence_phrase(self.p, xs, k)}"
             return res
         res.message += self.gravity_note(status)
         if status is Status.ITERATION_LIMIT:

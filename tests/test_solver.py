@@ -1450,3 +1450,56 @@ def test_a_failed_solve_from_rest_says_when_the_bounds_cannot_hold_the_start():
     ), res.message
     held = solve(make_problem(r, [0.1] * 3, [0.5] * 3, 0.4), max_iter=5)
     assert held.status is not Status.CONVERGED and "cannot hold" not in held.message
+
+
+def test_a_path_far_beyond_the_move_s_scale_is_named_diverged(ma23):
+    """`divergence_knot`: a state more than 1e6 times the move's scale (its displacement
+    or the joints' ranges, over the duration for speeds) is no motion; the hard arms'
+    whipping optima stay below 3e3 of it."""
+    from ddp_pin.solver import DIVERGED, divergence_knot
+
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, dt=0.01)
+    res = solve(p)
+    assert res.converged and divergence_knot(p, res.x) == -1
+    scale = max(0.4, float(np.max(ma23.upper_limit - ma23.lower_limit)))
+    xs = res.x.copy()
+    xs[7:, 4] = 2.0 * DIVERGED * scale / p.duration  # joint 2's speed from knot 7
+    assert divergence_knot(p, xs) == 7
+    xs = res.x.copy()
+    xs[12:, 0] += 2.0 * DIVERGED * scale  # joint 1's position from knot 12
+    assert divergence_knot(p, xs) == 12
+
+
+def _chain(n: int) -> str:
+    """A serial chain of n revolute joints about z and y in turn, 0.15 m apart."""
+    inertial = (
+        '<inertial><origin xyz="0 0 0.25"/><mass value="{m}"/><inertia ixx="{i}" iyy="{i}" '
+        'izz="{j}" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
+    parts = ['<?xml version="1.0"?><robot name="chain">']
+    parts.append(f'<link name="l0">{inertial.format(m=1.0, i=0.02, j=0.002)}</link>')
+    for k in range(1, n + 1):
+        m = 1.0 - 0.07 * (k - 1)
+        axis = "0 0 1" if k % 2 else "0 1 0"
+        parts.append(
+            f'<joint name="j{k}" type="revolute"><parent link="l{k - 1}"/><child link="l{k}"/>'
+            f'<origin xyz="0 0 0.15"/><axis xyz="{axis}"/>'
+            '<limit lower="-3" upper="3" effort="200" velocity="5"/></joint>'
+        )
+        parts.append(f'<link name="l{k}">{inertial.format(m=m, i=0.02 * m, j=0.002 * m)}</link>')
+    return "".join(parts) + "</robot>"
+
+
+def test_a_start_that_blows_up_is_said_to_diverge_not_unresolved(tmp_path):
+    """A 12-joint chain, 0.2 rad each in 11 periods of 20 ms (session 14's audit): the
+    first step from the gapped start leaves the states at 1e55, finite, and the solve
+    stalls. Its message quoted the integrator's errors (4e211 times a displacement) and
+    the open-loop gain, as for a whipping optimum; now it says the path diverges."""
+    path = tmp_path / "chain12.urdf"
+    path.write_text(_chain(12))
+    p = make_problem(load_robot(path), [0.0] * 12, [0.2] * 12, 0.22, dt=0.02)
+    res = solve(p)
+    assert not res.converged
+    assert np.abs(res.x).max() > 1e20  # what the test is about: a blown-up, finite path
+    assert "the states returned diverge from knot" in res.message
+    assert "does not resolve" not in res.message and "hypersensitive" not in res.message
