@@ -163,6 +163,10 @@ class SolverOptions:
             the goal projects it onto the goal and the path limits (a few Gauss-Newton
             corrections of least energy) and returns it when it is cheaper than every
             iterate that met them (default method; default True).
+        second_start: a solve from the default start that ends cut short away from the
+            goal (iteration limit or stall, no verdict) starts again from gravity
+            compensation at q0, with a budget of its own, and returns the better of the two
+            (default method, exact terminal state; default True).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
@@ -193,6 +197,7 @@ class SolverOptions:
     multiplier_estimate: bool = False
     second_order: bool = True
     projection: bool = True
+    second_start: bool = True
 
     def __post_init__(self):
         self._check_types_and_ranges()
@@ -222,7 +227,7 @@ class SolverOptions:
             raise ProblemError(f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}")
         if self.method not in METHODS:
             raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
-        for name in ("compiled", "multiplier_estimate", "second_order", "projection"):
+        for name in BOOL_OPTIONS:
             v = getattr(self, name)
             if not isinstance(v, (bool, np.bool_)):
                 raise ProblemError(f"{name} must be True or False, got {v!r}")
@@ -282,6 +287,9 @@ class SolverOptions:
 _COMMON_OPTIONS = frozenset({"method", "max_iter", "compiled"})
 #: options that only the paper's method reads (``penalty`` also ``terminal="penalty"``)
 _PAPER_OPTIONS = frozenset({"paper_c", "paper_tol", "penalty"})
+
+#: the boolean options of `SolverOptions`
+BOOL_OPTIONS = ("compiled", "multiplier_estimate", "second_order", "projection", "second_start")
 
 Logger = Callable[[IterationRecord], None]
 
@@ -571,7 +579,10 @@ def solve(
                 lam0 = initial_guess.terminal_multiplier
                 if lam0.shape == (problem.model.ndx,):
                     return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
-        return solver.run(us0, xs0)
+        result = solver.run(us0, xs0)
+        if initial_guess is None and _away_without_verdict(result, options):
+            result = _second_start(problem, options, log, t_start, result)
+        return result
     except ZeroDivisionError:
         # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
         # checks the mass matrix at a few configurations, not along every path
@@ -580,6 +591,55 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def _away_without_verdict(result: SolveResult, options: SolverOptions) -> bool:
+    """A default solve cut short (iteration limit, stalled) away from the goal."""
+    return (
+        options.second_start
+        and options.terminal == "exact"
+        and result.status in (Status.ITERATION_LIMIT, Status.STALLED)
+        and not result.terminal_error <= options.terminal_tol
+    )
+
+
+def _second_start(
+    problem: TransferProblem,
+    options: SolverOptions,
+    log: Logger | None,
+    t_start: float,
+    first: SolveResult,
+) -> SolveResult:
+    """The solve again from gravity compensation at q0 (`initial_torques`); the better.
+
+    It follows a solve from the quintic start that ended away from the goal without a
+    verdict.
+
+    Solves of tight-bound transfers are chaotic in their start: on MA23 at a third of
+    its torque range the quintic start ended 0.37 from the goal after 500 iterations,
+    and gravity compensation reached it; on a 3-joint chain the one stopped 0.016 away
+    and the other converged (session 14's comparison with SLSQP). Better: converged,
+    else at the goal, else nearer it; the message says what each start did.
+    """
+    try:
+        second = _BoxDdpSolver(problem, options, log, t_start).run(initial_torques(problem))
+    except ProblemError:  # its rollout overflows: nothing to compare
+        return first
+
+    def rank(r: SolveResult) -> tuple:
+        at_goal = r.terminal_error <= options.terminal_tol
+        return (not r.converged, not at_goal, r.cost if at_goal else r.terminal_error)
+
+    best = second if rank(second) < rank(first) else first
+    best.message += (
+        f"; note: from the quintic start the solve ended {first.status.value} "
+        f"{first.terminal_error:.3g} from the goal after {len(first.iterations)} iterations; "
+        f"started again from gravity compensation at q0 (second_start), it ended "
+        f"{second.status.value} {second.terminal_error:.3g} from it after "
+        f"{len(second.iterations)}: this is the result of the "
+        + ("second start" if best is second else "first")
+    )
+    return best
 
 
 def overflow_knot(xs: np.ndarray) -> int:

@@ -7,7 +7,7 @@ from scipy.optimize import minimize
 from ddp_pin import ProblemError, load_result, load_robot
 from ddp_pin.problem import make_problem
 from ddp_pin.result import SolveResult, Status
-from ddp_pin.solver import SolverOptions, solve
+from ddp_pin.solver import BOOL_OPTIONS, SolverOptions, solve
 
 # ----------------------------------------------------------------- independent references
 
@@ -946,7 +946,7 @@ def test_newton_steps_reach_the_same_optimum_in_fewer_iterations(ma23):
     )
 
 
-@pytest.mark.parametrize("name", ["compiled", "multiplier_estimate", "second_order", "projection"])
+@pytest.mark.parametrize("name", BOOL_OPTIONS)
 def test_switches_must_be_booleans(cartesian, name):
     with pytest.raises(ProblemError, match=f"{name} must be True or False, got 'yes'"):
         solve(make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4), **{name: "yes"})
@@ -1498,8 +1498,35 @@ def test_a_start_that_blows_up_is_said_to_diverge_not_unresolved(tmp_path):
     path = tmp_path / "chain12.urdf"
     path.write_text(_chain(12))
     p = make_problem(load_robot(path), [0.0] * 12, [0.2] * 12, 0.22, dt=0.02)
-    res = solve(p)
+    res = solve(p, second_start=False)  # the second start (gravity) stays finite
     assert not res.converged
     assert np.abs(res.x).max() > 1e20  # what the test is about: a blown-up, finite path
     assert "the states returned diverge from knot" in res.message
     assert "does not resolve" not in res.message and "hypersensitive" not in res.message
+
+
+def test_a_tight_transfer_the_quintic_start_misses_converges_from_the_second_start():
+    """A 3-joint chain of session 14's comparison with SLSQP (`tests/data/
+    tight_asymmetric_chain.urdf`), asymmetric bounds of which two exclude zero: from the
+    quintic start the solve ended at the iteration limit 0.016 from the goal. SLSQP from
+    gravity compensation finds L = 673832.53 (cold) and ddp-pin converges to 673832.496
+    from there; the second start, from gravity compensation, converges to it. Without the
+    second start (`second_start=False`) the solve still stops short."""
+    p = make_problem(
+        load_robot(str(Path(__file__).parent / "data" / "tight_asymmetric_chain.urdf")),
+        [0.3431598990954363, 0.9998862580851515, -0.980162802986994],
+        [1.2804737673229605, -1.1140098118908952, 0.18246133316785995],
+        0.4625,
+        dt=0.0125,
+        integrator="semi-implicit",
+        u_min=[-167.17758781857168, -162.77053609100608, -130.42713007170283],
+        u_max=[-5.067123913734818, -35.46815462536888, 34.13376651849357],
+    )
+    once = solve(p, second_start=False)
+    assert once.status is Status.ITERATION_LIMIT and once.terminal_error > 1e-3
+    res = solve(p)
+    assert res.converged, res.message
+    assert res.cost == pytest.approx(673832.496, rel=1e-6)
+    assert "started again from gravity compensation at q0" in res.message
+    assert "this is the result of the second start" in res.message
+    assert res.bound_violation == 0.0
