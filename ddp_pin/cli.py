@@ -3,6 +3,9 @@
 Every subcommand returns an exit code from `main` (0 on success), so tests call
 ``main([...])``. Errors of ddp-pin print one line ``ddp-pin: error: ...`` and exit 2.
 
+Warnings (a mesh not found, a joint's limits taken as none) print as one line
+``ddp-pin: warning: ...`` on stderr; the Python API keeps standard warnings.
+
 Exit codes: 0 converged (or done), 1 ran but did not converge (stalled, iteration limit,
 infeasible, bounds violated), 2 bad input (arguments, URDF, result file, an ``--out``,
 ``--trajectories``, ``--plot`` or ``--html`` that cannot be written: checked before
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -339,6 +343,7 @@ def build_problem(args: argparse.Namespace):
     missing = [f"--{n}" for n in ("q0", "qf", "duration") if getattr(args, n) is None]
     if missing:
         raise DdpPinError(f"{' '.join(missing)} needed to define the transfer of {args.robot!r}")
+    _check_torque_bounds(robot, args)
     return make_problem(
         robot,
         args.q0,
@@ -350,6 +355,34 @@ def build_problem(args: argparse.Namespace):
         integrator=args.integrator,
         position_limits=not getattr(args, "ignore_position_limits", False),
         velocity_limits=_velocity_limits(getattr(args, "velocity_limits", None)),
+    )
+
+
+def _check_torque_bounds(robot, args: argparse.Namespace) -> None:
+    """Refuse a robot with joints of no URDF effort limit unless --umin and --umax are given.
+
+    A URDF's ``effort="0"`` means no limit, and a continuous joint may have no ``<limit>``
+    (effort inf): the solver needs finite bounds, which then come from the command line.
+    """
+    if args.umin is not None and args.umax is not None:
+        return
+    effort = robot.effort_limit
+    zero = [n for n, e in zip(robot.joint_names, effort) if e == 0]
+    unset = [n for n, e in zip(robot.joint_names, effort) if not 0 <= e < np.inf]
+    if not zero and not unset:
+        return
+    what = []
+    if zero:
+        what.append(f"effort 0 (no limit in URDF terms) for {', '.join(map(repr, zero))}")
+    if unset:
+        what.append(f"no <limit> (no effort limit) for {', '.join(map(repr, unset))}")
+    need = " and ".join(
+        opt for opt, value in (("--umin", args.umin), ("--umax", args.umax)) if value is None
+    )
+    raise DdpPinError(
+        f"{robot.name}: the URDF gives {'; '.join(what)}; the solver needs finite torque "
+        f"bounds: give {need} [N or N m], one value for all joints or one per joint of "
+        f"{', '.join(robot.joint_names)} (e.g. --umin -100 --umax 100)"
     )
 
 
@@ -404,6 +437,8 @@ def _cmd_solve(args) -> int:
         f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
         f"{args.integrator}, method {args.method}"
     )
+    for note in problem.robot.notes:
+        print(f"note: {note}")
     if not args.quiet:
         print_log_header()
     res = solve(problem, options, initial_guess=guess, log=None if args.quiet else print_log_row)
@@ -466,7 +501,9 @@ def _robot_and_options(args):
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
     )
-    return load_robot(args.robot, joints=args.joints), options
+    robot = load_robot(args.robot, joints=args.joints)
+    _check_torque_bounds(robot, args)
+    return robot, options
 
 
 def _cmd_min_duration(args) -> int:
@@ -709,9 +746,22 @@ COMMANDS = {
 }
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line ``ddp-pin: warning: ...`` on stderr, without a source line."""
+    text = " ".join(str(message).split())
+    print(f"ddp-pin: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code."""
     args = _parser().parse_args(argv)
+    with warnings.catch_warnings():  # restores the Python API's warnings on return
+        warnings.showwarning = _show_warning
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run one parsed command; errors of ddp-pin as one line and exit code 2."""
     try:
         return COMMANDS[args.command](args)
     except DdpPinError as exc:

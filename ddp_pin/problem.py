@@ -312,14 +312,15 @@ class TransferProblem:
         if self.u_max is None or self.u_min is None:
             # 0: no <limit effort>; inf: no <limit> at all (a continuous joint may omit it)
             missing = [
-                f"{r.joint_names[i]} ({effort[i]:g})"
+                f"{r.joint_names[i]} (" + ("effort 0" if effort[i] == 0 else "no <limit>") + ")"
                 for i in range(nv)
                 if not 0 < effort[i] < np.inf
             ]
             if missing:
                 raise ProblemError(
-                    f"the URDF gives no finite effort limit for joints {missing}; give the "
-                    "torque bounds u_min/u_max (--umin/--umax on the command line)"
+                    f"the URDF gives no effort limit for joints {missing} (effort 0 means none "
+                    "in URDF terms); give the torque bounds u_min/u_max (--umin/--umax on the "
+                    "command line)"
                 )
         u_max = effort if self.u_max is None else _vector("u_max", self.u_max, nv, joints)
         u_min = -effort if self.u_min is None else _vector("u_min", self.u_min, nv, joints)

@@ -117,6 +117,8 @@ class Robot:
         edits: the mass changes made since loading, in order (`with_body_mass`,
             `with_payload`), as JSON-ready dicts; `recipe` and `robot_from_recipe` replay
             them.
+        notes: what `load_robot` decided without being asked (mimic joints locked), one
+            line each; `describe` shows them.
     """
 
     name: str
@@ -128,6 +130,7 @@ class Robot:
     tool_frame: str
     locked_configuration: tuple[float, ...] | None = None
     edits: tuple[dict, ...] = ()
+    notes: tuple[str, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -414,15 +417,24 @@ class Robot:
             lo, hi = self.lower_limit[sl], self.upper_limit[sl]
             if j.nq == 2:  # a continuous joint: its bounds are Pinocchio's on (cos, sin)
                 q_range = "q any angle (continuous)"
+            elif (value := _equal_limits(self.model, jid)) is not None:
+                q_range = f"q unlimited (URDF lower = upper = {value:g})"
             elif not (np.isfinite(lo).all() and np.isfinite(hi).all()) or np.all(lo >= hi):
-                q_range = "q unlimited"  # no limit, or lower == upper in the URDF
+                q_range = "q unlimited"  # no limit, or lower == upper == 0 in the URDF
             else:
                 q_range = f"q in [{_fmt(lo)}, {_fmt(hi)}]"
+            effort = self.effort_limit[vs]
+            u_range = (
+                f"|u| <= {effort:g}"
+                if 0 < effort < np.inf
+                else f"|u| no URDF limit (effort {effort:g})"
+            )
             lines.append(
                 f"  {self.model.names[jid]:<22s} {j.shortname():<22s} {q_range}  "
-                f"|u| <= {self.effort_limit[vs]:g}  body mass {self.model.inertias[jid].mass:g} kg"
+                f"{u_range}  body mass {self.model.inertias[jid].mass:g} kg"
             )
         lines.append(f"  tool frame {self.tool_frame!r}, total mass {_total_mass(self.model):g} kg")
+        lines += [f"  {note}" for note in self.notes]
         m = self.model
         if np.any(m.damping != 0.0) or np.any(m.friction != 0.0):
             lines.append(
@@ -570,6 +582,18 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
         ) from None
     if root.tag != "robot":
         raise RobotError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
+    _check_xacro(path, root)
+    try:
+        return _check_parsed(path, root)
+    except RobotError as exc:
+        hint = _xacro_hint(path)
+        if hint is None:
+            raise
+        raise RobotError(f"{exc}; {hint}") from None
+
+
+def _check_parsed(path: Path, root: ET.Element) -> yourdfpy.Robot:
+    """The checks of `check_urdf` from its elements on; the robot as yourdfpy reads it."""
     _check_elements(path, root)
     robot = _parse_with_yourdfpy(path, root)
     _check_tree(path, robot)
@@ -583,12 +607,63 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
     return robot
 
 
+#: the joint types of the URDF format; ddp-pin refuses floating and planar (`_check_tree`).
+_URDF_JOINT_TYPES = _MOVABLE + ("fixed", "floating", "planar")
+
+
+def _run_xacro(path: Path) -> str:
+    """The hint to run xacro on ``path``, with an output name that is not the input's."""
+    if path.suffix.lower() == ".xacro":
+        out = Path(path.stem).stem + ".urdf"  # arm.urdf.xacro -> arm.urdf
+    else:
+        out = path.stem + "_expanded.urdf"
+    return f"it looks like an unexpanded xacro file: run xacro first (xacro {path.name} > {out})"
+
+
+def _xacro_hint(path: Path) -> str | None:
+    """The hint to run xacro, when the file has signs of xacro; None otherwise."""
+    text = path.read_bytes()
+    if path.suffix.lower() == ".xacro" or b"xmlns:xacro" in text or b"${" in text:
+        return _run_xacro(path)
+    return None
+
+
+def _check_xacro(path: Path, root: ET.Element) -> None:
+    """Refuse a file that xacro has not expanded: ``${...}`` values or xacro elements.
+
+    A mere ``xmlns:xacro`` declaration is no proof (xacro keeps it in its output); it only
+    adds the hint to another error.
+    """
+    for el in root.iter():
+        tag = el.tag if isinstance(el.tag, str) else ""
+        if tag.startswith("{") and "xacro" in tag:
+            local = tag.split("}", 1)[1]
+            raise RobotError(f"{path}: has a <xacro:{local}> element; {_run_xacro(path)}")
+        for key, value in el.attrib.items():
+            if "${" in value or "$(" in value:
+                where = f"<{tag} name={el.get('name')!r}>" if el.get("name") else f"<{tag}>"
+                raise RobotError(f'{path}: {where} has {key}="{value}"; {_run_xacro(path)}')
+
+
 def _check_elements(path: Path, root: ET.Element) -> None:
     """What yourdfpy needs to parse at all, and what it would fill in with defaults."""
     for tag in ("link", "joint"):
         for el in root.findall(tag):
             if not el.get("name"):
                 raise RobotError(f"{path}: a <{tag}> has no name attribute")
+    for j in root.findall("joint"):
+        jtype = j.get("type")
+        if jtype not in _URDF_JOINT_TYPES:
+            given = "no type attribute" if jtype is None else f'type="{jtype}"'
+            case = (
+                f' (URDF joint types are lower case: type="{jtype.lower()}")'
+                if jtype is not None and jtype.lower() in _URDF_JOINT_TYPES
+                else ""
+            )
+            raise RobotError(
+                f"{path}: joint {j.get('name')!r} has {given}{case}; ddp-pin accepts "
+                f"type {', '.join(repr(t) for t in _MOVABLE + ('fixed',))}"
+            )
     for j in root.findall("joint"):
         for role in ("parent", "child"):
             ref = j.find(role)
@@ -900,17 +975,7 @@ def load_robot(
         model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
         raise RobotError(f"{path}: Pinocchio could not load it: {_one_line(exc)}") from None
-    try:
-        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
-    except (RuntimeError, ValueError) as exc:
-        # the meshes only serve playback: the dynamics do not need them
-        warnings.warn(
-            f"{path}: its visual meshes could not be loaded ({_one_line(exc)}); the robot "
-            "loads without them, so playback shows no geometry. Put the meshes where the "
-            "URDF's package:// paths point (searched from the URDF's folders up)",
-            stacklevel=2,
-        )
-        visual = pin.GeometryModel()
+    visual = _load_visuals(model, path, dirs)
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
     all_joints = [model.names[i] for i in range(1, model.njoints)]
     mimic = {j.name: j.mimic for j in urdf.joints if j.mimic is not None and j.type in _MOVABLE}
@@ -927,16 +992,28 @@ def load_robot(
                 f"joint to control (movable joints: {all_joints})"
             )
     locked_q = None
+    notes: list[str] = []
     if joints is not None:
         q_ref = _locked_configuration(model, name, locked_configuration, joints)
         _place_mimic_joints(model, name, q_ref, mimic, locked_configuration)
         lock = [model.getJointId(j) for j in all_joints if j not in joints]
+        if coupled:
+            at = ", ".join(
+                f"{j} = {_fmt(q_ref[model.idx_qs[model.getJointId(j)]][None])}"
+                for j in all_joints
+                if j in coupled
+            )
+            relations = ", ".join(f"{j!r} mimics {m.joint!r}" for j, m in mimic.items())
+            notes.append(
+                f"locked: {at} ({relations}; mimic joints are not supported as controlled joints)"
+            )
         if lock:
             model, visual = pin.buildReducedModel(model, visual, lock, q_ref)
             locked_q = tuple(float(v) for v in q_ref)
     elif locked_configuration is not None:
         raise RobotError("locked_configuration given without joints: nothing is locked")
     _check_mass_matrix(path, model)
+    _warn_equal_limits(path, model)
     tool = _tool_frame(model)
     return Robot(
         name=name,
@@ -947,7 +1024,102 @@ def load_robot(
         joint_names=tuple(model.names[i] for i in range(1, model.njoints)),
         tool_frame=tool,
         locked_configuration=locked_q,
+        notes=tuple(notes),
     )
+
+
+def _equal_limits(model: pin.Model, jid: int) -> float | None:
+    """The value of a one-dof joint's URDF limits when lower == upper != 0, else None.
+
+    ddp-pin takes lower == upper as no limit: example-robot-data writes 0, 0 for its
+    unlimited pendulum joints; another equal pair more likely meant a fixed joint.
+    """
+    j = model.joints[jid]
+    if j.nq != 1:
+        return None
+    lo, hi = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
+    return float(lo) if lo == hi and lo != 0.0 and np.isfinite(lo) else None
+
+
+def _warn_equal_limits(path: Path, model: pin.Model) -> None:
+    """Warn about controlled joints whose limits are equal and not 0 (taken as unlimited)."""
+    for jid in range(1, model.njoints):
+        value = _equal_limits(model, jid)
+        if value is None:
+            continue
+        jname, unit = model.names[jid], joint_units_of(model, jid)
+        warnings.warn(
+            f"{path}: joint {jname!r} has equal limits lower = upper = {value:g} {unit}; "
+            "ddp-pin treats equal limits as no limit (example-robot-data writes 0, 0 for "
+            f"unlimited joints), so {jname!r} moves freely; if it is meant to stay at "
+            f"{value:g}, make it a fixed joint in the URDF, or leave it out of joints and give "
+            f"locked_configuration={{{jname!r}: {value:g}}}",
+            stacklevel=3,
+        )
+
+
+def _mesh_found(filename: str, dirs: Sequence[str]) -> bool:
+    """Whether Pinocchio finds a ``<mesh filename>``, by its own rule.
+
+    ``package://`` and ``model://`` paths are looked up under each folder of ``dirs`` and
+    of ``ROS_PACKAGE_PATH``, ``file://`` and absolute paths as they are, relative ones
+    under each folder (the first is the URDF's); another scheme is not handled.
+    """
+    import os
+
+    folders = list(dirs) + [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(":") if d]
+    scheme, sep, rest = filename.partition("://")
+    if sep:
+        if scheme in ("package", "model"):
+            return any(Path(d, rest).is_file() for d in folders)
+        return scheme == "file" and Path(rest).is_file()
+    if Path(filename).is_absolute():
+        return Path(filename).is_file()
+    return any(Path(d, filename).is_file() for d in folders)
+
+
+def _load_visuals(model: pin.Model, path: Path, dirs: list[str]) -> pin.GeometryModel:
+    """The URDF's visual geometry; a mesh that is not found drops its own ``<visual>`` only.
+
+    The meshes only serve playback (the dynamics do not need them): the visuals whose mesh
+    file is missing are left out of a copy of the URDF, with a warning naming the files,
+    and the others load. A failure of the rest (a mesh Pinocchio cannot read) drops them
+    all, with a warning.
+    """
+    root = ET.parse(path).getroot()
+    missing: list[str] = []
+    for ln in root.findall("link"):
+        for vis in ln.findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            if mesh is not None and not _mesh_found(mesh.get("filename", ""), dirs):
+                ln.remove(vis)
+                missing.append(f"{mesh.get('filename', '')!r} (link {ln.get('name')!r})")
+    where = (
+        "Put the meshes where the URDF's package:// paths point (searched from the URDF's "
+        "folders up)"
+    )
+    visual_type = pin.GeometryType.VISUAL
+    try:
+        if missing:
+            text = ET.tostring(root, encoding="unicode")
+            visual = pin.buildGeomFromUrdfString(model, text, visual_type, None, dirs)
+        else:
+            visual = pin.buildGeomFromUrdf(model, str(path), visual_type, None, dirs)
+    except (RuntimeError, ValueError) as exc:
+        warnings.warn(
+            f"{path}: its visual meshes could not be loaded ({_one_line(exc)}); the robot "
+            f"loads without them, so playback shows no geometry of its own. {where}",
+            stacklevel=3,
+        )
+        return pin.GeometryModel()
+    if missing:
+        warnings.warn(
+            f"{path}: visual mesh(es) not found: {', '.join(missing)}; those visuals are "
+            f"left out (the other {visual.ngeoms} load), the dynamics do not need them. "
+            f"{where}",
+            stacklevel=3,
+        )
+    return visual
 
 
 #: a mass matrix whose Cholesky pivot falls below this, relative to its largest diagonal

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import DiscreteModel
-from .errors import ProblemError, SimulationError
+from .errors import ProblemError, RobotError, SimulationError
 from .regulator import Regulator
 from .robot import Robot
 
@@ -142,6 +142,39 @@ def _check_real_robot(regulator: Regulator, real_robot: Robot) -> None:
         )
 
 
+def _initial_state(x0, robot: Robot) -> np.ndarray:
+    """``x0`` as (q, q') in Pinocchio's form, shape (nq + nv,), checked.
+
+    Its configuration goes through `Robot.q_from_angles`, as ``q0`` and ``q_end`` of a
+    problem do: one angle per continuous joint (nv + nv values), or a unit (cos, sin)
+    pair (nq + nv values).
+    """
+    nq, nv = robot.nq, robot.nv
+    forms = f"{nq + nv} = nq + nv"
+    if nq != nv:
+        forms = (
+            f"{nv + nv} (one angle per continuous joint, then q') or {forms} (a (cos, sin) pair)"
+        )
+    try:
+        arr = np.atleast_1d(np.asarray(x0, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise ProblemError(f"x0 = {x0!r}: give {forms} numbers (q, q')") from None
+    if arr.size not in (nq + nv, nv + nv):
+        raise ProblemError(
+            f"x0 has {arr.size} entries; expected {forms} values (q, q') for joints "
+            f"{', '.join(robot.joint_names)}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError(f"x0 = {arr.tolist()} has non-finite entries")
+    n = arr.size - nv
+    try:
+        q = robot.q_from_angles(arr[:n], "x0's q")
+    except RobotError as exc:
+        then = f", then the {nv} velocities" if "instead" in str(exc) else ""
+        raise ProblemError(f"{exc}{then}") from None
+    return np.concatenate([q, arr[n:]])
+
+
 class _Plant:
     """Continuous dynamics of the real robot over one sampling period, torque held."""
 
@@ -211,7 +244,10 @@ def simulate_closed_loop(
         settle_time: hold time after the transfer [s], >= 0, rounded to whole periods.
         method: ``rk4`` (fixed step, ``substeps`` per period) or ``solve_ivp`` (DOP853).
         substeps: RK4 steps per sampling period (``rk4`` only), >= 1.
-        x0: initial state of the real robot, shape (nq+nv,); default the reference's.
+        x0: initial state (q, q') of the real robot [m or rad, m/s or rad/s]; default the
+            reference's. ``q`` as for ``q0`` of a problem: one value per joint (an angle for
+            a continuous joint), shape (nv + nv,), or Pinocchio's form with a unit
+            (cos, sin) pair per continuous joint, shape (nq + nv,).
 
     Returns:
         The `ClosedLoopResult`.
@@ -234,18 +270,7 @@ def simulate_closed_loop(
     T, N, nq, nv = dm.dt, regulator.N, dm.nq, dm.nv
     K = N + int(round(settle_time / T))
     x = np.empty((K + 1, dm.nx))
-    if x0 is None:
-        x[0] = regulator.x_ref[0]
-    else:
-        try:
-            x0 = np.asarray(x0, float)
-        except (TypeError, ValueError):
-            raise ProblemError(f"x0 = {x0!r}: give {dm.nx} numbers (q, q')") from None
-        if x0.shape != (dm.nx,):
-            raise ProblemError(f"x0 has shape {x0.shape}; expected ({dm.nx},) = (nq + nv,)")
-        if not np.all(np.isfinite(x0)):
-            raise ProblemError(f"x0 = {x0.tolist()} has non-finite entries")
-        x[0] = x0
+    x[0] = regulator.x_ref[0] if x0 is None else _initial_state(x0, real_robot)
     u = np.empty((K, nv))
     u_req = np.empty((K, nv))
     plant = _Plant(real_robot.model)

@@ -300,3 +300,51 @@ def test_a_solve_cut_short_goes_on_from_its_saved_result(tmp_path, capsys):
         r"\(N, nv\) = \(50, 3\)",
         err.err,
     )
+
+
+def _two_joint_urdf(tmp_path, effort="10", visual=""):
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>'
+    )
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="{p}"/><child link="l{i}"/>'
+        f'<origin xyz="0 0 0.5"/><axis xyz="0 1 0"/>'
+        f'<limit lower="-3" upper="3" effort="{effort if i == 1 else 100}" velocity="5"/></joint>'
+        for i, p in ((1, "base"), (2, "l1"))
+    )
+    path = tmp_path / "arm.urdf"
+    path.write_text(
+        f'<?xml version="1.0"?><robot name="t"><link name="base"/>'
+        f'<link name="l1">{inertial}{visual}</link><link name="l2">{inertial}</link>'
+        f"{joints}</robot>"
+    )
+    return path
+
+
+def test_effort_0_asks_for_the_torque_bounds(tmp_path, capsys):
+    """effort="0" means no limit in URDF terms: 'no finite effort limit' said neither that
+    nor which options to give."""
+    path = _two_joint_urdf(tmp_path, effort="0")
+    transfer = ["--q0", "0", "0", "--q-end", "0.5", "0.5", "--duration", "0.2", "--dt", "0.02"]
+    assert main(["solve", str(path), *transfer, "--umax", "100"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("ddp-pin: error: arm: the URDF gives ")
+    assert "effort 0 (no limit in URDF terms) for 'j1'" in err and "give --umin [N or N m]" in err
+    assert main(["solve", str(path), *transfer, "--umin", "-100", "--umax", "100", "--quiet"]) == 0
+
+
+def test_warnings_print_as_one_line_without_source(tmp_path, capsys):
+    """A warning printed as '/.../ddp_pin/cli.py:338: UserWarning: ...' and the source
+    line; the CLI prints 'ddp-pin: warning: ...', and the Python API's warnings stay."""
+    import warnings
+
+    mesh = '<visual><geometry><mesh filename="package://nopkg/m.stl"/></geometry></visual>'
+    path = _two_joint_urdf(tmp_path, visual=mesh)
+    before = warnings.showwarning
+    assert main(["info", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("ddp-pin: warning: ") and err.count("\n") == 1, err
+    assert "'package://nopkg/m.stl' (link 'l1')" in err
+    assert "UserWarning" not in err and "cli.py" not in err
+    assert warnings.showwarning is before

@@ -177,13 +177,14 @@ ROWS = {
     "effort-missing": (
         _missing_effort,
         ProblemError,
-        r"no finite effort limit for joints \['slide \(0\)'\]; give the torque bounds "
-        r"u_min/u_max \(--umin/--umax on the command line\)",
+        r"no effort limit for joints \['slide \(effort 0\)'\] \(effort 0 means none in URDF "
+        r"terms\); give the torque bounds u_min/u_max \(--umin/--umax on the command line\)",
     ),
     "effort-infinite": (
         _infinite_effort,
         ProblemError,
-        r"no finite effort limit for joints \['j1 \(inf\)'\]; give the torque bounds",
+        r"no effort limit for joints \['j1 \(no <limit>\)'\] \(effort 0 means none in URDF "
+        r"terms\); give the torque bounds",
     ),
     # load_robot
     "root-not-robot": (

@@ -184,7 +184,7 @@ def test_package_paths_resolve_from_any_folder_above_the_urdf(tmp_path):
 def test_missing_meshes_load_the_dynamics_with_a_warning(tmp_path):
     """The meshes only serve playback: a URDF whose meshes are absent still solves."""
     path = write(tmp_path, MESH_LINK + joint())
-    with pytest.warns(UserWarning, match=r"visual meshes could not be loaded.*l1\.stl"):
+    with pytest.warns(UserWarning, match=r"visual mesh\(es\) not found: 'package://my_arm/m"):
         r = load_robot(path)
     assert r.nv == 1 and r.visual_model.ngeoms == 0
     p = make_problem(r, [0.0], [0.5], 1.0)
@@ -199,3 +199,38 @@ def test_example_robot_data_urdf_by_path_loads_its_meshes():
     path = example_robot_data_dir() / "asr_twodof_description" / "urdf" / "TwoDofs.urdf"
     r = load_robot(path)
     assert r.nv == 2 and r.visual_model.ngeoms > 0
+
+
+def test_a_missing_mesh_drops_only_its_own_visual(tmp_path):
+    """Boxes on l1 and l2, and meshes that are not there beside them: Pinocchio's loader
+    failed as a whole and the boxes went too (playback showed nothing); now only the
+    meshes' visuals are left out, and the warning names their files."""
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>'
+    )
+
+    def visual(geometry):
+        return f"<visual><geometry>{geometry}</geometry></visual>"
+
+    box1, box2 = visual('<box size="0.1 0.1 0.5"/>'), visual('<box size="0.1 0.1 0.3"/>')
+    mesh1 = visual('<mesh filename="package://my_arm/meshes/l1.stl"/>')
+    mesh2 = visual('<mesh filename="meshes/l2.stl"/>')
+    body = (
+        f'<link name="base"/><link name="l1">{inertial}{box1}{mesh1}</link>'
+        f'<link name="l2">{inertial}{box2}{mesh2}</link>' + joint() + joint("j2", "l1", "l2")
+    )
+    path = write(tmp_path, body)
+    with pytest.warns(
+        UserWarning,
+        match=r"not found: 'package://my_arm/meshes/l1.stl' \(link 'l1'\), 'meshes/l2.stl' "
+        r"\(link 'l2'\); those visuals are left out \(the other 2 load\)",
+    ):
+        r = load_robot(path)
+    shown = r.visual_model.geometryObjects
+    assert [type(g.geometry).__name__ for g in shown] == ["Box", "Box"]
+    assert sorted(2 * g.geometry.halfSide[2] for g in shown) == pytest.approx([0.3, 0.5])
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "l2.stl").write_bytes(_STL)  # found beside the URDF: it loads
+    with pytest.warns(UserWarning, match=r"not found: 'package://my_arm/meshes/l1.stl' \S+ "):
+        assert load_robot(path).visual_model.ngeoms == 3

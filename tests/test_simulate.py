@@ -171,3 +171,24 @@ def test_other_real_robot_is_a_clear_error(small, ma23):
 def test_bad_simulation_option_is_a_clear_error(small, cartesian, kwargs, match):
     with pytest.raises(ProblemError, match=match):
         simulate_closed_loop(small[0.01][2], cartesian, **kwargs)
+
+
+def test_x0_takes_angles_or_unit_pairs_as_q0_does():
+    """x0 = (q, q') with one angle per continuous joint (nv + nv values), as q0 and q_end
+    take, gives the same run as Pinocchio's (cos, sin) form; a pair off the unit circle
+    was simulated (a tracking error of 3.14) and is now refused, as q0's is."""
+    r = load_robot("double_pendulum_continuous")
+    p = make_problem(r, [0.1, 0.1], [0.5, 0.5], 0.2, u_min=-50, u_max=50)
+    reg = design_regulator(p, solve(p), diagonal=False)
+    angles = np.array([0.12, 0.09, 0.3, -0.2])  # off the reference's start: q, then q'
+    pinocchio_form = np.r_[r.q_from_angles(angles[:2]), angles[2:]]
+    a = simulate_closed_loop(reg, r, settle_time=0.0, x0=angles)
+    b = simulate_closed_loop(reg, r, settle_time=0.0, x0=pinocchio_form)
+    assert np.array_equal(a.x, b.x)
+    assert np.allclose(a.x[0], [np.cos(0.12), np.sin(0.12), np.cos(0.09), np.sin(0.09), 0.3, -0.2])
+    with pytest.raises(ProblemError, match=r"x0's q\[0:2\] = \(2, 0\) .* not a unit \(cos, sin\)"):
+        simulate_closed_loop(reg, r, x0=[2.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ProblemError, match=r"x0 has 5 entries; expected 4 \(one angle per "):
+        simulate_closed_loop(reg, r, x0=np.zeros(5))
+    with pytest.raises(ProblemError, match=r"x0 = \[0.0, 0.0, 0.0, inf\] has non-finite"):
+        simulate_closed_loop(reg, r, x0=[0.0, 0.0, 0.0, np.inf])

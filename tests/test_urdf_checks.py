@@ -177,6 +177,32 @@ BAD = {
     ),
     "two-roots": (robot(link(), link("l2"), joint()), r"2 root links \['base', 'l2'\]"),
     "unknown-joint-type": (one_joint(jtype="ball"), r"joint 'j1'.*type"),
+    # yourdfpy's message named neither the value nor ddp-pin's types (it offered floating
+    # and planar, which ddp-pin refuses)
+    "spherical-type": (
+        one_joint(jtype="spherical"),
+        r"joint 'j1' has type=\"spherical\"; ddp-pin accepts type 'revolute', 'continuous', "
+        r"'prismatic', 'fixed'$",
+    ),
+    "capitalised-type": (
+        one_joint(jtype="Revolute"),
+        r"joint 'j1' has type=\"Revolute\" \(URDF joint types are lower case: "
+        r"type=\"revolute\"\); ddp-pin accepts type 'revolute'",
+    ),
+    # an unexpanded xacro file: "could not convert string to float: '${L}'"
+    "xacro-value": (
+        one_joint(extra='<origin xyz="0 0 ${L}"/>'),
+        r"<origin> has xyz=\"0 0 \$\{L\}\"; it looks like an unexpanded xacro file: "
+        r"run xacro first \(xacro bad.urdf > bad_expanded.urdf\)",
+    ),
+    "xacro-element": (
+        one_joint().replace(
+            '<robot name="t">',
+            '<robot name="t" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+            '<xacro:property name="L" value="0.5"/>',
+        ),
+        r"has a <xacro:property> element; it looks like an unexpanded xacro file",
+    ),
     # a point mass on its joint's own axis: the mass matrix is 0, and `aba` divided by it
     # (ZeroDivisionError from the compiled rollout)
     "point-mass-on-its-axis": (
@@ -418,3 +444,64 @@ def test_urdf_damping_left_out_of_the_dynamics_is_named_where_it_matters(tmp_pat
         make_problem(load_robot(tmp_path / "plain.urdf"), [0.0, 0.0], [0.5, 0.5], 1.0, dt=0.02)
     )
     assert "damping" not in plain.message
+
+
+def test_xacro_signs_add_the_hint_to_another_error(tmp_path):
+    """A .xacro file (xacro keeps xmlns:xacro in its output, so that alone is no proof)
+    whose error is another one: the message names it and adds the hint."""
+    path = tmp_path / "arm.urdf.xacro"
+    path.write_text(one_link(mass="-2"))
+    with pytest.raises(RobotError, match=r"mass '-2'.*; it looks like an unexpanded xacro file: "
+                       r"run xacro first \(xacro arm.urdf.xacro > arm.urdf\)"):  # fmt: skip
+        load_robot(path)
+    expanded = tmp_path / "expanded.urdf"
+    expanded.write_text(
+        one_joint().replace('<robot name="t">', '<robot name="t" xmlns:xacro="http://x/xacro">')
+    )
+    assert load_robot(expanded).nv == 1  # an expanded file that kept the declaration
+
+
+def test_equal_limits_other_than_zero_are_warned_about(tmp_path):
+    """lower = upper = 0.5 was shown as 'q unlimited' and solved unlimited without a word;
+    0, 0 (example-robot-data's unlimited pendulum joints) stays silent."""
+    import warnings
+
+    path = tmp_path / "equal.urdf"
+    path.write_text(one_joint(limit='lower="0.5" upper="0.5" effort="10" velocity="1"'))
+    with pytest.warns(
+        UserWarning,
+        match=r"joint 'j1' has equal limits lower = upper = 0.5 rad; ddp-pin treats equal "
+        r"limits as no limit.*locked_configuration=\{'j1': 0.5\}",
+    ):
+        r = load_robot(path)
+    assert "q unlimited (URDF lower = upper = 0.5)" in r.describe()
+    zero = tmp_path / "zero.urdf"
+    zero.write_text(one_joint(limit='lower="0" upper="0" effort="10" velocity="1"'))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert "q unlimited  " in load_robot(zero).describe()
+
+
+def test_locked_mimic_joints_are_named_by_describe(tmp_path):
+    """A mimic joint and the joint it mimics are locked by default: `info` said '1 joints'
+    and nothing else, so the user's j2 and j3 disappeared."""
+    text = robot(
+        link("l1"),
+        link("l2"),
+        link("l3"),
+        joint("j1", "base", "l1"),
+        joint("j2", "l1", "l2"),
+        joint("j3", "l2", "l3", extra='<mimic joint="j2" multiplier="-1"/>'),
+    )
+    path = tmp_path / "mimic.urdf"
+    path.write_text(text)
+    r = load_robot(path)
+    assert r.joint_names == ("j1",)
+    assert "locked: j2 = 0, j3 = 0 ('j3' mimics 'j2'; mimic joints are not supported" in (
+        r.describe()
+    )
+    assert load_robot(path, locked_configuration={"j2": 0.5}, joints=["j1"]).notes == (
+        "locked: j2 = 0.5, j3 = -0.5 ('j3' mimics 'j2'; mimic joints are not supported as "
+        "controlled joints)",
+    )
+    assert load_robot("ma23").notes == ()

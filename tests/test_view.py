@@ -631,3 +631,55 @@ def test_cli_play_shows_the_minimum_duration_transfer_beside(tmp_path, capsys):
     cmds = _commands(page.read_text(encoding="utf-8"))
     labels = {c["path"].split("/")[2] for c in cmds if c["path"].startswith("/ddp-pin/")}
     assert {"nominal", "t_min 0.36 s"} <= labels
+
+
+def test_a_robot_without_visuals_plays_as_a_stick_figure(tmp_path):
+    """No <visual> (or no mesh found): the page animated nothing and `play` reported
+    success. Now a stick figure of the frames, with a warning; its cylinders end at the
+    joints' and the fixed tool's positions (Pinocchio's forward kinematics)."""
+    import pinocchio as pin
+
+    from ddp_pin.view.scene import stick_figure
+
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>'
+    )
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="{p}"/><child link="l{i}"/>'
+        f'<origin xyz="0 0.1 0.5"/><axis xyz="0 1 0"/>'
+        '<limit lower="-3" upper="3" effort="100" velocity="5"/></joint>'
+        for i, p in ((1, "base"), (2, "l1"))
+    )
+    tool = (
+        '<joint name="f" type="fixed"><parent link="l2"/><child link="tool"/>'
+        '<origin xyz="0.3 0 0"/></joint>'
+    )
+    path = tmp_path / "bare.urdf"
+    path.write_text(
+        f'<?xml version="1.0"?><robot name="t"><link name="base"/><link name="l1">{inertial}'
+        f'</link><link name="l2">{inertial}</link><link name="tool"/>{joints}{tool}</robot>'
+    )
+    r = load_robot(path)
+    assert r.visual_model.ngeoms == 0
+    t = DT * np.arange(K)
+    q = np.linspace([0.0, 0.0], [0.8, -0.6], K)
+    with pytest.warns(UserWarning, match=r"'bare' has no visual geometry.*stick figure"):
+        scene = build_scene([Track("nominal", r, t, q), Track("ghost", r, t, q + 0.1, opacity=0.5)])
+    cmds = _commands(scene.html())
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    moving = {c["path"] for c in anim["animations"]}
+    for label in ("nominal", "ghost"):
+        assert {f"/ddp-pin/{label}/stick joint j1", f"/ddp-pin/{label}/stick joint j2"} <= moving
+    sticks = stick_figure(r.model)
+    data = r.model.createData()
+    qk = q[-1]
+    pin.framesForwardKinematics(r.model, data, qk)
+    ends = [data.oMi[j].translation for j in (0, 1, 2)] + [r.tool_position(qk)]
+    cylinders = [g for g in sticks.geometryObjects if type(g.geometry).__name__ == "Cylinder"]
+    assert len(cylinders) == 3  # base -> j1 -> j2 -> tool
+    for g in cylinders:
+        M = data.oMi[g.parentJoint] * g.placement
+        for s in (-1.0, 1.0):
+            end = M.act(np.array([0.0, 0.0, s * g.geometry.halfLength]))
+            assert min(np.linalg.norm(end - e) for e in ends) < 1e-12

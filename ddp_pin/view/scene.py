@@ -9,6 +9,9 @@ Traps of meshcat 0.3.2 and Pinocchio's visualiser, and what is done here instead
 
 - Colours on DAE meshes are ignored by Pinocchio's visualiser: meshes are loaded with
   trimesh and sent as triangle meshes with a Phong material of the track's colour.
+- A robot with no visual geometry on its moving links (no ``<visual>``, or meshes not
+  found) would animate nothing: it is drawn as a stick figure of its joint frames
+  (`stick_figure`), with a warning.
 - The camera methods of Pinocchio's visualiser call unreleased meshcat methods. The orbit
   controls always look at the world origin, so the robots' root node, the grid and the
   axes are shifted by the centre of the robots' bounding box, and the camera is placed
@@ -138,6 +141,93 @@ def _visual_object(go: pin.GeometryObject, color, opacity: float, layer: int = 0
     )
 
 
+#: colours of the stick figure (r, g, b, a): links, and the joints' spheres.
+STICK_LINK_COLOR = (0.55, 0.57, 0.62, 1.0)
+STICK_JOINT_COLOR = (0.2, 0.22, 0.28, 1.0)
+
+
+def _stick_segments(model: pin.Model) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """The stick figure's segments (parent joint, start, end), in the joint's frame [m].
+
+    One from each joint's origin to each child joint's origin, and one from each body to
+    each body fixed to it (a fixed end-effector link): the arm as its frames draw it.
+    """
+    segments: list[tuple[int, np.ndarray, np.ndarray]] = []
+    for jid in range(1, model.njoints):
+        segments.append(
+            (model.parents[jid], np.zeros(3), np.array(model.jointPlacements[jid].translation))
+        )
+    frames = model.frames
+    for f in frames:
+        if f.type != pin.FrameType.BODY:
+            continue
+        p = frames[f.parentFrame]
+        while p.type != pin.FrameType.BODY and p.parentJoint == f.parentJoint and p.parentFrame:
+            p = frames[p.parentFrame]
+        start = p.placement.translation if p.parentJoint == f.parentJoint else np.zeros(3)
+        segments.append((f.parentJoint, np.array(start), np.array(f.placement.translation)))
+    out, seen = [], set()
+    for jid, a, b in segments:
+        key = (jid, *np.round(a, 9), *np.round(b, 9))
+        if np.linalg.norm(b - a) > 1e-9 and key not in seen:
+            seen.add(key)
+            out.append((jid, a, b))
+    return out
+
+
+def stick_figure(model: pin.Model) -> pin.GeometryModel:
+    """A stick figure of a model's frames: a cylinder per segment, a sphere per joint.
+
+    The segments are those of `_stick_segments`; their radius is 2 % of the longest (1 mm
+    at least), the joints' spheres twice that. Used for a robot with no visual geometry.
+    """
+    coal = pin.coal  # Pinocchio's collision library (its shapes: Cylinder, Sphere)
+    segments = _stick_segments(model)
+    longest = max((float(np.linalg.norm(b - a)) for _, a, b in segments), default=0.1)
+    radius = max(0.02 * longest, 1e-3)
+    gmodel = pin.GeometryModel()
+    z = np.array([0.0, 0.0, 1.0])
+    for k, (jid, a, b) in enumerate(segments):
+        d = b - a
+        length = float(np.linalg.norm(d))
+        rotation = pin.Quaternion.FromTwoVectors(z, d / length).matrix()
+        go = pin.GeometryObject(
+            f"stick link {k}", jid, pin.SE3(rotation, 0.5 * (a + b)), coal.Cylinder(radius, length)
+        )
+        go.meshColor = np.array(STICK_LINK_COLOR)
+        gmodel.addGeometryObject(go)
+    for jid in range(1, model.njoints):
+        name = model.names[jid].replace("/", "_")
+        go = pin.GeometryObject(
+            f"stick joint {name}", jid, pin.SE3.Identity(), coal.Sphere(2.0 * radius)
+        )
+        go.meshColor = np.array(STICK_JOINT_COLOR)
+        gmodel.addGeometryObject(go)
+    return gmodel
+
+
+def _shown_geometry(robot, warn: bool) -> pin.GeometryModel:
+    """The robot's visuals, or with a stick figure when none moves (see `stick_figure`)."""
+    visual = robot.visual_model
+    if any(go.parentJoint != 0 for go in visual.geometryObjects):
+        return visual
+    if warn:
+        import warnings
+
+        warnings.warn(
+            f"the robot {robot.name!r} has no visual geometry on its moving links (no "
+            f"<visual> in {robot.urdf_path.name}, or its meshes were not found): the "
+            "playback draws a stick figure of its joint frames instead",
+            stacklevel=3,
+        )
+    gmodel = pin.GeometryModel()
+    for go in visual.geometryObjects:  # the base's visuals, if any
+        gmodel.addGeometryObject(go)
+    for go in stick_figure(robot.model).geometryObjects:
+        gmodel.addGeometryObject(go)
+    return gmodel
+
+
 @contextlib.contextmanager
 def _quiet_warnings():
     import warnings
@@ -264,7 +354,8 @@ def build_scene(
     """Put every track in one meshcat scene with one animation.
 
     Each robot is drawn from its ``visual_model`` (primitives, and meshes loaded by
-    trimesh) under ``/ddp-pin/<label>`` in its track's colour and opacity, with its tool
+    trimesh; a stick figure of its frames, with a warning, when no visual moves: see
+    `stick_figure`) under ``/ddp-pin/<label>`` in its track's colour and opacity, with its tool
     path as a line; the start and goal are small spheres (green, red). Visuals fixed to
     the world (the base) are drawn once per URDF: the perturbed robots share them. The animation has
     one frame per sampling period and runs at ``1 / dt`` frames per second, so it plays in
@@ -311,12 +402,12 @@ def build_scene(
     layer = 0
     for tr in tracks:
         node = root[tr.label]
-        model, gmodel = tr.robot.model, tr.robot.visual_model
-        data, gdata = model.createData(), pin.GeometryData(gmodel)
         # Perturbed robots share the nominal geometry: their visuals fixed to the world
         # would lie on the nominal's, so they are drawn once.
         base_drawn = tr.robot.urdf_path in drawn_bases
         drawn_bases.add(tr.robot.urdf_path)
+        model, gmodel = tr.robot.model, _shown_geometry(tr.robot, warn=not base_drawn)
+        data, gdata = model.createData(), pin.GeometryData(gmodel)
         layer += tr.opacity < 1.0
         shapes = []
         for i, go in enumerate(gmodel.geometryObjects):
