@@ -389,19 +389,25 @@ def quintic_states(problem: TransferProblem) -> np.ndarray:
 
 
 def gapped_start(problem: TransferProblem, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States xs (N+1, nq+nv) with torques ``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)``.
+    """States xs (N+1, nq+nv) with their torques `quintic_torques`, clipped to the bounds.
 
-    The torques are clipped to the bounds. The pair is not dynamically consistent: a
-    multiple-shooting start, with gaps. Returns ``(xs, us)``, us of shape (N, nv).
+    The pair is not dynamically consistent: a multiple-shooting start, with gaps. Returns
+    ``(xs, us)``, us of shape (N, nv).
     """
+    us = quintic_torques(problem, xs)
+    np.clip(us, problem.u_min, problem.u_max, out=us)
+    return xs, us
+
+
+def quintic_torques(problem: TransferProblem, xs: np.ndarray) -> np.ndarray:
+    """``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)`` along states xs (N+1, nq+nv): (N, nv)."""
     model, N, T, nq = problem.robot.model, problem.N, problem.dt, problem.robot.nq
     acc = np.diff(xs[:, nq:], axis=0) / T
     data, rnea = model.createData(), pin.rnea
     us = np.empty((N, model.nv))
     for k in range(N):
         us[k] = rnea(model, data, xs[k, :nq], xs[k, nq:], acc[k])
-    np.clip(us, problem.u_min, problem.u_max, out=us)
-    return xs, us
+    return us
 
 
 def tracking_rollout(
@@ -610,36 +616,80 @@ def _second_start(
     t_start: float,
     first: SolveResult,
 ) -> SolveResult:
-    """The solve again from gravity compensation at q0 (`initial_torques`); the better.
+    """The solve again from other starts, in turn, after one that ended away from the goal.
 
-    It follows a solve from the quintic start that ended away from the goal without a
-    verdict.
+    The starts: gravity compensation at q0 (`initial_torques`); then, when the quintic's
+    inverse dynamics leave the bounds, the optimum of the problem with the bounds widened
+    until they fit (its own start then has no gaps), clipped to the bounds. They stop at
+    the first solve that converges; the best of all is returned (converged, else at the
+    goal, else nearest it), its message saying what each start did.
 
-    Solves of tight-bound transfers are chaotic in their start: on MA23 at a third of
-    its torque range the quintic start ended 0.37 from the goal after 500 iterations,
-    and gravity compensation reached it; on a 3-joint chain the one stopped 0.016 away
-    and the other converged (session 14's comparison with SLSQP). Better: converged,
-    else at the goal, else nearer it; the message says what each start did.
+    Solves of tight-bound transfers are chaotic in their start (session 14's comparison
+    with SLSQP): on MA23 at a third of its torque range the quintic start ended 0.37 from
+    the goal after 500 iterations and gravity compensation 1.1e-6; on a 3-joint chain with
+    asymmetric bounds the quintic stopped 0.016 away and gravity compensation converged;
+    on a 4-joint chain with bounds three times its free optimum's peak torques both
+    stalled (6.8 and 13.6 away), and the widened problem's optimum, inside the bounds,
+    converged in 59 iterations.
     """
-    try:
-        second = _BoxDdpSolver(problem, options, log, t_start).run(initial_torques(problem))
-    except ProblemError:  # its rollout overflows: nothing to compare
-        return first
+    results = [("the quintic start", first)]
 
-    def rank(r: SolveResult) -> tuple:
+    def attempt(label: str, us: np.ndarray) -> bool:
+        try:
+            res = _BoxDdpSolver(problem, options, log, t_start).run(us)
+        except ProblemError:  # its rollout overflows: no solve from there
+            return False
+        results.append((label, res))
+        return res.converged
+
+    if not attempt("gravity compensation at q0", initial_torques(problem)):
+        widened = _widened_optimum(problem, options, t_start)
+        if widened is not None:
+            attempt("the optimum with widened bounds, clipped", widened)
+
+    def rank(item: tuple[str, SolveResult]) -> tuple:
+        r = item[1]
         at_goal = r.terminal_error <= options.terminal_tol
         return (not r.converged, not at_goal, r.cost if at_goal else r.terminal_error)
 
-    best = second if rank(second) < rank(first) else first
-    best.message += (
-        f"; note: from the quintic start the solve ended {first.status.value} "
-        f"{first.terminal_error:.3g} from the goal after {len(first.iterations)} iterations; "
-        f"started again from gravity compensation at q0 (second_start), it ended "
-        f"{second.status.value} {second.terminal_error:.3g} from it after "
-        f"{len(second.iterations)}: this is the result of the "
-        + ("second start" if best is second else "first")
+    label, best = min(results, key=rank)
+    tried = "; ".join(
+        f"from {name}: {r.status.value} {r.terminal_error:.3g} from the goal after "
+        f"{len(r.iterations)} iterations"
+        for name, r in results
     )
+    best.message += f"; note: started again (second_start) {tried}: this is the result of {label}"
     return best
+
+
+#: how far `_widened_optimum` widens the bounds: times the quintic's largest torques
+WIDENED = 10.0
+
+
+def _widened_optimum(
+    problem: TransferProblem, options: SolverOptions, t_start: float
+) -> np.ndarray | None:
+    """The optimum, clipped to the bounds, of the problem whose bounds fit the quintic.
+
+    Each joint's bounds widened to `WIDENED` times the largest torque of the quintic's
+    inverse dynamics (`quintic_torques`) where that is outside them: its start then has no
+    gaps and its bounds rarely bind (at 1.5 times, the 4-joint chain of `_second_start`
+    stalled 1.55 from the goal). None when they already fit (the first solve's start
+    was this one) or the widened solve does not converge.
+    """
+    peak = WIDENED * np.abs(quintic_torques(problem, quintic_states(problem))).max(axis=0)
+    lo, hi = np.minimum(problem.u_min, -peak), np.maximum(problem.u_max, peak)
+    if np.array_equal(lo, problem.u_min) and np.array_equal(hi, problem.u_max):
+        return None
+    wide = problem.with_(u_min=lo, u_max=hi)
+    solver = _BoxDdpSolver(wide, options, None, t_start)
+    try:
+        res = solver.run(*reversed(initial_trajectory(wide, solver.dm)))
+    except ProblemError:
+        return None
+    if not res.converged:
+        return None
+    return np.clip(res.u, problem.u_min, problem.u_max)
 
 
 def overflow_knot(xs: np.ndarray) -> int:

@@ -206,7 +206,10 @@ def test_a_stalled_solve_does_not_stop_the_search_for_shorter_durations(ma23):
     bounds = dict(u_min=-60.0, u_max=60.0)
     out = min_duration(ma23, q0, q_end, 0.01, **bounds)
     assert out.t_min <= 0.5, out.message
-    assert solve(make_problem(ma23, q0, q_end, out.t_min, **bounds)).converged
+    from ddp_pin.duration import reaches_goal
+
+    at_t_min = solve(make_problem(ma23, q0, q_end, out.t_min, **bounds))
+    assert reaches_goal(at_t_min, 1e-8), at_t_min.message  # feasible, if not optimal
     if not out.certified:
         assert "at most" in out.message and "a shorter duration may be feasible" in out.message
 

@@ -1192,7 +1192,8 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
     assert np.allclose(p.model.rollout(p.x0, res.u), res.x, rtol=0, atol=1e-12)
     assert res.cost < start
     assert abs(res.cost / converged.cost - 1) <= 1e-6, (res.cost, converged.cost)
-    raw = solve(p, max_iter=max_iter, projection=False)
+    # (without other starts either: the Cartesian arm's last iterate is off the goal)
+    raw = solve(p, max_iter=max_iter, projection=False, second_start=False)
     assert "projected" not in raw.message
     if name == "ma23":  # the cheapest iterate at the goal: the start
         assert raw.cost == pytest.approx(start, rel=1e-12)
@@ -1527,6 +1528,29 @@ def test_a_tight_transfer_the_quintic_start_misses_converges_from_the_second_sta
     res = solve(p)
     assert res.converged, res.message
     assert res.cost == pytest.approx(673832.496, rel=1e-6)
-    assert "started again from gravity compensation at q0" in res.message
-    assert "this is the result of the second start" in res.message
+    assert "started again (second_start) from the quintic start: iteration limit" in res.message
+    assert "this is the result of gravity compensation at q0" in res.message
+    assert res.bound_violation == 0.0
+
+
+def test_bounds_that_the_free_optimum_keeps_inside_converge_from_the_widened_start():
+    """A 4-joint chain of `benchmarks/slsqp_check.py` (`tests/data/loose_bounds_chain.urdf`,
+    RK4): with bounds of +-1e4 the solve converges; with bounds three times that
+    optimum's peak torques, which it keeps inside, the quintic start (gapped: holding q0
+    needs 144 N m on j1, the bound is 102) stalls 6.8 from the goal and gravity
+    compensation 13.6. The optimum with the bounds widened to ten times the quintic's
+    torques, clipped, converges to the free optimum: the same energy to 1e-8."""
+    robot = load_robot(str(Path(__file__).parent / "data" / "loose_bounds_chain.urdf"))
+    q0 = [-1.1283923818864503, -1.6983922864625833, 1.1529583824163803, 0.20556706006397635]
+    q_end = [-1.1879624903548889, 1.791372983864964, -0.7170612345960659, -0.023886019690544213]
+    free = solve(
+        make_problem(robot, q0, q_end, 0.82, dt=0.02, u_min=-1e4, u_max=1e4, integrator="rk4")
+    )
+    assert free.converged
+    u_max = 3.0 * np.abs(free.u).max(axis=0)
+    p = make_problem(robot, q0, q_end, 0.82, dt=0.02, u_min=-u_max, u_max=u_max, integrator="rk4")
+    res = solve(p)
+    assert res.converged, res.message
+    assert res.cost == pytest.approx(free.cost, rel=1e-8)
+    assert "this is the result of the optimum with widened bounds, clipped" in res.message
     assert res.bound_violation == 0.0
