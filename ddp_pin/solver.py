@@ -587,7 +587,7 @@ def solve(
                     return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
         result = solver.run(us0, xs0)
         if initial_guess is None and _away_without_verdict(result, options):
-            result = _second_start(problem, options, log, t_start, result)
+            result = _other_starts(problem, options, log, t_start, result)
         return result
     except ZeroDivisionError:
         # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
@@ -609,7 +609,7 @@ def _away_without_verdict(result: SolveResult, options: SolverOptions) -> bool:
     )
 
 
-def _second_start(
+def _other_starts(
     problem: TransferProblem,
     options: SolverOptions,
     log: Logger | None,
@@ -673,7 +673,7 @@ def _widened_optimum(
 
     Each joint's bounds widened to `WIDENED` times the largest torque of the quintic's
     inverse dynamics (`quintic_torques`) where that is outside them: its start then has no
-    gaps and its bounds rarely bind (at 1.5 times, the 4-joint chain of `_second_start`
+    gaps and its bounds rarely bind (at 1.5 times, the 4-joint chain of `_other_starts`
     stalled 1.55 from the goal). None when they already fit (the first solve's start
     was this one) or the widened solve does not converge.
     """
@@ -2030,10 +2030,7 @@ class _BoxDdpSolver(_SolverBase):
                 if ok:
                     self.newton_step = True
                     return dV1, dV2, ok
-                self._newton_fails += 1
-                self._newton_failed = True
-                wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
-                self._newton_next = self.version + wait
+                self._newton_failure()
                 return self._stored_pass(p.N, args, False)
             if self._tensors_of < 0 or self.version - self._tensors_of >= NEWTON_TENSOR_AGE:
                 self._tensor_scales = dm.second_derivative_scales(w.nom.xs, w.nom.us)
@@ -2070,16 +2067,20 @@ class _BoxDdpSolver(_SolverBase):
                 self.newton_step = True
                 self._newton_fails = 0
                 return dV1, dV2, ok
-            self._newton_fails += 1
-            self._newton_failed = True
-            wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
-            self._newton_next = self.version + wait
+            self._newton_failure()
             top = p.N
         if not self.o.compiled:
             return backward(*args)
         if stored != (False, self.reg, None, self.version):
             top = p.N
         return self._stored_pass(top, args, False)
+
+    def _newton_failure(self) -> None:
+        """A Newton pass failed: the next try waits 2^(fails - 1) nominals (at most 16)."""
+        self._newton_fails += 1
+        self._newton_failed = True
+        wait = min(2 ** (self._newton_fails - 1), NEWTON_WAIT_MAX)
+        self._newton_next = self.version + wait
 
     def _stored_pass(self, top: int, args: tuple, newton: bool) -> tuple[float, float, bool]:
         """The compiled pass over knots top-1 .. 0 (`_core.stored_backward_pass`), storing.
