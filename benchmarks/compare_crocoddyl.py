@@ -86,7 +86,8 @@ import pinocchio as pin  # noqa: E402
 import ddp_pin  # noqa: E402
 from ddp_pin.dynamics import DiscreteModel  # noqa: E402
 from ddp_pin.problem import TransferProblem, make_problem  # noqa: E402
-from ddp_pin.solver import SolverOptions, initial_torques, solve  # noqa: E402
+from ddp_pin.solver import SolverOptions, solve  # noqa: E402
+from ddp_pin.start import initial_torques  # noqa: E402
 
 #: The pair that computes right (docs/findings.md#crocoddyl-and-pinocchio); anything else
 #: is refused unless --force.

@@ -136,7 +136,7 @@ MUTANTS = (
     _m(
         "solver-start-always-gapped",
         "solver",
-        "ddp_pin/solver.py",
+        "ddp_pin/start.py",
         "    if tracked is not None:\n        return tracked",
         "    if False:\n        return tracked",
         "the start closes the quintic's gaps by feedback, far out of the velocity limits",

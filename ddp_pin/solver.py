@@ -10,9 +10,9 @@ Default method (``method="default"``), an outer loop around an inner DDP:
   carries them and a step ``a`` closes the fraction ``a`` of each.
 - **Start.** A rest-to-rest quintic in joint space from q0 to q_end (through
   ``pin.integrate``, so that continuous joints stay right), and the problem's own step
-  driven along it by inverse dynamics (``pin.rnea``; `tracking_rollout`): a trajectory
-  without gaps that ends at x_end. When its torques would leave the bounds, the quintic's
-  states with clipped torques, and gaps (`gapped_start`).
+  driven along it by inverse dynamics (``pin.rnea``): a trajectory without gaps that
+  ends at x_end. When its torques would leave the bounds, the quintic's states with
+  clipped torques, and gaps (`ddp_pin.start`, which builds both).
 - **Outer: a preconditioned augmented Lagrangian on ``e = x_N (-) x_end = 0``.** The
   merit is ``L + lam' e + 1/2 e' P e`` with ``P = c W^-1``, W the reachability Gramian
   of the linearised model (``1/2 e' W^-1 e`` is the least energy that moves x_N by e). So
@@ -50,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Mapping
-from typing import Literal, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -58,15 +57,16 @@ import pinocchio as pin
 from . import _aba, _core, _trial, feasibility
 from .dynamics import DiscreteModel
 from .errors import ProblemError
+from .options import METHODS as METHODS  # re-exported: the CLI's choices
+from .options import SolverOptions
 from .problem import TransferProblem
 from .result import IterationRecord, SolveResult, Status
-
-#: The methods of `solve` (`SolverOptions.method`).
-Method = Literal["default", "paper"]
-METHODS: tuple[Method, ...] = get_args(Method)
-#: The terminal conditions of the default method (`SolverOptions.terminal`).
-Terminal = Literal["exact", "penalty"]
-TERMINALS: tuple[Terminal, ...] = get_args(Terminal)
+from .start import (
+    initial_torques,
+    initial_trajectory,
+    quintic_states,
+    quintic_torques,
+)
 
 #: the backward pass interpreted by Python (``compiled=False``): the same code, no numba
 _BACKWARD_INTERPRETED = getattr(_core.backward_pass, "py_func", _core.backward_pass)
@@ -109,8 +109,6 @@ NEWTON_PROBES = (0.1, 0.25, 0.5)
 LIMIT_GUESS_ERROR = 0.5
 #: corrections at most of `_BoxDdpSolver.project_to_goal` (each rolled out and halved)
 PROJECTION_STEPS = 8
-#: `tracking_rollout` checks the bounds every this many knots (and stops at a torque past them)
-TRACK_CHECK = 16
 #: A spent inner budget grows the penalty instead of moving the multiplier when the
 #: multiplier's energy 1/2 lam' W lam exceeds this multiple of the path's energy L. On the
 #: linear model the two are equal at the optimum; measured (docs/findings.md), feasible
@@ -118,178 +116,6 @@ TRACK_CHECK = 16
 #: 0.1-0.14 s) are above 6e3 from their second update on.
 MULTIPLIER_ENERGY_MAX = 1e3
 
-
-@dataclasses.dataclass(frozen=True)
-class SolverOptions:
-    """Options of `solve`, validated when made.
-
-    Args:
-        method: ``default`` (multiple-shooting box DDP + augmented Lagrangian) or
-            ``paper`` (Bestaoui 1991).
-        terminal: ``exact`` (x_N = x_end to terminal_tol, default) or ``penalty`` (the
-            default method with the fixed penalty ``penalty |x_N - x_end|^2`` and no
-            multiplier: the problem Crocoddyl and the paper solve). The terminal condition
-            belongs to the problem: prefer ``make_problem(..., terminal_penalty=p)``,
-            which sets both.
-        terminal_tol: required max |x_N - x_end| [m, rad, m/s, rad/s] (default method).
-        dual_tol: required projected gradient of the Lagrangian in u, relative to the
-            torque scale (unit-free).
-        stationarity_tol: relative expected decrease below which a subproblem is solved.
-        max_iter: forward passes at most (an int >= 1).
-        penalty0: initial terminal penalty c, relative to the energy curvature W^-1.
-        penalty_max: its ceiling; above it the goal counts as out of reach.
-        penalty_growth: factor applied to c when the terminal error did not fall (> 1).
-        subproblem_tol: while ``|e|`` is above the tolerance, a subproblem is solved once
-            its expected decrease is below ``subproblem_tol e' P e``.
-        inner_max_iter: DDP iterations at most between two outer updates.
-        infeasible_tol: a smallest terminal error below ``max(infeasible_tol, 1e-4 of
-            the move)`` is a floor of numerical precision (status stalled), not evidence
-            of infeasibility.
-        reg0: initial state regularisation, relative to the terminal metric P (>= 0).
-        reg_max: largest regularisation before the solve is declared stalled.
-        penalty: the paper's terminal penalty p (paper method and ``terminal="penalty"``);
-            J has ``p |x_N - x_end|^2``.
-        paper_c: the constant c of the paper's step test (eqn 33), <= 0.
-        paper_tol: the paper method stops when the relative decrease is below this.
-        line_search_fraction: accept a step when the actual decrease is at least this
-            fraction of the expected one (default method), in (0, 1).
-        min_step: smallest step of the line search (halving from 1), in (0, 1]; below it
-            the regularisation is raised instead, as Crocoddyl does.
-        second_order: Newton steps: the dynamics' second derivatives (forward differences
-            of the Jacobians) weighted by the costate in the backward pass, wherever they
-            keep every Quu positive definite; elsewhere the Gauss-Newton pass (default
-            method).
-        projection: a solve cut short (iteration limit, stall) whose last iterate ends near
-            the goal projects it onto the goal and the path limits (a few Gauss-Newton
-            corrections of least energy) and returns it when it is cheaper than every
-            iterate that met them (default method; default True).
-        second_start: a solve from the default start that ends cut short away from the
-            goal (iteration limit or stall, no verdict) starts again from gravity
-            compensation at q0, with a budget of its own, and returns the better of the two
-            (default method, exact terminal state; default True).
-        compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
-            derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
-            is the reference path: the same backward pass interpreted by Python, the
-            dynamics and derivatives through Pinocchio's bindings (slow; for checking, and
-            what joints the kernels do not cover take anyway: `derivatives_path`).
-    """
-
-    method: Method = "default"
-    terminal: Terminal = "exact"
-    terminal_tol: float = 1e-8
-    dual_tol: float = 1e-7
-    stationarity_tol: float = 1e-10
-    max_iter: int = 500
-    penalty0: float = 1e2
-    penalty_max: float = 1e12
-    penalty_growth: float = 10.0
-    subproblem_tol: float = 1e-3
-    inner_max_iter: int = 10
-    infeasible_tol: float = 1e-6
-    reg0: float = 0.0
-    reg_max: float = 1e8
-    penalty: float = 1e8
-    paper_c: float = 0.0
-    paper_tol: float = 1e-7
-    line_search_fraction: float = 0.1
-    min_step: float = 2.0**-10
-    compiled: bool = True
-    multiplier_estimate: bool = False
-    second_order: bool = True
-    projection: bool = True
-    second_start: bool = True
-
-    def __post_init__(self):
-        self._check_types_and_ranges()
-        # options of the other method are refused, not silently ignored
-        given = [
-            f.name
-            for f in dataclasses.fields(self)
-            if f.name not in _COMMON_OPTIONS and getattr(self, f.name) != f.default
-        ]
-        if self.method == "paper":
-            foreign = [n for n in given if n not in _PAPER_OPTIONS]
-            valid = ", ".join(sorted(_COMMON_OPTIONS | _PAPER_OPTIONS))
-        else:
-            own = _PAPER_OPTIONS - {"penalty"} if self.terminal == "penalty" else _PAPER_OPTIONS
-            foreign = [n for n in given if n in own]
-            valid = "the fields of SolverOptions but " + ", ".join(sorted(own))
-        if foreign:
-            raise ProblemError(
-                f"option {foreign[0]} = {getattr(self, foreign[0])!r} does not apply to "
-                f"method={self.method!r}"
-                + (" with terminal='exact'" if foreign[0] == "penalty" else "")
-                + f"; valid for it: {valid}"
-            )
-
-    def _check_types_and_ranges(self):
-        if self.terminal not in TERMINALS:
-            raise ProblemError(f"unknown terminal {self.terminal!r}; valid: {', '.join(TERMINALS)}")
-        if self.method not in METHODS:
-            raise ProblemError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
-        for name in BOOL_OPTIONS:
-            v = getattr(self, name)
-            if not isinstance(v, (bool, np.bool_)):
-                raise ProblemError(f"{name} must be True or False, got {v!r}")
-        for name in ("max_iter", "inner_max_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ProblemError(f"{name} must be an integer >= 1, got {v!r}")
-        positive = (
-            "terminal_tol",
-            "dual_tol",
-            "stationarity_tol",
-            "penalty0",
-            "penalty_max",
-            "penalty",
-            "paper_tol",
-            "subproblem_tol",
-            "infeasible_tol",
-            "reg_max",
-        )
-        for name in positive + (
-            "reg0",
-            "paper_c",
-            "penalty_growth",
-            "line_search_fraction",
-            "min_step",
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ProblemError(f"{name} must be a number, got {v!r}")
-            if np.isnan(v):
-                raise ProblemError(f"{name} must be a number, got nan")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ProblemError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not self.reg0 >= 0 or not np.isfinite(self.reg0):
-            raise ProblemError(f"reg0 must be finite and >= 0, got {self.reg0}")
-        if not self.reg_max > self.reg0:
-            raise ProblemError(f"reg_max = {self.reg_max} must be > reg0 = {self.reg0}")
-        if not self.penalty_growth > 1 or not np.isfinite(self.penalty_growth):
-            raise ProblemError(f"penalty_growth must be finite and > 1, got {self.penalty_growth}")
-        if not self.penalty0 <= self.penalty_max or not np.isfinite(self.penalty_max):
-            raise ProblemError(
-                f"penalty0 = {self.penalty0:g} must be <= penalty_max = {self.penalty_max:g} "
-                "(finite)"
-            )
-        if not 0 < self.line_search_fraction < 1:
-            raise ProblemError(
-                f"line_search_fraction must be in (0, 1), got {self.line_search_fraction}"
-            )
-        if not 0 < self.min_step <= 1:
-            raise ProblemError(f"min_step must be in (0, 1], got {self.min_step}")
-        if self.paper_c > 0 or not np.isfinite(self.paper_c):
-            raise ProblemError(f"paper_c must be <= 0 (a decrease test), got {self.paper_c}")
-
-
-#: options that every method reads
-_COMMON_OPTIONS = frozenset({"method", "max_iter", "compiled"})
-#: options that only the paper's method reads (``penalty`` also ``terminal="penalty"``)
-_PAPER_OPTIONS = frozenset({"paper_c", "paper_tol", "penalty"})
-
-#: the boolean options of `SolverOptions`
-BOOL_OPTIONS = ("compiled", "multiplier_estimate", "second_order", "projection", "second_start")
 
 Logger = Callable[[IterationRecord], None]
 
@@ -317,181 +143,6 @@ def print_log_row(rec: IterationRecord, file=None) -> None:
         file=file,
         flush=True,
     )
-
-
-def initial_torques(problem: TransferProblem) -> np.ndarray:
-    """Gravity compensation at q0 for every step, clipped to the bounds: shape (N, nv)."""
-    dm = DiscreteModel(problem.robot.model, problem.dt, problem.integrator)
-    g = dm.gravity(problem.q0)
-    return np.tile(np.clip(g, problem.u_min, problem.u_max), (problem.N, 1))
-
-
-def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Quintic Hermite basis on s in [0, 1]: ``(h, h', h'')`` for the rest-to-rest part.
-
-    Returns arrays of shape (3, len(s)): rows for the start velocity, the displacement and
-    the end velocity (times the duration); values, first and second derivatives in s.
-    """
-    powers = np.asarray(s, float)[None, :] ** np.arange(6)[:, None]  # s^0 .. s^5
-    return _QUINTIC @ powers, _QUINTIC_D1 @ powers, _QUINTIC_D2 @ powers
-
-
-# coefficients of s^0 .. s^5 of the quintic Hermite basis and of its two derivatives
-_QUINTIC = np.array(
-    [[0, 1, 0, -6, 8, -3], [0, 0, 0, 10, -15, 6], [0, 0, 0, -4, 7, -3]], dtype=float
-)
-_QUINTIC_D1 = np.hstack([_QUINTIC[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
-_QUINTIC_D2 = np.hstack([_QUINTIC_D1[:, 1:] * np.arange(1, 6), np.zeros((3, 1))])
-
-
-def initial_trajectory(
-    problem: TransferProblem, dm: DiscreteModel | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """The default start: a quintic from x0 to x_end (`quintic_states`) and its inverse dynamics.
-
-    When the quintic's torques fit the bounds, the start is `tracking_rollout`: the
-    problem's own step driven along the quintic by discrete inverse dynamics, a
-    trajectory without gaps (ending at x_end for both Euler steps, within the step's
-    O(T^3) of it for RK4). Otherwise `gapped_start`: the quintic's states themselves with
-    clipped torques; the solver then closes the gaps in its first step. ``dm``: a model
-    of the problem with scratch memory of its own (the solver's), for `tracking_rollout`.
-
-    Returns:
-        ``(xs, us)``: states (N+1, nq+nv) and torques (N, nv).
-    """
-    xs = quintic_states(problem)
-    tracked = tracking_rollout(problem, xs[:, : problem.robot.nq], dm)
-    if tracked is not None:
-        return tracked
-    return gapped_start(problem, xs)
-
-
-def quintic_states(problem: TransferProblem) -> np.ndarray:
-    """The quintic from x0 to x_end at the knots: states (N+1, nq+nv), ending at x_end.
-
-    ``q(t) = q0 (+) p(t/t_sim)`` with p the quintic Hermite interpolation of the tangent
-    displacement ``q_end (-) q0`` (zero acceleration at both ends, the given boundary
-    velocities), through ``pin.integrate`` so that continuous joints stay on their circle.
-    """
-    model, N, D = problem.robot.model, problem.N, problem.duration
-    dq = pin.difference(model, problem.q0, problem.q_end)
-    h, d1, _ = quintic(np.arange(N + 1) / N)
-    ps = np.outer(h[0], D * problem.v0) + np.outer(h[1], dq) + np.outer(h[2], D * problem.v_end)
-    vs = (
-        np.outer(d1[0], D * problem.v0) + np.outer(d1[1], dq) + np.outer(d1[2], D * problem.v_end)
-    ) / D
-    if model.nq == model.nv:  # a vector space: q0 (+) p = q0 + p
-        qs = problem.q0 + ps
-    else:
-        qs = np.array([pin.integrate(model, problem.q0, p) for p in ps])
-    qs[-1], vs[0], vs[-1] = problem.q_end, problem.v0, problem.v_end
-    return np.hstack([qs, vs])
-
-
-def gapped_start(problem: TransferProblem, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States xs (N+1, nq+nv) with their torques `quintic_torques`, clipped to the bounds.
-
-    The pair is not dynamically consistent: a multiple-shooting start, with gaps. Returns
-    ``(xs, us)``, us of shape (N, nv).
-    """
-    us = quintic_torques(problem, xs)
-    np.clip(us, problem.u_min, problem.u_max, out=us)
-    return xs, us
-
-
-def quintic_torques(problem: TransferProblem, xs: np.ndarray) -> np.ndarray:
-    """``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)`` along states xs (N+1, nq+nv): (N, nv)."""
-    model, N, T, nq = problem.robot.model, problem.N, problem.dt, problem.robot.nq
-    acc = np.diff(xs[:, nq:], axis=0) / T
-    data, rnea = model.createData(), pin.rnea
-    us = np.empty((N, model.nv))
-    for k in range(N):
-        us[k] = rnea(model, data, xs[k, :nq], xs[k, nq:], acc[k])
-    return us
-
-
-def tracking_rollout(
-    problem: TransferProblem, qs: np.ndarray, dm: DiscreteModel | None = None
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The problem's own step, driven along the positions ``qs`` (N+1, nq) by inverse dynamics.
-
-    At each knot the torque is ``pin.rnea(q_k, v_k, (v_next - v_k) / T)`` from the state
-    actually reached, with ``v_next`` the velocity that reaches the next reference
-    position: ``(q_ref,k+1 (-) q_k) / T`` for semi-implicit Euler (``q+ = q (+) T v+``),
-    and for RK4, where it corrects at each step what RK4 adds to that; for explicit Euler
-    (``q+ = q (+) T v``: the torque sets the velocity one knot on) the velocity aimed at
-    the reference two knots on. The last step aims at ``v_end``, and the reference's
-    second-to-last position is moved so that it arrives at ``q_end`` (for explicit Euler
-    its second one instead: ``q_1 = q_0 (+) T v0``, whatever the torque). Both Euler steps then
-    follow the reference exactly, so their states are written in closed form (one
-    ``pin.rnea`` per knot, no steps); RK4 is rolled out knot by knot.
-
-    A gap-free start matters: closing gaps by feedback (the multiple-shooting start)
-    drives the light wrists of a UR10 through its high-gain LQ feedback into the
-    torque bounds: measured, 3.5-73 rad/s past their URDF velocity limits, from a
-    quintic that stays inside them.
-
-    ``dm`` is a `DiscreteModel` of the problem whose scratch memory (Pinocchio Data) this
-    may use; by default a copy of the problem's where it is needed.
-
-    Returns:
-        ``(xs, us)``: states (N+1, nq+nv), exactly the reference for both Euler steps,
-        and torques (N, nv); None when a torque would leave the bounds.
-    """
-    model, N, T = problem.robot.model, problem.N, problem.dt
-    nq = model.nq
-    if dm is None:
-        # the shared model's state helpers use no scratch memory; RK4's steps do: a copy
-        dm = problem.model.copy() if problem.integrator == "rk4" else problem.model
-        data = model.createData()
-    else:
-        data = dm.data
-    rnea = pin.rnea
-    xs = np.empty((N + 1, nq + model.nv))
-    us = np.empty((N, model.nv))
-    qs = qs.copy()
-    if problem.integrator == "euler":
-        # q+ = q (+) T v: the first step moves by T v0, the others follow the reference
-        qs[1] = dm.integrate_q(qs[0], T * problem.v0)
-    elif N >= 2:
-        qs[N - 1] = dm.integrate_q(qs[N], -T * problem.v_end)
-    if problem.integrator != "rk4":
-        # both Euler steps follow the reference exactly: its states in closed form
-        dv = dm.difference_q
-        steps = (
-            (qs[1:] - qs[:-1])
-            if dm.euclidean
-            else np.array([dv(a, b) for a, b in zip(qs[:-1], qs[1:])])
-        )
-        xs[:, :nq] = qs
-        if problem.integrator == "euler":  # v_k = (q_k+1 (-) q_k) / T, k = 1 .. N-1
-            xs[1:N, nq:] = steps[1:] / T
-        else:  # v_k+1 = (q_k+1 (-) q_k) / T, k = 0 .. N-2
-            xs[1:N, nq:] = steps[:-1] / T
-        xs[0, nq:], xs[N, nq:] = problem.v0, problem.v_end
-        acc = np.diff(xs[:, nq:], axis=0) / T
-        for k in range(N):
-            us[k] = rnea(model, data, qs[k], xs[k, nq:], acc[k])
-            # a torque out of the bounds ends the attempt; checked every TRACK_CHECK knots
-            if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
-                return None
-    else:
-        xs[0] = problem.x0
-        for k in range(N):
-            q, v = xs[k, :nq], xs[k, nq:]
-            v_next = problem.v_end if k == N - 1 else dm.difference_q(q, qs[k + 1]) / T
-            us[k] = rnea(model, data, q, v, (v_next - v) / T)
-            if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
-                return None
-            dm.step(xs[k], us[k], out=xs[k + 1])
-    if not _inside(us, problem) or not np.all(np.isfinite(xs)):
-        return None
-    return xs, us
-
-
-def _inside(us: np.ndarray, problem: TransferProblem) -> bool:
-    """Whether the torques us (K, nv) are inside the problem's bounds (False on NaN)."""
-    return bool(np.all(us >= problem.u_min) and np.all(us <= problem.u_max))
 
 
 def solve(

@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 from reference import backward_pass_reference, newton_backward_pass_reference
 
-from ddp_pin import DiscreteModel, Status, _core, load_robot, solver
+from ddp_pin import DiscreteModel, Status, _core, load_robot, solver, start
 from ddp_pin.problem import make_problem
 from ddp_pin.solver import solve
 
@@ -312,7 +312,7 @@ def test_compiled_merit_equals_the_python_merit_on_continuous_joints():
     p = make_problem(robot, q0, q_end, 0.5, u_min=-5.0, u_max=5.0, velocity_limits=[0.5, 0.5])
     s = solver._BoxDdpSolver(p, solver.SolverOptions(), None)
     s.init_limits()
-    s.rollout(solver.initial_torques(p) + 3.0, 0.0, with_feedback=False)
+    s.rollout(start.initial_torques(p) + 3.0, 0.0, with_feedback=False)
     s.accept()
     rng = np.random.default_rng(2)
     lam, M = rng.normal(size=4), rng.normal(size=(4, 4))

@@ -14,7 +14,7 @@ from ddp_pin import (
     solve,
 )
 from ddp_pin.problem import problem_from_summary
-from ddp_pin.solver import initial_torques
+from ddp_pin.start import initial_torques
 
 TOL = 1e-8  # the accuracy on the path, [rad, m, rad/s, m/s]
 

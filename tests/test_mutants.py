@@ -237,7 +237,7 @@ def test_a_solve_cut_short_returns_the_cheapest_iterate_at_the_goal():
     q1 += [0.5528828301949843, 0.974474702863666, 1.0879288972896233]
     r = load_robot("ur10")
     p = make_problem(r, q0, q1, 0.6, dt=0.01, integrator="semi-implicit", position_limits=False)
-    from ddp_pin.solver import initial_trajectory
+    from ddp_pin.start import initial_trajectory
 
     start = p.cost(initial_trajectory(p)[1])
     rows = []

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from ddp_pin import ProblemError, load_result, load_robot
+from ddp_pin import ProblemError, load_result, load_robot, start
+from ddp_pin.options import BOOL_OPTIONS
 from ddp_pin.problem import make_problem
 from ddp_pin.result import SolveResult, Status
-from ddp_pin.solver import BOOL_OPTIONS, SolverOptions, solve
+from ddp_pin.solver import SolverOptions, solve
 
 # ----------------------------------------------------------------- independent references
 
@@ -121,7 +122,7 @@ def slsqp_reference(problem):
         cache[key] = dm.state_difference(problem.x_end, x), J
         return cache[key]
 
-    from ddp_pin.solver import initial_torques
+    from ddp_pin.start import initial_torques
 
     z0 = initial_torques(problem).ravel()
     bounds = list(zip(np.tile(problem.u_min, N), np.tile(problem.u_max, N)))
@@ -965,7 +966,7 @@ def _solve_from_the_gapped_quintic(p, **options):
 
     from ddp_pin import solver as solver_module
 
-    xs, us = solver_module.gapped_start(p, solver_module.quintic_states(p))
+    xs, us = start.gapped_start(p, start.quintic_states(p))
     rows = []
     run = solver_module._BoxDdpSolver(p, SolverOptions(**options), rows.append, time.perf_counter())
     return run.run(us, xs), rows
@@ -1049,18 +1050,17 @@ def test_the_default_start_is_a_rollout_of_the_quintic(ur5, integrator):
     dynamics. Checked against the model step by step (no gaps), against the quintic's
     positions (both Euler steps follow it exactly; RK4 within its O(T^3) a step), and at
     the ends, with boundary velocities, where both Euler steps arrive exactly."""
-    from ddp_pin import solver as solver_module
     from ddp_pin.dynamics import DiscreteModel
 
     q0, q_end = [0.0, -1.5, 1.5, 0.0, 0.3, 0.0], [0.4, -1.1, 1.2, 0.3, 0.0, 0.2]
     v0, v_end = [0.1] * 6, [-0.2] * 6
     p = make_problem(ur5, q0, q_end, 0.6, dt=0.01, integrator=integrator, v0=v0, v_end=v_end)
-    xs, us = solver_module.initial_trajectory(p)
+    xs, us = start.initial_trajectory(p)
     dm = DiscreteModel(ur5.model, p.dt, integrator)
     gaps = [np.abs(dm.step(xs[k], us[k]) - xs[k + 1]).max() for k in range(p.N)]
     assert max(gaps) <= 1e-12
     assert np.all(us <= p.u_max) and np.all(us >= p.u_min)
-    ref = solver_module.quintic_states(p)[:, :6]
+    ref = start.quintic_states(p)[:, :6]
     inner = slice(2, p.N - 1)  # Euler moves q1, semi-implicit q_(N-1), to meet v0 and v_end
     drift = np.abs(xs[inner, :6] - ref[inner]).max()
     end = np.abs(xs[-1] - p.x_end).max()
@@ -1068,7 +1068,7 @@ def test_the_default_start_is_a_rollout_of_the_quintic(ur5, integrator):
         assert 1e-9 < drift < 1e-3 and end < 1e-3
     else:
         assert drift < 1e-12 and end < 1e-12
-    gapped = solver_module.gapped_start(p, solver_module.quintic_states(p))[0]
+    gapped = start.gapped_start(p, start.quintic_states(p))[0]
     assert np.abs(gapped[-1] - p.x_end).max() == 0.0  # the fallback: the quintic's states
 
 
@@ -1118,7 +1118,7 @@ def test_a_penalty_solve_runs_past_the_inner_budget_and_is_converged_only_when_s
     assert cut.status is Status.ITERATION_LIMIT, cut.message
     # cut short, it returns its last iterate, not the start (which meets the goal exactly,
     # but is no better on the penalty's merit: L = 205761 against 80609 after 5 steps)
-    from ddp_pin.solver import initial_trajectory
+    from ddp_pin.start import initial_trajectory
 
     start = p.cost(initial_trajectory(p)[1])
     assert cut.cost == cut.iterations[-1].cost < 0.5 * start
@@ -1178,7 +1178,7 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
     Mutant ``solver-projection-not-kept``: those are returned."""
     r = load_robot(name)
     p = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4)
-    from ddp_pin.solver import initial_trajectory
+    from ddp_pin.start import initial_trajectory
 
     start = p.cost(initial_trajectory(p)[1])
     converged = solve(p)
@@ -1213,7 +1213,7 @@ def test_a_solve_cut_short_on_an_unstable_path_is_projected_in_closed_loop():
     q0 = r.q_from_angles([0.86, 2.67, 1.04, 0.2, 3.6, -0.74])
     q_end = r.q_from_angles([0.75, 2.29, 1.27, 0.52, 4.03, -0.45])
     p = make_problem(r, q0, q_end, 0.6)
-    from ddp_pin.solver import initial_trajectory
+    from ddp_pin.start import initial_trajectory
 
     start = p.cost(initial_trajectory(p)[1])
     rows = []
@@ -1242,7 +1242,7 @@ def test_a_tracked_start_on_an_unstable_arm_keeps_its_states():
     q0 = [-0.004628190825796771, -0.7523131293816289, -2.47414198344773, 1.23687925225751]
     q_end = [0.036217780590401046, 1.447475351416582, -3.973500713592733, -0.32595635500852016]
     p = make_problem(r, q0, q_end, 2.4, dt=0.02, integrator="semi-implicit")
-    from ddp_pin.solver import initial_trajectory
+    from ddp_pin.start import initial_trajectory
 
     assert not np.all(np.abs(p.model.rollout(p.x0, initial_trajectory(p)[1])) < 1e3)
     res = solve(p, max_iter=20)
@@ -1314,7 +1314,7 @@ def test_the_projection_counts_a_held_limit_by_its_excursion_only():
     p = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4)
     run = solver_module._BoxDdpSolver(p, SolverOptions(), None)
     run.init_limits()
-    xs = p.model.rollout(p.x0, solver_module.initial_torques(p))
+    xs = p.model.rollout(p.x0, start.initial_torques(p))
     held = np.zeros((p.N, run.lim.it.size), dtype=bool)
     held[10, 0] = True  # the first joint's upper position limit at knot 11
     Winv = np.eye(p.model.ndx)
