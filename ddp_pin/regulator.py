@@ -152,6 +152,8 @@ class GainFit:
             tau: normalised time t / t_sim (not clipped: 0 .. 1 during the transfer).
             paper: use the paper's line (first and last values) instead of least squares.
         """
+        if not _is_real(tau) or not np.isfinite(tau):
+            raise ProblemError(f"tau = {tau!r} must be a finite number (t / t_sim)")
         K0, K1 = (self.paper_K0, self.paper_K1) if paper else (self.K0, self.K1)
         G = K0 + (K1 - K0) * tau
         return G[:, : self.nv], G[:, self.nv :]
@@ -176,6 +178,20 @@ class GainFit:
 
 #: most periods of the hold phase's Riccati pass (`design_regulator`'s hold_horizon)
 MAX_HOLD_STEPS = 100_000
+
+
+def _is_real(value) -> bool:
+    """True for a real number (int, float, NumPy scalar), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _sample_index(k) -> int:
+    """The sample index k as an int; a whole number >= 0, else `ProblemError`."""
+    if not (_is_real(k) and np.isfinite(k) and k == int(k) and k >= 0):
+        raise ProblemError(f"sample index k = {k!r} must be a whole number >= 0")
+    return int(k)
 
 
 def fit_gains(tau: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> GainFit:
@@ -289,6 +305,16 @@ class Regulator:
                     f"Regulator.{name} has shape {got}; expected {shape} (N = {N}, nv = {nv}, "
                     f"nq + nv = {nx})"
                 )
+            try:
+                value = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                raise ProblemError(f"Regulator.{name} must hold numbers") from None
+            bounds = name in ("u_min", "u_max")  # +-inf: no saturation on that side
+            if np.any(np.isnan(value)) if bounds else not np.all(np.isfinite(value)):
+                raise ProblemError(
+                    f"Regulator.{name} has {'NaN' if bounds else 'non-finite'} entries"
+                )
+            object.__setattr__(self, name, value)  # frozen: lists stored as arrays
         if np.any(self.u_min > self.u_max):
             raise ProblemError(f"u_min {self.u_min.tolist()} > u_max {self.u_max.tolist()}")
 
@@ -314,6 +340,7 @@ class Regulator:
 
     def gains(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """``(Kp, Kv)`` used at sample k, each (nv, nv): per step, fitted, or the hold's."""
+        k = _sample_index(k)
         if k >= self.N:
             return self.Kp_hold, self.Kv_hold
         if self.use_fit:
@@ -322,23 +349,27 @@ class Regulator:
 
     def reference(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Reference ``(x*, u*)`` at sample k; the goal and the holding torque for k >= N."""
+        k = _sample_index(k)
         if k >= self.N:
             return self.x_goal, self.u_hold
         return self.x_ref[k], self.u_ref[k]
 
     def torque(self, k: int, x: np.ndarray, saturate: bool = True) -> np.ndarray:
-        """Torque at sample k (k >= 0) for the measured state x (nq+nv,), shape (nv,).
+        """Torque at sample k (a whole number >= 0) for the finite state x (nq+nv,), shape (nv,).
 
         For ``k < N`` it tracks ``(x*_k, u*_k)`` with the step's gains; for ``k >= N`` it
         holds the goal with the hold gains and the nominal gravity torque.
         """
-        if k < 0:
-            raise ProblemError(f"sample index k = {k} must be >= 0")
-        x = np.asarray(x, float)
-        if x.shape != (self.model.nx,):
-            raise ProblemError(
-                f"state has shape {x.shape}; expected ({self.model.nx},) = (nq + nv,)"
-            )
+        k = _sample_index(k)
+        nx = self.model.nx
+        try:
+            x = np.asarray(x, float)
+        except (TypeError, ValueError):
+            raise ProblemError(f"state = {x!r}: give {nx} = nq + nv numbers (q, q')") from None
+        if x.shape != (nx,):
+            raise ProblemError(f"state has shape {x.shape}; expected ({nx},) = (nq + nv,)")
+        if not np.all(np.isfinite(x)):
+            raise ProblemError(f"state = {x.tolist()} has non-finite entries")
         xr, ur = self.reference(k)
         Kp, Kv = self.gains(k)
         nq = self.model.nq
@@ -414,21 +445,43 @@ def riccati_gains(Fx: np.ndarray, Fu: np.ndarray, R: np.ndarray, W: np.ndarray) 
 
 
 def _weight_matrix(w, ndx: int) -> np.ndarray:
-    W = np.asarray(w, float)
+    forms = f"a scalar, a ({ndx},) diagonal or a ({ndx}, {ndx}) matrix"
+    try:
+        W = np.asarray(w, float)
+    except (TypeError, ValueError):
+        raise ProblemError(
+            f"terminal_weight = {w!r}: give a number or numbers ({forms}); {w!r} is not a number"
+        ) from None
+    if isinstance(w, (bool, np.bool_)) or w is None:
+        raise ProblemError(f"terminal_weight = {w!r}: give a number or numbers ({forms})")
+    if W.shape not in ((), (ndx,), (ndx, ndx)) or not np.all(np.isfinite(W)):
+        got = np.atleast_1d(W).ravel()
+        shown = got.tolist() if got.size <= 2 * ndx else f"shape {W.shape}"
+        raise ProblemError(
+            f"terminal_weight must be {forms} of finite numbers; got {shown}"
+            + (f" (shape {W.shape})" if got.size <= 2 * ndx and W.ndim else "")
+        )
     if W.ndim == 0:
         W = W * np.eye(ndx)
-    elif W.shape == (ndx,):
+    elif W.ndim == 1:
         W = np.diag(W)
-    if W.shape != (ndx, ndx) or not np.all(np.isfinite(W)):
+    scale = np.abs(W).max()
+    if not np.allclose(W, W.T):
         raise ProblemError(
-            f"terminal_weight must be a scalar, a ({ndx},) diagonal or a ({ndx}, {ndx}) "
-            f"matrix of finite numbers; got shape {np.shape(w)}"
+            "terminal_weight must be symmetric positive semidefinite; |W - W'| reaches "
+            f"{np.abs(W - W.T).max():.3g}"
         )
-    if not np.allclose(W, W.T) or np.linalg.eigvalsh(0.5 * (W + W.T)).min() < 0:
-        raise ProblemError("terminal_weight must be symmetric positive semidefinite")
+    W = 0.5 * (W + W.T)
+    # eigenvalues of a singular W come out at about -eps |W|: not a negative direction
+    low = np.linalg.eigvalsh(W).min()
+    if low < -1e-12 * ndx * scale:
+        raise ProblemError(
+            f"terminal_weight must be symmetric positive semidefinite; its smallest "
+            f"eigenvalue {low:.3g} < 0"
+        )
     if not np.any(W):
         raise ProblemError("terminal_weight is zero: the gains would all be zero")
-    return 0.5 * (W + W.T)
+    return W
 
 
 def _own_problem(result, problem) -> tuple[SolveResult, TransferProblem]:
@@ -477,6 +530,23 @@ def _check_result(problem: TransferProblem, result: SolveResult) -> None:
         )
 
 
+def _riccati_of_weight(Fx, Fu, R, W) -> np.ndarray:
+    """`riccati_gains`, its failure (an overflow of a huge W) told as one of the weight."""
+    K: np.ndarray | None = None
+    with np.errstate(over="ignore", invalid="ignore"):
+        try:
+            K = riccati_gains(Fx, Fu, R, W)
+        except ProblemError:
+            pass
+    if K is None or not np.all(np.isfinite(K)):
+        raise ProblemError(
+            f"Riccati pass failed with terminal_weight up to {np.abs(W).max():.3g} (its "
+            "values overflow or swamp R + Fu' P Fu): give a smaller one (default "
+            f"{DEFAULT_TERMINAL_WEIGHT:g})"
+        )
+    return K
+
+
 def _linearise(dm: DiscreteModel, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, ...]:
     N, ndx, nv = len(us), dm.ndx, dm.nv
     Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
@@ -518,8 +588,10 @@ def design_regulator(
         The `Regulator`.
 
     Raises:
-        ProblemError: unknown ``gains``, a bad weight or horizon, or a ``problem`` that is
-            not the result's.
+        ProblemError: unknown ``gains``, a bad weight (not numbers, not positive
+            semidefinite, or so large that the Riccati pass overflows), flag or horizon, a
+            non-finite ``beta`` for ``gains="ddp"``, or a ``problem`` that is not the
+            result's.
 
     Warns:
         RuntimeWarning: the hold gains do not stabilise the nominal model at the goal.
@@ -530,6 +602,10 @@ def design_regulator(
     """
     if gains not in GAIN_SOURCES:
         raise ProblemError(f"unknown gains {gains!r}; valid: {', '.join(GAIN_SOURCES)}")
+    for name, flag in (("diagonal", diagonal), ("use_fit", use_fit)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise ProblemError(f"{name} = {flag!r} must be True or False")
+    diagonal, use_fit = bool(diagonal), bool(use_fit)
     result, problem = _own_problem(result, problem)
     _check_result(problem, result)
     dm = problem.model
@@ -538,9 +614,15 @@ def design_regulator(
     xs, us = np.asarray(result.x, float), np.asarray(result.u, float)
     if gains == "riccati":
         Fx, Fu = _linearise(dm, xs, us)
-        K = riccati_gains(Fx, Fu, problem.R, W)
+        K = _riccati_of_weight(Fx, Fu, problem.R, W)
     else:
         K = -np.asarray(result.beta, float)
+        bad = np.flatnonzero(~np.isfinite(K).all(axis=(1, 2)))
+        if bad.size:
+            raise ProblemError(
+                f"result.beta has non-finite entries (step {', '.join(map(str, bad[:5]))}"
+                f"{', ...' if bad.size > 5 else ''}); gains='riccati' computes its own"
+            )
     Kp, Kv = K[:, :, :nv].copy(), K[:, :, nv:].copy()
 
     # hold: receding-horizon gains on the model linearised at the goal, at rest
@@ -562,7 +644,7 @@ def design_regulator(
         )
     A, B = np.zeros((ndx, ndx)), np.zeros((ndx, nv))
     dm.derivatives(x_goal, u_hold, A, B)
-    K_hold = riccati_gains(
+    K_hold = _riccati_of_weight(
         np.broadcast_to(A, (n_hold, ndx, ndx)),
         np.broadcast_to(B, (n_hold, ndx, nv)),
         problem.R,
@@ -578,15 +660,22 @@ def design_regulator(
     closed = A - B @ np.hstack([Kp_hold, Kv_hold])
     rho = float(np.abs(np.linalg.eigvals(closed)).max())
     if not rho < 1.0:
+        rho_full = float(np.abs(np.linalg.eigvals(A - B @ K_hold)).max())
+        if diagonal and rho_full < 1.0:
+            hint = (
+                ": the diagonal gains (eqn 36) drop a coupling that matters here, try "
+                "diagonal=False"
+            )
+        else:
+            hint = (
+                (f"; nor do the full gains (spectral radius {rho_full:.4g})" if diagonal else "")
+                + ": try another terminal_weight (one that weighs every joint's position) "
+                "or hold_horizon"
+            )
         warnings.warn(
             f"the hold gains do not stabilise the nominal model at the goal (spectral radius "
             f"{rho:.4g} >= 1)"
-            + (
-                ": the diagonal gains (eqn 36) drop a coupling that matters here, try "
-                "diagonal=False"
-                if diagonal
-                else ": try another hold_horizon"
-            )
+            + hint
             + f"; hold Kp diagonal {np.round(np.diag(Kp_hold), 4).tolist()}",
             RuntimeWarning,
             stacklevel=2,

@@ -24,6 +24,7 @@ against the goal after it.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Literal, get_args
 
 import numpy as np
@@ -37,6 +38,8 @@ from .robot import Robot
 #: The integrators of the real robot in `simulate_closed_loop` (module docstring).
 SimMethod = Literal["rk4", "solve_ivp"]
 SIM_METHODS: tuple[SimMethod, ...] = get_args(SimMethod)
+#: most sampling periods of one `simulate_closed_loop` run (transfer and hold)
+MAX_SIM_PERIODS = 1_000_000
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -127,7 +130,28 @@ class ClosedLoopResult:
         }
 
 
-def _check_real_robot(regulator: Regulator, real_robot: Robot) -> None:
+def _whole(value) -> bool:
+    """True for a whole number (int, or a float / NumPy scalar with an integer value)."""
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, (bool, np.bool_))
+        and bool(np.isfinite(value))
+        and value == int(value)
+    )
+
+
+def _check_real_robot(regulator: Regulator, real_robot: Robot, caller: str) -> None:
+    if not isinstance(regulator, Regulator):
+        raise ProblemError(
+            f"{caller} needs a Regulator (design_regulator(result)), got {type(regulator).__name__}"
+        )
+    if not isinstance(real_robot, Robot):
+        simple = real_robot is None or isinstance(real_robot, (str, int, float))
+        given = f"real_robot = {real_robot!r} is a" if simple else "real_robot is a"
+        raise ProblemError(
+            f"{given} {type(real_robot).__name__}, not a Robot (load_robot(...), then "
+            "with_body_mass / with_payload for a wrong load)"
+        )
     m = regulator.model
     if (real_robot.nq, real_robot.nv) != (m.nq, m.nv):
         raise ProblemError(
@@ -253,13 +277,14 @@ def simulate_closed_loop(
         The `ClosedLoopResult`.
 
     Raises:
-        ProblemError: a real robot with other joints, a bad method, time or state.
+        ProblemError: not a `Regulator` or not a `Robot`, a real robot with other joints,
+            a bad method, substeps, time (more than `MAX_SIM_PERIODS` periods) or state.
     """
-    _check_real_robot(regulator, real_robot)
+    _check_real_robot(regulator, real_robot, "simulate_closed_loop")
     if method not in SIM_METHODS:
         raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ProblemError(f"substeps must be a whole number >= 1, got {substeps}")
+    if not (_whole(substeps) and substeps >= 1):
+        raise ProblemError(f"substeps = {substeps!r} must be a whole number >= 1")
     if not (
         isinstance(settle_time, (int, float, np.integer, np.floating))
         and np.isfinite(settle_time)
@@ -269,6 +294,11 @@ def simulate_closed_loop(
     dm = regulator.model
     T, N, nq, nv = dm.dt, regulator.N, dm.nq, dm.nv
     K = N + int(round(settle_time / T))
+    if K > MAX_SIM_PERIODS:
+        raise ProblemError(
+            f"settle_time = {settle_time:g} s makes {K} periods of {T} s with the transfer, "
+            f"more than {MAX_SIM_PERIODS}: give a shorter one"
+        )
     x = np.empty((K + 1, dm.nx))
     x[0] = regulator.x_ref[0] if x0 is None else _initial_state(x0, real_robot)
     u = np.empty((K, nv))
@@ -328,21 +358,63 @@ def predicted_static_error(
         iterations: Newton iterations at most.
 
     Raises:
-        ProblemError: a real robot with other joints.
+        ProblemError: a real robot with other joints, bad ``iterations``, or a hold with no
+            isolated rest point (``Kp_hold + dg/dq`` singular).
+        SimulationError: Newton did not converge within ``iterations``.
+
+    Warns:
+        RuntimeWarning: the rest torque ``u_hold - Kp_hold e`` is outside the torque
+            bounds: the saturated real hold does not rest at the value returned.
     """
-    _check_real_robot(regulator, real_robot)
+    _check_real_robot(regulator, real_robot, "predicted_static_error")
+    if not (_whole(iterations) and iterations >= 1):
+        raise ProblemError(f"iterations = {iterations!r} must be a whole number >= 1")
     m, d = real_robot.model, real_robot.model.createData()
     nq = regulator.model.nq
     q_end = regulator.x_goal[:nq]
     Kp = regulator.Kp_hold
-    e = np.zeros(regulator.nv)
-    for _ in range(iterations):
+
+    def residual(e):
         q = q_end + e if nq == m.nv else pin.integrate(m, q_end, e)
         g = pin.computeGeneralizedGravity(m, d, q).copy()
         F = g - regulator.u_hold + Kp @ e
-        dg = pin.computeGeneralizedGravityDerivatives(m, d, q)
-        step = np.linalg.solve(dg + Kp, F)
+        return q, F, g
+
+    e = np.zeros(regulator.nv)
+    for _ in range(int(iterations)):
+        q, F, _ = residual(e)
+        J = pin.computeGeneralizedGravityDerivatives(m, d, q) + Kp
+        try:
+            step = np.linalg.solve(J, F)
+        except np.linalg.LinAlgError:
+            step = np.full_like(e, np.nan)
+        if not np.all(np.isfinite(step)):
+            raise ProblemError(
+                f"Kp_hold + dg/dq is singular at e = {e.tolist()} (hold Kp diagonal "
+                f"{np.diag(Kp).tolist()}): the hold has no isolated rest point"
+            )
         e = e - step
         if np.abs(step).max() <= 1e-14 * (1.0 + np.abs(e).max()):
             break
+    _, F, g = residual(e)
+    scale = 1.0 + np.abs(g).max() + np.abs(regulator.u_hold).max() + np.abs(Kp @ e).max()
+    if not np.abs(F).max() <= 1e-9 * scale:
+        n = int(iterations)
+        raise SimulationError(
+            f"predicted_static_error: Newton did not converge in {n} iteration"
+            f"{'s' * (n != 1)} (torque residual {np.abs(F).max():.3g} N or N m at e = "
+            f"{e.tolist()}): give more iterations, or the hold has no rest point near the goal"
+        )
+    u_rest = regulator.u_hold - Kp @ e
+    out = (u_rest < regulator.u_min) | (u_rest > regulator.u_max)
+    if np.any(out):
+        joints = [regulator.joint_names[j] for j in np.flatnonzero(out)]
+        warnings.warn(
+            f"predicted_static_error: the rest torque {np.round(u_rest, 4).tolist()} is "
+            f"outside the bounds on {', '.join(joints)} ([{regulator.u_min.tolist()}, "
+            f"{regulator.u_max.tolist()}]): the saturated real hold does not rest at "
+            f"e = {np.round(e, 6).tolist()}",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     return e

@@ -414,3 +414,130 @@ def test_a_regulator_on_a_result_that_did_not_converge_warns(cartesian):
     assert res.status.value == "infeasible"
     with pytest.warns(RuntimeWarning, match="result that is infeasible, not converged: its "):
         design_regulator(res)
+
+
+@pytest.mark.parametrize(
+    "weight, match",
+    [
+        ("abc", r"terminal_weight = 'abc': give a number .* not a number"),
+        (1j, r"terminal_weight = 1j: give a number"),
+        (None, r"terminal_weight = None: give a number"),
+        (np.inf, r"terminal_weight .* of finite numbers; got \[inf\]"),
+        (np.full(6, np.nan), r"terminal_weight .* of finite numbers; got \[nan, nan"),
+    ],
+)
+def test_terminal_weight_that_is_not_numbers_is_a_clear_error(small, weight, match):
+    """A string or complex weight raised numpy's ValueError / TypeError; inf went through
+    inf * I (numpy's 'invalid value' warning) before being refused; the message now names
+    the value given."""
+    _, res = small
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ProblemError, match=match):
+            design_regulator(res, terminal_weight=weight)
+
+
+def test_rank_deficient_terminal_weight_is_positive_semidefinite(small):
+    """W = 1e7 M M' with M 6 x 3 is positive semidefinite (three zero eigenvalues); its
+    eigenvalues computed in floating point come out near -1e-9, and the check refused it
+    as "not positive semidefinite". It is accepted now, and its gains are the plain numpy
+    Riccati recursion's (tests/reference.py) on the same Jacobians, to 1e-10."""
+    from reference import riccati_gains_reference
+
+    p, res = small
+    M = np.random.default_rng(5).normal(size=(6, 3))
+    W = 1e7 * (M @ M.T)
+    assert np.linalg.eigvalsh(W).min() < 0  # rounding: the refusal was real
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the hold may not be stable
+        reg = design_regulator(res, terminal_weight=W, diagonal=False)
+    Fx, Fu = np.zeros((p.N, 6, 6)), np.zeros((p.N, 6, 3))
+    for k in range(p.N):
+        p.model.derivatives(res.x[k], res.u[k], Fx[k], Fu[k])
+    K = riccati_gains_reference(Fx, Fu, p.R, 0.5 * (W + W.T))
+    got = np.concatenate([reg.Kp, reg.Kv], axis=2)
+    assert np.abs(got - K).max() <= 1e-10 * np.abs(K).max()
+    with pytest.raises(ProblemError, match=r"smallest eigenvalue -1e\+06"):
+        design_regulator(res, terminal_weight=W - 1e6 * np.eye(6))
+
+
+def test_overflowing_terminal_weight_names_the_weight(small):
+    """W = 1e300 I overflows the Riccati pass; it said "R + Fu' P Fu is not positive
+    definite", which points at R, not at the weight."""
+    _, res = small
+    with pytest.raises(ProblemError, match=r"terminal_weight up to 1e\+300 .* smaller"):
+        design_regulator(res, terminal_weight=1e300)
+
+
+@pytest.mark.parametrize("name", ["diagonal", "use_fit"])
+@pytest.mark.parametrize("value", ["False", 0.5, None])
+def test_design_flags_must_be_booleans(small, name, value):
+    """``use_fit="False"`` ran on the fit (a non-empty string is true), silently."""
+    _, res = small
+    with pytest.raises(ProblemError, match=rf"{name} = {value!r} must be True or False"):
+        design_regulator(res, **{name: value})
+    assert design_regulator(res, **{name: np.bool_(True)}).use_fit is (name == "use_fit")
+
+
+def test_ddp_gains_of_a_result_with_non_finite_beta_are_refused(small):
+    """gains="ddp" copied a NaN feedback into the regulator (every torque NaN)."""
+    _, res = small
+    beta = res.beta.copy()
+    beta[7, 1, 4] = np.nan
+    with pytest.raises(ProblemError, match=r"result\.beta has non-finite entries \(step 7\)"):
+        design_regulator(dataclasses.replace(res, beta=beta), gains="ddp")
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda r: r.gains(-1), r"sample index k = -1 must be a whole number >= 0"),
+        (lambda r: r.reference(-1), r"sample index k = -1 must be a whole number >= 0"),
+        (lambda r: r.torque(1.5, r.x_goal), r"k = 1.5 must be a whole number >= 0"),
+        (lambda r: r.gains(np.nan), r"k = nan must be a whole number >= 0"),
+        (lambda r: r.torque("3", r.x_goal), r"k = '3' must be a whole number >= 0"),
+        (lambda r: r.torque(3, "abc"), r"state = 'abc': give 6 = nq \+ nv numbers"),
+        (lambda r: r.torque(3, [0.0] * 5 + [np.nan]), r"state = \[0.0, .* non-finite"),
+        (lambda r: r.fit.gains(np.inf), r"tau = inf must be a finite number"),
+    ],
+)
+def test_regulator_methods_refuse_bad_samples_and_states(small, call, match):
+    """gains(-1) and reference(-1) returned the last step's (numpy's negative index); a
+    non-integer k was numpy's IndexError; a NaN state gave NaN torques."""
+    _, res = small
+    with pytest.raises(ProblemError, match=match):
+        call(design_regulator(res))
+
+
+def test_regulator_takes_a_whole_float_sample_index(small):
+    _, res = small
+    reg = design_regulator(res)
+    x = reg.x_ref[3] + 1e-3
+    assert np.array_equal(reg.torque(3.0, x), reg.torque(3, x))
+    assert np.array_equal(reg.torque(np.int64(3), x), reg.torque(3, x))
+
+
+def test_regulator_fields_are_checked(small):
+    """Bounds given as lists were compared as lists (lexicographically: u_min above u_max
+    on the second joint went through); NaN gains were stored."""
+    _, res = small
+    reg = design_regulator(res)
+    with pytest.raises(ProblemError, match=r"u_min \[-100.0, 200.0, -100.0\] > u_max"):
+        dataclasses.replace(reg, u_min=[-100.0, 200.0, -100.0], u_max=[100.0] * 3)
+    with pytest.raises(ProblemError, match=r"Regulator\.Kv_hold has non-finite entries"):
+        dataclasses.replace(reg, Kv_hold=reg.Kv_hold * np.nan)
+    with pytest.raises(ProblemError, match=r"Regulator\.u_max has NaN entries"):
+        dataclasses.replace(reg, u_max=np.array([100.0, np.nan, 100.0]))
+    # no saturation at all is a regulator too; lists are stored as arrays
+    free = dataclasses.replace(reg, u_min=[-np.inf] * 3, u_max=[np.inf] * 3)
+    assert isinstance(free.u_max, np.ndarray) and np.all(free.torque(0, reg.x_ref[0]) < np.inf)
+
+
+def test_unstable_hold_hint_does_not_blame_the_diagonal_when_full_gains_fail_too(small):
+    """A weight on x's position only: the hold has no stiffness on y and z with the full
+    gains as with the diagonal ones, and the warning said "try diagonal=False"."""
+    _, res = small
+    W = np.diag([2e7, 0, 0, 0, 0, 0])
+    with pytest.warns(RuntimeWarning, match="nor do the full gains") as rec:
+        design_regulator(res, terminal_weight=W)
+    assert "try diagonal=False" not in str(rec[0].message)

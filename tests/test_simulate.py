@@ -192,3 +192,93 @@ def test_x0_takes_angles_or_unit_pairs_as_q0_does():
         simulate_closed_loop(reg, r, x0=np.zeros(5))
     with pytest.raises(ProblemError, match=r"x0 = \[0.0, 0.0, 0.0, inf\] has non-finite"):
         simulate_closed_loop(reg, r, x0=[0.0, 0.0, 0.0, np.inf])
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (
+            lambda reg, res, rob: simulate_closed_loop(res, rob),
+            r"simulate_closed_loop needs a Regulator \(design_regulator\(result\)\), got "
+            r"SolveResult",
+        ),
+        (
+            lambda reg, res, rob: simulate_closed_loop(reg, "cartesian"),
+            r"real_robot = 'cartesian' is a str, not a Robot",
+        ),
+        (
+            lambda reg, res, rob: simulate_closed_loop(reg, rob.model),
+            r"real_robot is a Model, not a Robot \(load_robot",
+        ),
+        (
+            lambda reg, res, rob: predicted_static_error(res, rob),
+            r"predicted_static_error needs a Regulator",
+        ),
+        (
+            lambda reg, res, rob: predicted_static_error(reg, None),
+            r"real_robot = None is a NoneType, not a Robot",
+        ),
+    ],
+)
+def test_wrong_kind_of_argument_is_a_clear_error(small, cartesian, call, match):
+    """A SolveResult for the regulator, or a robot's name for the robot: AttributeError."""
+    _, res, reg = small[0.01]
+    with pytest.raises(ProblemError, match=match):
+        call(reg, res, cartesian)
+
+
+@pytest.mark.parametrize("substeps", ["a", np.nan, np.inf, None, True])
+def test_substeps_that_is_not_a_whole_number_is_a_clear_error(small, cartesian, substeps):
+    """int(substeps) raised ValueError / OverflowError / TypeError first."""
+    with pytest.raises(ProblemError, match=rf"substeps = {substeps!r} must be a whole number"):
+        simulate_closed_loop(small[0.01][2], cartesian, substeps=substeps)
+
+
+def test_settle_time_beyond_the_period_limit_is_a_clear_error(small, cartesian):
+    """settle_time = 1e12 s: numpy's MemoryError for a 4 PiB array (or hours of run)."""
+    from ddp_pin.simulate import MAX_SIM_PERIODS
+
+    reg = small[0.01][2]
+    with pytest.raises(ProblemError, match=r"settle_time = 1e\+12 s .* more than 1000000"):
+        simulate_closed_loop(reg, cartesian, settle_time=1e12)
+    assert MAX_SIM_PERIODS == 1_000_000
+
+
+@pytest.mark.parametrize("iterations", [0, -1, "a", 2.5])
+def test_predicted_static_error_iterations_is_checked(small, cartesian, iterations):
+    """iterations = 0 or -1 returned e = 0 (no Newton step) as the prediction."""
+    with pytest.raises(ProblemError, match=rf"iterations = {iterations!r} must be a whole"):
+        predicted_static_error(small[0.01][2], cartesian.with_body_mass("z", 6.0), iterations)
+
+
+def test_predicted_static_error_that_did_not_converge_is_refused(ma23):
+    """One Newton step on MA23 (gravity depends on q) is not the rest point: it was
+    returned as the prediction (0.4 % off here)."""
+    from ddp_pin import SimulationError
+
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    reg = design_regulator(solve(p))
+    real = ma23.with_body_mass("elbow", 6.0)
+    with pytest.raises(SimulationError, match=r"did not converge in 1 iteration"):
+        predicted_static_error(reg, real, iterations=1)
+    assert np.all(np.isfinite(predicted_static_error(reg, real, iterations=20)))
+
+
+def test_predicted_static_error_of_a_hold_without_stiffness_is_a_clear_error(small, cartesian):
+    """Kp_hold = 0 on a Cartesian arm: no rest point (numpy's LinAlgError: Singular matrix)."""
+    reg = dataclasses.replace(small[0.01][2], Kp_hold=np.zeros((3, 3)))
+    with pytest.raises(ProblemError, match=r"Kp_hold \+ dg/dq is singular"):
+        predicted_static_error(reg, cartesian.with_body_mass("z", 6.0))
+
+
+def test_predicted_static_error_warns_when_the_rest_torque_is_out_of_bounds(small, cartesian):
+    """A 12 kg load needs 117.7 N at rest on z, over the 100 N bound: the prediction
+    (-0.68 m) is where an unsaturated hold would rest; the saturated real one falls (the
+    simulation: z keeps going down). Said, not silent."""
+    reg = small[0.01][2]
+    real = cartesian.with_body_mass("z", 12.0)
+    with pytest.warns(RuntimeWarning, match=r"rest torque .* outside the bounds on z"):
+        e = predicted_static_error(reg, real)
+    assert e[2] == pytest.approx(-8.0 * G0 / reg.Kp_hold[2, 2], rel=1e-12)
+    cl = simulate_closed_loop(reg, real, settle_time=2.0)
+    assert cl.static_error[2] < 5 * e[2] and cl.u[-1, 2] == 100.0
