@@ -222,6 +222,14 @@ class Robot:
     def with_body_scaled(self, joint: str, factor: float) -> Robot:
         """A copy whose body moved by ``joint`` has mass and inertia times ``factor``."""
         jid = self._joint_id(joint)
+        if (
+            isinstance(factor, bool)
+            or not isinstance(factor, (int, float, np.integer, np.floating))
+            or not (factor > 0 and np.isfinite(factor))
+        ):
+            raise RobotError(
+                f"mass factor for joint {joint!r} must be a finite number > 0, got {factor!r}"
+            )
         return self.with_body_mass(joint, self.model.inertias[jid].mass * factor)
 
     def with_payload(self, mass: float, frame: str | None = None) -> Robot:
@@ -231,6 +239,8 @@ class Robot:
             mass: added mass [kg]; negative removes mass, the body must stay positive.
             frame: frame where the payload sits; default the tool frame.
         """
+        if frame is not None and not isinstance(frame, str):
+            raise RobotError(f"payload frame must be a frame name (a string), got {frame!r}")
         frame = frame or self.tool_frame
         if isinstance(mass, bool) or not isinstance(mass, (int, float, np.integer, np.floating)):
             raise RobotError(f"payload mass must be a number [kg], got {mass!r}")

@@ -91,6 +91,24 @@ def test_payload_and_body_mass(cartesian):
     assert np.isclose(g0[2], 4 * 9.81)
 
 
+@pytest.mark.parametrize("factor", ["2", 0, -1.0, float("nan"), float("inf"), True, None])
+def test_a_mass_factor_that_is_not_a_positive_number_is_named(cartesian, factor):
+    with pytest.raises(RobotError, match=r"mass factor for joint 'z' must be a finite number > 0"):
+        cartesian.with_body_scaled("z", factor)
+
+
+@pytest.mark.parametrize("frame", [3, 1.5, ["tool"]])
+def test_a_payload_frame_that_is_not_a_name_is_named(cartesian, frame):
+    with pytest.raises(RobotError, match=r"payload frame must be a frame name \(a string\)"):
+        cartesian.with_payload(1.0, frame=frame)
+
+
+def test_a_scaled_body_has_its_mass_times_the_factor(cartesian):
+    g = pin.computeGeneralizedGravity
+    scaled = cartesian.with_body_scaled("z", 1.5)
+    assert np.isclose(g(scaled.model, scaled.model.createData(), np.zeros(3))[2], 6 * 9.81)
+
+
 @pytest.mark.parametrize(
     "make, match",
     [
