@@ -40,8 +40,8 @@ Usage::
     cm = compile_model(model)
     dw = make_derivatives_work(cm.njoints, cm.nv, cm.nq)
     aba_derivatives(*cm.dargs, q, v, tau, a, da_dq, da_dv, minv, *dw)
-    step_derivatives(*cm.dargs, scheme, T, x, u, Fx, Fu, xnext, *dw)
-    linearize(*cm.dargs, scheme, T, xs, us, Fx, Fu, *dw)
+    linearize = linearize_kernel(scheme)  # Euler's or RK4's
+    linearize(*cm.dargs, scheme, T, xs, us, Fx, Fu, xnext, *dw)
     cost = rollout(*cm.args, x0, ubar, kff, K, xbar, alpha, u_min, u_max, scheme, T, R,
                    xs_out, us_out)
 
@@ -82,7 +82,7 @@ NVEC = 12
 
 
 def make_derivatives_work(njoints: int, nv: int, nq: int) -> tuple[np.ndarray, ...]:
-    """Work arrays of `aba_derivatives`, `step_derivatives` and `linearize`, in order.
+    """Work arrays of `aba_derivatives` and `linearize_euler` / `linearize_rk4`, in order.
 
     (mats (2, nj, 6, 6) subtree inertias and their variations; vecs (NVEC, nj, 6); nmat
     (9, nv, nv) M, L, dtau/dq, dtau/dv, da/dq, da/dv, M^-1 and two scratch; jac (6, nv, 3nv)
@@ -806,7 +806,7 @@ def _rk4_knot(
 
 
 @njit
-def linearize(
+def linearize_euler(
     parents,
     jtype,
     axis,
@@ -840,86 +840,53 @@ def linearize(
 ):
     """Fx[k], Fu[k] and xnext[k] = f(xs[k], us[k]) for k < N = us.shape[0], one call.
 
-    scheme: 0 explicit Euler, 1 semi-implicit Euler, 2 RK4; T [s]. xs (N+1 or N, nq+nv),
-    us (N, nv), Fx (N, 2nv, 2nv), Fu (N, 2nv, nv), xnext (N, nq+nv). Returns False if a
-    mass matrix was not positive definite. (Each knot is one call of a kernel that calls
-    no other: see `njit`.)
+    scheme: 0 explicit Euler, 1 semi-implicit Euler; T [s]. xs (N+1 or N, nq+nv), us (N,
+    nv), Fx (N, 2nv, 2nv), Fu (N, 2nv, nv), xnext (N, nq+nv). Returns False if a mass
+    matrix was not positive definite. (Each knot is one call of a kernel that calls no
+    other: see `njit`. One kernel per scheme family, so that a first solve compiles only
+    its own: `_euler_knot` and `_rk4_knot` take about a minute each.)
     """
     ok = True
     semi = scheme == 1
     for k in range(us.shape[0]):
-        if scheme == 2:
-            ok_k = _rk4_knot(
-                parents,
-                jtype,
-                axis,
-                rot,
-                trans,
-                inertia6,
-                armature,
-                gravity,
-                idx_v,
-                idx_q,
-                mass,
-                com,
-                inertia_com,
-                T,
-                xs,
-                us,
-                k,
-                Fx,
-                Fu,
-                xnext,
-                mats,
-                vecs,
-                nmat,
-                jac,
-                xv,
-                IA,
-                pose,
-                wvec,
-                wsc,
-                tmp,
-            )
-        else:
-            ok_k = _euler_knot(
-                parents,
-                jtype,
-                axis,
-                rot,
-                trans,
-                inertia6,
-                armature,
-                gravity,
-                idx_v,
-                idx_q,
-                mass,
-                com,
-                inertia_com,
-                semi,
-                T,
-                xs,
-                us,
-                k,
-                Fx,
-                Fu,
-                xnext,
-                mats,
-                vecs,
-                nmat,
-                xv,
-                IA,
-                pose,
-                wvec,
-                wsc,
-                tmp,
-            )
+        ok_k = _euler_knot(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            mass,
+            com,
+            inertia_com,
+            semi,
+            T,
+            xs,
+            us,
+            k,
+            Fx,
+            Fu,
+            xnext,
+            mats,
+            vecs,
+            nmat,
+            xv,
+            IA,
+            pose,
+            wvec,
+            wsc,
+            tmp,
+        )
         ok = ok_k and ok
     return ok
 
 
 @njit
-def step_derivatives(
+def linearize_rk4(
     parents,
     jtype,
     axis,
@@ -935,8 +902,8 @@ def step_derivatives(
     inertia_com,
     scheme,
     T,
-    x,
-    u,
+    xs,
+    us,
     Fx,
     Fu,
     xnext,
@@ -951,40 +918,49 @@ def step_derivatives(
     wsc,
     tmp,
 ):
-    """One step of the integrator ``scheme`` from (x, u): xnext (nq+nv,) and Fx, Fu.
+    """`linearize_euler` for RK4 (``scheme`` 2, the argument kept for one signature)."""
+    ok = True
+    for k in range(us.shape[0]):
+        ok_k = _rk4_knot(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            inertia6,
+            armature,
+            gravity,
+            idx_v,
+            idx_q,
+            mass,
+            com,
+            inertia_com,
+            T,
+            xs,
+            us,
+            k,
+            Fx,
+            Fu,
+            xnext,
+            mats,
+            vecs,
+            nmat,
+            jac,
+            xv,
+            IA,
+            pose,
+            wvec,
+            wsc,
+            tmp,
+        )
+        ok = ok_k and ok
+    return ok
 
-    scheme: 0 explicit Euler, 1 semi-implicit Euler, 2 RK4; T [s]. Returns False if a mass
-    matrix was not positive definite. (`linearize` on one knot.)
+
+def linearize_kernel(scheme: int):
+    """The `linearize_euler` or `linearize_rk4` kernel of ``scheme`` (`SCHEMES`).
+
+    One step's derivatives are a batch of one knot: ``x[np.newaxis]``, ... (same types,
+    no other compilation).
     """
-    return linearize(
-        parents,
-        jtype,
-        axis,
-        rot,
-        trans,
-        inertia6,
-        armature,
-        gravity,
-        idx_v,
-        idx_q,
-        mass,
-        com,
-        inertia_com,
-        scheme,
-        T,
-        x[np.newaxis],
-        u[np.newaxis],
-        Fx[np.newaxis],
-        Fu[np.newaxis],
-        xnext[np.newaxis],
-        mats,
-        vecs,
-        nmat,
-        jac,
-        xv,
-        IA,
-        pose,
-        wvec,
-        wsc,
-        tmp,
-    )
+    return linearize_rk4 if scheme == RK4 else linearize_euler

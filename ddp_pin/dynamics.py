@@ -24,6 +24,8 @@ Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
 from __future__ import annotations
 
 import copy
+import inspect
+import os
 from typing import Literal, get_args
 
 import numpy as np
@@ -97,6 +99,8 @@ class DiscreteModel:
         if self.compiled_model is not None:
             cm = self.compiled_model
             self._args, self._dargs = cm.args, cm.dargs
+            # the scheme's own kernels: a first solve compiles only those
+            self._linearize = _ad.linearize_kernel(self.scheme)
         self._make_work()
 
     def _make_work(self) -> None:
@@ -256,8 +260,17 @@ class DiscreteModel:
         T = self.dt
         if self.compiled_model is not None:
             out = self._xnext if xnext is None else xnext
-            if _ad.step_derivatives(
-                *self._dargs, self.scheme, T, _f64(x), _f64(u), Fx, Fu, out, *self._dw
+            one = np.newaxis  # a batch of one knot: the batch kernel, already compiled
+            if self._linearize(
+                *self._dargs,
+                self.scheme,
+                T,
+                _f64(x)[one],
+                _f64(u)[one],
+                Fx[one],
+                Fu[one],
+                out[one],
+                *self._dw,
             ):
                 return
             # a mass matrix not positive definite: leave it to Pinocchio
@@ -333,7 +346,7 @@ class DiscreteModel:
                 if self._xn_batch.shape[0] != N:
                     self._xn_batch = np.zeros((N, self.nx))
                 xnext = self._xn_batch
-            if _ad.linearize(
+            if self._linearize(
                 *self._dargs, self.scheme, self.dt, _f64(xs), _f64(us), Fx, Fu, xnext, *self._dw
             ):
                 return
@@ -525,6 +538,31 @@ class DiscreteModel:
 
 
 _MINV_FULL: list[bool] = []
+
+
+def compile_pending(integrator: str) -> bool:
+    """Whether a solve with ``integrator`` will first compile numba kernels on this machine.
+
+    True when the on-disk cache of a kernel the solve runs is missing or older than its
+    source (a new install: about one to two minutes, once); False once cached, or when
+    numba's cache cannot be inspected.
+    """
+    kernels = (
+        _ad.linearize_kernel(_ad.SCHEMES[integrator]),
+        _core.stored_backward_pass,
+        _aba.rollout,
+    )
+    for kernel in kernels:
+        try:
+            index = kernel._cache._cache_file._index_path  # numba's cache index (private)
+            source = inspect.getsourcefile(kernel.py_func)
+        except (AttributeError, TypeError):
+            return False
+        if source is None:
+            return False
+        if not os.path.exists(index) or os.path.getmtime(index) < os.path.getmtime(source):
+            return True
+    return False
 
 
 def _minv_full(model: pin.Model) -> bool:

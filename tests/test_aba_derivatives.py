@@ -290,7 +290,7 @@ def test_derivatives_path_falls_back_to_pinocchio():
 def test_kernels_release_the_gil():
     """Every kernel is compiled nogil, and two threads computing at once get the same
     numbers as one (each model has its own work arrays)."""
-    for kernel in (ad.aba_derivatives, ad.step_derivatives, ad.linearize, rollout):
+    for kernel in (ad.aba_derivatives, ad.linearize_euler, ad.linearize_rk4, rollout):
         assert kernel.targetoptions.get("nogil") is True
     model = arm_model("ur5")
     rng = np.random.default_rng(9)

@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -349,3 +351,20 @@ def test_bad_model_arguments(ma23):
         DiscreteModel(ma23.model, 0.01, "leapfrog")
     with pytest.raises(ProblemError, match="dt must be > 0"):
         DiscreteModel(ma23.model, 0.0)
+
+
+def test_compile_pending_tells_a_cold_cache_from_a_warm_one(tmp_path):
+    """After a solve the kernels are cached (False); with an empty cache directory, as on a
+    new install, a solve would compile them first (True)."""
+    import subprocess
+    import sys
+
+    from ddp_pin import load_robot, make_problem, solve
+    from ddp_pin.dynamics import compile_pending
+
+    solve(make_problem(load_robot("cartesian"), [0.1] * 3, [0.2] * 3, 0.1), max_iter=2)
+    assert compile_pending("euler") is False
+    code = "from ddp_pin.dynamics import compile_pending; print(compile_pending('euler'))"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.split() == ["True"], out.stderr
