@@ -166,6 +166,10 @@ class PathBounds:
 
 #: most time steps a problem may have (far past any memory: the memory check refuses less)
 MAX_STEPS = 10**9
+#: smallest joint scale (`TransferProblem.joint_scales`), relative to the robot's own: 1 rad
+#: for angles, `Robot.length_scale` for lengths; far below the moves of a transfer (a tenth
+#: of the largest joint's), far above rounding
+MOVE_FLOOR = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -413,16 +417,19 @@ class TransferProblem:
         """Each joint's displacement ``|q_end (-) q0|`` [m or rad], shape (nv,).
 
         At least a tenth of the largest of its unit (a joint that barely moves is measured
-        against the transfer, not against its own tiny move); 1 where nothing of that
-        unit moves (a displacement whose square, over 100, underflows: below 1e-100).
+        against the transfer, not against its own tiny move), and at least MOVE_FLOOR of
+        the robot's own scale of that unit (`Robot.length_scale` for m, 1 rad): a transfer
+        that barely moves, or not at all, is measured against the robot, continuously in
+        the move (was 1e-9 where a move of 1e-9 rad was asked and 1 where none was: the
+        solver's terminal metric, scaled by it, then differed by 1e18 between the two).
         """
         dq = np.abs(self.model.difference_q(self.q0, self.q_end))
         units = np.array(self.robot.units())
         s = np.ones_like(dq)
         for unit in set(units):
             mask = units == unit
-            top = dq[mask].max()
-            s[mask] = np.maximum(dq[mask], 0.1 * top) if top > 1e-100 else 1.0
+            floor = MOVE_FLOOR * (self.robot.length_scale if unit == "m" else 1.0)
+            s[mask] = np.maximum(np.maximum(dq[mask], 0.1 * dq[mask].max()), floor)
         return s
 
     @functools.cached_property

@@ -162,6 +162,25 @@ class Robot:
         """Upper position limits [m or rad], shape (nq,)."""
         return np.array(self.model.upperPositionLimit, dtype=float)
 
+    @property
+    def length_scale(self) -> float:
+        """The robot's size [m], what a prismatic joint's move is measured against.
+
+        Its joints' offsets along the chain, summed, or the longest finite range of a
+        prismatic joint if that is larger; 1 when neither says
+        (`TransferProblem.joint_scales`).
+        """
+        m = self.model
+        chain = sum(float(np.linalg.norm(p.translation)) for p in m.jointPlacements[1:])
+        ranges = [
+            self.upper_limit[m.joints[j].idx_q] - self.lower_limit[m.joints[j].idx_q]
+            for j in range(1, m.njoints)
+            if joint_units_of(m, j) == "m"
+        ]
+        finite = [float(r) for r in ranges if np.isfinite(r) and r < 1e100]
+        size = max([chain, *finite])
+        return size if size > 0 else 1.0
+
     def units(self) -> tuple[str, ...]:
         """Unit of each degree of freedom: ``m`` (prismatic) or ``rad``, length nv."""
         return joint_units(self.model)

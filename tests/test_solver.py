@@ -1554,3 +1554,35 @@ def test_bounds_that_the_free_optimum_keeps_inside_converge_from_the_widened_sta
     assert res.cost == pytest.approx(free.cost, rel=1e-8)
     assert "this is the result of the optimum with widened bounds, clipped" in res.message
     assert res.bound_violation == 0.0
+
+
+def test_a_transfer_that_barely_moves_has_the_optimum_of_one_that_does_not_move():
+    """A move of 1e-9 rad is, to the tolerance, the hold problem (q_end = q0): the same
+    optimum. Its joint scales were the move itself (1e-9 where the hold got 1), so its
+    terminal metric was 1e18 times stiffer, the steps vanished and the solve reported
+    ``converged`` at the start (L = 14947.98, dual residual 8e3) where the hold problem
+    finds a path 5 % cheaper. Both are now measured against the robot (`MOVE_FLOOR`)."""
+    ur5 = load_robot("ur5")
+    q0 = np.array([0.0, -1.5, 1.5, 0.0, 0.0, 0.0])
+    hold = solve(make_problem(ur5, q0, q0, 0.5, dt=0.01))
+    p = make_problem(ur5, q0, q0 + 1e-9, 0.5, dt=0.01)
+    tiny = solve(p)
+    assert hold.status == tiny.status == Status.CONVERGED
+    assert tiny.cost == pytest.approx(hold.cost, rel=1e-6)
+    assert tiny.cost < 0.97 * p.cost(start.initial_trajectory(p)[1])
+
+
+def test_joint_scales_are_continuous_in_the_move():
+    """`joint_scales` of no move and of a move far below MOVE_FLOOR are the same floor:
+    1e-3 rad for angles, 1e-3 of the robot's size for lengths."""
+    from ddp_pin.problem import MOVE_FLOOR
+
+    for name in ("ur5", "cartesian"):
+        robot = load_robot(name)
+        q0 = np.full(robot.nq, 0.3)
+        scales = [make_problem(robot, q0, q0 + d, 0.5).joint_scales for d in (0.0, 1e-12)]
+        unit = robot.length_scale if name == "cartesian" else 1.0
+        assert np.array_equal(scales[0], scales[1])
+        assert np.allclose(scales[0], MOVE_FLOOR * unit)
+        moved = make_problem(robot, q0, q0 + 0.2, 0.5).joint_scales
+        assert np.allclose(moved, 0.2)
