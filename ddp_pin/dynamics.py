@@ -26,7 +26,7 @@ from __future__ import annotations
 import copy
 import inspect
 import os
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -547,7 +547,7 @@ def compile_pending(integrator: str) -> bool:
     source (a new install: about one to two minutes, once); False once cached, or when
     numba's cache cannot be inspected.
     """
-    kernels = (
+    kernels: tuple[Any, ...] = (
         _ad.linearize_kernel(_ad.SCHEMES[integrator]),
         _core.stored_backward_pass,
         _aba.rollout,
