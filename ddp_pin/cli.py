@@ -506,6 +506,16 @@ def _robot_and_options(args):
     return robot, options
 
 
+def _show_duration_solve(s) -> None:
+    """One line per solve of a minimum-duration search (`DurationSolve`), as it ends."""
+    print(
+        f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
+        f"{s.terminal_error:.3g}, {s.iterations} iterations, {s.solve_time:.2f} s"
+        f"{' (warm start)' if s.warm else ''}",
+        flush=True,
+    )
+
+
 def _cmd_min_duration(args) -> int:
     from .duration import min_duration
 
@@ -517,17 +527,13 @@ def _cmd_min_duration(args) -> int:
 
         check_writable(args.out, (".json",), "--out")
 
-    def show(s) -> None:
-        print(
-            f"  N = {s.N:5d} ({s.duration:g} s): {s.status:<16s} max|x_N - x_end| = "
-            f"{s.terminal_error:.3g}, {s.iterations} iterations, {s.solve_time:.2f} s"
-            f"{' (warm start)' if s.warm else ''}",
-            flush=True,
-        )
-
     if not args.dt > 0:
         # before the header line, which would print the bad period
         raise DdpPinError(f"--dt {args.dt} s: the sampling period must be > 0")
+    if args.max_duration is not None:
+        from .duration import _check_max_duration
+
+        _check_max_duration(args.max_duration, args.dt)  # before the header line too
     print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, {args.integrator}")
     out = min_duration(
         robot,
@@ -536,7 +542,7 @@ def _cmd_min_duration(args) -> int:
         args.dt,
         max_duration=args.max_duration,
         options=options,
-        progress=show,
+        progress=_show_duration_solve,
         u_min=_bounds(args.umin),
         u_max=_bounds(args.umax),
         integrator=args.integrator,
@@ -576,6 +582,10 @@ def _cmd_tradeoff(args) -> int:
             flush=True,
         )
 
+    if args.from_min is not None:
+        if not args.dt > 0:  # before the header line, which would print the bad period
+            raise DdpPinError(f"--dt {args.dt} s: the sampling period must be > 0")
+        print(f"{robot.name}: the shortest duration first, in periods of {args.dt:g} s", flush=True)
     out = tradeoff(
         robot,
         args.q0,
@@ -586,6 +596,7 @@ def _cmd_tradeoff(args) -> int:
         options=options,
         warm_start=args.warm_start,
         progress=show,
+        search_progress=_show_duration_solve,
         u_min=_bounds(args.umin),
         u_max=_bounds(args.umax),
         integrator=args.integrator,
@@ -760,9 +771,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(args)
 
 
+#: the commands that solve, and so may first compile the numba kernels
+SOLVING = ("solve", "min-duration", "tradeoff", "reproduce", "play", "sweep")
+
+
+def _compile_notice(args: argparse.Namespace) -> None:
+    """On a new install, say on stderr why the first solve takes minutes."""
+    if args.command not in SOLVING:
+        return
+    from .dynamics import INTEGRATORS, compile_pending
+
+    integrator = getattr(args, "integrator", None)
+    if compile_pending(integrator if integrator in INTEGRATORS else "euler"):
+        print(
+            "ddp-pin: first run of this install: compiling the numba kernels for this machine "
+            "(about 2 minutes on 2 cores, once; cached in ddp_pin/__pycache__)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def _run(args: argparse.Namespace) -> int:
     """Run one parsed command; errors of ddp-pin as one line and exit code 2."""
     try:
+        _compile_notice(args)
         return COMMANDS[args.command](args)
     except DdpPinError as exc:
         print(f"ddp-pin: error: {exc}", file=sys.stderr)

@@ -142,6 +142,23 @@ def resample(us: np.ndarray, N: int) -> np.ndarray:
     return np.column_stack([np.interp(s_new, s_old, us[:, i]) for i in range(us.shape[1])])
 
 
+def _check_max_duration(max_duration, dt: float) -> None:
+    """Refuse a max_duration [s] that is no finite number >= dt, or too many periods."""
+    number = isinstance(max_duration, (int, float, np.number)) and not isinstance(
+        max_duration, bool
+    )
+    if not (number and np.isfinite(max_duration) and max_duration >= dt):
+        shown = f"{float(max_duration)} s" if number else repr(max_duration)
+        raise ProblemError(
+            f"max_duration = {shown}: need a finite number of seconds >= dt = {dt} s"
+        )
+    if not max_duration / dt <= MAX_STEPS:
+        raise ProblemError(
+            f"max_duration {max_duration:g} s / dt {dt:g} s = {max_duration / dt:.3g} steps, "
+            f"more than {MAX_STEPS:.0e}: use a larger dt"
+        )
+
+
 def min_duration(
     robot: Robot | str,
     q0,
@@ -183,13 +200,7 @@ def min_duration(
     guess = lower_estimate(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
     if max_duration is None:
         max_duration = max(10.0, 100.0 * guess) if math.isfinite(guess) else 10.0
-    if not (np.isfinite(max_duration) and max_duration >= dt):
-        raise ProblemError(f"max_duration = {max_duration} s: must be >= dt = {dt} s")
-    if not max_duration / dt <= MAX_STEPS:
-        raise ProblemError(
-            f"max_duration {max_duration:g} s / dt {dt:g} s = {max_duration / dt:.3g} steps, "
-            f"more than {MAX_STEPS:.0e}: use a larger dt"
-        )
+    _check_max_duration(max_duration, dt)
     N_max = max(1, int(math.floor(max_duration / dt + 1e-9)))
     solves: list[DurationSolve] = []
     results: dict[int, SolveResult] = {}

@@ -103,7 +103,7 @@ import numpy as np
 
 from .duration import min_duration
 from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError, SpecError
-from .problem import TransferProblem, make_problem
+from .problem import MAX_STEPS, TransferProblem, make_problem
 from .result import SolveResult, Status
 from .robot import Robot, known_robot_names, load_robot
 from .solver import SolverOptions, solve
@@ -541,6 +541,14 @@ def _durations(
                 raise _fail(
                     where, "max_duration", md, f"need at least one period dt = {s['dt']:g} s"
                 )
+            if md is not None and not md / s["dt"] <= MAX_STEPS:
+                raise _fail(
+                    where,
+                    "max_duration",
+                    md,
+                    f"{md / s['dt']:.3g} periods of dt = {s['dt']:g} s, more than "
+                    f"{MAX_STEPS:.0e}: give a shorter max_duration or a larger dt",
+                )
             continue
         if not _is_number(d):
             raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
@@ -623,6 +631,8 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
                     raise _fail(where, label, q, str(exc)) from None
         durations = _durations(where, block["duration"], robot, q0s[0], s, bounds)
         payloads = _as_list(block.get("payload", 0.0))
+        if not payloads:
+            raise _fail(where, "payload", payloads, "need at least one mass in kg (0.0: none)")
         for p in payloads:
             if not _is_number(p) or not math.isfinite(p):
                 raise _fail(where, "payload", p, "need a mass in kg (a finite number)")
@@ -701,7 +711,10 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
             probe = make_problem(robot, q, q, s["dt"], **kwargs)
         except ProblemError as exc:
             label = "u_max" if key == "u_min" and str(exc).startswith("u_max") else key
-            raise _fail(where, label, s[label], str(exc)) from None
+            why = str(exc)
+            if key == "velocity_limits" and why.startswith(f"{key} = "):
+                why = why.split(": ", 1)[-1]  # the value once, as the spec wrote it
+            raise _fail(where, label, s[label], why) from None
     assert probe is not None  # made at every step
     return probe
 
@@ -765,7 +778,8 @@ def solve_row(
 
     The robot is loaded (or taken from this process's cache) from the row's spec; a
     ``duration = "min"`` row runs `min_duration` and reports its solve at ``t_min``, with
-    ``iterations`` and ``solve_time`` summed over the search. A Python exception becomes
+    ``iterations`` and ``solve_time`` summed over the search (none feasible up to its
+    ``max_duration``: the status of the longest solve tried). A Python exception becomes
     a row of status ``error`` with the exception's text.
 
     Returns:
@@ -842,8 +856,11 @@ def solve_row(
                 solve_time=m.elapsed,
             )
             if result is None:
+                # no duration up to max_duration reached the goal: infeasible only if the
+                # longest one tried says so (a stall there proves nothing)
+                longest = max(m.solves, key=lambda s: s.N, default=None)
                 rec.update(
-                    status=Status.INFEASIBLE.value,
+                    status=Status.INFEASIBLE.value if longest is None else longest.status,
                     cost=math.nan,
                     terminal_error=min((s.terminal_error for s in m.solves), default=math.nan),
                 )
@@ -978,7 +995,15 @@ def read_results(out: str | Path):
         raise DdpPinError(f"sweep output {str(out)!r} does not exist")
     if out.is_file():
         return pq.read_table(out)
-    tables = [pq.read_table(p, schema=schema()) for p in _parts(out)]
+    tables = []
+    for p in _parts(out):
+        try:
+            tables.append(pq.read_table(p, schema=schema()))
+        except (pa.ArrowException, OSError) as exc:
+            raise DdpPinError(
+                f"sweep output part {str(p)!r} cannot be read as a part of a sweep "
+                f"({type(exc).__name__}: {exc}); move it out of {str(out)!r}"
+            ) from None
     if not tables:
         return schema().empty_table()
     table = pa.concat_tables(tables)
@@ -1062,6 +1087,8 @@ class SweepResult:
             from ``out``, a ``resume`` runs them.
         elapsed: wall time of this call [s], engine start included.
         workers: names of the workers that ran this call's rows.
+        stale: rows in ``out`` that are not rows of this spec (a resume with another spec,
+            or after a robot's URDF changed: `row_id`); kept in ``table`` and counted.
     """
 
     out: Path
@@ -1072,6 +1099,7 @@ class SweepResult:
     lost: int
     elapsed: float
     workers: list[str]
+    stale: int = 0
 
     def summary(self) -> str:
         """A few lines: rows, counts per status, total and per-row time."""
@@ -1085,7 +1113,59 @@ class SweepResult:
             "  " + ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items())),
             f"  {self.elapsed:.2f} s in all, {per_row}, median solve {med}",
         ]
+        if self.stale:
+            lines.insert(
+                1,
+                f"  note: {self.stale} of these rows are not rows of this spec (written by "
+                "another spec, or before a robot's URDF changed); select the spec's rows by "
+                "id (load_spec(...).rows)",
+            )
         return "\n".join(lines)
+
+
+def _check_scheduler(address: str, timeout: float) -> None:
+    """Refuse an address that does not answer Dask's handshake within ``timeout`` [s].
+
+    ``distributed.Client`` waits for the handshake without a deadline (a server that
+    accepts and stays silent hangs it for ever) and fails with whatever a foreign server's
+    reply decodes to (an HTTP server's: a 3 EiB allocation); this probe, on a loop of its
+    own in a thread (a notebook's loop may be running), gives one line instead.
+    """
+    import asyncio
+    import threading
+
+    from distributed.comm import connect
+
+    async def probe() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), 2 * timeout)
+        await comm.close()
+
+    box: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            asyncio.run(probe())
+        except BaseException as exc:  # noqa: BLE001 - reported below, in this thread
+            box.append(exc)
+
+    thread = threading.Thread(target=run, name="ddp-pin-scheduler-probe", daemon=True)
+    thread.start()
+    thread.join(3 * timeout + 1.0)
+    exc = box[0] if box else None
+    if thread.is_alive() or isinstance(exc, (TimeoutError, asyncio.TimeoutError)):
+        raise DdpPinError(
+            f"the Dask scheduler {address!r} did not answer: it accepted the connection "
+            f"but sent no Dask handshake within {2 * timeout:g} s (is it a Dask scheduler? "
+            "give the address `dask scheduler` prints, e.g. tcp://host:8786)"
+        )
+    if isinstance(exc, (OSError, ValueError)):
+        raise DdpPinError(f"cannot reach the Dask scheduler {address!r}: {exc}") from None
+    if exc is not None:
+        raise DdpPinError(
+            f"{address!r} does not answer as a Dask scheduler (its reply is not Dask's "
+            f"protocol: {type(exc).__name__}: {exc}); give the address `dask scheduler` "
+            "prints, e.g. tcp://host:8786"
+        ) from None
 
 
 def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
@@ -1100,6 +1180,7 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
     if scheduler is not None and not isinstance(scheduler, str):
         return scheduler, None, False  # a Client made by the caller
     if scheduler is not None:
+        _check_scheduler(scheduler, timeout)
         try:
             client = Client(scheduler, timeout=f"{timeout}s")
         except (OSError, TimeoutError, ValueError) as exc:
@@ -1117,13 +1198,21 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
     import logging
 
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
+    try:
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+    except Exception as exc:  # noqa: BLE001 - Dask's "Nanny failed to start" and the like
+        raise DdpPinError(
+            f"cannot start a local Dask cluster of {n} worker{'s' if n != 1 else ''} "
+            f"({type(exc).__name__}: {exc}); "
+            "its workers are new processes that import the calling script: in a script, "
+            "call sweep under `if __name__ == '__main__':`, or run with workers=0"
+        ) from None
     return Client(cluster), cluster, True
 
 
@@ -1158,6 +1247,61 @@ def batch_sizes(n_rows: int, n_workers: int, batch_size: int | None = None) -> l
 def _batches(rows: list[dict], sizes: list[int]) -> list[list[dict]]:
     starts = itertools.accumulate(sizes, initial=0)
     return [rows[i : i + n] for i, n in zip(starts, sizes)]
+
+
+def check_output(out: str | Path, resume: bool = False, trajectories: str | Path | None = None):
+    """Refuse, before any row runs, an output folder a sweep cannot own; its rows.
+
+    ``out`` must be a folder (or not exist) holding only part files of a sweep (names
+    beginning with ``.`` or ``_`` aside, which pyarrow skips): ``pyarrow.parquet.read_table``
+    reads every other file in it as Parquet. ``trajectories`` may not lie inside it.
+
+    Returns:
+        The rows already in ``out`` (``pyarrow.Table``), or None when it has none.
+
+    Raises:
+        DdpPinError: one line naming the folder and what would do.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise DdpPinError(
+            f"--out {str(out)!r} is a file; it names a folder of Parquet part "
+            "files (e.g. results.parquet/)"
+        )
+    if trajectories is not None:
+        traj = Path(trajectories)
+        if traj.exists() and not traj.is_dir():
+            raise DdpPinError(
+                f"trajectories {str(traj)!r} is a file: give a folder for the <id>.npz results"
+            )
+        if traj.resolve() == out.resolve() or out.resolve() in traj.resolve().parents:
+            raise DdpPinError(
+                f"--trajectories {str(traj)!r} is inside --out {str(out)!r}, whose every "
+                "file pyarrow reads as Parquet: give a folder outside it"
+            )
+    if not out.is_dir():
+        return None
+    parts = set(_parts(out))
+    foreign = sorted(
+        p.name for p in out.iterdir() if p not in parts and not p.name.startswith((".", "_"))
+    )
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (
+            f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+        )
+        raise DdpPinError(
+            f"--out {str(out)!r} holds files that are not a sweep's part-*.parquet ({shown}), "
+            "which pyarrow.parquet.read_table would read as Parquet: give a new or empty folder"
+        )
+    if not parts:
+        return None
+    before = read_results(out)
+    if not resume:
+        raise DdpPinError(
+            f"--out {str(out)!r} already holds {before.num_rows} rows: give "
+            "--resume to continue that sweep, or another --out"
+        )
+    return before
 
 
 def sweep(
@@ -1215,26 +1359,10 @@ def sweep(
     if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
         raise DdpPinError(f"batch_size = {batch_size!r}: need an integer >= 1")
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise DdpPinError(
-            f"--out {str(out)!r} is a file; it names a folder of Parquet part "
-            "files (e.g. results.parquet/)"
-        )
     pa, _ = _pa()
-    before = None  # the rows already in out (resume)
-    if _parts(out):
-        before = read_results(out)
-        if not resume:
-            raise DdpPinError(
-                f"--out {str(out)!r} already holds {before.num_rows} rows: give "
-                "--resume to continue that sweep, or another --out"
-            )
+    before = check_output(out, resume, trajectories)  # the rows already in out (resume)
     done_ids = set() if before is None else set(before.column("id").to_pylist())
     traj_dir = None if trajectories is None else Path(trajectories)
-    if traj_dir is not None and traj_dir.exists() and not traj_dir.is_dir():
-        raise DdpPinError(
-            f"trajectories {str(traj_dir)!r} is a file: give a folder for the <id>.npz results"
-        )
     out.mkdir(parents=True, exist_ok=True)
     if traj_dir is not None:
         traj_dir.mkdir(parents=True, exist_ok=True)
@@ -1319,6 +1447,7 @@ def sweep(
         lost,
         time.perf_counter() - t0,
         sorted(workers_seen),
+        len(done_ids - {r["id"] for r in sw.rows}),
     )
 
 
@@ -1445,7 +1574,8 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
         fig.colorbar(im, ax=ax2, label=value + (" [s]" if value == "t_min" else ""))
         ax2.set_xlabel(axes[0])
         ax2.set_ylabel(axes[1])
-        what = "" if value == "t_min" else f", {np.max(duration[fixed]):g} s"
+        # the longest fixed duration, when there is one (a sweep of "min" rows has none)
+        what = "" if value == "t_min" or not fixed.any() else f", {np.max(duration[fixed]):g} s"
         ax2.set_title(f"{value} at {payload.min():g} kg{what} (blank: not converged)", fontsize=9)
     # infeasible fraction
     keys = sorted(
@@ -1536,6 +1666,7 @@ def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
     if args.workers is not None and args.workers < 0:
         # before the header line, which would name the bad count as the engine
         raise DdpPinError(f"--workers {args.workers}: need an integer >= 0 (0: in this process)")
+    check_output(args.out, args.resume, args.trajectories)  # before the header line too
     engine = (
         f"scheduler {args.scheduler}"
         if args.scheduler

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .duration import MinDurationResult, min_duration, resample
+from .duration import DurationSolve, MinDurationResult, min_duration, resample
 from .errors import DdpPinError, ProblemError
 from .problem import make_problem
 from .result import SolveResult, Status, check_folder
@@ -116,6 +116,7 @@ def tradeoff(
     options: SolverOptions | None = None,
     warm_start: bool = False,
     progress: Callable[[TradeoffRow], None] | None = None,
+    search_progress: Callable[[DurationSolve], None] | None = None,
     **problem_kwargs,
 ) -> TradeoffResult:
     """Energy against duration for one transfer.
@@ -132,6 +133,8 @@ def tradeoff(
         warm_start: start each solve from the previous feasible one's torques (default
             False: the solver's own start, cheaper as measured in the module docstring).
         progress: called with each row as it is solved.
+        search_progress: called with each solve of the ``from_min`` search
+            (`min_duration`'s ``progress``) as it ends.
         **problem_kwargs: the other `TransferProblem` arguments (bounds, integrator,
             limits).
 
@@ -143,7 +146,9 @@ def tradeoff(
     t0 = time.perf_counter()
     found = None
     if from_min is not None:
-        found = min_duration(robot, q0, q_end, dt, options=options, **problem_kwargs)
+        found = min_duration(
+            robot, q0, q_end, dt, options=options, progress=search_progress, **problem_kwargs
+        )
         if not math.isfinite(found.t_min):
             raise ProblemError(f"no feasible duration to start from: {found.message}")
         durations = durations_from_min(found.t_min, from_min, dt)
@@ -154,6 +159,14 @@ def tradeoff(
     # every duration checked before the first solve (one off the dt grid fails at once,
     # not after the solves before it)
     problems = [make_problem(robot, q0, q_end, d, dt=dt, **problem_kwargs) for d in durations]
+    ns = [p.N for p in problems]
+    twice = sorted({n for n in ns if ns.count(n) > 1})
+    if twice:
+        same = [d for d, n in zip(durations, ns) if n == twice[0]]
+        raise ProblemError(
+            f"durations = {durations}: {' and '.join(str(d) for d in same)} s are the same "
+            f"N = {twice[0]} periods of dt = {dt:g} s; give each duration once"
+        )
     rows, results = [], []
     previous = None
     for d, problem in zip(durations, problems, strict=True):

@@ -348,3 +348,22 @@ def test_warnings_print_as_one_line_without_source(tmp_path, capsys):
     assert "'package://nopkg/m.stl' (link 'l1')" in err
     assert "UserWarning" not in err and "cli.py" not in err
     assert warnings.showwarning is before
+
+
+@pytest.mark.parametrize("pending", [True, False])
+def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending):
+    """On a new install (numba's cache empty: `compile_pending`) a solving command says on
+    stderr, before it starts, why it takes minutes; once cached it says nothing."""
+    import ddp_pin.dynamics
+
+    asked = []
+    monkeypatch.setattr(
+        ddp_pin.dynamics, "compile_pending", lambda integrator: asked.append(integrator) or pending
+    )
+    argv = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.2", "0.1", "0.1"]
+    assert main([*argv, "--duration", "0.4", "--integrator", "rk4", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert ("compiling the numba kernels" in err) is pending
+    assert asked == ["rk4"]
+    assert main(["robots"]) == 0  # a command that does not solve asks nothing
+    assert asked == ["rk4"]

@@ -262,3 +262,25 @@ def test_a_solve_cut_short_at_the_goal_proves_its_duration_feasible(tmp_path):
     # torques that miss the goal prove nothing
     off = dataclasses.replace(res, u=res.u * 0.9, status=Status.ITERATION_LIMIT)
     assert not reaches_goal(off, 1e-8)
+
+
+@pytest.mark.parametrize(
+    "value, shown",
+    [(math.inf, "inf s"), (math.nan, "nan s"), (0.005, "0.005 s"), ("1", "'1'"), (True, "True")],
+)
+def test_a_bad_max_duration_is_one_clear_line(cartesian, value, shown):
+    """An audit found ``inf`` told 'must be >= dt' (it is) and a string a TypeError."""
+    with pytest.raises(ProblemError) as info:
+        min_duration(cartesian, [0.1] * 3, [0.5] * 3, max_duration=value)
+    assert str(info.value) == (
+        f"max_duration = {shown}: need a finite number of seconds >= dt = 0.01 s"
+    )
+
+
+def test_cli_bad_max_duration_before_the_header(capsys):
+    args = ["min-duration", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.5", "0.5", "0.5"]
+    assert main([*args, "--max-duration", "inf"]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err == (
+        "ddp-pin: error: max_duration = inf s: need a finite number of seconds >= dt = 0.01 s\n"
+    )

@@ -618,6 +618,24 @@ BAD_SPECS = [
         "[[transfer]] 1: q_end = {\"grid\": 3}: joints ['joint1', 'joint2'] have no position "
         "limits in the URDF: give low (and high), 2 numbers",
     ),
+    # an audit found these run: no payload gave 0 rows and exit 0, a max_duration of more
+    # than 1e9 periods error rows at run time, and velocity limits named the value twice
+    (
+        "[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n"
+        "duration = 0.4\npayload = []\n",
+        "[[transfer]] 1: payload = []: need at least one mass in kg (0.0: none)",
+    ),
+    (
+        "max_duration = 1e9\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = [0.5, 0.5, 0.5]\nduration = ['min']\n",
+        "[[transfer]] 1: max_duration = 1000000000.0: 1e+11 periods of dt = 0.01 s, more than "
+        "1e+09: give a shorter max_duration or a larger dt",
+    ),
+    (
+        "velocity_limits = [-1.0, 1.0, 1.0]\n[[transfer]]\nrobot = 'cartesian'\n"
+        "q0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
+        "[[transfer]] 1: velocity_limits = [-1.0, 1.0, 1.0]: need 3 values > 0 (inf for none)",
+    ),
     ("dt = 0.01\n", "top level: transfer = null: need one or more [[transfer]] blocks"),
     ("dt = [\n", "not valid TOML"),
 ]
@@ -785,6 +803,120 @@ def test_unreachable_scheduler(tmp_path):
         sweep(SPEC16, tmp_path / "r", scheduler=f"tcp://127.0.0.1:{port}", timeout=0.5)
 
 
+def _foreign_server(mode):
+    """A TCP server on 127.0.0.1 that is no Dask scheduler; its port.
+
+    ``silent`` accepts and never answers; ``http`` answers like a web server.
+    """
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+
+    def loop():
+        while True:
+            conn, _ = srv.accept()
+            held.append(conn)  # a silent server keeps its connections open
+            if mode == "http":
+                conn.recv(100)
+                conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n" * 4)
+
+    threading.Thread(target=loop, daemon=True).start()
+    return srv.getsockname()[1]
+
+
+@pytest.mark.parametrize(
+    "mode, match",
+    [
+        ("silent", "accepted the connection but sent no Dask handshake within 1 s"),
+        ("http", "does not answer as a Dask scheduler (its reply is not Dask's protocol"),
+    ],
+)
+def test_a_scheduler_address_that_is_no_dask_scheduler(tmp_path, capsys, mode, match):
+    """An audit found a silent server hang the sweep for ever (distributed waits for the
+    handshake without a deadline) and an HTTP server end it in a 3 EiB MemoryError."""
+    addr = f"tcp://127.0.0.1:{_foreign_server(mode)}"
+    box = []
+
+    def run():
+        try:
+            sweep(SPEC16, tmp_path / "r", scheduler=addr, timeout=0.5, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - checked below
+            box.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(30)
+    assert not thread.is_alive(), "the sweep still waits for the scheduler after 30 s"
+    assert len(box) == 1 and isinstance(box[0], DdpPinError), box
+    assert match in str(box[0]) and addr in str(box[0])
+    if mode == "http":  # the command line: one line, exit 2
+        spec = _write(tmp_path, SPEC16)
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "s"), "--scheduler", addr]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("ddp-pin: error: ") and err.count("\n") == 1, err
+        assert match in err
+
+
+def test_an_out_folder_with_other_files_is_refused(tmp_path, capsys):
+    """pyarrow reads every file of the folder as Parquet: an audit found a sweep write its
+    parts beside a README, after which ``pyarrow.parquet.read_table(out)`` failed."""
+    import pyarrow.parquet as pq
+
+    spec, out = _write(tmp_path, SPEC16), tmp_path / "r.parquet"
+    args = ["sweep", str(spec), "--workers", "0", "--no-progress"]
+    out.mkdir()
+    (out / "README.txt").write_text("my study")
+    assert main([*args, "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.count("\n") == 1, cap  # before the header line too
+    assert "holds files that are not a sweep's part-*.parquet (README.txt)" in cap.err
+    assert sorted(p.name for p in out.iterdir()) == ["README.txt"]
+    # --trajectories inside --out: its .npz files would be read as Parquet too
+    fresh = tmp_path / "fresh.parquet"
+    assert main([*args, "--out", str(fresh), "--trajectories", str(fresh / "traj")]) == 2
+    assert "is inside --out" in capsys.readouterr().err and not (fresh / "traj").exists()
+    # a clean run is readable by plain pyarrow; hidden names (pyarrow skips them) are allowed
+    assert main([*args, "--out", str(fresh)]) == 0
+    (fresh / ".notes").write_text("kept")
+    assert pq.read_table(fresh).num_rows == 16 == read_results(fresh).num_rows
+    # a broken part: one line naming it, not a pyarrow traceback
+    (fresh / "part-zzzz-00000.parquet").write_text("not parquet")
+    assert main([*args, "--out", str(fresh), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "part-zzzz-00000.parquet' cannot be read as a part of a sweep" in err, err
+    assert err.count("\n") == 1
+
+
+def test_a_resume_with_another_spec_says_which_rows_are_not_its_own(tmp_path, capsys):
+    """The folder keeps the rows of the earlier spec; the summary says so (an audit found
+    them counted among the new spec's rows without a word)."""
+    out = tmp_path / "r.parquet"
+    sweep(SPEC16, out, workers=0, progress=False)
+    other = SPEC16.replace("duration = [0.4, 0.6]", "duration = [0.4, 0.5]")
+    res = sweep(other, out, workers=0, progress=False, resume=True)
+    assert (res.new, res.skipped, res.stale, res.table.num_rows) == (8, 8, 8, 24)
+    assert "note: 8 of these rows are not rows of this spec" in res.summary()
+    again = sweep(SPEC16, tmp_path / "s.parquet", workers=0, progress=False)
+    assert again.stale == 0 and "note:" not in again.summary()
+
+
+def test_a_script_without_a_main_guard_is_told_why_the_cluster_fails(tmp_path):
+    """Dask's workers import the calling script again: without ``if __name__ ==
+    '__main__':`` the cluster cannot start; an audit found only 'Nanny failed to start'."""
+    script = tmp_path / "study.py"
+    script.write_text(
+        "from ddp_pin import sweep\n"
+        f"sweep({SPEC16!r}, {str(tmp_path / 'r.parquet')!r}, workers=1, progress=False)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode != 0
+    assert "DdpPinError: cannot start a local Dask cluster of 1 worker (" in proc.stderr
+    assert "call sweep under `if __name__ == '__main__':`" in proc.stderr
+
+
 # ------------------------------------------------------------------------- output, views
 
 
@@ -929,3 +1061,41 @@ def test_a_resumed_sweep_solves_again_the_rows_of_a_changed_urdf(tmp_path):
     assert heavy[1.0] == pytest.approx(ref.cost, rel=1e-9)
     unchanged = sweep(spec, out, workers=0, progress=False, resume=True)
     assert (unchanged.new, unchanged.skipped) == (0, 2)
+
+
+def test_plots_of_a_sweep_of_min_rows_none_found(tmp_path):
+    """A sweep of ``duration = "min"`` rows only, none feasible up to max_duration: an
+    audit found ``--plot`` end in a numpy traceback (no fixed duration to name)."""
+    spec = (
+        "max_duration = 0.05\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
+        "q_end = { grid = [2, 2, 1], low = [0.5, 0.5, 0.5], high = [0.6, 0.6, 0.5] }\n"
+        "duration = 'min'\n"
+    )
+    res = sweep(spec, tmp_path / "r.parquet", workers=0, progress=False)
+    assert res.counts == {"infeasible": 4}
+    fig = sweep_plots(res.table)
+    assert fig.axes[1].get_title() == "cost at 0 kg (blank: not converged)"
+
+
+@pytest.mark.parametrize("longest", ["stalled", "infeasible"])
+def test_a_min_row_without_a_feasible_duration_is_not_called_infeasible_unproved(
+    monkeypatch, longest
+):
+    """An audit found every such row written ``infeasible``, also when the longest solve
+    of the search had stalled (no verdict): the row takes that solve's status."""
+    from ddp_pin.duration import DurationSolve, MinDurationResult
+
+    sweep_module = sys.modules["ddp_pin.sweep"]  # ddp_pin.sweep is also the function
+
+    solves = [
+        DurationSolve(1, 0.01, "infeasible", 0.4, 3, 0.01, False),
+        DurationSolve(5, 0.05, longest, 0.02, 500, 0.5, False),
+        DurationSolve(3, 0.03, "infeasible", 0.1, 9, 0.02, False),
+    ]
+    found = MinDurationResult(math.nan, 0, 0.01, False, None, None, solves, 0.6, "none")
+    monkeypatch.setattr(sweep_module, "min_duration", lambda *a, **k: found)
+    spec = SPEC16.replace("duration = [0.4, 0.6]", "duration = 'min'\nmax_duration = 0.05")
+    rec, res = sweep_module.solve_row(load_spec(spec).rows[0])
+    assert res is None and rec["error"] is None
+    assert rec["status"] == longest and rec["iterations"] == 512
+    assert rec["terminal_error"] == 0.02 and math.isnan(rec["cost"])

@@ -122,3 +122,29 @@ def test_cli_tradeoff(tmp_path, capsys):
         )
         == 2
     )
+
+
+def test_a_duration_given_twice_is_refused_before_any_solve(cartesian, capsys, tmp_path):
+    """An audit found ``--durations 0.6 0.4 0.4`` solve 0.4 s twice and write two rows."""
+    with pytest.raises(ProblemError, match=r"0.4 and 0.4000000001 s are the same N = 40"):
+        tradeoff(cartesian, Q0, Q_END, [0.6, 0.4, 0.4000000001])
+    args = ["tradeoff", "cartesian", "--q0", *map(str, Q0), "--qf", *map(str, Q_END)]
+    out = tmp_path / "t"
+    assert main([*args, "--durations", "0.4", "0.8", "0.4", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.count("\n") == 1, cap
+    assert "0.4 and 0.4 s are the same N = 40 periods of dt = 0.01 s" in cap.err
+    assert not out.exists()
+
+
+def test_from_min_shows_its_search_as_it_runs(cartesian, capsys, tmp_path):
+    """The search for t_min is the long part of ``--from-min``: an audit found it silent."""
+    seen = []
+    tr = tradeoff(cartesian, Q0, Q_END, from_min=2, search_progress=seen.append)
+    assert [s.N for s in seen] == [s.N for s in tr.min_duration.solves] and len(seen) >= 2
+    args = ["tradeoff", "cartesian", "--q0", *map(str, Q0), "--qf", *map(str, Q_END)]
+    assert main([*args, "--from-min", "2", "--out", str(tmp_path / "t")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "cartesian: the shortest duration first, in periods of 0.01 s"
+    search = [line for line in lines if line.startswith("  N = ")]
+    assert len(search) == len(seen) and "converged" in search[0]
