@@ -366,9 +366,9 @@ def _check_torque_bounds(robot, args: argparse.Namespace) -> None:
     """
     if args.umin is not None and args.umax is not None:
         return
-    effort = robot.effort_limit
-    zero = [n for n, e in zip(robot.joint_names, effort) if e == 0]
-    unset = [n for n, e in zip(robot.joint_names, effort) if not 0 <= e < np.inf]
+    unlimited = robot.unlimited_effort()
+    zero = [name for name, why in unlimited if why == "effort 0"]
+    unset = [name for name, why in unlimited if why != "effort 0"]
     if not zero and not unset:
         return
     what = []

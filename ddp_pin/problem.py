@@ -314,12 +314,7 @@ class TransferProblem:
                 )
         effort = r.effort_limit
         if self.u_max is None or self.u_min is None:
-            # 0: no <limit effort>; inf: no <limit> at all (a continuous joint may omit it)
-            missing = [
-                f"{r.joint_names[i]} (" + ("effort 0" if effort[i] == 0 else "no <limit>") + ")"
-                for i in range(nv)
-                if not 0 < effort[i] < np.inf
-            ]
+            missing = [f"{name} ({why})" for name, why in r.unlimited_effort()]
             if missing:
                 raise ProblemError(
                     f"the URDF gives no effort limit for joints {missing} (effort 0 means none "

@@ -147,6 +147,20 @@ class Robot:
         """Torque bounds of the URDF [N or N m], shape (nv,)."""
         return np.array(self.model.effortLimit, dtype=float)
 
+    def unlimited_effort(self) -> list[tuple[str, str]]:
+        """The joints whose URDF gives no finite effort limit, as ``(name, why)``.
+
+        ``why`` is ``"effort 0"`` (no limit, in URDF terms) or ``"no <limit>"`` (Pinocchio
+        then reads an infinite one; a continuous joint may omit the tag). A solve needs
+        finite torque bounds there: ``u_min``/``u_max`` (`make_problem`, the CLI's
+        ``--umin``/``--umax``, a sweep spec's keys).
+        """
+        return [
+            (name, "effort 0" if e == 0 else "no <limit>")
+            for name, e in zip(self.joint_names, self.effort_limit)
+            if not 0 < e < np.inf
+        ]
+
     @property
     def velocity_limit(self) -> np.ndarray:
         """Velocity limits of the URDF [m/s or rad/s], shape (nv,); 0 where none is given."""

@@ -722,13 +722,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
 def _check_effort(where: str, robot: Robot, s: Mapping[str, Any]) -> None:
     """Refuse a block without u_min or u_max whose URDF gives no finite effort limit."""
     missing = [k for k in ("u_min", "u_max") if s[k] is None]
-    effort = robot.effort_limit
-    # as TransferProblem reads them: 0 (no <limit effort>) or inf (no <limit>) is none
-    free = [
-        f"{robot.joint_names[i]} ({effort[i]:g})"
-        for i in range(robot.nv)
-        if not 0 < effort[i] < np.inf
-    ]
+    free = [f"{name} ({why})" for name, why in robot.unlimited_effort()]
     if missing and free:
         raise SpecError(
             f"{where}: {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} not "

@@ -252,3 +252,22 @@ def test_a_missing_mesh_drops_only_its_own_visual(tmp_path):
     (tmp_path / "meshes" / "l2.stl").write_bytes(_STL)  # found beside the URDF: it loads
     with pytest.warns(UserWarning, match=r"not found: 'package://my_arm/meshes/l1.stl' \S+ "):
         assert load_robot(path).visual_model.ngeoms == 3
+
+
+def test_unlimited_effort_names_the_joints_without_a_finite_effort_limit(tmp_path):
+    """example-robot-data's double pendulum has effort 0; a continuous joint without
+    <limit> reads inf; UR5's are all finite. One list serves make_problem, the CLI and
+    the sweep spec's messages."""
+    assert load_robot("double_pendulum").unlimited_effort() == [
+        ("joint1", "effort 0"),
+        ("joint2", "effort 0"),
+    ]
+    assert load_robot("ur5").unlimited_effort() == []
+    urdf = tmp_path / "free.urdf"
+    urdf.write_text(
+        '<robot name="free"><link name="base"/><link name="l1"><inertial><mass value="1"/>'
+        '<inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="spin" type="continuous"><parent link="base"/><child link="l1"/>'
+        '<axis xyz="0 0 1"/></joint></robot>'
+    )
+    assert load_robot(urdf).unlimited_effort() == [("spin", "no <limit>")]

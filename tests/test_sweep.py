@@ -592,7 +592,7 @@ BAD_SPECS = [
         "[[transfer]]\nrobot = 'double_pendulum'\nq0 = [0.5, 0.0]\nq_end = [0.3, 0.0]\n"
         "duration = 1.0\n",
         "[[transfer]] 1: u_min and u_max are not given and the URDF gives no finite effort "
-        "limit for joints ['joint1 (0)', 'joint2 (0)']: give u_min and u_max",
+        "limit for joints ['joint1 (effort 0)', 'joint2 (effort 0)']: give u_min and u_max",
     ),
     (
         "u_min = -5.0\n[[transfer]]\nrobot = 'double_pendulum'\nq0 = [0.5, 0.0]\n"
