@@ -125,6 +125,8 @@ COARSE = [
     (dynamics.DiscreteModel, "derivatives", "derivatives"),
     (_core, "backward_pass", "backward"),
     (_core, "newton_backward_pass", "backward"),
+    # the pass that stores the value at every knot, and resumes after a limit guess
+    (_core, "stored_backward_pass", "backward"),
     (solver, "_backward_pass_numpy", "backward"),
     (solver, "box_qp", "box_qp"),
 ]
