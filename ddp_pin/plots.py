@@ -137,11 +137,52 @@ def _as_list(obj: Any) -> list:
 
 
 def _labels_of(objs: Any, labels: Sequence[str] | None, prefix: str) -> tuple[list, list[str]]:
-    """Objects and their labels; a mapping label -> object gives both."""
+    """Objects and their labels; a mapping label -> object gives both (at least one)."""
     if isinstance(objs, Mapping) and labels is None:
-        return list(objs.values()), [str(k) for k in objs]
-    items = _as_list(objs)
-    return items, _labels(labels, len(items), prefix)
+        items, names = list(objs.values()), [str(k) for k in objs]
+    else:
+        items = _as_list(objs)
+        names = _labels(labels, len(items), prefix)
+    if not items:
+        raise ValueError(
+            f"no {prefix} to plot: give one, a sequence or a mapping label -> {prefix}"
+        )
+    return items, names
+
+
+def _need(obj: Any, attrs: Sequence[str], what: str) -> None:
+    """Refuse an object without the attributes a plot reads (``what`` names the kind)."""
+    missing = [a for a in attrs if not hasattr(obj, a)]
+    if missing:
+        raise ValueError(
+            f"{type(obj).__name__} has no {', '.join(missing)}: this plot takes {what}"
+        )
+
+
+def _joint_index(joint: Any, n: int) -> int:
+    """A joint index in 0 .. n-1, checked (no negative index: it would name another joint)."""
+    if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or not 0 <= joint < n:
+        raise ValueError(f"joint {joint!r}: give an index in 0 .. {n - 1} for these {n} joints")
+    return int(joint)
+
+
+def _check_t_max(t_max: float | None) -> None:
+    if t_max is not None and not (isinstance(t_max, (int, float)) and t_max > 0):
+        raise ValueError(f"t_max={t_max!r}: give a time > 0 [s], or None for everything")
+
+
+def _finite(name: str, label: str, **arrays: np.ndarray) -> None:
+    """Refuse non-finite data: matplotlib would leave gaps and the figure would look fine."""
+    for key, a in arrays.items():
+        if a.size == 0:
+            raise ValueError(f"{name} {label!r}: {key} is empty; nothing to plot")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            first = np.argwhere(bad)[0].tolist()
+            raise ValueError(
+                f"{name} {label!r}: {key} has {int(bad.sum())} non-finite entries (the first at "
+                f"index {first}); a diverged or broken result cannot be plotted"
+            )
 
 
 def _split_state(traj: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -150,7 +191,9 @@ def _split_state(traj: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     A continuous joint is stored as (cos, sin): its column of q is then its angle, unwrapped
     along the path, from the robot of the result's problem.
     """
+    _need(traj, ("t", "x", "u"), "trajectories (.t, .x, .u: a SolveResult, a ClosedLoopResult)")
     t, x, u = np.asarray(traj.t, float), np.asarray(traj.x, float), np.asarray(traj.u, float)
+    _finite("trajectory", type(traj).__name__, t=t, x=x, u=u)
     nv = u.shape[1]
     q, v = x[:, : x.shape[1] - nv], x[:, x.shape[1] - nv :]
     if q.shape[1] != nv:
@@ -250,10 +293,13 @@ def plot_joint(
     if quantity not in QUANTITIES:
         raise ValueError(f"unknown quantity {quantity!r}; valid: {', '.join(QUANTITIES)}")
     items, labels = _labels_of(trajectories, labels, "trajectory")
+    _check_t_max(t_max)
+    _need(items[0], ("t", "x", "u"), "trajectories (.t, .x, .u: a SolveResult, a ClosedLoopResult)")
+    nv = np.asarray(items[0].u).shape[1]
+    joint = _joint_index(joint, nv)
+    dof_unit = _unit_list(units, nv, items[0])[joint]
     fig, ax = _axes(ax)
     name = joint_name or f"joint {joint}"
-    nv = np.asarray(items[0].u).shape[1]
-    dof_unit = _unit_list(units, nv, items[0])[joint]
     for i, (traj, label) in enumerate(zip(items, labels)):
         t, q, v, u = _split_state(traj)
         style = LINESTYLES[i % len(LINESTYLES)]
@@ -319,10 +365,12 @@ def plot_gains(
     if kind not in ("kp", "kv"):
         raise ValueError(f"unknown gain kind {kind!r}; valid: kp, kv")
     regs, labels = _labels_of(regulators, labels, "regulator")
-    fig, ax = _axes(ax)
+    for reg in regs:
+        _need(reg, ("t", "Kp", "Kv", "fit"), "regulators (design_regulator)")
     nv = regs[0].Kp.shape[1]
     dofs = _unit_list(units, nv, regs[0])
-    joints = list(range(nv)) if joints is None else list(joints)
+    joints = list(range(nv)) if joints is None else [_joint_index(j, nv) for j in joints]
+    fig, ax = _axes(ax)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for r_i, (reg, label) in enumerate(zip(regs, labels)):
         K = reg.Kp if kind == "kp" else reg.Kv
@@ -371,6 +419,8 @@ def plot_alpha(
         title: axes title.
     """
     items, labels = _labels_of(results, labels, "result")
+    for res in items:
+        _need(res, ("t", "alpha"), "solve results (.t, .alpha: a SolveResult)")
     fig, ax = _axes(ax)
     nv = np.asarray(items[0].alpha).shape[1]
     names = list(joint_names) if joint_names is not None else [f"joint {j}" for j in range(nv)]
@@ -420,9 +470,13 @@ def plot_error_norm(
     if which not in ("position", "tool"):
         raise ValueError(f"unknown error {which!r}; valid: position, tool")
     items, labels = _labels_of(runs, labels, "run")
+    _check_t_max(t_max)
+    for run in items:
+        _need(run, ("t", "error_norm", "n_transfer"), "closed-loop runs (simulate_closed_loop)")
     fig, ax = _axes(ax)
     for i, (run, label) in enumerate(zip(items, labels)):
         e = run.error_norm if which == "position" else run.tool_error
+        _finite("run", label, error=np.asarray(e, float))
         ax.plot(
             *_clip_time(np.asarray(run.t), np.asarray(e), t_max),
             LINESTYLES[i % len(LINESTYLES)],
@@ -493,8 +547,28 @@ def panels(n: int, *, width: float = 5.6, height: float = 4.0) -> tuple[Figure, 
 
 
 def save_figure(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
-    """Write the figure (format from the suffix, e.g. ``.png``), close it, return the path."""
+    """Write the figure (format from the suffix, e.g. ``.png``), close it, return the path.
+
+    Raises:
+        ValueError: ``path`` is a folder, has no suffix matplotlib writes (matplotlib
+            would add ``.png`` and write another file than the one returned), or lies
+            under a file or where nothing can be written.
+    """
+    from .errors import DdpPinError
+    from .result import check_folder
+
     path = Path(path)
+    formats = sorted(fig.canvas.get_supported_filetypes())
+    where = f"cannot save the figure as {str(path)!r}"
+    if path.is_dir():
+        raise ValueError(f"{where}: it is a folder; give a file name such as figure.png")
+    if path.suffix.lower().lstrip(".") not in formats:
+        what = f"a {path.suffix} file" if path.suffix else "a file without a suffix"
+        raise ValueError(f"{where}: matplotlib cannot write {what}; use .{', .'.join(formats)}")
+    try:
+        check_folder(path.parent, where)
+    except DdpPinError as exc:
+        raise ValueError(str(exc)) from None
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)

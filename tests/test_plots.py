@@ -232,3 +232,57 @@ def test_units_default_to_the_plotted_robots(ma23):
     assert plots.plot_gains(design_regulator(res)).axes[0].get_ylabel().endswith("[N m/rad]")
     assert plots.plot_joint(res, 0, "torque").axes[0].get_ylabel().endswith("[N m]")
     assert plots.plot_alpha(res).axes[0].get_ylabel() == "alpha [N m]"
+
+
+def test_empty_foreign_and_out_of_range_inputs_are_one_line_errors(cart_case):
+    _, res, reg, run = cart_case
+    cases = [
+        (lambda: plots.plot_joint({}, 0), "no trajectory to plot"),
+        (lambda: plots.plot_gains([], "kp"), "no regulator to plot"),
+        (lambda: plots.plot_alpha({}), "no result to plot"),
+        (lambda: plots.plot_error_norm([]), "no run to plot"),
+        (lambda: plots.plot_joint(res, 3), r"joint 3: give an index in 0 \.\. 2"),
+        # a negative index used to draw the last joint under the name "joint -1"
+        (lambda: plots.plot_joint(res, -1), r"joint -1: give an index in 0 \.\. 2"),
+        (lambda: plots.plot_gains(reg, joints=[7]), r"joint 7: give an index"),
+        (lambda: plots.plot_gains(res), "SolveResult has no Kp, Kv, fit"),
+        (lambda: plots.plot_alpha(run), "ClosedLoopResult has no alpha"),
+        (lambda: plots.plot_error_norm(res), "SolveResult has no error_norm"),
+        (lambda: plots.plot_joint(res, 0, t_max=float("nan")), "t_max=nan: give a time > 0"),
+        (lambda: plots.plot_error_norm(run, t_max=-1.0), "t_max=-1.0: give a time > 0"),
+    ]
+    for call, match in cases:
+        with pytest.raises(ValueError, match=match):
+            call()
+
+
+def test_a_trajectory_with_nan_or_no_samples_is_refused_not_drawn_with_gaps(cart_case):
+    _, res, _, _ = cart_case
+    x = np.array(res.x)
+    x[3, 2] = np.nan
+    broken = types.SimpleNamespace(t=res.t, x=x, u=res.u)
+    with pytest.raises(
+        ValueError, match=r"x has 1 non-finite entries \(the first at index \[3, 2\]\)"
+    ):
+        plots.plot_joint(broken, 2)
+    empty = types.SimpleNamespace(t=np.zeros(0), x=np.zeros((0, 6)), u=np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="t is empty; nothing to plot"):
+        plots.plot_joint(empty, 0, "torque")
+
+
+def test_save_figure_writes_the_path_it_returns_or_refuses(cart_case, tmp_path):
+    _, res, _, _ = cart_case
+    # without a suffix matplotlib wrote <path>.png and the returned path did not exist
+    for path, match in (
+        (tmp_path / "fig", "matplotlib cannot write a file without a suffix"),
+        (tmp_path, "it is a folder"),
+        (tmp_path / "a.xyz", r"cannot write a \.xyz file; use \..*png"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            plots.save_figure(plots.plot_joint(res, 0), path)
+    assert not (tmp_path / "fig.png").exists() and not tmp_path.with_suffix(".png").exists()
+    (tmp_path / "f").write_text("")
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        plots.save_figure(plots.plot_joint(res, 0), tmp_path / "f" / "a.png")
+    out = plots.save_figure(plots.plot_joint(res, 0), tmp_path / "sub" / "a.png")
+    assert out.is_file()

@@ -277,3 +277,68 @@ def test_a_section_keeps_the_report_order_and_the_checks_in_the_order_made():
     assert section.checks[1].as_dict() == {"claim": "a", "value": "nan", "holds": False}
     with pytest.raises(dataclasses.FrozenInstanceError):
         late.holds = False
+
+
+def _table_after(text: str, heading: str) -> list[list[str]]:
+    """The rows (cells stripped) of the first markdown table after ``heading``."""
+    lines = text[text.index(heading) :].splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("| "))
+    rows = []
+    for ln in lines[start:]:
+        if not ln.startswith("|"):
+            break
+        if not ln.startswith("|---"):
+            rows.append([c.strip() for c in ln.strip("|").split(" | ")])
+    return rows
+
+
+def test_penalty_table_gives_each_solves_status(quick_run):
+    """p = 1000 leaves the joint limits and the solver says stalled: the table says so too."""
+    out, _, _ = quick_run
+    rows = _table_after((out / "report.md").read_text(), "### The penalty p")
+    assert rows[0][:2] == ["method", "status"]
+    status = {r[0]: r[1] for r in rows[1:]}
+    assert status["paper, p = 1000"] == "stalled"
+    assert status["paper, p = 1e7"] == "converged"
+    assert status["default (exact terminal state)"] == "converged"
+
+
+def test_closed_loop_tables_say_how_far_a_run_leaves_the_joint_range(quick_run):
+    """The simulated arm has no end stops: the paper-like hold with 2 kg ends at
+    q_z = 0.5 + 1.805 m, 0.805 m above the 1.5 m limit (Delta m g / Kp_hold, Kp_hold =
+    10.36 N/m: docs/closed_forms.md); the large amplitude's 2 kg hold 0.031 m above it."""
+    out, _, _ = quick_run
+    text = (out / "report.md").read_text()
+    rows = _table_after(text, "Paper-like design (W = 2e4 I)")
+    assert rows[0][-1] == "outside the joint range [m]"
+    excess = {r[0]: float(r[-1]) for r in rows[1:]}
+    assert excess["4 kg"] == 0.0
+    assert excess["2 kg"] == pytest.approx(0.805, abs=2e-3)
+    assert excess["6 kg"] == pytest.approx(1.445, abs=2e-3)
+    large = {r[0]: float(r[-1]) for r in _table_after(text, "## Large amplitude")[1:]}
+    assert large["2 kg"] == pytest.approx(0.0308, abs=1e-3) and large["6 kg"] == 0.0
+    assert "Outside the joint range (by): 2 kg by 0.0308 m" in text
+
+
+def test_header_does_not_say_every_solve_holds_the_position_limits(quick_run):
+    out, _, _ = quick_run
+    text = (out / "report.md").read_text()
+    assert "solved with the URDF position limits held at every knot" not in text
+    assert "the paper's method does not" in text
+
+
+def test_exact_model_claim_says_the_error_grows_with_the_period(quick_run):
+    _, checks, _ = quick_run
+    (claim,) = [c["claim"] for c in checks if c["claim"].startswith("Closed loop on the exact")]
+    assert "which grows with T" in claim and "shrinks" not in claim
+
+
+def test_reproduce_refuses_an_out_dir_that_is_a_file_in_one_line(tmp_path):
+    from ddp_pin.errors import DdpPinError
+
+    f = tmp_path / "taken"
+    f.write_text("")
+    with pytest.raises(DdpPinError, match=r"out_dir '.*taken': '.*taken' is a file, not a folder"):
+        reproduce(f, quick=True, html=False, progress=None)
+    with pytest.raises(DdpPinError, match="is a file, not a folder"):
+        reproduce(f / "sub", quick=True, html=False, progress=None)

@@ -683,3 +683,75 @@ def test_a_robot_without_visuals_plays_as_a_stick_figure(tmp_path):
         for s in (-1.0, 1.0):
             end = M.act(np.array([0.0, 0.0, s * g.geometry.halfLength]))
             assert min(np.linalg.norm(end - e) for e in ends) < 1e-12
+
+
+def test_track_arguments_of_the_wrong_type_are_one_line_view_errors():
+    r = load_robot("cartesian")
+    t, q = DT * np.arange(5), np.zeros((5, 3))
+    with pytest.raises(ViewError, match="label 2 must be a non-empty string"):
+        Track(2, r, t, q)
+    with pytest.raises(ViewError, match="opacity 'x' is not a number"):
+        Track("a", r, t, q, opacity="x")
+    with pytest.raises(ViewError, match=r"color 'red' is not \(r, g, b\)"):
+        Track("a", r, t, q, color="red")
+    with pytest.raises(ViewError, match="t and q must be numbers"):
+        Track("a", r, t, [["a"] * 3] * 5)
+
+
+def test_build_scene_refuses_bad_markers_repetitions_and_off_frame_tracks():
+    r = load_robot("cartesian")
+    t, q = DT * np.arange(5), np.full((5, 3), 0.2)
+    one = Track("a", r, t, q)
+    with pytest.raises(ViewError, match=r"start=\[1, 2\]: give a finite world position"):
+        build_scene(one, start=[1, 2])
+    with pytest.raises(ViewError, match="goal=.*nan.*finite world position"):
+        build_scene(one, goal=[np.nan, 0.0, 0.0])
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ViewError, match=f"repetitions={bad}"):
+            build_scene(one, repetitions=bad)
+    with pytest.raises(ViewError, match="dt='x' s must be a number > 0"):
+        build_scene(one, dt="x")
+    # half a period late: it used to be rounded onto a frame, shown out of time
+    with pytest.raises(ViewError, match="starts at t = 0.005 s, between two frames"):
+        build_scene([one, Track("b", r, t + DT / 2, q)])
+    assert build_scene([one, Track("b", r, t + DT, q)]).n_frames == 6
+
+
+@pytest.mark.parametrize("where", ["folder", "under a file", "proc"])
+def test_export_html_refuses_a_path_it_cannot_write_in_one_line(tmp_path, where):
+    r = load_robot("cartesian")
+    track = Track("a", r, DT * np.arange(3), np.full((3, 3), 0.2))
+    (tmp_path / "f.json").write_text("{}")
+    path, match = {
+        "folder": (tmp_path, "it is a folder; give a file name"),
+        "under a file": (tmp_path / "f.json" / "p.html", "is a file, not a folder"),
+        "proc": (Path("/proc/p.html"), "no file can be made in '/proc'"),
+    }[where]
+    with pytest.raises(ViewError, match=match):
+        export_html(track, path)
+    with pytest.raises(ViewError, match=match):
+        play(track, html=path)
+
+
+def test_notebooks_call_closed_loop_tracks_with_the_result_alone():
+    """The current call is ``closed_loop_tracks(result, loads)``; the (problem, result) form
+    is kept for old code, not shown to new users."""
+    import ast
+
+    for path in sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb")):
+        cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+        for c in cells:
+            if c["cell_type"] != "code":
+                continue
+            src = "\n".join(ln for ln in "".join(c["source"]).splitlines() if ln[:1] != "%")
+            for node in ast.walk(ast.parse(src)):
+                if (
+                    isinstance(node, ast.Call)
+                    and getattr(node.func, "attr", getattr(node.func, "id", ""))
+                    == "closed_loop_tracks"
+                ):
+                    first = node.args[0] if node.args else None
+                    assert not (isinstance(first, ast.Name) and first.id.startswith("p")), (
+                        f"{path.name}: closed_loop_tracks({ast.unparse(first)}, ...): "
+                        "pass the result"
+                    )

@@ -11,7 +11,7 @@ from ..result import SolveResult
 from ..simulate import ClosedLoopResult
 from .config import Q0, Q_LARGE, REFERENCE_COSTS, Z
 from .context import Context, Pair
-from .loads import run_table, static_checks, static_rows
+from .loads import range_note, run_table, static_checks, static_rows
 from .report import Section, SectionWriter
 
 
@@ -79,7 +79,7 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
     d = pair.default
     peak = float(np.abs(d.u).max())
     s.place(run_table(rows, "m"))
-    s.text("")
+    s.text("", range_note(runs, rows, "m"), "")
     s.check(
         "Fig. 11: the optimal torques never exceed |u| <= 75 N (largest |u*|)",
         peak,

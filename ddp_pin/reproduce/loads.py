@@ -18,10 +18,21 @@ from .context import Context
 from .report import Check, Section, SectionWriter, Table, w
 
 
+def range_excess(robot: Robot, run) -> float:
+    """How far a closed-loop run goes outside the joint range [m or rad], 0 inside.
+
+    The simulation has no end stops: a run that leaves the range shows what the regulator
+    would ask of an arm that could, not what the real arm does.
+    """
+    q = run.x[:, : robot.nq]
+    return float(max((robot.lower_limit - q).max(), (q - robot.upper_limit).max(), 0.0))
+
+
 def static_rows(reg: Regulator, robot: Robot, runs: dict) -> list:
     """Per load: the run's errors, its static error and the predicted one (report rows).
 
-    The static error shown is that of the joint with the largest predicted error.
+    The static error shown is that of the joint with the largest predicted error; the last
+    column is `range_excess`.
     """
     rows = []
     for m, run in runs.items():
@@ -39,6 +50,7 @@ def static_rows(reg: Regulator, robot: Robot, runs: dict) -> list:
                 run.max_torque.max(),
                 run.saturated_fraction.max(),
                 run.bounds_respected,
+                range_excess(robot, run),
             ]
         )
     return rows
@@ -109,8 +121,20 @@ def run_table(rows: list, unit: str) -> Table:
             "peak |u|",
             "saturated fraction",
             "within bounds",
+            f"outside the joint range [{unit}]",
         ),
         tuple(tuple(r) for r in rows),
+    )
+
+
+def range_note(runs: dict, rows: list, unit: str) -> str:
+    """A line naming the runs that leave the joint range (`range_excess`), or ``""``."""
+    out = [f"{m:g} kg by {row[-1]:.3g} {unit}" for m, row in zip(runs, rows) if row[-1] > 0]
+    if not out:
+        return ""
+    return (
+        f"Outside the joint range (by): {', '.join(out)}; the simulated arm has no end "
+        "stops, the real one would stop there."
     )
 
 
@@ -161,14 +185,16 @@ def run(ctx: Context, reg: Regulator, paper_like: Regulator) -> tuple[Section, d
     s.place(run_table(rows, "m"))
     s.text("", f"Paper-like design (W = {w(PAPER_LIKE_WEIGHT)} I):", "")
     s.place(run_table(rows_pl, "m"))
-    s.text("")
+    s.text("", range_note(runs, rows, "m"), range_note(runs_pl, rows_pl, "m"), "")
     s.place(*checks)
     s.text(
         "",
         "The static error is the gravity mismatch (m - 4 kg) 9.81 m/s^2 divided by the "
         "hold's proportional gain (`predicted_static_error`); torques stay within the "
         "bounds because the law saturates them; where the requested torque is clipped the "
-        "saturated fraction says how often.",
+        "saturated fraction says how often. The simulated arm has no end stops: a run "
+        "whose last column is not 0 goes that far outside the joint range, where the real "
+        "arm would stop.",
         "",
     )
     return s.section(), runs

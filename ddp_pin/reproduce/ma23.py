@@ -8,7 +8,7 @@ from ..regulator import design_regulator
 from .config import PAPER_LIKE_WEIGHT
 from .context import Context, Pair
 from .gains import gain_figures, linearity_checks
-from .loads import run_table, static_checks, static_rows
+from .loads import range_note, run_table, static_checks, static_rows
 from .report import Section, SectionWriter
 
 
@@ -47,7 +47,7 @@ def run(ctx: Context) -> tuple[Section, tuple[Pair, dict]]:
         "",
     )
     s.place(run_table(rows, "rad"))
-    s.text("")
+    s.text("", range_note(runs, rows, "rad"), "")
     s.check(
         "MA23: the optimal torques never exceed |u| <= 100 N m (largest |u*|)",
         peak,

@@ -249,10 +249,12 @@ def write_report(
             "",
         ]
     head += [
-        "Every transfer is solved with the URDF position limits held at every knot (the "
-        "default of `make_problem`; the paper's problem has none). The Cartesian and MA23 "
-        "moves of the paper stay inside them, so the figures are those of the paper's "
-        "problem as stated (`--ignore-position-limits` gives the same).",
+        "Every transfer is posed with the URDF position limits at every knot (the default "
+        "of `make_problem`; the paper's problem has none). The default method holds them; "
+        "the paper's method does not (its solves that leave them are marked stalled in the "
+        "tables). The Cartesian and MA23 optima of the paper stay inside them, so the "
+        "figures are those of the paper's problem as stated (`--ignore-position-limits` "
+        "gives the same).",
         "",
         f"**{held} of {len(checks)} checks hold** (list at the end, and in "
         "`summary.json`). Figures 15 and 16 are not in the paper.",

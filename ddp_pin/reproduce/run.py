@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..result import check_folder
 from ..scenarios import PAPER_TESTS
 from . import gains, large, loads, ma23, methods, playback, sampling, table1, weight_sweep
 from .config import PERIOD, QUICK, Config
@@ -34,8 +35,12 @@ def reproduce(
     Returns:
         The checks of the report, each ``{"claim": str, "value": float | str,
         "holds": bool}`` (also written to ``summary.json``).
+
+    Raises:
+        DdpPinError: ``out_dir`` is a file, under a file, or where no folder can be made.
     """
     out = Path(out_dir)
+    check_folder(out, f"out_dir {str(out)!r}")  # a file, under a file, not writable: one line
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, QUICK if quick else Config(), progress)
     sections = []

@@ -117,7 +117,7 @@ def run(ctx: Context) -> tuple[Section, dict[float, Pair]]:
     errs = [exact_err[dt] for dt in sorted(pairs)]
     s.check(
         "Closed loop on the exact model tracks the plan within the discretisation error, "
-        "which shrinks with T (largest |q - q*| in mm, by increasing T)",
+        "which grows with T (largest |q - q*| in mm, by increasing T)",
         " < ".join(f"{1e3 * e:.2f}" for e in errs),
         all(b > a for a, b in zip(errs, errs[1:])),
     )

@@ -103,6 +103,7 @@ def run(ctx: Context, pair: Pair) -> Section:
         penalty_rows.append(
             [
                 f"paper, p = {w(p)}",
+                r.status.value,
                 r.cost,
                 miss[p],
                 r.terminal_error,
@@ -116,6 +117,7 @@ def run(ctx: Context, pair: Pair) -> Section:
     penalty_rows.append(
         [
             "default (exact terminal state)",
+            d.status.value,
             d.cost,
             position_miss(problem, d),
             d.terminal_error,
@@ -128,6 +130,7 @@ def run(ctx: Context, pair: Pair) -> Section:
     s.table(
         [
             "method",
+            "status",
             "L(u)",
             "max|q_N - q_end| [m]",
             "max|x_N - x_end|",
@@ -145,9 +148,10 @@ def run(ctx: Context, pair: Pair) -> Section:
         "centimetres), and its Table 1 has the paper's shape. Smaller p are cheaper "
         "in energy because they give up the goal: with p <= 1000 the arm barely "
         "pushes and the z axis falls under gravity (lowest q_z < 0, below its joint "
-        "limit). Larger p (1e8) gets to millimetres, but L then rises from row to row "
-        "as the multipliers trade energy for the bound. The default method reaches the "
-        "goal to 1e-8 with the bounds exact.",
+        "limit: the solver calls such a path stalled, as the paper's method does not hold "
+        "the position limits). Larger p (1e8) gets to millimetres, but L then rises "
+        "from row to row as the multipliers trade energy for the bound. The default "
+        "method reaches the goal to 1e-8 with the bounds exact.",
         "",
     )
     suggested = [p for p in ctx.cfg.penalties if p <= 1e3]

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..errors import DdpPinError, ViewError
+from ..result import check_folder
 from .scene import Scene, build_scene
 from .tracks import Track
 
@@ -26,9 +28,20 @@ def export_html(scene_or_tracks: Scene | Sequence[Track] | Track, path: str | Pa
 
     Returns:
         The path written.
+
+    Raises:
+        ViewError: ``path`` is a folder, or lies under a file or where nothing can be
+            written (checked before the scene is built).
     """
-    scene = _as_scene(scene_or_tracks)
     path = Path(path)
+    where = f"cannot write the page {str(path)!r}"
+    if path.is_dir():
+        raise ViewError(f"{where}: it is a folder; give a file name such as page.html")
+    try:
+        check_folder(path.parent, where)
+    except DdpPinError as exc:
+        raise ViewError(str(exc)) from None
+    scene = _as_scene(scene_or_tracks)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(scene.html(), encoding="utf-8")
     return path

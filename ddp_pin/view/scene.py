@@ -290,8 +290,9 @@ def _common_dt(tracks: Sequence[Track], dt: float | None) -> float:
         if not periods:
             raise ViewError("every track has a single sample: give dt, the sampling period [s]")
         dt = periods[0]
-    if not dt > 0:
-        raise ViewError(f"sampling period dt={dt} s must be > 0")
+    if not isinstance(dt, (int, float, np.integer, np.floating)) or not 0 < dt < np.inf:
+        raise ViewError(f"sampling period dt={dt!r} s must be a number > 0")
+    t0 = min(tr.t[0] for tr in tracks)
     for tr in tracks:
         if tr.t.size > 1:
             steps = np.diff(tr.t)
@@ -300,6 +301,12 @@ def _common_dt(tracks: Sequence[Track], dt: float | None) -> float:
                     f"track {tr.label!r} is sampled at {steps.min():.6g} to {steps.max():.6g} s, "
                     f"not at the scene's period {dt:.6g} s; resample it, one frame per period"
                 )
+        frames = (tr.t[0] - t0) / dt
+        if abs(frames - round(frames)) > 1e-6:
+            raise ViewError(
+                f"track {tr.label!r} starts at t = {tr.t[0]:.6g} s, between two frames of the "
+                f"scene (t = {t0:.6g} + k {dt:.6g} s); shift it to a frame"
+            )
     return float(dt)
 
 
@@ -377,7 +384,9 @@ def build_scene(
         The `Scene`.
 
     Raises:
-        ViewError: no track, duplicate labels, or tracks with other sampling periods.
+        ViewError: no track, duplicate labels, tracks with other sampling periods or off
+            the scene's frames, a start or goal that is not a finite (3,) position, or
+            ``repetitions`` below 1.
         MissingDependencyError: meshcat (or, for meshes, trimesh) is not installed.
     """
     meshcat = import_meshcat()
@@ -390,6 +399,11 @@ def build_scene(
         raise ViewError(f"track labels must differ, got {labels}")
     dt = _common_dt(tracks, dt)
     t0 = min(tr.t[0] for tr in tracks)
+    start_p, goal_p = _marker(start, "start"), _marker(goal, "goal")
+    if isinstance(repetitions, bool) or not isinstance(repetitions, (int, np.integer)):
+        raise ViewError(f"repetitions={repetitions!r}: give a whole number of plays >= 1")
+    if repetitions < 1:
+        raise ViewError(f"repetitions={repetitions}: give a whole number of plays >= 1")
     vis = recording_visualizer() if vis is None else vis
     root = vis[f"/{ROOT}"]
     root.delete()
@@ -450,8 +464,8 @@ def build_scene(
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     center = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
-    start_at = paths[0][0] if start is None else np.asarray(start, float)
-    goal_at = paths[0][-1] if goal is None else np.asarray(goal, float)
+    start_at = paths[0][0] if start_p is None else start_p
+    goal_at = paths[0][-1] if goal_p is None else goal_p
     mark = max(0.012 * radius, 0.005)
     for name, where, rgb in (("start", start_at, START_COLOR), ("goal", goal_at, GOAL_COLOR)):
         root[name].set_object(mg.Sphere(mark), _material(rgb, 1.0))
@@ -470,6 +484,19 @@ def build_scene(
     )
     vis.set_animation(animation, play=play, repetitions=repetitions)
     return Scene(vis, animation, tracks, dt, n_frames, center, camera, radius)
+
+
+def _marker(p: Sequence[float] | None, name: str) -> np.ndarray | None:
+    """A marker position [m], shape (3,), checked finite; None stays None."""
+    if p is None:
+        return None
+    try:
+        a = np.asarray(p, float)
+    except (TypeError, ValueError):
+        a = np.full(0, np.nan)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ViewError(f"{name}={p!r}: give a finite world position (x, y, z) [m]")
+    return a
 
 
 def _translation(p: ArrayLike) -> np.ndarray:

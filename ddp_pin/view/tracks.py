@@ -53,10 +53,15 @@ class Track:
     opacity: float = 1.0
 
     def __post_init__(self):
-        t = np.asarray(self.t, dtype=float).ravel()
-        q = np.atleast_2d(np.asarray(self.q, dtype=float))
-        if not self.label or "/" in self.label:
-            raise ViewError(f"track label {self.label!r} must be non-empty and have no '/'")
+        if not isinstance(self.label, str) or not self.label or "/" in self.label:
+            raise ViewError(f"track label {self.label!r} must be a non-empty string with no '/'")
+        try:
+            t = np.asarray(self.t, dtype=float).ravel()
+            q = np.atleast_2d(np.asarray(self.q, dtype=float))
+        except (TypeError, ValueError):
+            raise ViewError(
+                f"track {self.label!r}: t and q must be numbers (t [s] (K,), q (K, nq))"
+            ) from None
         if q.shape != (t.size, self.robot.nq):
             raise ViewError(
                 f"track {self.label!r}: q has shape {q.shape}, expected (K, nq) = "
@@ -67,15 +72,26 @@ class Track:
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ViewError(f"track {self.label!r}: t must be increasing")
         if self.color is not None:
-            c = tuple(float(x) for x in self.color)
+            try:
+                c = tuple(float(x) for x in self.color)
+            except (TypeError, ValueError):
+                c = ()
             if len(c) != 3 or not all(0.0 <= x <= 1.0 for x in c):
-                raise ViewError(f"track {self.label!r}: color {self.color} is not rgb in [0, 1]")
+                raise ViewError(
+                    f"track {self.label!r}: color {self.color!r} is not (r, g, b) in [0, 1]"
+                )
             object.__setattr__(self, "color", c)
-        if not 0.0 < float(self.opacity) <= 1.0:
-            raise ViewError(f"track {self.label!r}: opacity {self.opacity} not in (0, 1]")
+        try:
+            opacity = float(self.opacity)
+        except (TypeError, ValueError):
+            opacity = float("nan")
+        if not 0.0 < opacity <= 1.0:
+            raise ViewError(
+                f"track {self.label!r}: opacity {self.opacity!r} is not a number in (0, 1]"
+            )
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "q", q)
-        object.__setattr__(self, "opacity", float(self.opacity))
+        object.__setattr__(self, "opacity", opacity)
 
     @property
     def dt(self) -> float | None:
