@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .dynamics import INTEGRATORS
-from .errors import DdpPinError
+from .errors import DdpPinError, RobotError
 from .solver import METHODS
 from .sweep import add_parser as _add_sweep_parser
 from .sweep import run_cli as _run_sweep
@@ -679,6 +679,18 @@ def _cmd_sweep(args) -> int:
 _TRANSFER_OPTIONS = ("joints", "q0", "qf", "duration", "umin", "umax", "velocity_limits")
 
 
+def _check_loads(robot, loads) -> None:
+    """Refuse ``--loads`` the robot cannot take, naming the option (before any output)."""
+    if loads is None:
+        return
+    from .scenarios import perturbed_robots
+
+    try:
+        perturbed_robots(robot, loads)
+    except RobotError as exc:
+        raise DdpPinError(f"--loads {' '.join(f'{m:g}' for m in loads)}: {exc}") from None
+
+
 def _cmd_play(args) -> int:
     from .result import check_writable, load_result
     from .solver import SolverOptions, solve
@@ -698,12 +710,10 @@ def _cmd_play(args) -> int:
                 f"{args.robot} is a result: it carries its transfer; leave out {' '.join(given)}"
             )
         result = load_result(args.robot)  # one line for a missing, foreign or stale file
+        _check_loads(result.problem.robot, args.loads)
     else:
         problem = build_problem(args)
-        if args.loads is not None:
-            from .scenarios import perturbed_robots
-
-            perturbed_robots(problem.robot, args.loads)  # a bad load refused before the solve
+        _check_loads(problem.robot, args.loads)  # a bad load refused before the solve
         result = solve(problem, SolverOptions(method=args.method))
     print(result.message)
     tracks = closed_loop_tracks(result, args.loads)

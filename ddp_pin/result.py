@@ -579,6 +579,50 @@ def _check_arrays(res: SolveResult, path: Path) -> None:
         raise DdpPinError(f"{path}: broken result: u has non-finite entries")
     if res.converged and not np.all(np.isfinite(res.x)):
         raise DdpPinError(f"{path}: broken result: a converged x has non-finite entries")
+    _check_consistent(res, path)
+
+
+#: largest one-step defect ``|f(x_k, u_k) (-) x_{k+1}|`` of a loaded path, relative to its
+#: states' magnitude (a saved path is its torques' rollout: rounding, 1e-15)
+DEFECT_RTOL = 1e-6
+
+
+def _check_consistent(res: SolveResult, path: Path) -> None:
+    """Refuse a loaded result whose numbers are not those of its own problem.
+
+    Its cost must be the energy of its torques, and each state the problem's step from
+    the one before under its torque: a file whose problem block was edited, or copied from
+    another result, would otherwise play another robot driven by these torques. Skipped
+    for a result whose states are not finite (a diverged solve, saved as it ended), and
+    the states of one that says they are not its torques' path (an infinite terminal
+    error: a multiple-shooting guess whose rollout diverges).
+    """
+    p = res.problem
+    if not np.all(np.isfinite(res.x)):
+        return
+    energy = p.cost(res.u)
+    if not abs(res.cost - energy) <= 1e-9 * max(1.0, abs(energy)):
+        raise DdpPinError(
+            f"{path}: broken result: its cost {res.cost!r} is not the energy of its torques "
+            f"({energy:.10g}) under its problem"
+        )
+    if not math.isfinite(res.terminal_error):
+        return
+    dm, x = p.model.copy(), res.x
+    nxt = np.empty(dm.nx)
+    worst, at = 0.0, 0
+    for k in range(p.N):
+        dm.step(x[k], res.u[k], out=nxt)
+        d = float(np.abs(dm.state_difference(x[k + 1], nxt)).max())
+        rel = d / (1.0 + float(np.abs(x[k + 1]).max()))
+        if not rel <= worst:
+            worst, at = rel, k
+    if not worst <= DEFECT_RTOL:
+        raise DdpPinError(
+            f"{path}: broken result: its states are not its problem's path under its torques "
+            f"(step {at} misses the next state by {worst:.3g}, relative): a problem block "
+            "from another result, or an edited file"
+        )
 
 
 def load_result(path: str | Path) -> SolveResult:

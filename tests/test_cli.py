@@ -160,7 +160,7 @@ def test_simulation_error_is_a_ddp_pin_error():
         ),
         (
             ["play", *SMALL, "--loads", "-1", "--html", "{tmp}/p.html"],
-            "must be > 0 kg, got -1.0",
+            "--loads -1: mass for joint 'z' must be > 0 kg, got -1.0",
         ),
     ],
     ids=["sweep-spec-folder", "sweep-trajectories-file", "min-duration-steps", "tradeoff-grid",
@@ -367,3 +367,53 @@ def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending
     assert asked == ["rk4"]
     assert main(["robots"]) == 0  # a command that does not solve asks nothing
     assert asked == ["rk4"]
+
+
+def _other_problem(d):
+    """The result with the problem block of an MA23 transfer (nq = nv = 3, N = 40 too)."""
+    from ddp_pin import make_problem
+
+    ma23 = make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4)
+    return dict(d, problem=ma23.summary())
+
+
+@pytest.mark.parametrize(
+    "corrupt, match",
+    [
+        (_other_problem, r"its states are not its problem's path under its torques \(step 0"),
+        (lambda d: dict(d, cost=float("nan")), r"its cost nan is not the energy of its torques"),
+        (lambda d: dict(d, cost=d["cost"] * 1.01), r"is not the energy of its torques"),
+    ],
+    ids=["another problem", "nan cost", "edited cost"],
+)
+def test_play_refuses_a_result_that_is_not_its_problems(
+    tmp_path, capsys, saved_result, corrupt, match
+):
+    """A Cartesian result with an MA23 problem block played MA23 driven by the Cartesian
+    torques, exit 0, and a NaN cost went through: each state must be the problem's step from
+    the one before, the cost the energy of the torques."""
+    from ddp_pin import DdpPinError, load_result
+
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(corrupt(saved_result)))
+    html = tmp_path / "p.html"
+    assert main(["play", str(path), "--html", str(html)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+    assert not html.exists()
+    with pytest.raises(DdpPinError, match=match):
+        load_result(path)
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps(saved_result))
+    assert load_result(ok).cost == saved_result["cost"]
+
+
+def test_play_of_a_result_refuses_bad_loads_before_any_output(tmp_path, capsys, saved_result):
+    """``play RESULT --loads -1`` printed the result's "converged" line, then an error that
+    did not name --loads."""
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(saved_result))
+    assert main(["play", str(path), "--loads", "-1", "--html", str(tmp_path / "p.html")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "--loads -1: mass for joint 'z' must be > 0 kg" in captured.err
