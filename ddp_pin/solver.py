@@ -2185,7 +2185,7 @@ class _PaperSolver(_SolverBase):
         for _ in range(o.max_iter):
             e = self.terminal_error_vec(w.nom.xs[-1])
             u_eff = w.nom.us + (v2 - v1) @ Rinv.T
-            _, _, ok = backward(
+            dV1, dV2, ok = backward(
                 Es,
                 w.nom.Fu,
                 u_eff,
@@ -2215,11 +2215,24 @@ class _PaperSolver(_SolverBase):
                     break
                 rho *= 0.5
             if J_new - J_old >= o.paper_c * rho:
-                if J_new - J_old <= o.paper_tol * abs(J_old):
-                    status = Status.CONVERGED  # no step changes J beyond the tolerance
+                # no decrease along the direction even at rho < 1e-6. At so short a step any
+                # direction changes J by less than paper_tol, so only the model can say
+                # whether this is a minimum: converged when the decrease it predicts for
+                # the full step is below paper_tol (the Cartesian arm, whose model is
+                # exact: 1e-28 of J); else stalled (MA23: the frozen E of eqn 9 predicts
+                # 1e-3 of J and more, ending 21 % above the default method's J on the same
+                # objective; it was called converged)
+                expected = dV1 + dV2
+                if abs(expected) <= o.paper_tol * abs(J_old):
+                    status = Status.CONVERGED
                 else:
                     status = Status.STALLED
-                    message = "no decrease of J even at rho < 1e-6"
+                    message = (
+                        "no decrease of J along the paper's direction even at rho < 1e-6, "
+                        f"where its model (E frozen, eqn 9) predicts {-expected:.3g} for the "
+                        "full step: the model is not the robot's here; method='default' "
+                        "with terminal='penalty' minimises the same J"
+                    )
                 break
             w.swap()
             decrease = J_old - J_new

@@ -45,10 +45,14 @@ def test_paper_method_on_ma23_does_not_stop_early(ma23):
     method is deterministic, no random draw), the terminal error to 1e-3 relative and L to
     1e-8 relative, loose against rounding differences between BLAS builds yet far below
     what any change of the stopping test or the step moves (0.09 / 3e-4 = 300 times).
+    Its line search then fails where its frozen model still predicts a decrease (0.353,
+    7e-6 of J, above paper_tol): stalled, 21 % above the default method's J on the same
+    objective (tests/test_metamorphic.py); it said converged.
     """
     p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
     res = solve(p, method="paper")
-    assert res.status is Status.CONVERGED, res.message
+    assert res.status is Status.STALLED, res.message
+    assert "the model is not the robot's here" in res.message
     assert len(res.iterations) - 1 == 6, res.message  # the first row is the initial guess
     assert res.terminal_error < 0.02
     assert res.terminal_error == pytest.approx(3.0135e-4, rel=1e-3)

@@ -243,12 +243,18 @@ def test_eight_threads_solving_one_problem_agree_with_a_serial_solve(ma23):
 
 # ------------------------------------------------------------- item 6: paper status
 def test_paper_method_outside_the_bounds_is_not_converged(ma23, tmp_path, capsys):
-    """MA23 at +-60 N m: the paper method stops with a 3.6 N m excess; it said converged."""
+    """MA23 at +-60 N m: the paper method stops with a 3.6 N m excess; it said converged.
+    (Its line search fails there, where its frozen model predicts a decrease the robot's
+    dynamics do not give: stalled for that reason first; `SolveResult` refuses a converged
+    status outside the bounds as well.)"""
     p = make_problem(ma23, [0, 0, 0], [0.5, 0.5, 0.5], 0.5, u_min=-60, u_max=60)
     res = solve(p, method="paper")
     assert res.bound_violation > 1.0
     assert res.status is Status.STALLED and not res.converged
-    assert "stalled outside the bounds: torques exceed them by up to" in res.message
+    shown = re.search(r"largest bound violation ([\d.e+-]+)", res.message)
+    assert shown and float(shown.group(1)) == pytest.approx(res.bound_violation, rel=1e-2)
+    forced = dataclasses.replace(res, status=Status.CONVERGED)
+    assert "stalled outside the bounds: torques exceed them by up to" in forced.message
     argv = [
         "solve",
         "ma23",
