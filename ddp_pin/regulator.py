@@ -187,9 +187,14 @@ def _is_real(value) -> bool:
     )
 
 
+def _is_whole(value) -> bool:
+    """True for a finite real number with an integer value (``3``, ``3.0``), not a bool."""
+    return _is_real(value) and bool(np.isfinite(value)) and value == int(value)
+
+
 def _sample_index(k) -> int:
     """The sample index k as an int; a whole number >= 0, else `ProblemError`."""
-    if not (_is_real(k) and np.isfinite(k) and k == int(k) and k >= 0):
+    if not (_is_whole(k) and k >= 0):
         raise ProblemError(f"sample index k = {k!r} must be a whole number >= 0")
     return int(k)
 

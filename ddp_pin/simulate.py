@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from .dynamics import DiscreteModel
 from .errors import ProblemError, RobotError, SimulationError
-from .regulator import Regulator
+from .regulator import Regulator, _is_whole
 from .robot import Robot
 
 #: The integrators of the real robot in `simulate_closed_loop` (module docstring).
@@ -128,16 +128,6 @@ class ClosedLoopResult:
             "saturated_fraction": self.saturated_fraction.tolist(),
             "bounds_respected": self.bounds_respected,
         }
-
-
-def _whole(value) -> bool:
-    """True for a whole number (int, or a float / NumPy scalar with an integer value)."""
-    return (
-        isinstance(value, (int, float, np.integer, np.floating))
-        and not isinstance(value, (bool, np.bool_))
-        and bool(np.isfinite(value))
-        and value == int(value)
-    )
 
 
 def _check_real_robot(regulator: Regulator, real_robot: Robot, caller: str) -> None:
@@ -283,7 +273,7 @@ def simulate_closed_loop(
     _check_real_robot(regulator, real_robot, "simulate_closed_loop")
     if method not in SIM_METHODS:
         raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
-    if not (_whole(substeps) and substeps >= 1):
+    if not (_is_whole(substeps) and substeps >= 1):
         raise ProblemError(f"substeps = {substeps!r} must be a whole number >= 1")
     if not (
         isinstance(settle_time, (int, float, np.integer, np.floating))
@@ -367,7 +357,7 @@ def predicted_static_error(
             bounds: the saturated real hold does not rest at the value returned.
     """
     _check_real_robot(regulator, real_robot, "predicted_static_error")
-    if not (_whole(iterations) and iterations >= 1):
+    if not (_is_whole(iterations) and iterations >= 1):
         raise ProblemError(f"iterations = {iterations!r} must be a whole number >= 1")
     m, d = real_robot.model, real_robot.model.createData()
     nq = regulator.model.nq
