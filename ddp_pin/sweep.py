@@ -525,12 +525,14 @@ def row_id(row: Mapping[str, Any]) -> str:
 
 
 def _durations(
-    where: str, value: Any, robot: Robot, q0, s: Mapping[str, Any], bounds: Mapping[str, Any]
+    where: str, block: Mapping, robot: Robot, q0, s: Mapping[str, Any], bounds: Mapping[str, Any]
 ) -> list:
     """The block's durations [s] and "min"s, each checked on the block's robot and dt.
 
     ``bounds``: the block's resolved ``u_min``/``u_max`` [N or N m], each shape (nv,).
     """
+    value = block["duration"]
+    md_where = _origin(where, block, "max_duration")
     durations = _as_list(value)
     if not durations:
         raise _fail(where, "duration", value, 'need at least one duration or "min"')
@@ -539,11 +541,11 @@ def _durations(
             md = s["max_duration"]
             if md is not None and md < s["dt"]:
                 raise _fail(
-                    where, "max_duration", md, f"need at least one period dt = {s['dt']:g} s"
+                    md_where, "max_duration", md, f"need at least one period dt = {s['dt']:g} s"
                 )
             if md is not None and not md / s["dt"] <= MAX_STEPS:
                 raise _fail(
-                    where,
+                    md_where,
                     "max_duration",
                     md,
                     f"{md / s['dt']:.3g} periods of dt = {s['dt']:g} s, more than "
@@ -629,7 +631,7 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
                 except ProblemError as exc:
                     label = key if len(configs) == 1 else f"{key}[{i}]"
                     raise _fail(where, label, q, str(exc)) from None
-        durations = _durations(where, block["duration"], robot, q0s[0], s, bounds)
+        durations = _durations(where, block, robot, q0s[0], s, bounds)
         payloads = _as_list(block.get("payload", 0.0))
         if not payloads:
             raise _fail(where, "payload", payloads, "need at least one mass in kg (0.0: none)")
@@ -683,6 +685,11 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
     return SweepSpec(tuple(rows), bool(defaults["warm_start"]), source, duplicates)
 
 
+def _origin(where: str, block: Mapping, key: str) -> str:
+    """Where a bad setting was written: the block, or the top level that it inherits from."""
+    return where if key in block else f"top level (for {where}, {block['robot']!r})"
+
+
 def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> TransferProblem:
     """Check dt, integrator, bounds and limits on a one-period problem; return it."""
     lo, hi = robot.lower_limit, robot.upper_limit
@@ -714,7 +721,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
             why = str(exc)
             if key == "velocity_limits" and why.startswith(f"{key} = "):
                 why = why.split(": ", 1)[-1]  # the value once, as the spec wrote it
-            raise _fail(where, label, s[label], why) from None
+            raise _fail(_origin(where, block, label), label, s[label], why) from None
     assert probe is not None  # made at every step
     return probe
 
@@ -1162,6 +1169,30 @@ def _check_scheduler(address: str, timeout: float) -> None:
         ) from None
 
 
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def check_workers(workers: object, label: str, remote: str) -> None:
+    """Refuse a local worker count that is not an integer in ``0 .. usable_cores()``.
+
+    ``label`` names the value as the caller got it, ``remote`` the way to a cluster.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise DdpPinError(f"{label}: need an integer >= 0 (0: in this process)")
+    if workers > usable_cores():
+        raise DdpPinError(
+            f"{label}: this process may use {usable_cores()} cores, so a local cluster "
+            f"takes 0 to {usable_cores()} workers (each is a process with its own copy of "
+            "the robot models: more only share the cores and fill the memory); for workers "
+            f"on other machines give {remote}"
+        )
+
+
 def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
     """``(client, cluster_or_None, close_client)`` for the engine asked for."""
     try:
@@ -1191,7 +1222,7 @@ def _client(workers: int | None, scheduler: Any, timeout: float = 10.0):
         return client, None, True
     import logging
 
-    n = workers or os.cpu_count() or 1
+    n = workers or usable_cores()
     try:
         cluster = LocalCluster(
             n_workers=n,
@@ -1318,8 +1349,8 @@ def sweep(
         spec: a TOML file, TOML text, its parsed mapping, or a `SweepSpec` (see the module
             docstring for the form).
         out: output folder of Parquet part files (e.g. ``results.parquet``).
-        workers: process workers of the default `LocalCluster` (default one per core);
-            0 runs the rows in this process, without Dask.
+        workers: process workers of the default `LocalCluster`, at most `usable_cores`
+            (default one per core); 0 runs the rows in this process, without Dask.
         scheduler: address of a running Dask scheduler (``tcp://host:8786``) or a
             ``distributed.Client``; instead of ``workers``.
         resume: skip the rows already in ``out`` (by id); without it a non-empty ``out`` is
@@ -1346,10 +1377,8 @@ def sweep(
     warm = sw.warm_start if warm_start is None else bool(warm_start)
     if workers is not None and scheduler is not None:
         raise DdpPinError("give workers (a local cluster) or scheduler (a running one), not both")
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 0
-    ):
-        raise DdpPinError(f"workers = {workers!r}: need an integer >= 0 (0: in this process)")
+    if workers is not None:
+        check_workers(workers, f"workers = {workers!r}", "scheduler='tcp://host:8786'")
     if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
         raise DdpPinError(f"batch_size = {batch_size!r}: need an integer >= 1")
     out = Path(out)
@@ -1657,16 +1686,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
     """Run ``ddp-pin sweep``: 0 when every row ran, 1 when rows were lost or raised."""
     sw = load_spec(args.spec)  # a bad spec stops here, before any engine starts
-    if args.workers is not None and args.workers < 0:
+    if args.workers is not None:
         # before the header line, which would name the bad count as the engine
-        raise DdpPinError(f"--workers {args.workers}: need an integer >= 0 (0: in this process)")
+        check_workers(args.workers, f"--workers {args.workers}", "--scheduler ADDRESS")
     check_output(args.out, args.resume, args.trajectories)  # before the header line too
     engine = (
         f"scheduler {args.scheduler}"
         if args.scheduler
         else "this process"
         if args.workers == 0
-        else f"a local cluster of {args.workers or os.cpu_count()} workers"
+        else f"a local cluster of {args.workers or usable_cores()} workers"
     )
     dup = f" ({sw.duplicates} duplicates dropped)" if sw.duplicates else ""
     out(f"{sw.source}: {len(sw.rows)} rows{dup}, on {engine}", flush=True)

@@ -628,13 +628,14 @@ BAD_SPECS = [
     (
         "max_duration = 1e9\n[[transfer]]\nrobot = 'cartesian'\nq0 = [0.1, 0.1, 0.1]\n"
         "q_end = [0.5, 0.5, 0.5]\nduration = ['min']\n",
-        "[[transfer]] 1: max_duration = 1000000000.0: 1e+11 periods of dt = 0.01 s, more than "
-        "1e+09: give a shorter max_duration or a larger dt",
+        "top level (for [[transfer]] 1, 'cartesian'): max_duration = 1000000000.0: 1e+11 "
+        "periods of dt = 0.01 s, more than 1e+09: give a shorter max_duration or a larger dt",
     ),
     (
         "velocity_limits = [-1.0, 1.0, 1.0]\n[[transfer]]\nrobot = 'cartesian'\n"
         "q0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\nduration = 0.4\n",
-        "[[transfer]] 1: velocity_limits = [-1.0, 1.0, 1.0]: need 3 values > 0 (inf for none)",
+        "top level (for [[transfer]] 1, 'cartesian'): velocity_limits = [-1.0, 1.0, 1.0]: "
+        "need 3 values > 0 (inf for none)",
     ),
     ("dt = 0.01\n", "top level: transfer = null: need one or more [[transfer]] blocks"),
     ("dt = [\n", "not valid TOML"),
@@ -649,6 +650,27 @@ def test_bad_spec_is_one_line_exit_2_before_anything_runs(tmp_path, capsys, text
     assert cap.err.startswith("ddp-pin: error: ") and cap.err.count("\n") == 1, cap.err
     assert match in cap.err, cap.err
     assert cap.out == "" and not out.exists()  # refused before any engine started
+
+
+@pytest.mark.parametrize("via_cli", [True, False])
+def test_more_local_workers_than_cores_is_refused_before_anything_runs(
+    tmp_path, capsys, monkeypatch, via_cli
+):
+    # 1000 worker processes on 2 cores would each load the robot models: refused, naming
+    # the value, the range this machine allows and the way to a cluster
+    # (the module, not the function `ddp_pin.sweep` that the package exports)
+    monkeypatch.setattr(sys.modules["ddp_pin.sweep"], "usable_cores", lambda: 2)
+    spec, out = _write(tmp_path, SPEC16), tmp_path / "r.parquet"
+    if via_cli:
+        assert main(["sweep", str(spec), "--out", str(out), "--workers", "3"]) == 2
+        cap = capsys.readouterr()
+        assert cap.err.count("\n") == 1 and cap.out == "", cap
+        assert "--workers 3: this process may use 2 cores" in cap.err, cap.err
+        assert "0 to 2 workers" in cap.err and "--scheduler ADDRESS" in cap.err, cap.err
+    else:
+        with pytest.raises(DdpPinError, match=r"workers = 3: .* 0 to 2 workers .* scheduler="):
+            sweep(spec, out, workers=3)
+    assert not out.exists()
 
 
 # ------------------------------------------------ URDFs without effort limits, continuous joints
