@@ -786,19 +786,22 @@ SOLVING = ("solve", "min-duration", "tradeoff", "reproduce", "play", "sweep")
 
 
 def _compile_notice(args: argparse.Namespace) -> None:
-    """On a new install, say on stderr why the first solve takes minutes."""
-    if args.command not in SOLVING:
-        return
-    from .dynamics import INTEGRATORS, compile_pending
+    """On a new install, say on stderr why the first solve takes minutes.
 
-    integrator = getattr(args, "integrator", None)
-    if compile_pending(integrator if integrator in INTEGRATORS else "euler"):
+    Said once the command's inputs are checked, before the first kernel runs
+    (`ddp_pin.dynamics.announce_compile`, called by `solve` and by the sweep's engine).
+    """
+    from .dynamics import notify_before_compile
+
+    def notice() -> None:
         print(
             "ddp-pin: first run of this install: compiling the numba kernels for this machine "
             "(about 2 minutes on 2 cores, once; cached in ddp_pin/__pycache__)",
             file=sys.stderr,
             flush=True,
         )
+
+    notify_before_compile(notice if args.command in SOLVING else None)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import inspect
 import os
+from collections.abc import Callable
 from typing import Any, Literal, get_args
 
 import numpy as np
@@ -563,6 +564,25 @@ def compile_pending(integrator: str) -> bool:
         if not os.path.exists(index) or os.path.getmtime(index) < os.path.getmtime(source):
             return True
     return False
+
+
+#: the notice `announce_compile` gives once, before kernels compile (the CLI sets one)
+_COMPILE_NOTICE: list[Callable[[], None]] = []
+
+
+def notify_before_compile(notice: Callable[[], None] | None) -> None:
+    """Have `announce_compile` call ``notice()`` once in this process (None: no notice)."""
+    _COMPILE_NOTICE[:] = [] if notice is None else [notice]
+
+
+def announce_compile(integrator: str) -> None:
+    """Give the notice of `notify_before_compile` if ``integrator``'s kernels compile now.
+
+    Called by `ddp_pin.solve` once its inputs are checked, before its first kernel runs;
+    costs nothing when no notice is set.
+    """
+    if _COMPILE_NOTICE and compile_pending(integrator):
+        _COMPILE_NOTICE.pop()()
 
 
 def _minv_full(model: pin.Model) -> bool:

@@ -11,6 +11,13 @@ shooting goal error and path-limit excursions, in the phase's own metric (the en
 metric ``W^-1``), from the phase's end and from the solve's start. Where it reaches the
 goal, the solve goes on from there; where not, its end is the evidence, if nearer.
 
+TRF stops far from a goal whose bounds are active along most of the path: on a
+finger_edu transfer at 0.41 of its free optimum's torques it ended 1.2 from the goal after
+its 30 evaluations (0.22 after 300), and the solve was reported infeasible, while SLSQP on
+the same residual's square, from the same start, reached the goal to 6e-14 in 75
+iterations (1.8 s). So on small problems (`SLSQP_MAX_SIZE` torques) SLSQP continues from
+the nearest end TRF found before the verdict.
+
 Single shooting, so the Jacobian of the states in the torques comes from one forward
 sweep of the step Jacobians (`DiscreteModel.linearize`); the torques are scaled by half
 each bound range (unit-free).
@@ -30,6 +37,10 @@ from .problem import TransferProblem
 
 #: residual evaluations (each a rollout; most also a linearisation) per start at most
 MAX_EVALUATIONS = 30
+#: SLSQP iterations at most after TRF has not reached the goal from any start
+SLSQP_MAX_ITER = 150
+#: the most torques (N nv) for which SLSQP runs (its dense QP grows as their cube)
+SLSQP_MAX_SIZE = 300
 
 
 class _GoalResidual:
@@ -192,4 +203,36 @@ def _search(
             return found
         if best is None or found[2] < best[2]:
             best = found
+    if best is not None and best[0].size <= SLSQP_MAX_SIZE:
+        found = _slsqp(residual, best[0].ravel(), lo, hi, scale)
+        if found is not None and (found[1] <= goal or found[2] < best[2]):
+            best = found
     return best
+
+
+def _slsqp(
+    residual: _GoalResidual, u0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray
+) -> tuple[np.ndarray, float, float] | None:
+    """SLSQP on ``1/2 |r(u)|^2`` inside the bounds from u0 (torques scaled by ``scale``)."""
+
+    def f(z: np.ndarray) -> float:
+        r = residual(z * scale)
+        return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else np.inf
+
+    def g(z: np.ndarray) -> np.ndarray:
+        u = z * scale
+        return (residual(u) @ residual.jacobian(u)) * scale
+
+    fit = scipy.optimize.minimize(
+        f,
+        u0 / scale,
+        jac=g,
+        bounds=scipy.optimize.Bounds(lo / scale, hi / scale),
+        method="SLSQP",
+        options={"maxiter": SLSQP_MAX_ITER, "ftol": 1e-30},
+    )
+    u_end = np.clip(fit.x * scale, lo, hi)
+    r = residual(u_end)
+    if not np.all(np.isfinite(r)):
+        return None
+    return u_end.reshape(residual.shape), residual.distance(u_end), float(np.linalg.norm(r))

@@ -55,7 +55,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _aba, _core, _trial, feasibility
-from .dynamics import DiscreteModel
+from .dynamics import DiscreteModel, announce_compile
 from .errors import ProblemError
 from .options import METHODS as METHODS  # re-exported: the CLI's choices
 from .options import SolverOptions
@@ -202,15 +202,7 @@ def solve(
     options = _with_problem_terminal(options, problem)
     t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
-    solver = None if options.method == "paper" else _BoxDdpSolver(problem, options, log, t_start)
-    if initial_guess is None:
-        if solver is not None:
-            # the states too, gapped or not: a tracked start's own rollout may drift away
-            # from them on an unstable arm (`_BoxDdpSolver.start_with_gaps`)
-            xs0, us0 = initial_trajectory(problem, solver.dm)
-        else:
-            us0 = initial_torques(problem)
-    else:
+    if initial_guess is not None:
         us0 = initial_guess.u if isinstance(initial_guess, SolveResult) else initial_guess
         try:
             us0 = np.array(us0, dtype=float)
@@ -226,6 +218,15 @@ def solve(
             )
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
+    announce_compile(problem.integrator)  # the inputs are checked: kernels run from here
+    solver = None if options.method == "paper" else _BoxDdpSolver(problem, options, log, t_start)
+    if initial_guess is None:
+        if solver is not None:
+            # the states too, gapped or not: a tracked start's own rollout may drift away
+            # from them on an unstable arm (`_BoxDdpSolver.start_with_gaps`)
+            xs0, us0 = initial_trajectory(problem, solver.dm)
+        else:
+            us0 = initial_torques(problem)
     try:
         if solver is None:
             paper = _PaperSolver(problem, options, log, t_start)

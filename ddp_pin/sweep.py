@@ -102,6 +102,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .duration import min_duration
+from .dynamics import announce_compile
 from .errors import DdpPinError, MissingDependencyError, ProblemError, RobotError, SpecError
 from .problem import MAX_STEPS, TransferProblem, make_problem
 from .result import SolveResult, Status
@@ -1699,6 +1700,8 @@ def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
     )
     dup = f" ({sw.duplicates} duplicates dropped)" if sw.duplicates else ""
     out(f"{sw.source}: {len(sw.rows)} rows{dup}, on {engine}", flush=True)
+    for integrator in sorted({row["integrator"] for row in sw.rows}):
+        announce_compile(integrator)  # the workers compile as they start
     res = sweep(
         sw,
         args.out,

@@ -367,6 +367,11 @@ def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending
     assert asked == ["rk4"]
     assert main(["robots"]) == 0  # a command that does not solve asks nothing
     assert asked == ["rk4"]
+    # bad input is refused before the notice: the error is the only line
+    assert main([*argv, "--duration", "-1", "--integrator", "rk4"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ddp-pin: error: ") and err.count("\n") == 1, err
+    assert asked == ["rk4"]
 
 
 def _other_problem(d):

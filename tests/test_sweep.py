@@ -673,6 +673,23 @@ def test_more_local_workers_than_cores_is_refused_before_anything_runs(
     assert not out.exists()
 
 
+def test_a_sweep_says_once_that_it_compiles_and_only_for_a_good_spec(tmp_path, capsys, monkeypatch):
+    import ddp_pin.dynamics
+
+    monkeypatch.setattr(ddp_pin.dynamics, "compile_pending", lambda integrator: True)
+    spec, out = (
+        _write(tmp_path, SPEC16.replace("[[transfer]]", "max_iter = 2\n[[transfer]]")),
+        tmp_path / "r",
+    )
+    bad = _write(tmp_path, "dt = [\n", "bad.toml")
+    assert main(["sweep", str(bad), "--out", str(out), "--workers", "0"]) == 2
+    assert "compiling" not in capsys.readouterr().err
+    main(["sweep", str(spec), "--out", str(out), "--workers", "0", "--no-progress"])
+    cap = capsys.readouterr()
+    assert cap.err.count("compiling the numba kernels") == 1, cap.err
+    assert cap.out.startswith(f"{spec}: 16 rows")  # the header first, then the notice
+
+
 # ------------------------------------------------ URDFs without effort limits, continuous joints
 
 
