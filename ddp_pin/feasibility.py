@@ -204,9 +204,19 @@ def _search(
         if best is None or found[2] < best[2]:
             best = found
     if best is not None and best[0].size <= SLSQP_MAX_SIZE:
-        found = _slsqp(residual, best[0].ravel(), lo, hi, scale)
-        if found is not None and (found[1] <= goal or found[2] < best[2]):
-            best = found
+        # in the plain metric: the question is only whether the goal is reached (in the
+        # energy metric, whose eigenvalues were 4e-4 .. 0.07 there, SLSQP stopped at its
+        # iteration limit 1e-2 from the goal)
+        plain = _GoalResidual(
+            residual.p,
+            residual.dm,
+            residual.error,
+            residual.error_jacobian,
+            np.eye(residual.dm.ndx),
+        )
+        found = _slsqp(plain, best[0].ravel(), lo, hi, scale)
+        if found is not None and found[1] <= goal:
+            return found[0], found[1], float(np.linalg.norm(residual(found[0].ravel())))
     return best
 
 

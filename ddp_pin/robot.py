@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import io
+import re
 import sys
 import threading
 import warnings
@@ -664,9 +665,16 @@ def _run_xacro(path: Path) -> str:
 
 
 def _xacro_hint(path: Path) -> str | None:
-    """The hint to run xacro, when the file has signs of xacro; None otherwise."""
-    text = path.read_bytes()
-    if path.suffix.lower() == ".xacro" or b"xmlns:xacro" in text or b"${" in text:
+    """The hint to run xacro, when the file has signs of xacro; None otherwise.
+
+    The signs: a ``.xacro`` name, or ``${`` / ``$(`` outside XML comments. Not the
+    ``xmlns:xacro`` declaration, which xacro keeps in its output, nor expressions in
+    comments, which it leaves there: every expanded URDF of example-robot-data (PR2,
+    Tiago, Allegro, ANYmal with Kinova) has one or both, and their inertia errors were
+    given the false hint to run xacro on them.
+    """
+    text = re.sub(rb"<!--.*?-->", b"", path.read_bytes(), flags=re.DOTALL)
+    if path.suffix.lower() == ".xacro" or b"${" in text or b"$(" in text:
         return _run_xacro(path)
     return None
 
@@ -674,8 +682,8 @@ def _xacro_hint(path: Path) -> str | None:
 def _check_xacro(path: Path, root: ET.Element) -> None:
     """Refuse a file that xacro has not expanded: ``${...}`` values or xacro elements.
 
-    A mere ``xmlns:xacro`` declaration is no proof (xacro keeps it in its output); it only
-    adds the hint to another error.
+    A mere ``xmlns:xacro`` declaration is no proof (xacro keeps it in its output), nor a hint
+    (`_xacro_hint`).
     """
     for el in root.iter():
         tag = el.tag if isinstance(el.tag, str) else ""
@@ -690,6 +698,12 @@ def _check_xacro(path: Path, root: ET.Element) -> None:
 
 def _check_elements(path: Path, root: ET.Element) -> None:
     """What yourdfpy needs to parse at all, and what it would fill in with defaults."""
+    if not root.findall("link"):
+        # example-robot-data's ur3.urdf: xacro's output of a macro file, an empty <robot>
+        # (was "yourdfpy cannot read it: 'name'")
+        raise RobotError(f"{path}: the <robot> element has no <link>: there is no robot to load")
+    if not root.get("name"):
+        raise RobotError(f"{path}: the <robot> element has no name attribute; a URDF needs one")
     for tag in ("link", "joint"):
         for el in root.findall(tag):
             if not el.get("name"):
