@@ -137,21 +137,37 @@ class DiscreteModel:
 
     def difference_q(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """``q1 (-) q0``: tangent vector from q0 to q1, shape (nv,)."""
-        return q1 - q0 if self.euclidean else pin.difference(self.model, q0, q1)
+        if self.euclidean:
+            return q1 - q0
+        zeros = np.zeros(self.nv)
+        return self.state_difference(np.concatenate([q0, zeros]), np.concatenate([q1, zeros]))[
+            : self.nv
+        ]
 
     def state_difference(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
         """``x1 (-) x0`` in the tangent space, shape (2nv,)."""
         if self.euclidean:
             return x1 - x0
-        nq = self.nq
-        return np.concatenate([self.difference_q(x0[:nq], x1[:nq]), x1[nq:] - x0[nq:]])
+        return self.state_differences(np.asarray(x0)[None], np.asarray(x1)[None])[0]
 
     def state_differences(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
-        """``x1[k] (-) x0[k]`` for every row of x0, x1 (K, nq+nv): shape (K, 2nv)."""
+        """``x1[k] (-) x0[k]`` for every row of x0, x1 (K, nq+nv): shape (K, 2nv).
+
+        A continuous joint's angle is ``atan2`` of the (cos, sin) pairs' cross and dot
+        products (the compiled `ddp_pin._aba.state_difference`): ``pin.difference`` (Pinocchio
+        4.1) returns exactly 0 for about one angle difference in 200 below 1e-7, where the
+        dot product rounds to 1, and so would hide terminal errors near ``terminal_tol``.
+        """
         nq = self.nq
         if self.euclidean:
             return x1 - x0
         out = np.empty((x0.shape[0], self.ndx))
+        cm = self.compiled_model
+        if cm is not None:
+            x0, x1 = _f64(x0), _f64(x1)
+            for k in range(x0.shape[0]):
+                _aba.state_difference(cm.jtype, cm.idx_q, cm.idx_v, x0[k], x1[k], out[k])
+            return out
         for k in range(x0.shape[0]):
             out[k, : self.nv] = pin.difference(self.model, x0[k, :nq], x1[k, :nq])
         out[:, self.nv :] = x1[:, nq:] - x0[:, nq:]

@@ -214,9 +214,10 @@ def _search(
             residual.error_jacobian,
             np.eye(residual.dm.ndx),
         )
-        found = _slsqp(plain, best[0].ravel(), lo, hi, scale)
-        if found is not None and found[1] <= goal:
-            return found[0], found[1], float(np.linalg.norm(residual(found[0].ravel())))
+        polished = _slsqp(plain, best[0].ravel(), lo, hi, scale)
+        if polished is not None and polished[1] <= goal:
+            u_end = polished[0]
+            return u_end, polished[1], float(np.linalg.norm(residual(u_end.ravel())))
     return best
 
 

@@ -368,3 +368,24 @@ def test_compile_pending_tells_a_cold_cache_from_a_warm_one(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.split() == ["True"], out.stderr
+
+
+def test_small_angle_differences_of_continuous_joints_are_not_rounded_to_zero():
+    """``pin.difference`` (Pinocchio 4.1) gives exactly 0 for about one angle difference in
+    200 below 1e-7 (the pairs' dot product rounds to 1): a terminal error just above
+    ``terminal_tol`` would read 0. `DiscreteModel`'s differences take atan2 of the cross
+    and dot products, equal to the angle to rounding."""
+    robot = load_robot("double_pendulum_continuous")
+    dm = DiscreteModel(robot.model, 0.01)
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-np.pi, np.pi, 2000)
+    d = 10.0 ** rng.uniform(-10, -7, 2000)
+    for ak, dk in zip(a, d, strict=True):
+        x0 = np.array([np.cos(ak), np.sin(ak), 1.0, 0.0, 0.1, -0.2])
+        x1 = np.array([np.cos(ak + dk), np.sin(ak + dk), 1.0, 0.0, 0.3, -0.2])
+        exact = np.arctan2(x0[0] * x1[1] - x0[1] * x1[0], x0[0] * x1[0] + x0[1] * x1[1])
+        dx = dm.state_difference(x0, x1)
+        assert dx[0] == pytest.approx(exact, rel=1e-6) and dx[0] != 0.0
+        assert dx[1] == 0.0 and np.allclose(dx[2:], [0.2, 0.0])
+        assert dm.difference_q(x0[:4], x1[:4])[0] == dx[0]
+        assert dm.state_differences(x0[None], x1[None])[0, 0] == dx[0]
