@@ -9,7 +9,9 @@ Python binding call per knot.
 Conventions are Pinocchio's: spatial 6-vectors are ``[linear; angular]``, each joint's
 quantities are expressed in its own frame, ``liMi = jointPlacements[i] * M_joint(q_i)``,
 gravity enters as a base acceleration ``a_0 = -model.gravity``, and the armature
-``model.armature`` is added to the joint's articulated inertia. Joint 0 is the universe.
+``model.armature`` is added to the joint's articulated inertia. A joint's viscous damping
+``d`` (not Pinocchio's: `pin.aba` leaves ``model.damping`` out) takes ``d q'`` from its
+torque when the caller asks for it (`compile_model`). Joint 0 is the universe.
 
 Usage::
 
@@ -81,7 +83,8 @@ class CompiledModel:
         mass, com, inertia_com: (njoints,), (njoints, 3), (njoints, 3, 3) body inertias
             (rotational inertia about the centre of mass), as in ``model.inertias``.
         inertia6: (njoints, 6, 6) the same as spatial inertia matrices in the joint frame.
-        armature: (njoints,) armature of each joint's degree of freedom.
+        dof_terms: (2, njoints) of each joint's degree of freedom: row 0 its armature
+            [kg m^2 or kg], row 1 its viscous damping [N m s/rad or N s/m] (0: none).
         gravity: (6,) ``model.gravity`` (linear; angular).
         idx_v: (njoints,) int64, velocity index of each joint (-1 for the universe).
         idx_q: (njoints,) int64, configuration index (a continuous joint: cos, sin there).
@@ -98,7 +101,7 @@ class CompiledModel:
     com: np.ndarray
     inertia_com: np.ndarray
     inertia6: np.ndarray
-    armature: np.ndarray
+    dof_terms: np.ndarray
     gravity: np.ndarray
     idx_v: np.ndarray
     idx_q: np.ndarray
@@ -119,7 +122,7 @@ class CompiledModel:
             self.rot,
             self.trans,
             self.inertia6,
-            self.armature,
+            self.dof_terms,
             self.gravity,
             self.idx_v,
             self.idx_q,
@@ -181,8 +184,16 @@ def _spatial_inertia(m: np.ndarray, c: np.ndarray, Ic: np.ndarray) -> np.ndarray
     return out
 
 
-def compile_model(model: pin.Model) -> CompiledModel | None:
+def compile_model(
+    model: pin.Model, damping: np.ndarray | None = None, implicit_dt: float = 0.0
+) -> CompiledModel | None:
     """The arrays of model for `aba`, or None when a joint is not supported.
+
+    ``damping``: viscous damping of each degree of freedom [N m s/rad or N s/m], shape
+    (nv,), in the dynamics as the torque ``-damping q'``; None: none. ``implicit_dt`` T
+    > 0 takes it implicitly over a step of T (`ddp_pin.dynamics.DiscreteModel`): ``T
+    damping`` joins the armature, so that ``v + T aba(q, v, u)`` solves
+    ``M (v+ - v) / T = u - b(q, v) - damping v+``.
 
     Supported: every joint (but the universe) one-dof revolute, continuous or prismatic,
     about a principal axis (RX..PZ, RUBX..RUBZ) or an unaligned one. None otherwise (the
@@ -226,8 +237,9 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
     mass = np.zeros(nj)
     com = np.zeros((nj, 3))
     inertia_com = np.zeros((nj, 3, 3))
-    armature = np.zeros(nj)
+    dof_terms = np.zeros((2, nj))
     arm = np.asarray(model.armature, dtype=float)
+    damp = np.zeros(model.nv) if damping is None else np.asarray(damping, dtype=float)
     for i in range(nj):
         M = model.jointPlacements[i]
         rot[i] = M.rotation
@@ -237,7 +249,8 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
         com[i] = Y.lever
         inertia_com[i] = Y.inertia
         if i > 0:
-            armature[i] = arm[idx_v[i]]
+            dof_terms[0, i] = arm[idx_v[i]] + implicit_dt * damp[idx_v[i]]
+            dof_terms[1, i] = damp[idx_v[i]]
     inertia6 = _spatial_inertia(mass, com, inertia_com)
     g = np.asarray(model.gravity.vector, dtype=float).copy()
     return CompiledModel(
@@ -250,7 +263,7 @@ def compile_model(model: pin.Model) -> CompiledModel | None:
         com=com,
         inertia_com=inertia_com,
         inertia6=inertia6,
-        armature=armature,
+        dof_terms=dof_terms,
         gravity=g,
         idx_v=idx_v,
         idx_q=idx_q,
@@ -365,7 +378,7 @@ def aba(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -463,8 +476,8 @@ def aba(
         wvec[PA, i, 5] = wx * ny - wy * nx + vx * fy - vy * fx
     # ---- pass 2: articulated inertias and bias forces (leaves to root)
     for i in range(nj - 1, 0, -1):
-        d = armature[i]
-        su = tau[idx_v[i]]
+        d = dof_terms[0, i]
+        su = tau[idx_v[i]] - dof_terms[1, i] * v[idx_v[i]]
         for a in range(6):
             s_ = 0.0
             for b in range(6):
@@ -578,7 +591,7 @@ def _step(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -611,7 +624,7 @@ def _step(
             rot,
             trans,
             inertia6,
-            armature,
+            dof_terms,
             gravity,
             idx_v,
             idx_q,
@@ -646,7 +659,7 @@ def _step(
             rot,
             trans,
             inertia6,
-            armature,
+            dof_terms,
             gravity,
             idx_v,
             idx_q,
@@ -677,7 +690,7 @@ def step(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -706,7 +719,7 @@ def step(
         rot,
         trans,
         inertia6,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         idx_q,
@@ -733,7 +746,7 @@ def held_steps(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -770,7 +783,7 @@ def held_steps(
                 rot,
                 trans,
                 inertia6,
-                armature,
+                dof_terms,
                 gravity,
                 idx_v,
                 idx_q,
@@ -801,7 +814,7 @@ def rollout(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -870,7 +883,7 @@ def rollout(
             rot,
             trans,
             inertia6,
-            armature,
+            dof_terms,
             gravity,
             idx_v,
             idx_q,
@@ -905,7 +918,7 @@ def rollout_euler(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -940,7 +953,7 @@ def rollout_euler(
         rot,
         trans,
         inertia6,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         idx_q,

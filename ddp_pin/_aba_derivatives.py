@@ -4,7 +4,9 @@ RNEA derivatives after Carpentier and Mansard (2018, "Analytical derivatives of 
 dynamics algorithms"), in the world frame, for the models `ddp_pin._aba.compile_model`
 accepts (one-dof revolute, prismatic and continuous joints); the ABA derivatives follow as
 ``da/dq = -M^-1 dtau/dq``, ``da/dv = -M^-1 dtau/dv``, ``da/dtau = M^-1`` with ``M`` (the
-armature on its diagonal) from the same pass (a world-frame CRBA) and its Cholesky factor.
+armature on its diagonal) from the same pass (a world-frame CRBA) and its Cholesky factor;
+a joint's viscous damping ``d`` (`ddp_pin._aba.CompiledModel.dof_terms`) adds ``d`` to the
+diagonal of ``dtau/dv``.
 
 The recursion. With ``s_j`` the world motion axis of joint j and ``l(j)`` its parent, a
 change of ``q_j`` moves the subtree of j rigidly about ``s_j``: a world motion m of a body
@@ -161,7 +163,7 @@ def _aba_derivatives(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -192,7 +194,7 @@ def _aba_derivatives(
         rot,
         trans,
         inertia6,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         idx_q,
@@ -210,7 +212,7 @@ def _aba_derivatives(
         parents,
         jtype,
         axis,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         mass,
@@ -237,7 +239,7 @@ def aba_derivatives(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -276,7 +278,7 @@ def aba_derivatives(
         rot,
         trans,
         inertia6,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         idx_q,
@@ -306,7 +308,7 @@ def _rnea_derivatives(
     parents,
     jtype,
     axis,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     mass,
@@ -512,7 +514,8 @@ def _rnea_derivatives(
                 dq[jv, iv] = _dot6(S, j, Q, i)
                 dv[jv, iv] = _dot6(S, j, W, i)
             j = parents[j]
-        M[iv, iv] += armature[i]
+        M[iv, iv] += dof_terms[0, i]
+        dv[iv, iv] += dof_terms[1, i]  # the damping torque d q' is part of dtau / dq'
         if par > 0:
             for a_ in range(6):
                 for b in range(6):
@@ -586,7 +589,7 @@ def _euler_knot(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -628,7 +631,7 @@ def _euler_knot(
         rot,
         trans,
         inertia6,
-        armature,
+        dof_terms,
         gravity,
         idx_v,
         idx_q,
@@ -667,7 +670,7 @@ def _rk4_knot(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -735,7 +738,7 @@ def _rk4_knot(
                 rot,
                 trans,
                 inertia6,
-                armature,
+                dof_terms,
                 gravity,
                 idx_v,
                 idx_q,
@@ -813,7 +816,7 @@ def linearize_euler(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -856,7 +859,7 @@ def linearize_euler(
             rot,
             trans,
             inertia6,
-            armature,
+            dof_terms,
             gravity,
             idx_v,
             idx_q,
@@ -893,7 +896,7 @@ def linearize_rk4(
     rot,
     trans,
     inertia6,
-    armature,
+    dof_terms,
     gravity,
     idx_v,
     idx_q,
@@ -928,7 +931,7 @@ def linearize_rk4(
             rot,
             trans,
             inertia6,
-            armature,
+            dof_terms,
             gravity,
             idx_v,
             idx_q,

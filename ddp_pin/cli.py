@@ -138,10 +138,18 @@ def _add_limit_options(p: argparse.ArgumentParser) -> None:
         help="bound |q'| at every knot: 'urdf' (the URDF's limits) or one value "
         "per joint [m/s or rad/s] (default: none, as in the paper)",
     )
+    p.add_argument(
+        "--damping",
+        nargs="+",
+        metavar="D",
+        help="viscous joint damping in the dynamics: 'urdf' (the URDF's <dynamics "
+        "damping>) or one value per joint [N m s/rad or N s/m] (default: none, as in "
+        "the paper and Pinocchio's aba)",
+    )
 
 
-def _velocity_limits(values: list[str] | None):
-    """``--velocity-limits`` as `TransferProblem` takes it: None, 'urdf' or floats."""
+def _urdf_or_values(values: list[str] | None, flag: str, what: str):
+    """A ``flag`` of 'urdf' or numbers as `TransferProblem` takes it: None, 'urdf' or floats."""
     if values is None:
         return None
     if values == ["urdf"]:
@@ -149,9 +157,17 @@ def _velocity_limits(values: list[str] | None):
     try:
         return [float(v) for v in values]
     except ValueError:
-        raise DdpPinError(
-            f"--velocity-limits {' '.join(values)}: give 'urdf' or one number per joint"
-        ) from None
+        raise DdpPinError(f"{flag} {' '.join(values)}: give 'urdf' or {what}") from None
+
+
+def _damping(values: list[str] | None):
+    """``--damping`` as `TransferProblem` takes it: None, 'urdf' or floats."""
+    return _urdf_or_values(values, "--damping", "one number >= 0 per joint")
+
+
+def _velocity_limits(values: list[str] | None):
+    """``--velocity-limits`` as `TransferProblem` takes it: None, 'urdf' or floats."""
+    return _urdf_or_values(values, "--velocity-limits", "one number per joint")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -355,6 +371,7 @@ def build_problem(args: argparse.Namespace):
         integrator=args.integrator,
         position_limits=not getattr(args, "ignore_position_limits", False),
         velocity_limits=_velocity_limits(getattr(args, "velocity_limits", None)),
+        damping=_damping(getattr(args, "damping", None)),
     )
 
 
@@ -548,6 +565,7 @@ def _cmd_min_duration(args) -> int:
         integrator=args.integrator,
         position_limits=not args.ignore_position_limits,
         velocity_limits=_velocity_limits(args.velocity_limits),
+        damping=_damping(args.damping),
     )
     if args.out is not None:
         import json
@@ -602,6 +620,7 @@ def _cmd_tradeoff(args) -> int:
         integrator=args.integrator,
         position_limits=not args.ignore_position_limits,
         velocity_limits=_velocity_limits(args.velocity_limits),
+        damping=_damping(args.damping),
     )
     if out.min_duration is not None:
         print(out.min_duration.message)
@@ -676,7 +695,16 @@ def _cmd_sweep(args) -> int:
 
 
 #: ``play`` options that define a transfer: with a result file they could only disagree.
-_TRANSFER_OPTIONS = ("joints", "q0", "qf", "duration", "umin", "umax", "velocity_limits")
+_TRANSFER_OPTIONS = (
+    "joints",
+    "q0",
+    "qf",
+    "duration",
+    "umin",
+    "umax",
+    "velocity_limits",
+    "damping",
+)
 
 
 def _check_loads(robot, loads) -> None:
@@ -741,6 +769,7 @@ def _min_duration_track(result):
         integrator=p.integrator,
         position_limits=p.position_limits,
         velocity_limits=p.velocity_limits,
+        damping=p.damping,
     )
     print(found.message)
     if found.result is None:

@@ -25,12 +25,14 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 import os
 from collections.abc import Callable
 from typing import Any, Literal, get_args
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from . import _aba, _core
 from . import _aba_derivatives as _ad
@@ -55,6 +57,14 @@ class DiscreteModel:
         integrator: one of ``euler``, ``semi-implicit``, ``rk4``.
         compiled: use the compiled kernels when the model allows it (default); False
             keeps Pinocchio for every step and Jacobian (the reference path).
+        damping: viscous damping of each degree of freedom [N m s/rad or N s/m], shape
+            (nv,): the torque ``-damping q'`` joins the actuators' (Pinocchio's ``aba``
+            leaves ``model.damping`` out). Both Euler steps take it implicitly, ``M (q'+ -
+            q') / T = u - b(q, q') - damping q'+`` (stable for any damping: a URDF's light
+            wrist with damping 2 N m s/rad has a time constant of 70 us), by ``T damping``
+            added to the armature and ``u - damping q'`` as the torque; RK4 explicitly,
+            stable only when ``T`` is below about 2.8 time constants. None (default):
+            none, the paper's model.
 
     Attributes:
         derivatives_path: ``"compiled"`` when `step`, `derivatives` and `linearize` run the
@@ -65,7 +75,12 @@ class DiscreteModel:
     """
 
     def __init__(
-        self, model: pin.Model, dt: float, integrator: Integrator = "euler", compiled: bool = True
+        self,
+        model: pin.Model,
+        dt: float,
+        integrator: Integrator = "euler",
+        compiled: bool = True,
+        damping: np.ndarray | None = None,
     ):
         if integrator not in INTEGRATORS:
             valid = ", ".join(INTEGRATORS)
@@ -75,6 +90,15 @@ class DiscreteModel:
         self.model = model
         self.dt = float(dt)
         self.integrator = integrator
+        self.damping = None if damping is None else _damping(damping, model.nv)
+        #: the model the forward dynamics run on: ``model``, or with damping in an Euler
+        #: step, a copy whose armature has ``T damping`` added (the implicit damping)
+        self.dynamics_model = model
+        implicit_dt = 0.0
+        if self.damping is not None and integrator != "rk4":
+            implicit_dt = self.dt
+            self.dynamics_model = model.copy()
+            self.dynamics_model.armature = np.asarray(model.armature) + implicit_dt * self.damping
         self.nq, self.nv = model.nq, model.nv
         self.nx, self.ndx = model.nq + model.nv, 2 * model.nv
         #: True when configuration space is a vector space (q (+) dq = q + dq).
@@ -95,11 +119,17 @@ class DiscreteModel:
         self._I = np.eye(nv)
         self._minv_full = _minv_full(model)
         self.scheme = _ad.SCHEMES[integrator]
-        self.compiled_model = _aba.compile_model(model) if compiled else None
+        self.compiled_model = (
+            _aba.compile_model(model, self.damping, implicit_dt) if compiled else None
+        )
         self.derivatives_path = "pinocchio" if self.compiled_model is None else "compiled"
         if self.compiled_model is not None:
             cm = self.compiled_model
             self._args, self._dargs = cm.args, cm.dargs
+            # RK4 references (`local_errors`) run the continuous dynamics: damping explicit
+            self._rk4_args = (
+                cm.args if implicit_dt == 0.0 else _aba.compile_model(model, self.damping).args  # type: ignore[union-attr]
+            )
             # the scheme's own kernels: a first solve compiles only those
             self._linearize = _ad.linearize_kernel(self.scheme)
         self._make_work()
@@ -108,6 +138,8 @@ class DiscreteModel:
         """The scratch memory of this object (Pinocchio ``Data``, the kernels' work)."""
         nv = self.nv
         self.data = self.model.createData()
+        dyn = self.dynamics_model
+        self._dyn_data = self.data if dyn is self.model else dyn.createData()
         # (N, 3, nv, nv): da/dq, da/dv, D^-1 of each knot (`linearize`)
         self._raw: np.ndarray | None = None
         self._xnext = np.zeros(self.nx)
@@ -194,10 +226,18 @@ class DiscreteModel:
         at T for both Euler steps, RK4 at T/2 for RK4 (measured against T/10 on UR3,
         UR5, xArm7, Kinova paths: the same error to 2 % and 14 %). ``steps``: this model's
         steps ``step(x_k, u_k)`` (N, nq+nv) when the caller has them (``xs[1:]`` of a
-        rollout), else computed. Returns (N, 2nv).
+        rollout), else computed. With `damping`, the reference (RK4, the damping explicit)
+        takes at least enough substeps to be stable along the path, ``T / substeps`` at
+        most half the fastest damping time constant (`damping_time_constant`; xArm7's
+        URDF damping: 150 substeps of 10 ms), up to `MAX_REFERENCE_SUBSTEPS`. Returns
+        (N, 2nv).
         """
         if substeps is None:
             substeps = 2 if self.integrator == "rk4" else 1
+        if self.damping is not None:
+            tau, _ = damping_time_constant(self.model, self.damping, xs[:, : self.nq])
+            stable = math.ceil(self.dt / (0.5 * tau)) if tau < math.inf else 1
+            substeps = max(substeps, min(stable, MAX_REFERENCE_SUBSTEPS))
         N = us.shape[0]
         coarse = np.empty((N, self.nx)) if steps is None else steps
         ends = np.empty((N, self.nx))
@@ -206,10 +246,14 @@ class DiscreteModel:
             runs = [(ends, 2, self.dt / substeps, substeps)]
             if steps is None:
                 runs.append((coarse, self.scheme, self.dt, 1))
+            held: Any = _aba.held_steps  # a numba dispatcher
             for out, scheme, T, m in runs:
-                _aba.held_steps(*self._args, scheme, T, xs, us, m, out, *self._sw)
+                args = self._rk4_args if out is ends else self._args
+                held(*args, scheme, T, xs, us, m, out, *self._sw)
         else:
-            fine = DiscreteModel(self.model, self.dt / substeps, "rk4", compiled=False)
+            fine = DiscreteModel(
+                self.model, self.dt / substeps, "rk4", compiled=False, damping=self.damping
+            )
             x = np.empty(self.nx)
             for k in range(N):
                 if steps is None:
@@ -222,8 +266,36 @@ class DiscreteModel:
 
     # ----------------------------------------------------------------- dynamics terms
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Forward dynamics ``q'' = D^-1 (u - h - g)`` [m/s^2 or rad/s^2], shape (nv,)."""
-        return pin.aba(self.model, self.data, q, v, u)
+        """Forward dynamics ``q'' = D^-1 (u - h - g)`` [m/s^2 or rad/s^2], shape (nv,).
+
+        With `damping`, ``u - damping q'`` in place of u (the continuous dynamics, not the
+        Euler steps' implicit form).
+        """
+        if self.damping is not None:
+            u = u - self.damping * v
+        return pin.aba(self.model, self.data, q, v, u).copy()
+
+    def _aba(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``pin.aba`` at (q, v) under u and the damping torque (Pinocchio's own array)."""
+        if self.damping is not None:
+            u = u - self.damping * v
+        return pin.aba(self.dynamics_model, self._dyn_data, q, v, u)
+
+    def _aba_derivatives(
+        self, q: np.ndarray, v: np.ndarray, u: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(a, da/dq, da/dv, M^-1)`` by ``pin.computeABADerivatives``, with the damping.
+
+        The damping torque ``-d q'`` adds ``-M^-1 diag(d)`` to ``da/dv``; M^-1 is full.
+        """
+        m, d = self.dynamics_model, self._dyn_data
+        if self.damping is None:
+            pin.computeABADerivatives(m, d, q, v, u)
+            Minv = d.Minv if self._minv_full else _sym(d.Minv)
+            return d.ddq, d.ddq_dq, d.ddq_dv, Minv
+        pin.computeABADerivatives(m, d, q, v, u - self.damping * v)
+        Minv = d.Minv.copy() if self._minv_full else _sym(d.Minv)
+        return d.ddq, d.ddq_dq, d.ddq_dv - Minv * self.damping, Minv
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Inertia matrix ``D(q)`` [kg or kg m^2], shape (nv, nv), symmetric."""
@@ -250,11 +322,11 @@ class DiscreteModel:
             _aba.step(*self._args, self.scheme, T, _f64(x), _f64(u), out, *self._sw)
             return out
         if self.integrator == "euler":
-            a = pin.aba(self.model, self.data, q, v, u)
+            a = self._aba(q, v, u)
             out[:nq] = self.integrate_q(q, T * v)
             out[nq:] = v + T * a
         elif self.integrator == "semi-implicit":
-            a = pin.aba(self.model, self.data, q, v, u)
+            a = self._aba(q, v, u)
             vn = v + T * a
             out[:nq] = self.integrate_q(q, T * vn)
             out[nq:] = vn
@@ -297,14 +369,11 @@ class DiscreteModel:
         """`derivatives` through Pinocchio (the reference path)."""
         nq, nv, T = self.nq, self.nv, self.dt
         q, v = x[:nq], x[nq:]
-        m, d = self.model, self.data
         if self.integrator == "rk4":
             out = xnext if xnext is not None else np.empty(self.nx)
             self._rk4(q, v, u, out, jac=(Fx, Fu))
             return
-        pin.computeABADerivatives(m, d, q, v, u)
-        da_dq, da_dv, a = d.ddq_dq, d.ddq_dv, d.ddq
-        Minv = d.Minv if self._minv_full else _sym(d.Minv)
+        a, da_dq, da_dv, Minv = self._aba_derivatives(q, v, u)
         if self.integrator == "euler":
             # q+ = q (+) T v ;  v+ = v + T a
             if self.euclidean:
@@ -376,23 +445,11 @@ class DiscreteModel:
         if self._raw is None or self._raw.shape[0] != N:
             self._raw = np.zeros((N, 3, self.nv, self.nv))
         raw, scratch, nq = self._raw, self._xnext, self.nq
-        m, d, store = self.model, self.data, _core.store_euler_step
-        semi, T, full = self.semi_implicit, self.dt, self._minv_full
+        store, semi, T = _core.store_euler_step, self.semi_implicit, self.dt
         for k, (x, u) in enumerate(zip(xs, us)):
-            pin.computeABADerivatives(m, d, x[:nq], x[nq:], u)
+            a, da_dq, da_dv, Minv = self._aba_derivatives(x[:nq], x[nq:], u)
             # the kernel's next state (scratch) is a vector space's; only raw[k] is kept
-            store(
-                k,
-                semi,
-                T,
-                x,
-                d.ddq,
-                d.ddq_dq,
-                d.ddq_dv,
-                d.Minv if full else _sym(d.Minv),
-                raw,
-                scratch,
-            )
+            store(k, semi, T, x, a, da_dq, da_dv, Minv, raw, scratch)
         _core.assemble_euler_jacobians(semi, T, raw, Fx, Fu)
 
     def second_derivatives(
@@ -486,7 +543,7 @@ class DiscreteModel:
         Stage i evaluates at ``q_i = q (+) c_i T v_{i-1}``, ``v_i = v + c_i T a_{i-1}``;
         deviations of q_i are tangent vectors at q_i, chained with ``dIntegrate``.
         """
-        m, d, T, nv = self.model, self.data, self.dt, self.nv
+        T, nv = self.dt, self.nv
         cs = (0.0, 0.5, 0.5, 1.0)
         ws = (1.0, 2.0, 2.0, 1.0)
         vs: list[np.ndarray] = []
@@ -514,12 +571,12 @@ class DiscreteModel:
                         Jq = dI_dq @ Jq0 + c * T * dI_dv @ Jv_list[-1]
                     Jv = Jv0 + c * T * Ja_list[-1]
             if jac is None:
-                ai = pin.aba(m, d, qi, vi, u).copy()
+                ai = self._aba(qi, vi, u).copy()
             else:
-                pin.computeABADerivatives(m, d, qi, vi, u)
-                ai = d.ddq.copy()
-                Ja = d.ddq_dq @ Jq + d.ddq_dv @ Jv
-                Ja[:, 2 * nv :] += _sym(d.Minv)
+                a_i, da_dq, da_dv, Minv = self._aba_derivatives(qi, vi, u)
+                ai = a_i.copy()
+                Ja = da_dq @ Jq + da_dv @ Jv
+                Ja[:, 2 * nv :] += Minv
                 Jv_list.append(Jv)
                 Ja_list.append(Ja)
             vs.append(vi)
@@ -616,6 +673,43 @@ def _minv_full(model: pin.Model) -> bool:
     if model.nv >= 2:
         _MINV_FULL.append(full)
     return full
+
+
+#: most substeps per period of `DiscreteModel.local_errors`'s reference (stiff damping)
+MAX_REFERENCE_SUBSTEPS = 2048
+#: RK4 takes damping explicitly: a step longer than this many damping time constants is
+#: refused (its stability limit on ``v' = -v / tau`` is at 2.785)
+RK4_DAMPING_STEPS = 2.5
+
+
+def damping_time_constant(
+    model: pin.Model, damping: np.ndarray, qs: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """The fastest damped motion's time constant [s] over configurations qs (K, nq), and where.
+
+    ``1 / max eig(M(q)^-1 diag(damping))``, the smallest over the rows of qs (inf when
+    nothing is damped).
+    """
+    data = model.createData()
+    D = np.diag(np.asarray(damping, dtype=float))
+    best, where = math.inf, np.asarray(qs[0])
+    if not np.any(D > 0):
+        return best, where
+    for q in np.atleast_2d(qs):
+        M = pin.crba(model, data, q)
+        rate = float(scipy.linalg.eigh(D, np.triu(M) + np.triu(M, 1).T, eigvals_only=True).max())
+        if rate > 0 and 1.0 / rate < best:
+            best, where = 1.0 / rate, np.asarray(q)
+    return best, where
+
+
+def _damping(damping: np.ndarray, nv: int) -> np.ndarray:
+    """The damping as a read-only float array (nv,), each >= 0 and finite."""
+    d = np.array(damping, dtype=float).ravel()
+    if d.shape != (nv,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise ProblemError(f"damping = {d.tolist()}: need {nv} finite values >= 0")
+    d.setflags(write=False)
+    return d
 
 
 def _f64(a: np.ndarray) -> np.ndarray:

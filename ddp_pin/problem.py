@@ -18,7 +18,13 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .dynamics import INTEGRATORS, DiscreteModel, Integrator
+from .dynamics import (
+    INTEGRATORS,
+    RK4_DAMPING_STEPS,
+    DiscreteModel,
+    Integrator,
+    damping_time_constant,
+)
 from .errors import ProblemError, RobotError
 from .robot import Robot
 
@@ -209,6 +215,13 @@ class TransferProblem:
             Crocoddyl's relaxation, the cost ``p |x_N - x_end|^2`` added to L and no
             constraint (the default method then runs without a multiplier, and the
             paper's method uses this p).
+        damping: viscous joint damping in the dynamics [N m s/rad or N s/m], the torque
+            ``-d q'`` beside the actuators': None (default, the paper's model, and
+            Pinocchio's ``aba``, which leaves ``model.damping`` out), ``"urdf"`` (the
+            URDF's ``<dynamics damping>``; None when it gives none), or one value >= 0
+            per joint. Both Euler steps take it implicitly (stable at any dt); RK4
+            explicitly, refused where a joint's damping time constant is below dt / 2.5
+            (`DiscreteModel`). Coulomb friction stays out (the message notes it).
     """
 
     # The fields as validated (arrays of floats, Pinocchio's form); the types accepted are
@@ -227,6 +240,7 @@ class TransferProblem:
     position_limits: bool = True
     velocity_limits: np.ndarray | None = None
     terminal_penalty: float | None = None
+    damping: np.ndarray | None = None
 
     if TYPE_CHECKING:
         # What the generated __init__ accepts (__post_init__ converts and checks it); the
@@ -247,6 +261,7 @@ class TransferProblem:
             position_limits: bool = True,
             velocity_limits: Literal["urdf"] | ArrayLike | None = None,
             terminal_penalty: float | None = None,
+            damping: Literal["urdf"] | ArrayLike | None = None,
         ) -> None: ...
 
     def __post_init__(self) -> None:
@@ -380,6 +395,7 @@ class TransferProblem:
                     "number > 0"
                 )
             setf("terminal_penalty", float(tp))
+        setf("damping", _damping_of(self.damping, r, self))
 
     # ------------------------------------------------------------------ derived data
     @property
@@ -405,7 +421,7 @@ class TransferProblem:
     @functools.cached_property
     def model(self) -> DiscreteModel:
         """The discrete model of the robot for this dt and integrator."""
-        return DiscreteModel(self.robot.model, self.dt, self.integrator)
+        return DiscreteModel(self.robot.model, self.dt, self.integrator, damping=self.damping)
 
     @functools.cached_property
     def joint_scales(self) -> np.ndarray:
@@ -515,6 +531,7 @@ class TransferProblem:
                     else [float(v) if np.isfinite(v) else None for v in self.velocity_limits]
                 ),
                 "terminal_penalty": self.terminal_penalty,
+                "damping": None if self.damping is None else self.damping.tolist(),
             }
         )
         out.problem = self
@@ -580,6 +597,45 @@ def _qname(robot: Robot, iq: int) -> str:
         if j.idx_q <= iq < j.idx_q + j.nq:
             return f"joint {m.names[jid]!r}"
     return "?"
+
+
+def _damping_of(value: Any, robot: Robot, p: TransferProblem) -> np.ndarray | None:
+    """The damping setting as validated: None, or (nv,) values >= 0 (read-only)."""
+    if value is None:
+        return None
+    nv, joints = robot.nv, ", ".join(robot.joint_names)
+    if isinstance(value, str):
+        if value != "urdf":
+            raise ProblemError(f"damping = {value!r}: give 'urdf', one value per joint, or None")
+        d = np.asarray(robot.model.damping, dtype=float).copy()
+        if not np.any(d > 0):
+            return None  # the URDF gives none: the paper's model
+    else:
+        try:
+            d = np.atleast_1d(np.asarray(value, dtype=float)).ravel().copy()
+        except (TypeError, ValueError):
+            raise ProblemError(
+                f"damping = {value!r}: give 'urdf', {nv} numbers >= 0 [N m s/rad or N s/m] "
+                f"(one per joint of {joints}), or None"
+            ) from None
+        if d.shape != (nv,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise ProblemError(
+                f"damping = {d.tolist()}: need {nv} finite values >= 0 [N m s/rad or N s/m], "
+                f"one per joint of {joints}"
+            )
+    if p.integrator == "rk4" and np.any(d > 0):
+        tau, q = damping_time_constant(robot.model, d, np.array([p.q0, p.q_end]))
+        if p.dt > RK4_DAMPING_STEPS * tau:
+            raise ProblemError(
+                f"damping = {d.tolist()} with integrator 'rk4' and dt = {p.dt:g} s: the "
+                f"fastest damped motion has a time constant of {tau:.3g} s (at q = "
+                f"{np.round(robot.angles_from_q(q), 4).tolist()}), and RK4 takes the damping "
+                f"explicitly, unstable above dt = {RK4_DAMPING_STEPS:g} time constants: use "
+                f"dt <= {RK4_DAMPING_STEPS * tau:.3g} s, or integrator 'euler' or "
+                "'semi-implicit' (the damping implicit, stable at any dt)"
+            )
+    d.setflags(write=False)
+    return d
 
 
 def make_problem(
@@ -652,6 +708,7 @@ def problem_from_summary(summary: Mapping, where: str = "summary") -> TransferPr
             "R",
             "position_limits",
             "terminal_penalty",
+            "damping",
         )
         kwargs = {k: summary[k] for k in keys if k in summary}
         if summary.get("velocity_limits") is not None:

@@ -371,12 +371,16 @@ class SolveResult:
         """A note when the URDF's joint damping or friction would matter along this path.
 
         Pinocchio's ``aba`` leaves ``model.damping`` and ``model.friction`` out, and so do
-        the solves. The note names the joint whose damping ``|d v|`` plus friction ``f``
-        (while it moves) is the largest share of its peak torque, when that share is
-        above `FRICTION_SHARE_MAX`.
+        the solves, but for a problem's own `TransferProblem.damping`. The note names the
+        joint whose damping ``|d v|`` (unless modelled) plus friction ``f`` (while it
+        moves) is the largest share of its peak torque, when that share is above
+        `FRICTION_SHARE_MAX`.
         """
         m = self.problem.robot.model
         d, f = np.asarray(m.damping), np.asarray(m.friction)
+        modelled = self.problem.damping is not None
+        if modelled:
+            d = np.zeros_like(d)  # in the dynamics (`TransferProblem.damping`): friction only
         if not (np.any(d != 0.0) or np.any(f != 0.0)):
             return ""
         v = self.v
@@ -389,11 +393,19 @@ class SolveResult:
             return ""
         robot = self.problem.robot
         unit = "N" if robot.units()[i] == "m" else "N m"
+        if modelled:
+            return (
+                f"; note: the URDF gives joint {robot.joint_names[i]!r} friction {f[i]:g}, "
+                f"which the dynamics leave out (its damping is in them): while it moves it "
+                f"takes {lost[i]:.3g} {unit} more, {share[i]:.0%} of its peak torque, so on "
+                "the real joint these torques fall short of the goal"
+            )
         return (
             f"; note: the URDF gives joint {robot.joint_names[i]!r} damping {d[i]:g} and "
             f"friction {f[i]:g}, which the dynamics leave out: along this path they would "
             f"take up to {lost[i]:.3g} {unit} more, {share[i]:.0%} of its peak torque, so on "
-            "the real joint these torques fall short of the goal"
+            "the real joint these torques fall short of the goal (damping='urdf' models the "
+            "damping)"
         )
 
     def resolution_note(self, model=None, steps: np.ndarray | None = None) -> str:

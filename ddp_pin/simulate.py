@@ -24,13 +24,14 @@ against the goal after it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from typing import Literal, get_args
 
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import DiscreteModel
+from .dynamics import RK4_DAMPING_STEPS, DiscreteModel, damping_time_constant
 from .errors import ProblemError, RobotError, SimulationError
 from .regulator import Regulator, _is_whole
 from .robot import Robot
@@ -38,6 +39,8 @@ from .robot import Robot
 #: The integrators of the real robot in `simulate_closed_loop` (module docstring).
 SimMethod = Literal["rk4", "solve_ivp"]
 SIM_METHODS: tuple[SimMethod, ...] = get_args(SimMethod)
+#: RK4 steps per sampling period of the real robot by default (more where damping needs)
+SUBSTEPS = 20
 #: most sampling periods of one `simulate_closed_loop` run (transfer and hold)
 MAX_SIM_PERIODS = 1_000_000
 
@@ -190,10 +193,15 @@ def _initial_state(x0, robot: Robot) -> np.ndarray:
 
 
 class _Plant:
-    """Continuous dynamics of the real robot over one sampling period, torque held."""
+    """Continuous dynamics of the real robot over one sampling period, torque held.
 
-    def __init__(self, model: pin.Model):
+    ``damping`` (nv,) or None: the joints' viscous damping, the torque ``-damping q'``
+    (the nominal model's, `DiscreteModel.damping`).
+    """
+
+    def __init__(self, model: pin.Model, damping: np.ndarray | None = None):
         self.model = model
+        self.damping = damping
         self.data = model.createData()
         self.nq, self.nv = model.nq, model.nv
         self.euclidean = model.nq == model.nv
@@ -206,6 +214,8 @@ class _Plant:
     def rhs(self, q0: np.ndarray, y: np.ndarray, u: np.ndarray) -> np.ndarray:
         nv = self.nv
         v = y[nv:]
+        if self.damping is not None:
+            u = u - self.damping * v
         a = pin.aba(self.model, self.data, self.q_of(q0, y[:nv]), v, u)
         return np.concatenate([v, a])
 
@@ -217,7 +227,7 @@ class _Plant:
             # the toolkit's own RK4 step (compiled where the model allows), h = T / substeps
             key = (T, substeps)
             if self._rk4 is None or self._rk4_key != key:
-                self._rk4 = DiscreteModel(self.model, T / substeps, "rk4")
+                self._rk4 = DiscreteModel(self.model, T / substeps, "rk4", damping=self.damping)
                 self._rk4_key = key
             step = self._rk4.step
             xk = np.array(x, dtype=float)
@@ -247,7 +257,7 @@ def simulate_closed_loop(
     *,
     settle_time: float = 0.5,
     method: SimMethod = "rk4",
-    substeps: int = 20,
+    substeps: int | None = None,
     x0: np.ndarray | None = None,
 ) -> ClosedLoopResult:
     """Run the real robot under the regulator: the transfer, then ``settle_time`` of hold.
@@ -257,7 +267,8 @@ def simulate_closed_loop(
         real_robot: the robot that is actually driven; same joints as the nominal one.
         settle_time: hold time after the transfer [s], >= 0, rounded to whole periods.
         method: ``rk4`` (fixed step, ``substeps`` per period) or ``solve_ivp`` (DOP853).
-        substeps: RK4 steps per sampling period (``rk4`` only), >= 1.
+        substeps: RK4 steps per sampling period (``rk4`` only), >= 1; default 20, or
+            as many as the joints' damping needs to be stable (`SUBSTEPS`).
         x0: initial state (q, q') of the real robot [m or rad, m/s or rad/s]; default the
             reference's. ``q`` as for ``q0`` of a problem: one value per joint (an angle for
             a continuous joint), shape (nv + nv,), or Pinocchio's form with a unit
@@ -273,8 +284,10 @@ def simulate_closed_loop(
     _check_real_robot(regulator, real_robot, "simulate_closed_loop")
     if method not in SIM_METHODS:
         raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
-    if not (_is_whole(substeps) and substeps >= 1):
+    given = substeps is not None
+    if substeps is not None and not (_is_whole(substeps) and substeps >= 1):
         raise ProblemError(f"substeps = {substeps!r} must be a whole number >= 1")
+    substeps = SUBSTEPS if substeps is None else int(substeps)
     if not (
         isinstance(settle_time, (int, float, np.integer, np.floating))
         and np.isfinite(settle_time)
@@ -293,11 +306,24 @@ def simulate_closed_loop(
     x[0] = regulator.x_ref[0] if x0 is None else _initial_state(x0, real_robot)
     u = np.empty((K, nv))
     u_req = np.empty((K, nv))
-    plant = _Plant(real_robot.model)
+    if dm.damping is not None and method == "rk4":
+        # RK4 takes the damping explicitly: stable only on substeps of < 2.5 time constants
+        qs = np.array([x[0, :nq], regulator.x_ref[-1, :nq]])
+        tau, _ = damping_time_constant(real_robot.model, dm.damping, qs)
+        need = math.ceil(T / (RK4_DAMPING_STEPS * tau)) if tau < math.inf else 1
+        if not given:
+            substeps = max(substeps, need)
+        elif substeps < need:
+            raise ProblemError(
+                f"substeps = {substeps}: the joints' damping has time constants down to "
+                f"{tau:.3g} s, and RK4 on T / substeps = {T / substeps:.3g} s is unstable "
+                f"above {RK4_DAMPING_STEPS:g} of them: give substeps >= {need}"
+            )
+    plant = _Plant(real_robot.model, dm.damping)
     for k in range(K):
         u_req[k] = regulator.torque(k, x[k], saturate=False)
         u[k] = np.clip(u_req[k], regulator.u_min, regulator.u_max)
-        x[k + 1] = plant.period(x[k], u[k], T, method, int(substeps))
+        x[k + 1] = plant.period(x[k], u[k], T, method, substeps)
         if not np.all(np.isfinite(x[k + 1])):
             raise SimulationError(
                 f"the closed loop diverged at t = {(k + 1) * T:.4g} s (non-finite state)"

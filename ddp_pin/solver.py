@@ -200,6 +200,11 @@ def solve(
         fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
         raise ProblemError(f"{exc}; valid options: {fields}") from None
     options = _with_problem_terminal(options, problem)
+    if options.method == "paper" and problem.damping is not None:
+        raise ProblemError(
+            f"method='paper' solves the paper's model, without joint damping; this problem has "
+            f"damping = {problem.damping.tolist()}: use the default method, or damping=None"
+        )
     t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
     if initial_guess is not None:

@@ -102,14 +102,29 @@ def gapped_start(problem: TransferProblem, xs: np.ndarray) -> tuple[np.ndarray, 
 
 
 def quintic_torques(problem: TransferProblem, xs: np.ndarray) -> np.ndarray:
-    """``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)`` along states xs (N+1, nq+nv): (N, nv)."""
+    """``pin.rnea(q_k, v_k, (v_{k+1} - v_k) / T)`` along states xs (N+1, nq+nv): (N, nv).
+
+    Plus the damping torque (`damping_torques`).
+    """
     model, N, T, nq = problem.robot.model, problem.N, problem.dt, problem.robot.nq
     acc = np.diff(xs[:, nq:], axis=0) / T
     data, rnea = model.createData(), pin.rnea
     us = np.empty((N, model.nv))
     for k in range(N):
         us[k] = rnea(model, data, xs[k, :nq], xs[k, nq:], acc[k])
-    return us
+    return us + damping_torques(problem, xs)
+
+
+def damping_torques(problem: TransferProblem, xs: np.ndarray) -> np.ndarray:
+    """What the damping takes from each step's torque along states xs (N+1, nq+nv).
+
+    ``d q'_{k+1}`` for both Euler steps (the damping implicit), ``d q'_k`` for RK4 (an
+    estimate: its start is rolled out); zeros without damping. Shape (N, nv).
+    """
+    v = xs[:, problem.robot.nq :]
+    if problem.damping is None:
+        return np.zeros_like(v[1:])
+    return problem.damping * (v[:-1] if problem.integrator == "rk4" else v[1:])
 
 
 def tracking_rollout(
@@ -172,8 +187,9 @@ def tracking_rollout(
             xs[1:N, nq:] = steps[:-1] / T
         xs[0, nq:], xs[N, nq:] = problem.v0, problem.v_end
         acc = np.diff(xs[:, nq:], axis=0) / T
+        damp = damping_torques(problem, xs)
         for k in range(N):
-            us[k] = rnea(model, data, qs[k], xs[k, nq:], acc[k])
+            us[k] = rnea(model, data, qs[k], xs[k, nq:], acc[k]) + damp[k]
             # a torque out of the bounds ends the attempt; checked every TRACK_CHECK knots
             if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
                 return None
@@ -183,6 +199,8 @@ def tracking_rollout(
             q, v = xs[k, :nq], xs[k, nq:]
             v_next = problem.v_end if k == N - 1 else dm.difference_q(q, qs[k + 1]) / T
             us[k] = rnea(model, data, q, v, (v_next - v) / T)
+            if problem.damping is not None:
+                us[k] += problem.damping * v
             if (k + 1) % TRACK_CHECK == 0 and not _inside(us[k + 1 - TRACK_CHECK : k + 1], problem):
                 return None
             dm.step(xs[k], us[k], out=xs[k + 1])

@@ -106,20 +106,24 @@ def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
     return float(np.abs(a - ref).max() / max(1.0, np.abs(ref).max()))
 
 
+@pytest.mark.parametrize("damped", [False, True])
 @pytest.mark.parametrize("armature", [False, True])
 @pytest.mark.parametrize("name", ARMS + ["branching"])
-def test_aba_derivatives_match_pinocchio(name, armature):
+def test_aba_derivatives_match_pinocchio(name, armature, damped):
     """ddq, d ddq/dq, d ddq/dv and M^-1 equal pin.computeABADerivatives.
 
     Tolerance 1e-10 of each matrix's scale: both are exact algorithms in double precision;
     their difference is rounding, ~cond(M) eps ~ 1e-13 on these arms (measured <= 1e-14).
+    With viscous damping d (which Pinocchio's ABA leaves out): Pinocchio at the torque
+    ``tau - d v``, its ``d ddq/dv`` less ``M^-1 diag(d)``.
     """
     model = arm_model(name).copy()
     if armature:
         model.armature = np.linspace(0.05, 0.4, model.nv)
     elif name == "branching":
         model.armature = np.zeros(model.nv)
-    cm = compile_model(model)
+    damping = np.linspace(0.3, 2.0, model.nv) if damped else np.zeros(model.nv)
+    cm = compile_model(model, damping if damped else None)
     assert cm is not None
     data = model.createData()
     nv = model.nv
@@ -129,10 +133,11 @@ def test_aba_derivatives_match_pinocchio(name, armature):
     for _ in range(10):
         q, v, tau = random_state(model, rng)
         assert ad.aba_derivatives(*cm.dargs, q, v, tau, a, dq, dv, minv, *dw)
-        pin.computeABADerivatives(model, data, q, v, tau)
+        pin.computeABADerivatives(model, data, q, v, tau - damping * v)
         assert rel_err(a, data.ddq) < 1e-10
+        assert rel_err(cm.aba(q, v, tau), data.ddq) < 1e-10
         assert rel_err(dq, data.ddq_dq) < 1e-10
-        assert rel_err(dv, data.ddq_dv) < 1e-10
+        assert rel_err(dv, data.ddq_dv - full_minv(data.Minv) * damping) < 1e-10
         assert rel_err(minv, full_minv(data.Minv)) < 1e-10
         assert np.array_equal(minv, minv.T)
 
@@ -183,18 +188,23 @@ def small_state(model, rng):
     return np.concatenate([q, 0.5 * v])
 
 
+@pytest.mark.parametrize("damped", [False, True])
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize("name", ["ma23", "ur5", "kinova", "branching"])
-def test_integrator_jacobians(name, integrator):
+def test_integrator_jacobians(name, integrator, damped):
     """The compiled step and Jacobians against the Pinocchio path and central differences.
 
     Against Pinocchio (same maths, other code): 1e-10 of the matrix scale. Against central
     differences (eps = 1e-6; truncation ~eps^2 ~ 1e-12, round-off ~1e-16 / eps ~ 1e-10 on
     O(1) states; entries O(1)): 1e-7, while a missing term is O(T) = 1e-2 or O(T^2).
+    ``damped``: viscous damping on every joint, in both paths (`DiscreteModel.damping`).
     """
     model = arm_model(name)
-    dm = DiscreteModel(model, 0.01, integrator)
-    ref = DiscreteModel(model, 0.01, integrator, compiled=False)
+    # time constants of 0.2 s (RK4 takes the damping explicitly: stable while T is small)
+    M0 = pin.crba(model, model.createData(), pin.neutral(model))
+    damping = 5.0 * np.diag(M0) if damped else None
+    dm = DiscreteModel(model, 0.01, integrator, damping=damping)
+    ref = DiscreteModel(model, 0.01, integrator, compiled=False, damping=damping)
     assert (dm.derivatives_path, ref.derivatives_path) == ("compiled", "pinocchio")
     rng = np.random.default_rng(5)
     nv = dm.nv
@@ -218,6 +228,17 @@ def test_integrator_jacobians(name, integrator):
         Fx_fd, Fu_fd = fd_jacobians(dm, x, u)
         assert np.abs(Fx - Fx_fd).max() < 1e-7
         assert np.abs(Fu - Fu_fd).max() < 1e-7
+        if damped:  # the damping acts: a state moving the other way decelerates less
+            undamped = DiscreteModel(model, 0.01, integrator).step(x, u)
+            assert np.abs(undamped - xn).max() > 1e-6
+    # Pinocchio's batch path (one computeABADerivatives per knot, one compiled assembly)
+    xs = np.array([small_state(model, rng) for _ in range(4)])
+    us = rng.normal(size=(3, nv))
+    Hx, Hu = np.zeros((3, 2 * nv, 2 * nv)), np.zeros((3, 2 * nv, nv))
+    ref.linearize(xs, us, Hx, Hu)
+    for k in range(3):
+        dm.derivatives(xs[k], us[k], Fx, Fu)
+        assert rel_err(Hx[k], Fx) < 1e-10 and rel_err(Hu[k], Fu) < 1e-10
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -313,3 +334,39 @@ def test_kernels_release_the_gil():
         t.join()
     run("alone")
     assert np.array_equal(out[0], out["alone"]) and np.array_equal(out[1], out["alone"])
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("integrator", ["euler", "semi-implicit"])
+def test_euler_steps_take_the_damping_implicitly(integrator, compiled):
+    """Both Euler steps solve ``M(q) (v+ - v) / T = u - b(q, v) - d v+`` (Pinocchio's crba
+    and nonLinearEffects, no aba), stable for damping whose time constant is far below T:
+    xArm7's URDF gives its wrist 2 N m s/rad on ~1e-4 kg m^2 (70 us), where an explicit
+    step at 10 ms grows the velocity 150-fold per step."""
+    robot = load_robot("xarm7")
+    model = robot.model
+    damping = np.asarray(model.damping, dtype=float)
+    dm = DiscreteModel(model, 0.01, integrator, compiled=compiled, damping=damping)
+    assert dm.derivatives_path == ("compiled" if compiled else "pinocchio")
+    data = model.createData()
+    rng = np.random.default_rng(3)
+    nq, T = model.nq, 0.01
+    for _ in range(3):
+        q = pin.randomConfiguration(model)
+        v = rng.normal(size=model.nv)
+        u = rng.normal(scale=5.0, size=model.nv)
+        xn = dm.step(np.concatenate([q, v]), u)
+        vn = xn[nq:]
+        M = full_minv(pin.crba(model, data, q))
+        b = pin.nonLinearEffects(model, data, q, v)
+        lhs = M @ (vn - v) / T
+        assert rel_err(lhs, u - b - damping * vn) < 1e-10
+        qn = pin.integrate(model, q, T * (vn if integrator == "semi-implicit" else v))
+        assert rel_err(xn[:nq], qn) < 1e-12
+    # held at rest by gravity compensation, then let go with a spinning wrist: it stops
+    x = np.concatenate([pin.neutral(model), np.zeros(model.nv)])
+    x[nq + 6] = 10.0
+    g = pin.computeGeneralizedGravity(model, data, x[:nq])
+    for _ in range(20):
+        x = dm.step(x, g)
+    assert abs(x[nq + 6]) < 1e-3 and np.all(np.isfinite(x))

@@ -227,9 +227,10 @@ def test_wrong_kind_of_argument_is_a_clear_error(small, cartesian, call, match):
         call(reg, res, cartesian)
 
 
-@pytest.mark.parametrize("substeps", ["a", np.nan, np.inf, None, True])
+@pytest.mark.parametrize("substeps", ["a", np.nan, np.inf, True])
 def test_substeps_that_is_not_a_whole_number_is_a_clear_error(small, cartesian, substeps):
-    """int(substeps) raised ValueError / OverflowError / TypeError first."""
+    """int(substeps) raised ValueError / OverflowError / TypeError first (None: the
+    default, 20 or what the damping needs)."""
     with pytest.raises(ProblemError, match=rf"substeps = {substeps!r} must be a whole number"):
         simulate_closed_loop(small[0.01][2], cartesian, substeps=substeps)
 
