@@ -12,6 +12,8 @@ the goal varying fastest)::
     u_max = 80.0                #   (default: the URDF effort limits)
     position_limits = true      # URDF position limits held at every knot
     velocity_limits = "urdf"    # "urdf" or one value per joint [m/s or rad/s]; default none
+    damping = "urdf"            # joint damping in the dynamics: "urdf" or one value per
+                                #   joint [N m s/rad or N s/m]; default none (the paper's)
     method = "default"          # solver: method, max_iter, terminal_tol
     max_duration = 5.0          # [s], upper end of the search of duration = "min" rows
     warm_start = false          # start a solve from a near one of the same N (see below)
@@ -120,6 +122,7 @@ TOP_KEYS = (
     "u_max",
     "position_limits",
     "velocity_limits",
+    "damping",
     "method",
     "max_iter",
     "terminal_tol",
@@ -182,17 +185,19 @@ def _bounds_value(where: str, key: str, v: Any) -> float | list[float]:
     raise _fail(where, key, v, "need a number or a list of numbers, one per joint [N or N m]")
 
 
-def _velocity_value(where: str, v: Any) -> str | list[float]:
+#: what ``"urdf"``-or-values keys take, for their messages
+_URDF_OR_VALUES = {
+    "velocity_limits": "one value per joint [m/s or rad/s] (inf for none)",
+    "damping": "one value >= 0 per joint [N m s/rad or N s/m]",
+}
+
+
+def _urdf_or_values(where: str, key: str, v: Any) -> str | list[float]:
     if v == "urdf":
         return v
     if isinstance(v, list) and v and all(_is_number(x) for x in v):
         return [float(x) for x in v]
-    raise _fail(
-        where,
-        "velocity_limits",
-        v,
-        'need "urdf" or one value per joint [m/s or rad/s] (inf for none)',
-    )
+    raise _fail(where, key, v, f'need "urdf" or {_URDF_OR_VALUES[key]}')
 
 
 def _settings(where: str, table: Mapping[str, Any], base: Mapping[str, Any]) -> dict:
@@ -213,8 +218,8 @@ def _settings(where: str, table: Mapping[str, Any], base: Mapping[str, Any]) -> 
             if not isinstance(v, bool):
                 raise _fail(where, key, v, "need true or false")
             out[key] = v
-        elif key == "velocity_limits":
-            out[key] = _velocity_value(where, v)
+        elif key in _URDF_OR_VALUES:
+            out[key] = _urdf_or_values(where, key, v)
         elif key == "max_duration":
             out[key] = _number(where, key, v, positive=True)
         elif key in ("method", "max_iter", "terminal_tol"):
@@ -233,6 +238,7 @@ _DEFAULTS = {
     "u_max": None,
     "position_limits": True,
     "velocity_limits": None,
+    "damping": None,
     "method": "default",
     "max_iter": 500,
     "terminal_tol": 1e-8,
@@ -521,7 +527,10 @@ def row_id(row: Mapping[str, Any]) -> str:
         # the model itself: a URDF edited since an earlier run gives other rows (resume)
         "model",
     )
-    text = json.dumps([row[k] for k in keys])
+    values = [row[k] for k in keys]
+    if row.get("damping_spec") is not None:  # (the ids of rows without stay as they were)
+        values.append(["damping", row["damping_spec"]])
+    text = json.dumps(values)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
@@ -663,6 +672,8 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
             "position_limits": s["position_limits"],
             "velocity_limits_spec": s["velocity_limits"],
             "velocity_limits": None if vl is None else [float(x) for x in vl],
+            "damping_spec": s["damping"],
+            "damping": None if probe.damping is None else probe.damping.tolist(),
             "method": s["method"],
             "max_iter": s["max_iter"],
             "terminal_tol": s["terminal_tol"],
@@ -706,6 +717,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
         ("u_min", ("u_min", "u_max")),
         ("position_limits", ("position_limits",)),
         ("velocity_limits", ("velocity_limits",)),
+        ("damping", ("damping", "integrator")),
     )
     probe: TransferProblem | None = None
     for key, names in steps:
@@ -720,7 +732,7 @@ def _probe(where: str, robot: Robot, s: Mapping[str, Any], block: Mapping) -> Tr
         except ProblemError as exc:
             label = "u_max" if key == "u_min" and str(exc).startswith("u_max") else key
             why = str(exc)
-            if key == "velocity_limits" and why.startswith(f"{key} = "):
+            if key in _URDF_OR_VALUES and why.startswith(f"{key} = "):
                 why = why.split(": ", 1)[-1]  # the value once, as the spec wrote it
             raise _fail(_origin(where, block, label), label, s[label], why) from None
     assert probe is not None  # made at every step
@@ -767,6 +779,7 @@ def _warm_key(row: Mapping, N: int) -> tuple:
         tuple(row["u_max"]),
         row["position_limits"],
         json.dumps(row["velocity_limits_spec"]),
+        json.dumps(row.get("damping_spec")),
         row["method"],
         row["max_iter"],
         row["terminal_tol"],
@@ -807,6 +820,7 @@ def solve_row(
             "u_max",
             "position_limits",
             "velocity_limits",
+            "damping",
         )
     }
     rec.update(
@@ -836,6 +850,7 @@ def solve_row(
             integrator=row["integrator"],
             position_limits=row["position_limits"],
             velocity_limits=row["velocity_limits_spec"],
+            damping=row.get("damping_spec"),
         )
         options = SolverOptions(
             method=row["method"], max_iter=row["max_iter"], terminal_tol=row["terminal_tol"]
@@ -967,6 +982,7 @@ def schema():
             ("u_max", lf),
             ("position_limits", pa.bool_()),
             ("velocity_limits", lf),
+            ("damping", lf),
             ("status", pa.string()),
             ("cost", f64),
             ("terminal_error", f64),

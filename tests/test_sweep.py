@@ -690,6 +690,33 @@ def test_a_sweep_says_once_that_it_compiles_and_only_for_a_good_spec(tmp_path, c
     assert cap.out.startswith(f"{spec}: 16 rows")  # the header first, then the notice
 
 
+def test_a_sweep_row_with_damping_is_the_direct_damped_solve(tmp_path):
+    spec = _write(
+        tmp_path,
+        "dt = 0.01\nintegrator = 'semi-implicit'\n[[transfer]]\nrobot = 'ma23'\n"
+        "q0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\nduration = 0.4\n"
+        "damping = [2.0, 5.0, 1.0]\n",
+    )
+    out = tmp_path / "r"
+    sweep(spec, out, workers=0, progress=False)
+    table = read_results(out).to_pylist()
+    assert len(table) == 1 and table[0]["damping"] == [2.0, 5.0, 1.0]
+    direct = solve(
+        make_problem(
+            "ma23", [0.1] * 3, [0.5] * 3, 0.4, integrator="semi-implicit", damping=[2.0, 5.0, 1.0]
+        )
+    )
+    assert table[0]["cost"] == direct.cost and table[0]["status"] == "converged"
+    with pytest.raises(SpecError, match=r"\[\[transfer\]\] 1: damping = \[1.0\]: need 3"):
+        load_spec(
+            _write(
+                tmp_path,
+                SPEC16.replace("robot", "damping = [1.0]\nrobot").replace("cartesian", "ma23"),
+                "bad.toml",
+            )
+        )
+
+
 # ------------------------------------------------ URDFs without effort limits, continuous joints
 
 
