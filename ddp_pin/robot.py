@@ -483,7 +483,8 @@ class Robot:
         if np.any(m.damping != 0.0) or np.any(m.friction != 0.0):
             lines.append(
                 f"  URDF <dynamics>: damping [{_fmt(m.damping)}], friction [{_fmt(m.friction)}]"
-                " (left out of the dynamics: the solve's message says when they matter)"
+                " (left out of the dynamics unless damping='urdf', --damping urdf; friction"
+                " always: the solve's message says when they matter)"
             )
         return "\n".join(lines)
 
