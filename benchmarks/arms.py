@@ -3,11 +3,13 @@
 What it measures: for every transfer of the suite, whether ``ddp_pin.solve`` converges
 (``result.status`` is ``converged``), in how many iterations (``len(result.iterations)``)
 and in how much wall time; and, when Crocoddyl is importable, what Crocoddyl's BoxFDDP does
-on the same transfer (the same Pinocchio model, bounds, start and initial guess, the
-terminal state by the penalty ``p |x_N - x_end|^2`` with p = 1e8, 500 iterations at most,
-one thread): whether it gets within 1e-3 of the goal, its iterations, its time. Only
-ddp-pin's public API is used (``load_robot``, ``make_problem``, ``solve``), so the script
-runs unchanged against any version of the solver.
+on the same transfer (the same Pinocchio model, bounds and start state x0, the terminal
+state by the penalty ``p |x_N - x_end|^2`` with p = 1e8, 500 iterations at most, one
+thread), from gravity compensation at q0 and its rollout (ddp-pin starts from its own
+default, the quintic: on the quick suite Crocoddyl from ddp-pin's start took 6 % less
+time in all, and more on the easy cases): whether it gets within 1e-3 of the goal, its
+iterations, its time. Only ddp-pin's public API is used (``load_robot``, ``make_problem``,
+``solve``), so the script runs unchanged against any version of the solver.
 
 The suite (deterministic: fixed seeds, the cases are built by the ``*_cases`` functions):
 
@@ -38,7 +40,9 @@ planar2r. Crocoddyl integrates by semi-implicit Euler, so the default ``--integr
 ``semi-implicit``; with any other integrator Crocoddyl is not run. Before timing, the script
 checks that Crocoddyl's next state equals ddp-pin's step on every robot of the suite
 (``compare_crocoddyl.check_same_dynamics``) and refuses to run otherwise. ddp-pin's first
-solve in the process (numba compilation) is a small untimed warm-up.
+solves in the process (numba compilation) are small untimed warm-ups: one of 3 iterations
+and a full solve of a small MA23 transfer (without it the first timed solve compiled the
+rest: 2-5 s on a UR3 transfer of 0.22 s).
 
 How to read the output (also docs/benchmarks.md#armspy): one line per arm group (cases,
 ddp-pin converged, how many of those the time step does not resolve (``unres``:
@@ -694,6 +698,10 @@ def run_suite(
         robot("cartesian"), [0.1] * 3, [0.2] * 3, 0.04, dt=DT, integrator=args.integrator
     )
     warm_out = run_ddp_pin(warm, 3)
+    # that one ends in one iteration (infeasible): a converging solve compiles the rest
+    full = make_problem(robot("ma23"), [0.1] * 3, [0.3] * 3, 0.2, dt=DT, integrator=args.integrator)
+    for p in (full, full.with_(velocity_limits="urdf")) if args.velocity_limits else (full,):
+        run_ddp_pin(p, None)
     warm_up = time.perf_counter() - t0
     print(
         f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}; pin {pin.__version__}, "

@@ -22,8 +22,11 @@ What is compared, and how the two problems are made the same:
   merit ``L + mu/2 |e|^2`` with the multiplier left at 0. The script also checks that
   Crocoddyl's total cost equals ``L + p |e|^2`` on the initial trajectory.
 - The same torque box (``u_lb``, ``u_ub`` of the running models), the same initial guess
-  (ddp-pin's gravity compensation at q0 and its rollout), one thread for Crocoddyl
-  (``ShootingProblem.nthreads = 1``, ``OMP_NUM_THREADS=1``) and for numpy's BLAS.
+  for the penalty solves (gravity compensation at q0 and its rollout, passed to ddp-pin as
+  ``initial_guess``: its default start, the quintic, converges the Cartesian cases in 2-4
+  iterations, where a solve's setup weighs on the time per iteration), one thread for
+  Crocoddyl (``ShootingProblem.nthreads = 1``, ``OMP_NUM_THREADS=1``) and for numpy's
+  BLAS. ddp-pin's exact-terminal solve (Y) is its default solve, from its default start.
 
 Timings are medians of repeated solves in this one process, the solvers of a case taken in
 turn (and the scaling series as one group) so that they share whatever else loads the
@@ -294,7 +297,9 @@ def check_same_dynamics(
     worst = 0.0
     seen = set()
     for p in problems:
-        key = (p.robot.name, p.robot.joint_names, p.dt, p.integrator)
+        damping = getattr(p, "damping", None)
+        key = (p.robot.name, p.robot.joint_names, p.dt, p.integrator, damping is None)
+        key += () if damping is None else tuple(damping)
         if key in seen:
             continue
         seen.add(key)
@@ -306,7 +311,7 @@ def check_same_dynamics(
         )
         iam = integrated_model(crocoddyl, dam, p.dt, p.integrator)
         data = iam.createData()
-        dm = DiscreteModel(m, p.dt, p.integrator)
+        dm = p.model.copy()  # the problem's own step (its damping too, which Crocoddyl lacks)
         lo, hi = p.robot.lower_limit, p.robot.upper_limit
         lo = np.where(np.isfinite(lo), lo, -np.pi)
         hi = np.where(np.isfinite(hi), hi, np.pi)
@@ -446,12 +451,17 @@ def ddp_pin_revision() -> str:
 
 
 def ddp_pin_runner(
-    problem: TransferProblem, settings: Settings, hard: bool, max_iter: int | None = None
+    problem: TransferProblem,
+    settings: Settings,
+    hard: bool,
+    max_iter: int | None = None,
+    initial_guess: np.ndarray | None = None,
 ) -> Runner:
     """ddp-pin's default solver: exact terminal state (hard), or the pure penalty.
 
     ``max_iter`` overrides ``settings.max_iter`` (the scaling series runs every N for the
-    same number of iterations).
+    same number of iterations); ``initial_guess`` (torques) replaces the default start
+    (the penalty solves timed against Crocoddyl start from Crocoddyl's guess).
     """
     max_iter = settings.max_iter if max_iter is None else max_iter
     if hard:
@@ -462,7 +472,7 @@ def ddp_pin_runner(
     def once():
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            res = solve(problem, opts)
+            res = solve(problem, opts, initial_guess=initial_guess)
         return (
             len(res.iterations),
             res.cost,
@@ -671,9 +681,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     import pinocchio as pin
 
     # The first solve in a process compiles (or loads) ddp-pin's numba kernels: not timed.
+    # A solve of 3 iterations leaves kernels out (the Newton steps': 3 s in the first MA23
+    # solve), and RK4's are its own (45 s in the first RK4 solve, which the budget of
+    # --quick then timed alone): full solves of a small MA23 transfer under both.
     t0 = time.perf_counter()
     for opts in (SolverOptions(max_iter=3), penalty_options(settings.penalty, 3)):
         solve(cartesian_small(4), opts)
+    for integrator in ("semi-implicit", "rk4"):
+        warm = make_problem(
+            robot("ma23"), [0.1] * 3, [0.3] * 3, 0.2, dt=0.01, integrator=integrator
+        )
+        for opts in (SolverOptions(), penalty_options(settings.penalty)):
+            solve(warm, opts)
     warm_up = time.perf_counter() - t0
     print(
         f"crocoddyl {crocoddyl.__version__}, pin {pin.__version__}, numpy {np.__version__}, "
@@ -733,8 +752,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 CrocoddylRunner(crocoddyl, k, p, shooting, settings) for k in ("BoxFDDP", "BoxDDP")
             ]
             crocs += pair
-            cap = None if case.named else scaling_iters
-            runners += [ddp_pin_runner(p, settings, hard=False, max_iter=cap)]
+            # the named cases from Crocoddyl's guess; the scaling series (ddp-pin against
+            # itself, Z) from ddp-pin's default start, as scaling_iters was counted
+            cap, guess = (None, us0) if case.named else (scaling_iters, None)
+            runners += [ddp_pin_runner(p, settings, hard=False, max_iter=cap, initial_guess=guess)]
             runners += [(c.kind, c) for c in pair]
             if case.named:
                 runners.append(ddp_pin_runner(p, settings, hard=True))
@@ -775,7 +796,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"compare_crocoddyl: refusing to run: {exc}", file=sys.stderr)
             return 2
         pair = [CrocoddylRunner(crocoddyl, k, p, shooting, settings) for k in ("BoxFDDP", "BoxDDP")]
-        runners = [ddp_pin_runner(p, settings, hard=False)] + [(c.kind, c) for c in pair]
+        runners = [ddp_pin_runner(p, settings, hard=False, initial_guess=us0)]
+        runners += [(c.kind, c) for c in pair]
         ours, fddp, ddp = time_interleaved(runners, settings)
         fddp.trials, ddp.trials = pair[0].trials(), pair[1].trials()
         ratio = ours.per_iteration / min(fddp.per_iteration, ddp.per_iteration)
