@@ -3,13 +3,14 @@
 What it measures: for every transfer of the suite, whether ``ddp_pin.solve`` converges
 (``result.status`` is ``converged``), in how many iterations (``len(result.iterations)``)
 and in how much wall time; and, when Crocoddyl is importable, what Crocoddyl's BoxFDDP does
-on the same transfer (the same Pinocchio model, bounds and start state x0, the terminal
-state by the penalty ``p |x_N - x_end|^2`` with p = 1e8, 500 iterations at most, one
-thread), from gravity compensation at q0 and its rollout (ddp-pin starts from its own
-default, the quintic: on the quick suite Crocoddyl from ddp-pin's start took 6 % less
-time in all, and more on the easy cases): whether it gets within 1e-3 of the goal, its
-iterations, its time. Only ddp-pin's public API is used (``load_robot``, ``make_problem``,
-``solve``), so the script runs unchanged against any version of the solver.
+on the same transfer (the same Pinocchio model, bounds and start: ddp-pin's default
+start, `default_start`, its gaps closed by FDDP where it has any; the terminal state by
+the penalty ``p |x_N - x_end|^2`` with p = 1e8, 500 iterations at most, one thread):
+whether it gets within 1e-3 of the goal, its iterations, its time. (Until session 16
+Crocoddyl started from gravity compensation at q0; from ddp-pin's start it took 6 % less
+time on the quick suite, far less on the easy cases.) Only ddp-pin's public API is used
+(``load_robot``, ``make_problem``, ``solve``; the start where the version has it), so the
+script runs unchanged against any version of the solver.
 
 The suite (deterministic: fixed seeds, the cases are built by the ``*_cases`` functions):
 
@@ -502,6 +503,23 @@ def gravity_guess(problem: ddp_pin.TransferProblem) -> np.ndarray:
     return np.tile(np.clip(g, problem.u_min, problem.u_max), (problem.N, 1))
 
 
+def default_start(problem: ddp_pin.TransferProblem) -> tuple[np.ndarray, np.ndarray, bool]:
+    """ddp-pin's own default start (states, torques, gap-free?), for Crocoddyl to start from.
+
+    `ddp_pin.start.initial_trajectory` (the quintic and its inverse dynamics; its states
+    with clipped torques, gaps and all, where those leave the bounds); gravity
+    compensation and its rollout on a ddp-pin without it.
+    """
+    start = getattr(getattr(ddp_pin, "start", None), "initial_trajectory", None)
+    if start is None:
+        us0 = gravity_guess(problem)
+        return problem.model.rollout(problem.x0, us0), us0, True
+    xs0, us0 = start(problem)
+    rolled = problem.model.rollout(problem.x0, us0)
+    gaps = np.abs(problem.model.state_differences(rolled, xs0)).max()
+    return xs0, us0, bool(gaps <= 1e-9 * max(1.0, np.abs(xs0).max()))
+
+
 class Crocoddyl:
     """Crocoddyl's BoxFDDP on a case, through compare_crocoddyl's identical problem."""
 
@@ -511,11 +529,10 @@ class Crocoddyl:
     def run(self, problem: ddp_pin.TransferProblem) -> Outcome:
         shooting = self.compare.crocoddyl_problem(self.crocoddyl, problem, PENALTY)
         solver = self.crocoddyl.SolverBoxFDDP(shooting)
-        us0 = gravity_guess(problem)
-        xs0 = problem.model.rollout(problem.x0, us0)
+        xs0, us0, feasible = default_start(problem)
         init_xs, init_us = list(xs0), list(us0)
         t0 = time.perf_counter()
-        ok = solver.solve(init_xs, init_us, self.max_iter, True)
+        ok = solver.solve(init_xs, init_us, self.max_iter, feasible)
         elapsed = time.perf_counter() - t0
         xs, us = np.array(solver.xs), np.array(solver.us)
         err = float(np.abs(problem.model.state_difference(problem.x_end, xs[-1])).max())
