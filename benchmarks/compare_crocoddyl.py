@@ -26,7 +26,9 @@ What is compared, and how the two problems are made the same:
   ``initial_guess``: its default start, the quintic, converges the Cartesian cases in 2-4
   iterations, where a solve's setup weighs on the time per iteration), one thread for
   Crocoddyl (``ShootingProblem.nthreads = 1``, ``OMP_NUM_THREADS=1``) and for numpy's
-  BLAS. ddp-pin's exact-terminal solve (Y) is its default solve, from its default start.
+  BLAS. ddp-pin's exact-terminal solve (Y) is its default solve, from its default start;
+  the table beside Y also times BoxFDDP from that same start (the quintic), and prints
+  the exact solve's ratio against it (not part of Y).
 
 Timings are medians of repeated solves in this one process, the solvers of a case taken in
 turn (and the scaling series as one group) so that they share whatever else loads the
@@ -90,7 +92,7 @@ import ddp_pin  # noqa: E402
 from ddp_pin.dynamics import DiscreteModel  # noqa: E402
 from ddp_pin.problem import TransferProblem, make_problem  # noqa: E402
 from ddp_pin.solver import SolverOptions, solve  # noqa: E402
-from ddp_pin.start import initial_torques  # noqa: E402
+from ddp_pin.start import initial_torques, initial_trajectory  # noqa: E402
 
 #: The pair that computes right (docs/findings.md#crocoddyl-and-pinocchio); anything else
 #: is refused unless --force.
@@ -485,21 +487,37 @@ def ddp_pin_runner(
 
 
 class CrocoddylRunner:
-    """Crocoddyl's BoxFDDP or BoxDDP from ddp-pin's initial guess (a feasible rollout)."""
+    """Crocoddyl's BoxFDDP or BoxDDP from gravity compensation at q0 and its rollout.
+
+    ``default_start``: from ddp-pin's default start instead (`initial_trajectory`, the
+    quintic and its inverse dynamics, gaps and all where its torques leave the bounds).
+    """
 
     def __init__(
-        self, crocoddyl, kind: str, problem: TransferProblem, shooting, settings: Settings
+        self,
+        crocoddyl,
+        kind: str,
+        problem: TransferProblem,
+        shooting,
+        settings: Settings,
+        default_start: bool = False,
     ):
         self.crocoddyl, self.kind, self.problem = crocoddyl, kind, problem
         self.settings = settings
         self.solver = getattr(crocoddyl, f"Solver{kind}")(shooting)
-        us0 = initial_torques(problem)
-        xs0 = problem.model.rollout(problem.x0, us0)
+        if default_start:
+            xs0, us0 = initial_trajectory(problem)
+            rolled = problem.model.rollout(problem.x0, us0)
+            self.feasible = bool(np.abs(problem.model.state_differences(rolled, xs0)).max() < 1e-9)
+        else:
+            us0 = initial_torques(problem)
+            xs0 = problem.model.rollout(problem.x0, us0)
+            self.feasible = True
         self.init_xs, self.init_us = list(xs0), list(us0)
 
     def __call__(self):
         p, s = self.problem, self.solver
-        ok = s.solve(self.init_xs, self.init_us, self.settings.max_iter, True)
+        ok = s.solve(self.init_xs, self.init_us, self.settings.max_iter, self.feasible)
         us, xs = np.array(s.us), np.array(s.xs)
         err = float(np.abs(p.model.state_difference(p.x_end, xs[-1])).max())
         return s.iter, p.cost(us), err, "converged" if ok else "not converged"
@@ -518,7 +536,7 @@ class CrocoddylRunner:
 
         log = StepLog()
         self.solver.setCallbacks([log])
-        self.solver.solve(self.init_xs, self.init_us, self.settings.max_iter, True)
+        self.solver.solve(self.init_xs, self.init_us, self.settings.max_iter, self.feasible)
         self.solver.setCallbacks([])
         if not log.steps:
             return float("nan")
@@ -759,6 +777,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             runners += [(c.kind, c) for c in pair]
             if case.named:
                 runners.append(ddp_pin_runner(p, settings, hard=True))
+                same = CrocoddylRunner(crocoddyl, "BoxFDDP", p, shooting, settings, True)
+                runners.append(("BoxFDDP, ddp-pin's start", same))
                 if not args.no_slsqp and case.name in slsqp_cases:
                     runners.append(("scipy SLSQP", lambda p=p: slsqp_solve(p, settings.max_iter)))
         runs = iter(time_interleaved(runners, settings))
@@ -773,7 +793,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(fmt_row("", p.N, p.robot.nv, r, ours.per_iteration / r.per_iteration))
             if case.named:
                 per_iter_ratios.append(ratio)
-                n_more = 2 if not args.no_slsqp and case.name in slsqp_cases else 1
+                n_more = 3 if not args.no_slsqp and case.name in slsqp_cases else 2
                 hard_rows.append((case, [fddp, ddp, *(next(runs) for _ in range(n_more))]))
             else:
                 scaling_runs[p.N] = ours
@@ -813,14 +833,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"p = {settings.penalty:g}; ratio = time over the faster Crocoddyl solve"
     )
     print(HEADER)
-    hard_ratios = []
-    for case, (fddp, ddp, hard, *slsqp) in hard_rows:
+    hard_ratios, same_start = [], []
+    for case, (fddp, ddp, hard, fddp_same, *slsqp) in hard_rows:
         p = case.problem
         best = min(fddp.time, ddp.time)
         print(fmt_row(case.name, p.N, p.robot.nv, hard, hard.time / best))
-        for r in (fddp, ddp, *slsqp):
+        for r in (fddp, ddp, fddp_same, *slsqp):
             print(fmt_row("", p.N, p.robot.nv, r, r.time / best))
         hard_ratios.append(hard.time / best)
+        same_start.append(hard.time / fddp_same.time)
         sys.stdout.flush()
     # over all the cases (issue 10): the worst one, the median beside it
     y = max(hard_ratios) if hard_ratios else float("nan")
@@ -828,6 +849,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"  exact terminal state over penalty: worst {y:.2f}, median "
             f"{statistics.median(hard_ratios):.2f} over {len(hard_ratios)} cases"
+        )
+        print(
+            "  the same against BoxFDDP from ddp-pin's own start (the quintic): worst "
+            f"{max(same_start):.2f}, median {statistics.median(same_start):.2f}"
         )
 
     print()
