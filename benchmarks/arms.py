@@ -35,6 +35,7 @@ without Crocoddyl only ddp-pin runs)::
     python benchmarks/arms.py --arms ur10 panda planar2r --max-iter 200
     python benchmarks/arms.py --held-out   # transfers 3-5 of the seven arms (42 cases)
     python benchmarks/arms.py --velocity-limits --no-crocoddyl  # URDF velocity limits held
+    python benchmarks/arms.py --damping --no-crocoddyl  # the URDFs' joint damping modelled
 
 ``--arms`` takes the group names ur3 ur5 ur10 panda kinova z1 xarm7 cartesian ma23 long
 planar2r. Crocoddyl integrates by semi-implicit Euler, so the default ``--integrator`` is
@@ -665,6 +666,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="hold every robot's URDF velocity limits too (velocity_limits='urdf'); "
         "Crocoddyl, which has no state bounds, is then not run",
     )
+    ap.add_argument(
+        "--damping",
+        action="store_true",
+        help="the URDFs' joint damping in the dynamics (damping='urdf': Panda, Z1 and xArm7 "
+        "have some); Crocoddyl, which leaves it out, is then not run",
+    )
     ap.add_argument("--no-crocoddyl", action="store_true", help="run ddp-pin only")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     return ap.parse_args(argv)
@@ -681,6 +688,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         elif args.velocity_limits:
             croc_note = "not run: its BoxFDDP has no state bounds (--velocity-limits)"
+        elif args.damping:
+            croc_note = "not run: its dynamics leave joint damping out (--damping)"
         else:
             croc, croc_note = load_crocoddyl(args.max_iter or CROCODDYL_MAX_ITER)
     with tempfile.TemporaryDirectory(prefix="ddp_pin_arms_") as tmp:
@@ -688,6 +697,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             cases = build_cases(args.arms, args.quick, args.integrator, Path(tmp), args.held_out)
             if args.velocity_limits:
                 cases = [with_velocity_limits(c) for c in cases]
+            if args.damping:
+                cases = [
+                    dataclasses.replace(c, problem=c.problem.with_(damping="urdf")) for c in cases
+                ]
             worst = None
             if croc is not None:
                 worst = croc.compare.check_same_dynamics(croc.crocoddyl, [c.problem for c in cases])
@@ -725,6 +738,7 @@ def run_suite(
         f"numpy {np.__version__}; integrator {args.integrator}; max_iter "
         f"{args.max_iter if args.max_iter is not None else 'solver default'}; "
         f"velocity limits {'held (URDF)' if args.velocity_limits else 'not held'}; "
+        f"joint damping {'the URDF' if args.damping else 'none'}; "
         f"untimed warm-up {warm_up:.2f} s"
     )
     if warm_out.status.startswith("error"):
