@@ -538,6 +538,12 @@ class DiscreteModel:
         )
 
     def _rk4(self, q, v, u, out, jac):
+        # a diverging trial overflows to inf like the compiled path, silently: the solver
+        # rejects non-finite steps
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._rk4_step(q, v, u, out, jac)
+
+    def _rk4_step(self, q, v, u, out, jac):
         """RK4 over one period; with ``jac=(Fx, Fu)`` also the Jacobians by the chain rule.
 
         Stage i evaluates at ``q_i = q (+) c_i T v_{i-1}``, ``v_i = v + c_i T a_{i-1}``;

@@ -228,11 +228,14 @@ def _slsqp(
 
     def f(z: np.ndarray) -> float:
         r = residual(z * scale)
-        return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial: inf
+            value = 0.5 * float(r @ r)
+        return value if np.isfinite(value) else np.inf
 
     def g(z: np.ndarray) -> np.ndarray:
         u = z * scale
-        return (residual(u) @ residual.jacobian(u)) * scale
+        with np.errstate(over="ignore", invalid="ignore"):
+            return (residual(u) @ residual.jacobian(u)) * scale
 
     fit = scipy.optimize.minimize(
         f,
