@@ -229,7 +229,7 @@ class DiscreteModel:
         rollout), else computed. With `damping`, the reference (RK4, the damping explicit)
         takes at least enough substeps to be stable along the path, ``T / substeps`` at
         most half the fastest damping time constant (`damping_time_constant`; xArm7's
-        URDF damping: 150 substeps of 10 ms), up to `MAX_REFERENCE_SUBSTEPS`. Returns
+        URDF damping: about 300 substeps of 10 ms), up to `MAX_REFERENCE_SUBSTEPS`. Returns
         (N, 2nv).
         """
         if substeps is None:
