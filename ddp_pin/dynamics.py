@@ -24,6 +24,7 @@ Integrators (``T`` the sampling period [s], ``a = aba(q, q', u)``):
 from __future__ import annotations
 
 import copy
+import dataclasses
 import inspect
 import math
 import os
@@ -126,10 +127,13 @@ class DiscreteModel:
         if self.compiled_model is not None:
             cm = self.compiled_model
             self._args, self._dargs = cm.args, cm.dargs
-            # RK4 references (`local_errors`) run the continuous dynamics: damping explicit
-            self._rk4_args = (
-                cm.args if implicit_dt == 0.0 else _aba.compile_model(model, self.damping).args  # type: ignore[union-attr]
-            )
+            # RK4 references (`local_errors`) run the continuous dynamics: damping explicit,
+            # the armature without the implicit step's T d
+            self._rk4_args = cm.args
+            if implicit_dt != 0.0:
+                explicit = cm.dof_terms.copy()
+                explicit[0] -= implicit_dt * explicit[1]
+                self._rk4_args = dataclasses.replace(cm, dof_terms=explicit).args
             # the scheme's own kernels: a first solve compiles only those
             self._linearize = _ad.linearize_kernel(self.scheme)
         self._make_work()
