@@ -72,6 +72,7 @@ import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import inspect  # noqa: E402
 import math  # noqa: E402
+import re  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -461,9 +462,20 @@ def _accepts_max_iter() -> bool:
     return any(p.name == "max_iter" or p.kind is p.VAR_KEYWORD for p in params)
 
 
+#: ``solve`` options of every ddp-pin solve of the run (``--position-space``)
+SOLVE_OPTIONS: dict = {}
+#: the iterations of a position-space phase that did not converge, in the solve's message
+_PHASE_ITERATIONS = re.compile(r"position-space phase did not converge after (\d+) iterations")
+
+
 def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outcome:
-    """ddp-pin's default solve (exact terminal state); any exception is an ``error`` outcome."""
+    """ddp-pin's default solve (exact terminal state); any exception is an ``error`` outcome.
+
+    Its iterations count a position-space phase's too (``--position-space``), converged
+    or not: the phase's are in the log when it converged, in the message when it did not.
+    """
     kwargs = {"max_iter": max_iter} if max_iter is not None and _accepts_max_iter() else {}
+    kwargs.update(SOLVE_OPTIONS)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         t0 = time.perf_counter()
@@ -486,9 +498,10 @@ def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outco
     if caught:
         message += f" [{len(caught)} {caught[0].category.__name__}: {caught[0].message}]"
     limit = getattr(ddp_pin.result, "DISCRETIZATION_ERROR_MAX", math.inf)
+    phase = _PHASE_ITERATIONS.search(message)
     return Outcome(
         res.status.value,
-        len(res.iterations),
+        len(res.iterations) + (int(phase.group(1)) if phase else 0),
         elapsed,
         float(res.cost),
         float(res.terminal_error),
@@ -672,6 +685,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="the URDFs' joint damping in the dynamics (damping='urdf': Panda, Z1 and xArm7 "
         "have some); Crocoddyl, which leaves it out, is then not run",
     )
+    ap.add_argument(
+        "--position-space",
+        action="store_true",
+        help="solve with position_space=True (the experimental position-space phase first; "
+        "its iterations are counted with the box DDP's)",
+    )
     ap.add_argument("--no-crocoddyl", action="store_true", help="run ddp-pin only")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     return ap.parse_args(argv)
@@ -680,6 +699,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     croc, croc_note = None, "not run (--no-crocoddyl)"
+    if args.position_space:
+        SOLVE_OPTIONS["position_space"] = True
     if not args.no_crocoddyl:
         if args.integrator != "semi-implicit":
             croc_note = (
@@ -739,6 +760,7 @@ def run_suite(
         f"{args.max_iter if args.max_iter is not None else 'solver default'}; "
         f"velocity limits {'held (URDF)' if args.velocity_limits else 'not held'}; "
         f"joint damping {'the URDF' if args.damping else 'none'}; "
+        f"position-space phase {'on' if args.position_space else 'off'}; "
         f"untimed warm-up {warm_up:.2f} s"
     )
     if warm_out.status.startswith("error"):

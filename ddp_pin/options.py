@@ -70,6 +70,12 @@ class SolverOptions:
             goal (iteration limit or stall, no verdict) starts again from gravity
             compensation at q0, with a budget of its own, and returns the better of the two
             (default method, exact terminal state; default True).
+        position_space: first solve the transfer with the knots' positions as unknowns
+            (`ddp_pin.position_space`: inverse dynamics of both Euler steps, Newton's
+            method on the augmented Lagrangian of the bounds); when that converges it is
+            the result, else the box DDP runs as without it (default method, exact terminal
+            state, Euler steps, 1-dof joints; default False: experimental, see
+            docs/findings.md#the-same-problem-with-the-positions-as-unknowns).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
@@ -101,6 +107,7 @@ class SolverOptions:
     second_order: bool = True
     projection: bool = True
     second_start: bool = True
+    position_space: bool = False
 
     def __post_init__(self):
         self._check_types_and_ranges()
@@ -192,4 +199,11 @@ _COMMON_OPTIONS = frozenset({"method", "max_iter", "compiled"})
 _PAPER_OPTIONS = frozenset({"paper_c", "paper_tol", "penalty"})
 
 #: the boolean options of `SolverOptions`
-BOOL_OPTIONS = ("compiled", "multiplier_estimate", "second_order", "projection", "second_start")
+BOOL_OPTIONS = (
+    "compiled",
+    "multiplier_estimate",
+    "second_order",
+    "projection",
+    "second_start",
+    "position_space",
+)

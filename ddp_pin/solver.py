@@ -54,7 +54,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import pinocchio as pin
 
-from . import _aba, _core, _trial, feasibility
+from . import _aba, _core, _trial, feasibility, position_space
 from .dynamics import DiscreteModel, announce_compile
 from .errors import ProblemError
 from .options import METHODS as METHODS  # re-exported: the CLI's choices
@@ -242,7 +242,19 @@ def solve(
                 lam0 = initial_guess.terminal_multiplier
                 if lam0.shape == (problem.model.ndx,):
                     return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
+        phase_note = ""
+        if initial_guess is None and options.position_space and position_space.applies(problem):
+            phase = position_space.solve_position_space(problem, max_iter=options.max_iter)
+            if phase.converged:
+                return _position_space_result(solver, phase, t_start, log)
+            phase_note = (
+                f"; note: the position-space phase did not converge after {phase.iterations} "
+                f"iterations ({phase.message}; "
+                f"L = {phase.cost:.10g}, stationarity {phase.dual_residual:.1e}): the box "
+                "DDP ran from its default start"
+            )
         result = solver.run(us0, xs0)
+        result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
             result = _other_starts(problem, options, log, t_start, result)
         return result
@@ -254,6 +266,79 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def _position_space_result(
+    solver: _BoxDdpSolver,
+    phase: position_space.PositionSpaceResult,
+    t_start: float,
+    log: Logger | None,
+) -> SolveResult:
+    """The `SolveResult` of a converged position-space phase (`SolverOptions.position_space`).
+
+    Its states meet ``x_N = x_end`` by construction; ``alpha`` is zero (a converged path
+    has no step left) and ``beta`` the LQ feedback of the torque model linearised along
+    it with the regulator's default terminal weight (`regulator.riccati_gains`), so that
+    ``design_regulator(result, gains="ddp")`` has gains to use.
+    """
+    from .regulator import DEFAULT_TERMINAL_WEIGHT, riccati_gains
+
+    problem, options = solver.p, solver.o
+    dm = problem.model
+    xs, us = phase.x, phase.u
+    N, nv, ndx = problem.N, dm.nv, dm.ndx
+    Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
+    for k in range(N):
+        dm.derivatives(xs[k], us[k], Fx[k], Fu[k])
+    W = DEFAULT_TERMINAL_WEIGHT * np.eye(ndx)
+    K = riccati_gains(Fx, Fu, problem.R, W)
+    history = []
+    for it, cost, merit, step, dual, viol, c, lm, updates in phase.log:
+        rec = IterationRecord(
+            iteration=it,
+            cost=cost,
+            merit=merit,
+            rho=1.0,
+            decrease=0.0,
+            terminal_error=0.0,
+            bound_violation=viol,
+            regularization=lm,
+            penalty=c,
+            step=step,
+            updates=updates,
+            dual_residual=dual,
+            newton=True,
+        )
+        history.append(rec)
+        if log is not None:
+            log(rec)
+    err = float(np.abs(dm.state_difference(problem.x_end, xs[-1])).max())
+    res = SolveResult(
+        problem=problem,
+        method=options.method,
+        t=problem.times,
+        x=xs.copy(),
+        u=us.copy(),
+        alpha=np.zeros((N, nv)),
+        beta=-K,
+        cost=problem.cost(us),
+        terminal_error=err,
+        status=Status.CONVERGED,
+        message=(
+            f"converged in {phase.iterations} position-space iterations (the knots' "
+            f"positions as unknowns, torques by inverse dynamics); max|x_N - x_end| = "
+            f"{err:.3g}, stationarity {phase.dual_residual:.1e}"
+        ),
+        iterations=history,
+        solve_time=time.perf_counter() - t_start,
+        terminal_multiplier=np.zeros(ndx),
+        dual_residual=phase.dual_residual,
+        active_limits=phase.active_limits,
+        derivatives_path="pinocchio",
+    )
+    res.message += res.resolution_note(dm, xs[1:])
+    res.message += res.friction_note()
+    return res
 
 
 def _away_without_verdict(result: SolveResult, options: SolverOptions) -> bool:

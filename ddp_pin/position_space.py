@@ -1,0 +1,537 @@
+"""The default method's first phase: the transfer solved with the positions as unknowns.
+
+Both Euler steps are invertible. Given the configurations of the knots, the velocities
+are their differences over ``T`` and each step's torque is inverse dynamics:
+
+- semi-implicit Euler: ``q'_k = (q_k (-) q_{k-1}) / T``, ``u_k = rnea(q_k, q'_k, (q'_{k+1} -
+  q'_k) / T)``;
+- explicit Euler: ``q'_k = (q_{k+1} (-) q_k) / T``, the same ``u_k``;
+
+with the joint damping, when there is some, ``+ d q'_{k+1}`` (both steps take it
+implicitly: ``rnea`` of the model with ``T d`` in its armature, plus ``d q'_k``). The
+boundary states fix two knots at each end (``q_0``, ``q_N`` and the one set by ``q'_0``
+or ``q'_N``), so the problem is
+
+    min over q_1..q_{N-2} (semi-implicit; q_2..q_{N-1} explicit):  L = 1/2 sum_k u_k' R u_k
+    s.t.  u_min <= u_k <= u_max,  the path limits on q_k and q'_k
+
+with ``x_N = x_end`` met by construction: no terminal constraint, and no propagation of
+the dynamics along the horizon. This is the inverse-dynamics transcription (Ferrolho et
+al., "Inverse dynamics vs. forward dynamics in direct transcription formulations for
+trajectory optimization", ICRA 2021): the same discrete problem as the torque-space DDP,
+whose unknowns are the torques, but without its hypersensitivity. On the gravity-unstable
+arms of issue 10 the torque-space solve crawls where the goal's response to the light
+wrists is this curved (`docs/findings.md`); here the wrists' positions are unknowns of
+their own, each felt only by the three torques it enters.
+
+The method (`solve_position_space`): Newton's method on the augmented Lagrangian of the
+bounds (Powell-Hestenes-Rockafellar, as the torque-space solver's path limits), the
+Hessian with the second derivatives of inverse dynamics weighted by the torques'
+multipliers (central differences of Pinocchio's `computeRNEADerivatives`), its
+block-banded system factorised by `scipy.linalg.cholesky_banded` (a Riccati recursion in
+all but name: each knot couples to the two on either side), Levenberg-Marquardt damping
+on the diagonal of the Gauss-Newton Hessian for the steps where that Hessian is
+indefinite or the model poor. Every constant is relative: the penalties in the energy
+the problem gives each unknown, the tolerances in the start's energy and the joints'
+moves.
+
+Works on models whose joints are all one-dimensional (revolute, prismatic, continuous:
+the tangent displacement from ``q0`` then adds). It does not apply
+(RK4, whose step is not invertible; a penalty on the terminal state; ``N < 3``): `applies`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+
+from .problem import TransferProblem
+
+#: Newton iterations of one subproblem before the multipliers move anyway
+INNER_MAX_ITER = 30
+#: the penalty of a bound, in the energy its own unknowns carry: starts at, grows by, stops at
+PENALTY0, PENALTY_GROWTH, PENALTY_MAX = 10.0, 10.0, 1e8
+#: stationarity: the Lagrangian's gradient times each unknown's scale, over the energy
+DUAL_TOL = 1e-9
+#: bounds: torque excess over the torque range, limit excess over the joint's move
+VIOLATION_TOL = 1e-10
+#: Levenberg-Marquardt damping: first value (relative to the Gauss-Newton diagonal), limits
+LM0, LM_MIN, LM_MAX = 1e-8, 1e-14, 1e8
+
+
+@dataclasses.dataclass
+class PositionSpaceResult:
+    """What the position-space phase found.
+
+    Attributes:
+        converged: the bounds met to `VIOLATION_TOL` and the Lagrangian stationary to
+            `DUAL_TOL`.
+        x: states (q, q') of the knots, shape (N+1, nq+nv); ``x_N = x_end`` exactly.
+        u: inverse-dynamics torques, shape (N, nv), clipped to the bounds.
+        cost: L(u) = 1/2 sum u' R u.
+        iterations: Newton iterations taken.
+        dual_residual: the last stationarity measure (unit-free).
+        violation: the largest relative bound excess before clipping.
+        log: per iteration: (iteration, cost, merit, largest step [rad or m], dual residual
+            and bound violation before it, penalty, damping, multiplier updates).
+        message: why it stopped.
+        active_limits: the path bounds the states touch, as `SolveResult.active_limits`.
+    """
+
+    converged: bool
+    x: np.ndarray
+    u: np.ndarray
+    cost: float
+    iterations: int
+    dual_residual: float
+    violation: float
+    log: list
+    message: str
+    active_limits: list = dataclasses.field(default_factory=list)
+
+
+def applies(problem: TransferProblem) -> bool:
+    """Whether the phase can solve ``problem`` (Euler steps, 1-dof joints, N >= 3, exact goal)."""
+    m = problem.robot.model
+    one_dof = all(m.joints[j].nv == 1 for j in range(1, m.njoints))
+    return (
+        problem.integrator in ("euler", "semi-implicit")
+        and problem.terminal_penalty is None
+        and problem.N >= 3
+        and one_dof
+    )
+
+
+class _Transcription:
+    """The map from the free knots' displacements to velocities, accelerations and torques.
+
+    ``theta`` (N+1, nv): the tangent displacement of each knot from ``q0``. ``v = Dv theta
+    + cv`` (N+1 knots), ``a = Da theta + ca`` (N steps), with ``Dv``, ``Da`` acting on the
+    knot index (the same for every joint).
+    """
+
+    def __init__(self, problem: TransferProblem):
+        self.problem = problem
+        dm = problem.model
+        self.pin_model = dm.dynamics_model
+        self.data = self.pin_model.createData()
+        self.damping = None if dm.damping is None else np.asarray(dm.damping, float)
+        N, nv, T = problem.N, dm.nv, problem.dt
+        self.N, self.nv, self.T = N, nv, T
+        delta = dm.difference_q(problem.q0, problem.q_end)
+        theta_fixed = np.full((N + 1, nv), np.nan)
+        theta_fixed[0] = 0.0
+        theta_fixed[N] = delta
+        Dv = np.zeros((N + 1, N + 1))
+        cv = np.zeros((N + 1, nv))
+        if problem.integrator == "semi-implicit":
+            cv[0] = problem.v0
+            for k in range(1, N + 1):
+                Dv[k, k], Dv[k, k - 1] = 1 / T, -1 / T
+            theta_fixed[N - 1] = delta - T * problem.v_end
+        else:  # explicit Euler: q_{k+1} = q_k (+) T q'_k
+            for k in range(N):
+                Dv[k, k + 1], Dv[k, k] = 1 / T, -1 / T
+            cv[N] = problem.v_end
+            theta_fixed[1] = T * problem.v0
+        self.Dv, self.cv = Dv, cv
+        self.Da = (Dv[1:] - Dv[:-1]) / T
+        self.ca = (cv[1:] - cv[:-1]) / T
+        self.fixed = np.isfinite(theta_fixed[:, 0])
+        self.theta_fixed = np.where(np.isfinite(theta_fixed), theta_fixed, 0.0)
+        self.free = np.flatnonzero(~self.fixed)  # the free knots
+        # z_k = (q_k, v_k, a_k) of step k = 0..N-1 as rows over the knots' theta:
+        # coefficient of knot j in q_k, v_k, a_k
+        self.Lq = np.eye(N + 1)[:N]
+        self.Lv = Dv[:N]
+        self.La = self.Da
+
+    def theta(self, y: np.ndarray) -> np.ndarray:
+        """All knots' displacements (N+1, nv) from the free ones ``y`` (n_free, nv)."""
+        th = self.theta_fixed.copy()
+        th[self.free] = y
+        return th
+
+    def kinematics(self, th: np.ndarray):
+        """Configurations (N+1, nq), velocities (N+1, nv), accelerations (N, nv)."""
+        q0 = self.problem.q0
+        qs = np.array([pin.integrate(self.pin_model, q0, t) for t in th])
+        vs = self.Dv @ th + self.cv
+        acc = self.Da @ th + self.ca
+        return qs, vs, acc
+
+    def torques(self, qs, vs, acc) -> np.ndarray:
+        """Inverse dynamics of every step, (N, nv).
+
+        With damping ``d`` the model's ``rnea`` has ``T d`` in its armature, so
+        ``rnea + d q'_k`` is ``M a + b + d q'_{k+1}``: the implicit damping of both steps.
+        """
+        m, d = self.pin_model, self.data
+        us = np.array([pin.rnea(m, d, qs[k], vs[k], acc[k]) for k in range(self.N)])
+        if self.damping is not None:
+            us += self.damping * vs[:-1]
+        return us
+
+    def jacobians(self, qs, vs, acc):
+        """Jacobians of u_k over (q_k, v_k, a_k): three arrays (N, nv, nv)."""
+        m, d = self.pin_model, self.data
+        N, nv = self.N, self.nv
+        Gq, Gv, Ga = np.empty((N, nv, nv)), np.empty((N, nv, nv)), np.empty((N, nv, nv))
+        for k in range(N):
+            dq, dv, da = pin.computeRNEADerivatives(m, d, qs[k], vs[k], acc[k])
+            Gq[k], Gv[k] = dq, dv
+            M = np.triu(da)
+            Ga[k] = M + np.triu(M, 1).T
+        if self.damping is not None:
+            Gv += np.diag(self.damping)  # (T d in the armature: inside Ga already)
+        return Gq, Gv, Ga
+
+    def weighted_hessians(self, qs, vs, acc, w: np.ndarray) -> np.ndarray:
+        """Hessian of ``w_k' u_k`` over z_k = (q_k, v_k, a_k), shape (N, 3nv, 3nv).
+
+        Central differences of the gradient ``(Gq' w, Gv' w, Ga' w)`` along q and v (u is
+        affine in a; the damping is linear and adds nothing).
+        """
+        m, d = self.pin_model, self.data
+        N, nv = self.N, self.nv
+        H = np.zeros((N, 3 * nv, 3 * nv))
+        scale_v = np.maximum(np.abs(vs[:N]).max(axis=0), 1.0)
+        eps = np.finfo(float).eps ** (1 / 3)
+        for k in range(N):
+            q, v, a = qs[k], vs[k], acc[k]
+            for i in range(nv):
+                for block, h in ((0, eps), (1, eps * scale_v[i])):
+                    grads = []
+                    for sgn in (1.0, -1.0):
+                        dz = np.zeros(nv)
+                        dz[i] = sgn * h
+                        if block == 0:
+                            qq, vv = pin.integrate(m, q, dz), v
+                        else:
+                            qq, vv = q, v + dz
+                        dq, dv, da = pin.computeRNEADerivatives(m, d, qq, vv, a)
+                        M = np.triu(da)
+                        M = M + np.triu(M, 1).T
+                        grads.append(np.concatenate([dq.T @ w[k], dv.T @ w[k], M @ w[k]]))
+                    H[k, :, block * nv + i] = (grads[0] - grads[1]) / (2 * h)
+            Hk = H[k]
+            # the a-columns by symmetry (d2u/da2 = 0, d2u/dv da = 0)
+            Hk[:, 2 * nv :] = 0.0
+            Hk[: 2 * nv, 2 * nv :] = Hk[2 * nv :, : 2 * nv].T
+            H[k] = 0.5 * (Hk + Hk.T)
+        return H
+
+
+class _Merit:
+    """The augmented Lagrangian of the bounds over the free knots, its gradient and Hessian.
+
+    The torque bounds and the path limits (on ``q_k`` and ``q'_k``, steps k = 0..N-1; the
+    fixed knots are the problem's own feasible states) each hold by a
+    Powell-Hestenes-Rockafellar term with multiplier ``mu`` and penalty ``c`` times a unit:
+    ``R_ii`` for a torque, the energy's mean Gauss-Newton curvature per knot for a
+    position (and ``T^2`` that for a velocity).
+    """
+
+    def __init__(self, problem: TransferProblem, tr: _Transcription):
+        self.p, self.tr = problem, tr
+        nv, N = tr.nv, tr.N
+        self.R = np.asarray(problem.R, float)
+        self.u_lo, self.u_hi = np.asarray(problem.u_min, float), np.asarray(problem.u_max, float)
+        span = self.u_hi - self.u_lo
+        self.u_range = np.where(np.isfinite(span), span, np.inf)
+        move = problem.joint_scales  # [rad or m] per joint
+        self.y_scale = np.tile(move, (tr.free.size, 1))
+        pb = problem.path_bounds
+        self.labels = pb.labels
+        self.velocity = np.asarray(pb.it) >= nv  # a velocity limit, else a position limit
+        self.joint = np.asarray(pb.it, int) % nv
+        # a position limit is felt in theta: q = q0 + theta (1-dof joints)
+        off = np.where(self.velocity, 0.0, problem.q0[np.asarray(pb.ix, int)] if pb.ix.size else 0)
+        self.lim_lo, self.lim_hi = np.asarray(pb.lower) - off, np.asarray(pb.upper) - off
+        self.lim_scale = np.where(
+            self.velocity, move[self.joint] / problem.duration, move[self.joint]
+        )
+        self.nl = self.joint.size
+        self.mu_u = [np.zeros((N, nv)), np.zeros((N, nv))]  # upper, lower
+        self.mu_l = [np.zeros((N, self.nl)), np.zeros((N, self.nl))]
+        self.c = PENALTY0
+        self.rho_u_unit = np.diag(self.R)[None, :] * np.ones((N, nv))
+        self.rho_l_unit = np.zeros(self.nl)
+        # z_k's dependence on the free knots
+        self.Lq, self.Lv, self.La = tr.Lq[:, tr.free], tr.Lv[:, tr.free], tr.La[:, tr.free]
+
+    def set_limit_units(self, Ga: np.ndarray) -> None:
+        """The limits' penalty units from the mass matrices ``Ga`` (N, nv, nv) of the start."""
+        T = self.tr.T
+        curv = np.einsum("kij,i,kij->kj", Ga, np.diag(self.R), Ga).mean(axis=0) / T**4
+        curv = np.maximum(curv, 1e-300)
+        self.rho_l_unit = np.where(self.velocity, curv[self.joint] * T**2, curv[self.joint])
+
+    def limited(self, th: np.ndarray, vs: np.ndarray) -> np.ndarray:
+        """The limited entries at steps 0..N-1, (N, n_lim)."""
+        N = self.tr.N
+        return np.where(self.velocity, vs[:N][:, self.joint], th[:N][:, self.joint])
+
+    def terms(self, us: np.ndarray, zl: np.ndarray):
+        """Energy, merit, d merit/du (N, nv), d merit/d zl (N, n_lim), active sets."""
+        R, c = self.R, self.c
+        L = 0.5 * float(np.einsum("ki,ij,kj->", us, R, us))
+        rho_u = c * self.rho_u_unit
+        g_hi = np.maximum(0.0, self.mu_u[0] + rho_u * (us - self.u_hi))
+        g_lo = np.maximum(0.0, self.mu_u[1] + rho_u * (self.u_lo - us))
+        phr = np.sum((g_hi**2 - self.mu_u[0] ** 2 + g_lo**2 - self.mu_u[1] ** 2) / (2 * rho_u))
+        du = us @ R.T + g_hi - g_lo
+        act_u = (g_hi > 0) | (g_lo > 0)
+        rho_l = c * self.rho_l_unit
+        l_hi = np.maximum(0.0, self.mu_l[0] + rho_l * (zl - self.lim_hi))
+        l_lo = np.maximum(0.0, self.mu_l[1] + rho_l * (self.lim_lo - zl))
+        if self.nl:
+            phr += np.sum((l_hi**2 - self.mu_l[0] ** 2 + l_lo**2 - self.mu_l[1] ** 2) / (2 * rho_l))
+        act_l = (l_hi > 0) | (l_lo > 0)
+        return L, L + float(phr), du, l_hi - l_lo, act_u, act_l
+
+    def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
+        """Largest bound excess: torques over their range, limits over the joint's move."""
+        v_u = np.max(np.maximum(us - self.u_hi, self.u_lo - us) / self.u_range, initial=0.0)
+        v_l = np.max(np.maximum(zl - self.lim_hi, self.lim_lo - zl) / self.lim_scale, initial=0.0)
+        return float(max(v_u, v_l, 0.0))
+
+    def update(self, us: np.ndarray, zl: np.ndarray) -> None:
+        """The multipliers' first-order update ``mu <- max(0, mu + rho g)``."""
+        rho_u, rho_l = self.c * self.rho_u_unit, self.c * self.rho_l_unit
+        self.mu_u[0] = np.maximum(0.0, self.mu_u[0] + rho_u * (us - self.u_hi))
+        self.mu_u[1] = np.maximum(0.0, self.mu_u[1] + rho_u * (self.u_lo - us))
+        self.mu_l[0] = np.maximum(0.0, self.mu_l[0] + rho_l * (zl - self.lim_hi))
+        self.mu_l[1] = np.maximum(0.0, self.mu_l[1] + rho_l * (self.lim_lo - zl))
+
+    def gradient(self, G: tuple, du: np.ndarray, dl: np.ndarray) -> np.ndarray:
+        """Over the free knots (n_free, nv), from the Jacobians G = (Gq, Gv, Ga)."""
+        gq, gv, ga = (np.einsum("kji,kj->ki", g, du) for g in G)
+        for idx in range(self.nl):
+            (gv if self.velocity[idx] else gq)[:, self.joint[idx]] += dl[:, idx]
+        return self.Lq.T @ gq + self.Lv.T @ gv + self.La.T @ ga
+
+    def hessians(self, state, G: tuple, du, act_u, act_l) -> tuple[np.ndarray, np.ndarray]:
+        """Newton's and Gauss-Newton's Hessians over the free knots, upper banded."""
+        tr, nv = self.tr, self.tr.nv
+        Hz = tr.weighted_hessians(state[1], state[2], state[3], du)
+        Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
+        W = self.R[None, :, :] + np.einsum(
+            "ki,ij->kij", act_u * self.c * self.rho_u_unit, np.eye(nv)
+        )
+        Hgn = np.einsum("kai,kab,kbj->kij", Gz, W, Gz)
+        for idx in range(self.nl):
+            j = self.joint[idx] + (nv if self.velocity[idx] else 0)
+            Hgn[:, j, j] += act_l[:, idx] * self.c * self.rho_l_unit[idx]
+        args = (self.Lq, self.Lv, self.La, nv)
+        return _assemble(Hz + Hgn, *args), _assemble(Hgn, *args)
+
+    def active_limits(self, zl: np.ndarray) -> list[dict]:
+        """The path bounds the states touch, as `SolveResult.active_limits`."""
+        out = []
+        for b in range(self.nl):
+            for i, (side, value) in enumerate((("upper", self.lim_hi), ("lower", self.lim_lo))):
+                mu = self.mu_l[i][:, b]
+                hit = (mu > 0) | (np.abs(zl[:, b] - value[b]) <= VIOLATION_TOL * self.lim_scale[b])
+                hit[0] = False  # knot 0 is x0, not an unknown
+                knots = np.flatnonzero(hit)
+                if knots.size:
+                    bounds = self.p.path_bounds
+                    out.append(
+                        {
+                            "limit": self.labels[b],
+                            "bound": side,
+                            "value": float((bounds.upper if i == 0 else bounds.lower)[b]),
+                            "knots": knots.tolist(),
+                            "multiplier": float(mu.max()),
+                        }
+                    )
+        return out
+
+
+def _evaluate(tr: _Transcription, y: np.ndarray):
+    """(theta, q, q', a, u) of the free knots' displacements ``y``."""
+    th = tr.theta(y)
+    qs, vs, acc = tr.kinematics(th)
+    return th, qs, vs, acc, tr.torques(qs, vs, acc)
+
+
+def _newton_step(tr, merit: _Merit, y, value: float, g, H, H_gn, lm: float):
+    """A damped Newton step that decreases the merit: (new point and state, damping) or None.
+
+    Levenberg-Marquardt damping, the same for every unknown in its joint's scale (the
+    Gauss-Newton diagonal instead leaves a light wrist, nearly free in energy, almost
+    undamped: UR10 transfer 1 in 1 s of benchmarks/arms.py ended at L = 18893 after 300
+    iterations, against 8245 with this damping and 8231 from IPOPT). Raised where the
+    Hessian is indefinite or the step's decrease falls short of a 1e-4 of the model's.
+    """
+    n = g.size
+    s2 = merit.y_scale.reshape(n) ** 2
+    damp = np.full(n, np.mean(H_gn[-1] * s2)) / s2
+    for _ in range(60):
+        ab = H.copy()
+        ab[-1] += lm * damp
+        try:
+            cf = scipy.linalg.cholesky_banded(ab, lower=False)
+        except np.linalg.LinAlgError:
+            lm = min(max(lm * 10, 1e-8), LM_MAX)
+            continue
+        p = -scipy.linalg.cho_solve_banded((cf, False), g)
+        pred = -(g @ p + 0.5 * p @ _banded_matvec(H, p))
+        y_new = y + p.reshape(y.shape)
+        state = _evaluate(tr, y_new)
+        if np.all(np.isfinite(state[4])):
+            _, value_new, *_ = merit.terms(state[4], merit.limited(state[0], state[2]))
+            ared = value - value_new
+            ratio = ared / pred if pred > 0 else -1.0
+            tiny = 1e-15 * abs(value)
+            if ratio > 1e-4 or (abs(ared) <= tiny and pred <= tiny):
+                if ratio > 0.75:
+                    lm = max(lm / 10, LM_MIN)
+                elif ratio < 0.25:
+                    lm = min(lm * 4, LM_MAX)
+                return y_new, state, value_new, float(np.max(np.abs(p))), lm
+        if lm >= LM_MAX:
+            return None
+        lm = min(max(lm * 10, 1e-10), LM_MAX)
+    return None
+
+
+def solve_position_space(
+    problem: TransferProblem,
+    max_iter: int = 500,
+    start: np.ndarray | None = None,
+) -> PositionSpaceResult:
+    """Minimum-energy transfer with the knots' positions as unknowns (module docstring).
+
+    The outer loop moves the multipliers when a subproblem is solved (stationary to
+    `DUAL_TOL`) or has had `INNER_MAX_ITER` iterations and the bounds' excess fell 4x
+    since the last move; else it raises the penalty `PENALTY_GROWTH` times.
+
+    Args:
+        problem: the transfer (`applies` must hold).
+        max_iter: Newton iterations at most.
+        start: states (N+1, nq+nv) whose positions start the free knots (their velocities
+            are not used); default the rest-to-rest quintic (`start.quintic_states`).
+
+    Returns:
+        The `PositionSpaceResult` (converged or not).
+    """
+    from .start import quintic_states
+
+    tr = _Transcription(problem)
+    dm = problem.model
+    merit = _Merit(problem, tr)
+    xs0 = quintic_states(problem) if start is None else np.asarray(start, float)
+    th0 = np.array([dm.difference_q(problem.q0, x[: dm.nq]) for x in xs0])
+    y = th0[tr.free].copy()
+    state = _evaluate(tr, y)
+    L0 = max(problem.cost(state[4]), 1e-300)
+    merit.set_limit_units(tr.jacobians(*state[1:4])[2])
+    log: list = []
+    lm, iters, inner, updates = LM0, 0, 0, 0
+    viol_prev = np.inf
+    converged, message = False, ""
+    while True:
+        th, qs, vs, acc, us = state
+        zl = merit.limited(th, vs)
+        _, value, du, dl, act_u, act_l = merit.terms(us, zl)
+        G = tr.jacobians(qs, vs, acc)
+        grad = merit.gradient(G, du, dl)
+        dual = float(np.max(np.abs(grad) * merit.y_scale)) / L0
+        viol = merit.violation(us, zl)
+        if dual <= DUAL_TOL or inner >= INNER_MAX_ITER:
+            if viol <= VIOLATION_TOL and dual <= DUAL_TOL:
+                converged, message = True, f"converged in {iters} position-space iterations"
+                break
+            if viol <= 0.25 * viol_prev or viol <= VIOLATION_TOL or merit.c >= PENALTY_MAX:
+                merit.update(us, zl)
+                updates += 1
+                viol_prev = viol
+            else:
+                merit.c = min(merit.c * PENALTY_GROWTH, PENALTY_MAX)
+            inner, lm = 0, LM0
+            continue
+        if iters >= max_iter:
+            message = f"position space: iteration limit ({max_iter})"
+            break
+        H, H_gn = merit.hessians(state, G, du, act_u, act_l)
+        step = _newton_step(tr, merit, y, value, grad.reshape(-1), H, H_gn, lm)
+        iters += 1
+        inner += 1
+        if step is None:
+            message = "position space: no damped Newton step decreases the merit"
+            break
+        y, state, value_new, size, lm = step
+        cost = problem.cost(state[4])
+        log.append((iters, cost, value_new, size, dual, viol, merit.c, lm, updates))
+
+    th, qs, vs, acc, us = state
+    zl = merit.limited(th, vs)
+    xs = np.concatenate([qs, vs], axis=1)
+    u_out = np.clip(us, merit.u_lo, merit.u_hi)
+    return PositionSpaceResult(
+        converged,
+        xs,
+        u_out,
+        problem.cost(u_out),
+        iters,
+        dual,
+        merit.violation(us, zl),
+        log,
+        message,
+        merit.active_limits(zl),
+    )
+
+
+def _assemble(Hz: np.ndarray, Lq, Lv, La, nv: int) -> np.ndarray:
+    """sum_k L_k' Hz_k L_k over the free knots, in upper banded storage (bandwidth 3 knots).
+
+    ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k); each is a
+    combination of at most three knots, so the result couples knots at most two apart.
+    """
+    nf = Lq.shape[1]
+    n = nf * nv
+    bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
+    ab = np.zeros((bw + 1, n))
+    N = Hz.shape[0]
+    for k in range(N):
+        coeff = np.stack([Lq[k], Lv[k], La[k]])  # (3, nf)
+        knots = np.flatnonzero(np.any(coeff != 0.0, axis=0))
+        if knots.size == 0:
+            continue
+        Hk = Hz[k].reshape(3, nv, 3, nv)
+        for a in knots:
+            for b in knots:
+                if b < a:
+                    continue
+                # block (a, b) = sum_{s,t} coeff[s,a] coeff[t,b] Hk[s,:,t,:]
+                blk = np.einsum("s,t,sitj->ij", coeff[:, a], coeff[:, b], Hk)
+                _add_block(ab, blk, a, b, nv, bw)
+    return ab
+
+
+def _add_block(ab, blk, a, b, nv, bw):
+    """Add the (nv, nv) block at knots (a, b), a <= b, to the upper banded matrix ``ab``."""
+    for i in range(nv):
+        r = a * nv + i
+        for j in range(nv):
+            col = b * nv + j
+            if col < r:
+                continue
+            ab[bw + r - col, col] += blk[i, j]
+
+
+def _banded_matvec(ab: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The symmetric upper-banded matrix ``ab`` times ``x``."""
+    bw = ab.shape[0] - 1
+    n = x.size
+    y = ab[bw] * x
+    for d in range(1, bw + 1):
+        diag = ab[bw - d, d:]
+        y[: n - d] += diag * x[d:]
+        y[d:] += diag * x[: n - d]
+    return y

@@ -1,0 +1,145 @@
+"""The position-space phase (`ddp_pin.position_space`, `SolverOptions.position_space`).
+
+Checked against the torque-space model it transcribes (its torques rolled out by the
+problem's own step reproduce its states), central differences of its merit, the closed
+forms of the Cartesian arm, and the torque-space solver's optimum on a UR5 transfer.
+"""
+
+import numpy as np
+import pytest
+from test_solver import box_qp_by_dual_newton, closed_form_exact, linear_model, reachability
+
+from ddp_pin import ProblemError, position_space
+from ddp_pin.problem import make_problem
+from ddp_pin.result import Status
+from ddp_pin.solver import SolverOptions, solve
+
+UR5_Q0 = np.array([0.3, -1.2, 1.0, -0.8, 0.5, 0.2])
+UR5_MOVE = np.array([0.3, -0.2, 0.25, 0.3, -0.3, 0.2])
+
+
+def _free_guess(tr, rng):
+    return rng.normal(size=(tr.free.size, tr.nv)) * 0.05 + tr.theta_fixed[tr.free]
+
+
+@pytest.mark.parametrize("integrator", ["semi-implicit", "euler"])
+@pytest.mark.parametrize("damping", [None, 0.5])
+def test_inverse_dynamics_torques_reproduce_the_states(ur5, integrator, damping):
+    """Any positions of the free knots: the problem's step from x_k under u_k is x_{k+1}.
+
+    With moving ends (v0, v_end not zero) and with joint damping (implicit in both steps).
+    """
+    p = make_problem(
+        ur5,
+        UR5_Q0,
+        UR5_Q0 + UR5_MOVE,
+        0.08,
+        integrator=integrator,
+        v0=np.full(6, 0.1),
+        v_end=np.full(6, -0.05),
+        damping=None if damping is None else np.full(6, damping),
+    )
+    tr = position_space._Transcription(p)
+    y = _free_guess(tr, np.random.default_rng(3))
+    qs, vs, acc = tr.kinematics(tr.theta(y))
+    us = tr.torques(qs, vs, acc)
+    xs = np.concatenate([qs, vs], axis=1)
+    dm = p.model
+    for k in range(p.N):
+        assert np.abs(dm.step(xs[k], us[k]) - xs[k + 1]).max() < 1e-10
+    assert np.abs(dm.state_difference(p.x_end, xs[-1])).max() < 1e-12
+    assert np.abs(dm.state_difference(p.x0, xs[0])).max() < 1e-12
+
+
+def test_gradient_and_hessian_against_central_differences():
+    """The Newton model of the energy: gradient and Hessian over the free knots."""
+    p = make_problem("ur5", UR5_Q0, UR5_Q0 + UR5_MOVE, 0.07, integrator="semi-implicit")
+    tr = position_space._Transcription(p)
+    y0 = _free_guess(tr, np.random.default_rng(0))
+    Lq, Lv, La = tr.Lq[:, tr.free], tr.Lv[:, tr.free], tr.La[:, tr.free]
+
+    def energy(y):
+        qs, vs, acc = tr.kinematics(tr.theta(y))
+        return 0.5 * np.sum(tr.torques(qs, vs, acc) ** 2)
+
+    def gradient(y):
+        qs, vs, acc = tr.kinematics(tr.theta(y))
+        us = tr.torques(qs, vs, acc)
+        Gq, Gv, Ga = tr.jacobians(qs, vs, acc)
+        parts = [np.einsum("kji,kj->ki", G, us) for G in (Gq, Gv, Ga)]
+        return Lq.T @ parts[0] + Lv.T @ parts[1] + La.T @ parts[2]
+
+    n = y0.size
+    h = 1e-6
+    g = gradient(y0).ravel()
+    g_fd = np.empty(n)
+    H_fd = np.empty((n, n))
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = h
+        E = e.reshape(y0.shape)
+        g_fd[i] = (energy(y0 + E) - energy(y0 - E)) / (2 * h)
+        H_fd[:, i] = (gradient(y0 + E) - gradient(y0 - E)).ravel() / (2 * h)
+    assert np.abs(g - g_fd).max() <= 1e-7 * np.abs(g).max()
+    qs, vs, acc = tr.kinematics(tr.theta(y0))
+    us = tr.torques(qs, vs, acc)
+    Gq, Gv, Ga = tr.jacobians(qs, vs, acc)
+    G = np.concatenate([Gq, Gv, Ga], axis=2)
+    Hz = tr.weighted_hessians(qs, vs, acc, us) + np.einsum("kai,kaj->kij", G, G)
+    ab = position_space._assemble(Hz, Lq, Lv, La, tr.nv)
+    H = np.column_stack([position_space._banded_matvec(ab, col) for col in np.eye(n)])
+    assert np.abs(H - H_fd).max() <= 1e-6 * np.abs(H_fd).max()
+    assert np.abs(H - H.T).max() <= 1e-12 * np.abs(H).max()
+
+
+def test_cartesian_arm_equals_its_closed_forms(cartesian):
+    """Linear model: the free optimum (one Newton step) and the box-QP optimum (bound active)."""
+    p = make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.8, u_min=-75, u_max=75)
+    res = solve(p, position_space=True)
+    assert res.status is Status.CONVERGED, res.message
+    assert "position-space" in res.message
+    M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
+    u_ref = closed_form_exact(M, e)
+    L_ref = 0.5 * np.sum(u_ref**2)
+    assert abs(res.cost - L_ref) <= 1e-9 * L_ref
+    assert np.abs(res.u - u_ref).max() <= 1e-7 * np.abs(u_ref).max()
+    assert res.terminal_error <= 1e-12
+    assert len(res.iterations) <= 3
+
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p, position_space=True)
+    assert res.status is Status.CONVERGED, res.message
+    M, e = reachability(*linear_model(p.dt), p.x0, p.x_end, p.N)
+    u_ref = box_qp_by_dual_newton(M, e, p.u_min, p.u_max)
+    L_ref = 0.5 * np.sum(u_ref**2)
+    assert abs(res.cost - L_ref) <= 1e-8 * L_ref
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+    assert np.isclose(np.abs(res.u[:, 0]).max(), 100.0)
+
+
+def test_ur5_transfer_reaches_the_torque_space_optimum(ur5):
+    """Two independent methods on a nonlinear arm: the same energy to 1e-8."""
+    p = make_problem(ur5, UR5_Q0, UR5_Q0 + UR5_MOVE, 0.4, integrator="semi-implicit")
+    ddp = solve(p)
+    ps = solve(p, position_space=True)
+    assert ddp.status is Status.CONVERGED and ps.status is Status.CONVERGED, ps.message
+    assert abs(ps.cost - ddp.cost) <= 1e-8 * ddp.cost
+    assert np.abs(ps.u - ddp.u).max() <= 1e-4 * np.abs(ddp.u).max()
+    assert ps.terminal_error <= 1e-12
+    # the regulator gets finite gains from it
+    assert np.all(np.isfinite(ps.beta)) and ps.beta.shape == (p.N, 6, 12)
+
+
+def test_where_it_does_not_apply_the_box_ddp_solves(ur5):
+    """RK4 (not invertible): the option changes nothing."""
+    p = make_problem(ur5, UR5_Q0, UR5_Q0 + UR5_MOVE, 0.2, integrator="rk4")
+    assert not position_space.applies(p)
+    a, b = solve(p), solve(p, position_space=True)
+    assert a.cost == b.cost and len(a.iterations) == len(b.iterations)
+
+
+def test_the_option_is_checked():
+    with pytest.raises(ProblemError, match="position_space must be True or False"):
+        SolverOptions(position_space="yes")
+    with pytest.raises(ProblemError, match="position_space"):
+        SolverOptions(method="paper", position_space=True)
