@@ -56,6 +56,8 @@ INNER_MAX_ITER = 30
 PENALTY0, PENALTY_GROWTH, PENALTY_MAX = 10.0, 10.0, 1e8
 #: stationarity: the Lagrangian's gradient times each unknown's scale, over the energy
 DUAL_TOL = 1e-9
+#: the schedule's first violation and stationarity targets (relative, as the tolerances)
+ETA0, OMEGA0 = 0.1, 1e-2
 #: bounds: torque excess over the torque range, limit excess over the joint's move
 VIOLATION_TOL = 1e-10
 #: Levenberg-Marquardt damping: first value (relative to the Gauss-Newton diagonal), limits
@@ -307,6 +309,10 @@ class _Merit:
         self.mu_l[0] = np.maximum(0.0, self.mu_l[0] + rho_l * (zl - self.lim_hi))
         self.mu_l[1] = np.maximum(0.0, self.mu_l[1] + rho_l * (self.lim_lo - zl))
 
+    def any_multiplier(self) -> bool:
+        """Whether some bound has a positive multiplier."""
+        return any(bool(np.any(mu > 0)) for mu in self.mu_u + self.mu_l)
+
     def gradient(self, G: tuple, du: np.ndarray, dl: np.ndarray) -> np.ndarray:
         """Over the free knots (n_free, nv), from the Jacobians G = (Gq, Gv, Ga)."""
         gq, gv, ga = (np.einsum("kji,kj->ki", g, du) for g in G)
@@ -407,9 +413,10 @@ def solve_position_space(
 ) -> PositionSpaceResult:
     """Minimum-energy transfer with the knots' positions as unknowns (module docstring).
 
-    The outer loop moves the multipliers when a subproblem is solved (stationary to
-    `DUAL_TOL`) or has had `INNER_MAX_ITER` iterations and the bounds' excess fell 4x
-    since the last move; else it raises the penalty `PENALTY_GROWTH` times.
+    The outer loop ends a subproblem when it is stationary to its target ``omega`` or has
+    had `INNER_MAX_ITER` iterations; then it moves the multipliers if the bounds' excess
+    is below its target ``eta`` (both targets then tighten), else raises the penalty
+    `PENALTY_GROWTH` times (the targets reset from `ETA0`, `OMEGA0`).
 
     Args:
         problem: the transfer (`applies` must hold).
@@ -433,7 +440,7 @@ def solve_position_space(
     merit.set_limit_units(tr.jacobians(*state[1:4])[2])
     log: list = []
     lm, iters, inner, updates = LM0, 0, 0, 0
-    viol_prev = np.inf
+    eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
     converged, message = False, ""
     while True:
         th, qs, vs, acc, us = state
@@ -443,16 +450,21 @@ def solve_position_space(
         grad = merit.gradient(G, du, dl)
         dual = float(np.max(np.abs(grad) * merit.y_scale)) / L0
         viol = merit.violation(us, zl)
-        if dual <= DUAL_TOL or inner >= INNER_MAX_ITER:
+        # no bound touched and no multiplier yet: the subproblem is the problem
+        free = viol == 0.0 and not merit.any_multiplier()
+        if dual <= (DUAL_TOL if free else max(omega, DUAL_TOL)) or inner >= INNER_MAX_ITER:
+            # a subproblem solved (or its budget spent): the bound-constrained Lagrangian
+            # schedule of Conn, Gould and Toint (LANCELOT), as ProxDDP's
             if viol <= VIOLATION_TOL and dual <= DUAL_TOL:
                 converged, message = True, f"converged in {iters} position-space iterations"
                 break
-            if viol <= 0.25 * viol_prev or viol <= VIOLATION_TOL or merit.c >= PENALTY_MAX:
+            if viol <= max(eta, VIOLATION_TOL) or merit.c >= PENALTY_MAX:
                 merit.update(us, zl)
                 updates += 1
-                viol_prev = viol
+                eta, omega = eta / merit.c**0.9, omega / merit.c
             else:
                 merit.c = min(merit.c * PENALTY_GROWTH, PENALTY_MAX)
+                eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
             inner, lm = 0, LM0
             continue
         if iters >= max_iter:
