@@ -43,6 +43,7 @@ the tangent displacement from ``q0`` then adds). It does not apply
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pinocchio as pin
@@ -185,8 +186,7 @@ class _Transcription:
         for k in range(N):
             dq, dv, da = pin.computeRNEADerivatives(m, d, qs[k], vs[k], acc[k])
             Gq[k], Gv[k] = dq, dv
-            M = np.triu(da)
-            Ga[k] = M + np.triu(M, 1).T
+            Ga[k] = _symmetric(da)
         if self.damping is not None:
             Gv += np.diag(self.damping)  # (T d in the armature: inside Ga already)
         return Gq, Gv, Ga
@@ -215,8 +215,7 @@ class _Transcription:
                         else:
                             qq, vv = q, v + dz
                         dq, dv, da = pin.computeRNEADerivatives(m, d, qq, vv, a)
-                        M = np.triu(da)
-                        M = M + np.triu(M, 1).T
+                        M = _symmetric(da)
                         grads.append(np.concatenate([dq.T @ w[k], dv.T @ w[k], M @ w[k]]))
                     H[k, :, block * nv + i] = (grads[0] - grads[1]) / (2 * h)
             Hk = H[k]
@@ -499,42 +498,58 @@ def solve_position_space(
     )
 
 
+def _symmetric(upper: np.ndarray) -> np.ndarray:
+    """The symmetric matrix of which ``upper`` holds the upper triangle (Pinocchio's M)."""
+    M = np.array(upper)
+    low = _lower(M.shape[0])
+    M[low] = M.T[low]
+    return M
+
+
+@functools.lru_cache(maxsize=16)
+def _lower(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The strictly lower triangle's indices of an (n, n) matrix."""
+    return np.tril_indices(n, -1)
+
+
 def _assemble(Hz: np.ndarray, Lq, Lv, La, nv: int) -> np.ndarray:
     """sum_k L_k' Hz_k L_k over the free knots, in upper banded storage (bandwidth 3 knots).
 
     ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k); each is a
-    combination of at most three knots, so the result couples knots at most two apart.
+    combination of three consecutive knots (step k's window), so the result couples knots
+    at most two apart.
     """
-    nf = Lq.shape[1]
+    N, nf = Lq.shape
     n = nf * nv
     bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
+    # each step's window of three consecutive free knots (padded by two on each side)
+    L = np.pad(np.stack([Lq, Lv, La], axis=1), ((0, 0), (0, 0), (2, 2)))  # (N, 3, nf + 4)
+    used = np.any(L != 0.0, axis=1)
+    start = np.where(used.any(axis=1), used.argmax(axis=1), 0)
+    start = np.minimum(start, nf + 1)
+    window = start[:, None] + np.arange(3)
+    C = np.take_along_axis(L, window[:, None, :], axis=2)  # (N, 3 blocks, 3 knots)
+    Hk = Hz.reshape(N, 3, nv, 3, nv)
+    B = np.einsum("ksa,ktb,ksitj->kaibj", C, C, Hk)  # (N, 3, nv, 3, nv)
+    band = np.zeros((nf + 4, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
+    for a in range(3):
+        for b in range(a, 3):
+            np.add.at(band[:, b - a], start + a, B[:, a, :, b, :])
+    rows, cols, src = _band_indices(nf, nv)
     ab = np.zeros((bw + 1, n))
-    N = Hz.shape[0]
-    for k in range(N):
-        coeff = np.stack([Lq[k], Lv[k], La[k]])  # (3, nf)
-        knots = np.flatnonzero(np.any(coeff != 0.0, axis=0))
-        if knots.size == 0:
-            continue
-        Hk = Hz[k].reshape(3, nv, 3, nv)
-        for a in knots:
-            for b in knots:
-                if b < a:
-                    continue
-                # block (a, b) = sum_{s,t} coeff[s,a] coeff[t,b] Hk[s,:,t,:]
-                blk = np.einsum("s,t,sitj->ij", coeff[:, a], coeff[:, b], Hk)
-                _add_block(ab, blk, a, b, nv, bw)
+    ab[bw + rows - cols, cols] = band[2:][src]
     return ab
 
 
-def _add_block(ab, blk, a, b, nv, bw):
-    """Add the (nv, nv) block at knots (a, b), a <= b, to the upper banded matrix ``ab``."""
-    for i in range(nv):
-        r = a * nv + i
-        for j in range(nv):
-            col = b * nv + j
-            if col < r:
-                continue
-            ab[bw + r - col, col] += blk[i, j]
+@functools.lru_cache(maxsize=16)
+def _band_indices(nf: int, nv: int) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """Rows, columns and block indices (f, d, i, j) of the upper band's entries."""
+    f, d, i, j = np.meshgrid(
+        np.arange(nf), np.arange(3), np.arange(nv), np.arange(nv), indexing="ij"
+    )
+    r, c = f * nv + i, (f + d) * nv + j
+    keep = (c >= r) & (f + d < nf)
+    return r[keep], c[keep], (f[keep], d[keep], i[keep], j[keep])
 
 
 def _banded_matvec(ab: np.ndarray, x: np.ndarray) -> np.ndarray:
