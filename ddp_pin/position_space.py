@@ -57,6 +57,10 @@ INNER_MAX_ITER = 30
 PENALTY0, PENALTY_GROWTH, PENALTY_MAX = 10.0, 10.0, 1e8
 #: stationarity: the Lagrangian's gradient times each unknown's scale, over the energy
 DUAL_TOL = 1e-9
+#: a Newton model predicting less than this fraction of the merit: stationary
+STATIONARITY_TOL = 1e-20
+#: a predicted decrease below this fraction of the merit is not checked against it
+UNMEASURABLE = 1e-10
 #: the schedule's first violation and stationarity targets (relative, as the tolerances)
 ETA0, OMEGA0 = 0.1, 1e-2
 #: bounds: torque excess over the torque range, limit excess over the joint's move
@@ -250,7 +254,8 @@ class _Merit:
         self.velocity = np.asarray(pb.it) >= nv  # a velocity limit, else a position limit
         self.joint = np.asarray(pb.it, int) % nv
         # a position limit is felt in theta: q = q0 + theta (1-dof joints)
-        off = np.where(self.velocity, 0.0, problem.q0[np.asarray(pb.ix, int)] if pb.ix.size else 0)
+        ix = np.where(self.velocity, 0, np.asarray(pb.ix, int))  # a velocity's entry unused
+        off = np.where(self.velocity, 0.0, problem.q0[ix] if ix.size else 0.0)
         self.lim_lo, self.lim_hi = np.asarray(pb.lower) - off, np.asarray(pb.upper) - off
         self.lim_scale = np.where(
             self.velocity, move[self.joint] / problem.duration, move[self.joint]
@@ -365,7 +370,12 @@ def _evaluate(tr: _Transcription, y: np.ndarray):
 
 
 def _newton_step(tr, merit: _Merit, y, value: float, g, H, H_gn, lm: float):
-    """A damped Newton step that decreases the merit: (new point and state, damping) or None.
+    """A damped Newton step that decreases the merit, and whether the point is stationary.
+
+    Returns (step, stationary): step is (new point, its state, merit, largest move,
+    damping) or None; stationary, that the first Newton model, positive definite at a
+    damping of at most `LM0`, predicts a decrease below `STATIONARITY_TOL` of the merit
+    (a safety net: the stationarity test `DUAL_TOL` normally ends the solve first).
 
     Levenberg-Marquardt damping, the same for every unknown in its joint's scale (the
     Gauss-Newton diagonal instead leaves a light wrist, nearly free in energy, almost
@@ -376,7 +386,8 @@ def _newton_step(tr, merit: _Merit, y, value: float, g, H, H_gn, lm: float):
     n = g.size
     s2 = merit.y_scale.reshape(n) ** 2
     damp = np.full(n, np.mean(H_gn[-1] * s2)) / s2
-    for _ in range(60):
+    stationary = False
+    for attempt in range(60):
         ab = H.copy()
         ab[-1] += lm * damp
         try:
@@ -386,23 +397,28 @@ def _newton_step(tr, merit: _Merit, y, value: float, g, H, H_gn, lm: float):
             continue
         p = -scipy.linalg.cho_solve_banded((cf, False), g)
         pred = -(g @ p + 0.5 * p @ _banded_matvec(H, p))
+        if attempt == 0 and lm <= LM0 and pred <= STATIONARITY_TOL * abs(value):
+            stationary = True
         y_new = y + p.reshape(y.shape)
         state = _evaluate(tr, y_new)
         if np.all(np.isfinite(state[4])):
             _, value_new, *_ = merit.terms(state[4], merit.limited(state[0], state[2]))
             ared = value - value_new
             ratio = ared / pred if pred > 0 else -1.0
-            tiny = 1e-15 * abs(value)
-            if ratio > 1e-4 or (abs(ared) <= tiny and pred <= tiny):
+            # a decrease below the merit's rounding cannot be measured: a positive
+            # definite model with little damping is trusted there (the Cartesian arm with
+            # a bound active stalled at a relative gradient of 1e-8 without this)
+            unmeasurable = pred <= UNMEASURABLE * abs(value) and lm <= LM0
+            if ratio > 1e-4 or unmeasurable:
                 if ratio > 0.75:
                     lm = max(lm / 10, LM_MIN)
                 elif ratio < 0.25:
                     lm = min(lm * 4, LM_MAX)
-                return y_new, state, value_new, float(np.max(np.abs(p))), lm
+                return (y_new, state, value_new, float(np.max(np.abs(p))), lm), stationary
         if lm >= LM_MAX:
-            return None
+            return None, stationary
         lm = min(max(lm * 10, 1e-10), LM_MAX)
-    return None
+    return None, stationary
 
 
 def solve_position_space(
@@ -439,6 +455,7 @@ def solve_position_space(
     merit.set_limit_units(tr.jacobians(*state[1:4])[2])
     log: list = []
     lm, iters, inner, updates = LM0, 0, 0, 0
+    stationary = False
     eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
     converged, message = False, ""
     while True:
@@ -451,10 +468,11 @@ def solve_position_space(
         viol = merit.violation(us, zl)
         # no bound touched and no multiplier yet: the subproblem is the problem
         free = viol == 0.0 and not merit.any_multiplier()
-        if dual <= (DUAL_TOL if free else max(omega, DUAL_TOL)) or inner >= INNER_MAX_ITER:
+        solved = dual <= (DUAL_TOL if free else max(omega, DUAL_TOL)) or stationary
+        if solved or inner >= INNER_MAX_ITER:
             # a subproblem solved (or its budget spent): the bound-constrained Lagrangian
             # schedule of Conn, Gould and Toint (LANCELOT), as ProxDDP's
-            if viol <= VIOLATION_TOL and dual <= DUAL_TOL:
+            if viol <= VIOLATION_TOL and (dual <= DUAL_TOL or stationary):
                 converged, message = True, f"converged in {iters} position-space iterations"
                 break
             if viol <= max(eta, VIOLATION_TOL) or merit.c >= PENALTY_MAX:
@@ -464,13 +482,15 @@ def solve_position_space(
             else:
                 merit.c = min(merit.c * PENALTY_GROWTH, PENALTY_MAX)
                 eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
-            inner, lm = 0, LM0
+            inner, lm, stationary = 0, LM0, False
             continue
         if iters >= max_iter:
             message = f"position space: iteration limit ({max_iter})"
             break
         H, H_gn = merit.hessians(state, G, du, act_u, act_l)
-        step = _newton_step(tr, merit, y, value, grad.reshape(-1), H, H_gn, lm)
+        step, stationary = _newton_step(tr, merit, y, value, grad.reshape(-1), H, H_gn, lm)
+        if stationary and viol <= VIOLATION_TOL:
+            continue  # converged or a subproblem solved, without a step of rounding size
         iters += 1
         inner += 1
         if step is None:
@@ -557,7 +577,7 @@ def _banded_matvec(ab: np.ndarray, x: np.ndarray) -> np.ndarray:
     bw = ab.shape[0] - 1
     n = x.size
     y = ab[bw] * x
-    for d in range(1, bw + 1):
+    for d in range(1, min(bw, n - 1) + 1):  # (a band wider than the matrix: n - 1)
         diag = ab[bw - d, d:]
         y[: n - d] += diag * x[d:]
         y[d:] += diag * x[: n - d]

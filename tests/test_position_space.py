@@ -143,3 +143,32 @@ def test_the_option_is_checked():
         SolverOptions(position_space="yes")
     with pytest.raises(ProblemError, match="position_space"):
         SolverOptions(method="paper", position_space=True)
+
+
+@pytest.mark.parametrize(
+    "steps, extra",
+    [
+        (3, {}),  # one free knot: a band wider than the matrix
+        (4, {"integrator": "euler"}),
+        (20, {"velocity_limits": "urdf"}),  # velocity entries among the path bounds
+        (20, {"velocity_limits": np.full(6, 0.8), "v0": np.full(6, 0.05)}),
+    ],
+)
+def test_short_horizons_and_velocity_limits(ur5, steps, extra):
+    """Found by fuzzing: these crashed the phase. Converged or not, the result is valid."""
+    kw = {"integrator": "semi-implicit", **extra}
+    p = make_problem(ur5, UR5_Q0, UR5_Q0 + 0.3 * UR5_MOVE, steps * 0.01, **kw)
+    phase = position_space.solve_position_space(p, max_iter=100)
+    assert np.all(np.isfinite(phase.x)) and np.all(np.isfinite(phase.u))
+    res = solve(p, position_space=True, max_iter=100)
+    if phase.converged:
+        assert res.status is Status.CONVERGED and "position-space" in res.message
+        assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)
+        assert p.limit_violation(res.x) <= 1e-9
+        dm = p.model
+        for k in range(p.N):
+            assert (
+                np.abs(dm.state_difference(dm.step(res.x[k], res.u[k]), res.x[k + 1])).max() < 1e-8
+            )
+    else:
+        assert "position-space phase did not converge" in res.message
