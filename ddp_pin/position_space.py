@@ -48,6 +48,7 @@ import functools
 import numpy as np
 import pinocchio as pin
 import scipy.linalg
+import scipy.sparse
 
 from .problem import TransferProblem
 
@@ -132,7 +133,7 @@ class _Transcription:
         theta_fixed = np.full((N + 1, nv), np.nan)
         theta_fixed[0] = 0.0
         theta_fixed[N] = delta
-        Dv = np.zeros((N + 1, N + 1))
+        Dv = scipy.sparse.lil_matrix((N + 1, N + 1))
         cv = np.zeros((N + 1, nv))
         if problem.integrator == "semi-implicit":
             cv[0] = problem.v0
@@ -144,16 +145,17 @@ class _Transcription:
                 Dv[k, k + 1], Dv[k, k] = 1 / T, -1 / T
             cv[N] = problem.v_end
             theta_fixed[1] = T * problem.v0
-        self.Dv, self.cv = Dv, cv
-        self.Da = (Dv[1:] - Dv[:-1]) / T
+        # sparse: a long horizon's N x N maps would not fit (N = 10^4: 800 MB each)
+        self.Dv, self.cv = Dv.tocsr(), cv
+        self.Da = ((self.Dv[1:] - self.Dv[:-1]) / T).tocsr()
         self.ca = (cv[1:] - cv[:-1]) / T
         self.fixed = np.isfinite(theta_fixed[:, 0])
         self.theta_fixed = np.where(np.isfinite(theta_fixed), theta_fixed, 0.0)
         self.free = np.flatnonzero(~self.fixed)  # the free knots
         # z_k = (q_k, v_k, a_k) of step k = 0..N-1 as rows over the knots' theta:
         # coefficient of knot j in q_k, v_k, a_k
-        self.Lq = np.eye(N + 1)[:N]
-        self.Lv = Dv[:N]
+        self.Lq = scipy.sparse.eye(N, N + 1, format="csr")
+        self.Lv = self.Dv[:N]
         self.La = self.Da
 
     def theta(self, y: np.ndarray) -> np.ndarray:
@@ -267,7 +269,8 @@ class _Merit:
         self.rho_u_unit = np.diag(self.R)[None, :] * np.ones((N, nv))
         self.rho_l_unit = np.zeros(self.nl)
         # z_k's dependence on the free knots
-        self.Lq, self.Lv, self.La = tr.Lq[:, tr.free], tr.Lv[:, tr.free], tr.La[:, tr.free]
+        self.Lq, self.Lv, self.La = (Lz[:, tr.free].tocsr() for Lz in (tr.Lq, tr.Lv, tr.La))
+        self.windows = _windows(self.Lq, self.Lv, self.La)
 
     def set_limit_units(self, Ga: np.ndarray) -> None:
         """The limits' penalty units from the mass matrices ``Ga`` (N, nv, nv) of the start."""
@@ -336,8 +339,8 @@ class _Merit:
         for idx in range(self.nl):
             j = self.joint[idx] + (nv if self.velocity[idx] else 0)
             Hgn[:, j, j] += act_l[:, idx] * self.c * self.rho_l_unit[idx]
-        args = (self.Lq, self.Lv, self.La, nv)
-        return _assemble(Hz + Hgn, *args), _assemble(Hgn, *args)
+        nf = self.tr.free.size
+        return _assemble(Hz + Hgn, self.windows, nf, nv), _assemble(Hgn, self.windows, nf, nv)
 
     def active_limits(self, zl: np.ndarray) -> list[dict]:
         """The path bounds the states touch, as `SolveResult.active_limits`."""
@@ -532,32 +535,53 @@ def _lower(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.tril_indices(n, -1)
 
 
-def _assemble(Hz: np.ndarray, Lq, Lv, La, nv: int) -> np.ndarray:
+def _windows(Lq, Lv, La) -> tuple[np.ndarray, np.ndarray]:
+    """Each step's window of three consecutive free knots: (first knot (N,), C (N, 3, 3)).
+
+    ``C[k, b, i]`` is the coefficient of free knot ``start[k] + i`` in block ``b`` (q, v,
+    a) of z_k; every block of z_k is a combination of at most three consecutive knots.
+    """
+    N = Lq.shape[0]
+    rows, cols, vals, blocks = [], [], [], []
+    for b, Lz in enumerate((Lq, Lv, La)):
+        coo = scipy.sparse.coo_matrix(Lz)
+        keep = coo.data != 0.0
+        rows.append(coo.row[keep])
+        cols.append(coo.col[keep])
+        vals.append(coo.data[keep])
+        blocks.append(np.full(int(keep.sum()), b))
+    r, c, v, b = (np.concatenate(a) for a in (rows, cols, vals, blocks))
+    start = np.full(N, np.iinfo(np.int64).max)
+    np.minimum.at(start, r, c)
+    start[start == np.iinfo(np.int64).max] = 0  # a step no free knot enters
+    offset = c - start[r]
+    if offset.size and offset.max() > 2:
+        raise AssertionError("a step spans more than three consecutive free knots")
+    C = np.zeros((N, 3, 3))
+    np.add.at(C, (r, b, offset), v)
+    return start, C
+
+
+def _assemble(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
     """sum_k L_k' Hz_k L_k over the free knots, in upper banded storage (bandwidth 3 knots).
 
-    ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k); each is a
-    combination of three consecutive knots (step k's window), so the result couples knots
-    at most two apart.
+    ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k) (`_windows`: each
+    is a combination of three consecutive knots), so the result couples knots at most two
+    apart. ``Hz`` (N, 3nv, 3nv); ``nf`` free knots of ``nv`` joints.
     """
-    N, nf = Lq.shape
+    start, C = windows
+    N = Hz.shape[0]
     n = nf * nv
     bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
-    # each step's window of three consecutive free knots (padded by two on each side)
-    L = np.pad(np.stack([Lq, Lv, La], axis=1), ((0, 0), (0, 0), (2, 2)))  # (N, 3, nf + 4)
-    used = np.any(L != 0.0, axis=1)
-    start = np.where(used.any(axis=1), used.argmax(axis=1), 0)
-    start = np.minimum(start, nf + 1)
-    window = start[:, None] + np.arange(3)
-    C = np.take_along_axis(L, window[:, None, :], axis=2)  # (N, 3 blocks, 3 knots)
     Hk = Hz.reshape(N, 3, nv, 3, nv)
     B = np.einsum("ksa,ktb,ksitj->kaibj", C, C, Hk)  # (N, 3, nv, 3, nv)
-    band = np.zeros((nf + 4, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
+    band = np.zeros((nf + 3, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
     for a in range(3):
         for b in range(a, 3):
             np.add.at(band[:, b - a], start + a, B[:, a, :, b, :])
     rows, cols, src = _band_indices(nf, nv)
     ab = np.zeros((bw + 1, n))
-    ab[bw + rows - cols, cols] = band[2:][src]
+    ab[bw + rows - cols, cols] = band[src]
     return ab
 
 

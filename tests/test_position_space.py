@@ -56,7 +56,7 @@ def test_gradient_and_hessian_against_central_differences():
     p = make_problem("ur5", UR5_Q0, UR5_Q0 + UR5_MOVE, 0.07, integrator="semi-implicit")
     tr = position_space._Transcription(p)
     y0 = _free_guess(tr, np.random.default_rng(0))
-    Lq, Lv, La = tr.Lq[:, tr.free], tr.Lv[:, tr.free], tr.La[:, tr.free]
+    Lq, Lv, La = (Lz[:, tr.free].tocsr() for Lz in (tr.Lq, tr.Lv, tr.La))
 
     def energy(y):
         qs, vs, acc = tr.kinematics(tr.theta(y))
@@ -86,7 +86,8 @@ def test_gradient_and_hessian_against_central_differences():
     Gq, Gv, Ga = tr.jacobians(qs, vs, acc)
     G = np.concatenate([Gq, Gv, Ga], axis=2)
     Hz = tr.weighted_hessians(qs, vs, acc, us) + np.einsum("kai,kaj->kij", G, G)
-    ab = position_space._assemble(Hz, Lq, Lv, La, tr.nv)
+    windows = position_space._windows(Lq, Lv, La)
+    ab = position_space._assemble(Hz, windows, tr.free.size, tr.nv)
     H = np.column_stack([position_space._banded_matvec(ab, col) for col in np.eye(n)])
     assert np.abs(H - H_fd).max() <= 1e-6 * np.abs(H_fd).max()
     assert np.abs(H - H.T).max() <= 1e-12 * np.abs(H).max()
