@@ -543,13 +543,13 @@ def _windows(Lq, Lv, La) -> tuple[np.ndarray, np.ndarray]:
     """
     N = Lq.shape[0]
     rows, cols, vals, blocks = [], [], [], []
-    for b, Lz in enumerate((Lq, Lv, La)):
+    for block, Lz in enumerate((Lq, Lv, La)):
         coo = scipy.sparse.coo_matrix(Lz)
         keep = coo.data != 0.0
         rows.append(coo.row[keep])
         cols.append(coo.col[keep])
         vals.append(coo.data[keep])
-        blocks.append(np.full(int(keep.sum()), b))
+        blocks.append(np.full(int(keep.sum()), block))
     r, c, v, b = (np.concatenate(a) for a in (rows, cols, vals, blocks))
     start = np.full(N, np.iinfo(np.int64).max)
     np.minimum.at(start, r, c)
