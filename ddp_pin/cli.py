@@ -121,6 +121,12 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
         help="the default method without its Newton pass (second_order=False): cheaper "
         "iterations, often more of them",
     )
+    p.add_argument(
+        "--position-space",
+        action="store_true",
+        help="experimental: first solve with the knots' positions as unknowns "
+        "(position_space=True; Euler steps only), the box DDP if that does not converge",
+    )
     _add_limit_options(p)
 
 
@@ -449,6 +455,7 @@ def _cmd_solve(args) -> int:
         terminal_tol=args.terminal_tol,
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
+        position_space=args.position_space,
     )
     print(
         f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
@@ -517,6 +524,7 @@ def _robot_and_options(args):
         terminal_tol=args.terminal_tol,
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
+        position_space=args.position_space,
     )
     robot = load_robot(args.robot, joints=args.joints)
     _check_torque_bounds(robot, args)

@@ -21,6 +21,19 @@ def test_solve_writes_json_and_exits_0(tmp_path, capsys):
     assert len(d["u"]) == 40 and len(d["x"]) == 41 and len(d["beta"][0][0]) == 6
 
 
+def test_solve_position_space(tmp_path, capsys):
+    """The experimental phase from the command line: the same optimum as the box DDP."""
+    out = tmp_path / "r.json"
+    assert main(["solve", *SMALL, "--position-space", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "position-space iterations" in text
+    d = json.loads(out.read_text())
+    assert d["status"] == "converged" and abs(d["cost"] - 205618.526) < 0.01
+    # refused where it does not apply, with exit 2 and the option named
+    assert main(["solve", *SMALL, "--position-space", "--method", "paper"]) == 2
+    assert "position_space" in capsys.readouterr().err
+
+
 def test_solve_npz_and_paper_method(tmp_path, capsys):
     out = tmp_path / "r.npz"
     assert main(["solve", *SMALL, "--method", "paper", "--out", str(out), "--quiet"]) == 0
