@@ -171,7 +171,8 @@ def solve(
         options: solver options; keyword overrides (``method="paper"``, ...) apply on top.
         initial_guess: torques (N, nv) or a previous result to warm-start from; default
             `initial_trajectory` (a quintic and its inverse dynamics; for the paper's
-            method, gravity compensation at q0).
+            method, gravity compensation at q0). With ``position_space=True`` a result's
+            states start the position-space phase (`_position_space_start`).
         log: called with each `IterationRecord` as it is made (e.g. `print_log_row`).
         **option_overrides: fields of `SolverOptions` to change (``method="paper"``, ...).
 
@@ -236,23 +237,27 @@ def solve(
         if solver is None:
             paper = _PaperSolver(problem, options, log, t_start)
             return paper.run(us0, guessed=initial_guess is not None)
-        if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
-            if initial_guess.method == "default" and options.terminal == "exact":
-                # warm start the terminal multiplier and its penalty too
-                lam0 = initial_guess.terminal_multiplier
-                if lam0.shape == (problem.model.ndx,):
-                    return solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
         phase_note = ""
-        if initial_guess is None and options.position_space and position_space.applies(problem):
-            phase = position_space.solve_position_space(problem, max_iter=options.max_iter)
+        phase_start = _position_space_start(problem, options, initial_guess)
+        if phase_start is not None:
+            start = None if phase_start is _QUINTIC else phase_start
+            phase = position_space.solve_position_space(problem, options.max_iter, start)
             if phase.converged:
                 return _position_space_result(solver, phase, t_start, log)
             phase_note = (
                 f"; note: the position-space phase did not converge after {phase.iterations} "
                 f"iterations ({phase.message}; "
                 f"L = {phase.cost:.10g}, stationarity {phase.dual_residual:.1e}): the box "
-                "DDP ran from its default start"
+                "DDP ran" + (" from its default start" if initial_guess is None else "")
             )
+        if isinstance(initial_guess, SolveResult) and initial_guess.iterations:
+            if initial_guess.method == "default" and options.terminal == "exact":
+                # warm start the terminal multiplier and its penalty too
+                lam0 = initial_guess.terminal_multiplier
+                if lam0.shape == (problem.model.ndx,):
+                    result = solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
+                    result.message += phase_note
+                    return result
         result = solver.run(us0, xs0)
         result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
@@ -266,6 +271,34 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+#: `_position_space_start`'s answer for the phase's own start (the quintic)
+_QUINTIC = np.empty(0)
+
+
+def _position_space_start(
+    problem: TransferProblem,
+    options: SolverOptions,
+    initial_guess: np.ndarray | SolveResult | None,
+) -> np.ndarray | None:
+    """Where the position-space phase starts: `_QUINTIC`, a result's states, or None (no phase).
+
+    The phase runs with ``options.position_space`` where it applies, from the quintic
+    without a guess, from the states of a `SolveResult` given as guess (a converged box
+    DDP result is confirmed there in tens of iterations: docs/findings.md); a torque
+    array as guess leaves it out (its states would be a rollout, which diverges on the
+    arms the phase is for).
+    """
+    if not (options.position_space and position_space.applies(problem)):
+        return None
+    if initial_guess is None:
+        return _QUINTIC
+    if isinstance(initial_guess, SolveResult):
+        xs = np.asarray(initial_guess.x, float)
+        if xs.shape == (problem.N + 1, problem.model.nx) and np.all(np.isfinite(xs)):
+            return xs
+    return None
 
 
 def _position_space_result(

@@ -131,6 +131,20 @@ def test_ur5_transfer_reaches_the_torque_space_optimum(ur5):
     assert np.all(np.isfinite(ps.beta)) and ps.beta.shape == (p.N, 6, 12)
 
 
+def test_started_from_a_converged_result_it_confirms_it(ur5):
+    """`initial_guess=result` with the option: the phase starts from the result's states."""
+    p = make_problem(ur5, UR5_Q0, UR5_Q0 + UR5_MOVE, 0.6, integrator="semi-implicit")
+    ddp = solve(p)
+    assert ddp.status is Status.CONVERGED
+    again = solve(p, initial_guess=ddp, position_space=True)
+    assert again.status is Status.CONVERGED and "position-space" in again.message
+    assert abs(again.cost - ddp.cost) <= 1e-8 * ddp.cost
+    assert len(again.iterations) < 15
+    # a torque array as guess leaves the phase out
+    plain = solve(p, initial_guess=ddp.u, position_space=True)
+    assert "position-space" not in plain.message
+
+
 def test_where_it_does_not_apply_the_box_ddp_solves(ur5):
     """RK4 (not invertible): the option changes nothing."""
     p = make_problem(ur5, UR5_Q0, UR5_Q0 + UR5_MOVE, 0.2, integrator="rk4")
