@@ -16,11 +16,21 @@ residual, the open-loop gain); the last line::
     kkt: converged=C checked=K passed=P worst_checked=W
 
 with ``checked`` the converged results whose gain is below 1e8 and ``passed`` those of
-them with a residual of at most 1e-6. Run::
+them with a residual of at most 1e-6. ``--position-space`` adds a second, independent
+check that the hypersensitivity does not defeat: the position-space solver
+(`ddp_pin.position_space`, the positions as unknowns, so no open-loop propagation)
+started at each converged result's states; a result is confirmed when that solve
+converges to its energy within ``CONFIRM_TOL`` (relative). Its line comes just before the
+last::
+
+    position_space: converged=C confirmed=F worst_dL=D
+
+Run::
 
     python benchmarks/kkt_check.py              # the 55 cases of arms.py
     python benchmarks/kkt_check.py --held-out   # its 42 held-out transfers
     python benchmarks/kkt_check.py --arms ur5 panda
+    python benchmarks/kkt_check.py --position-space   # and the second check
 """
 
 from __future__ import annotations
@@ -38,20 +48,27 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 import arms  # noqa: E402
 from reference import kkt_residual  # noqa: E402
 
-from ddp_pin import solve  # noqa: E402
+from ddp_pin import position_space, solve  # noqa: E402
 from ddp_pin.result import OPEN_LOOP_GAIN_MAX  # noqa: E402
 
 #: a converged result passes when at most this share of ``|R u|`` is unexplained
 KKT_TOL = 1e-6
+#: confirmed when the position-space solve from it converges within this relative energy
+CONFIRM_TOL = 1e-8
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arms", nargs="+", default=list(arms.GROUPS), choices=arms.GROUPS)
     ap.add_argument("--held-out", action="store_true", help="transfers 3-5 of the seven arms")
+    ap.add_argument(
+        "--position-space",
+        action="store_true",
+        help="also confirm each converged result by the position-space solver started there",
+    )
     args = ap.parse_args(argv)
-    converged = checked = passed = 0
-    worst = 0.0
+    converged = checked = passed = confirmed = 0
+    worst = worst_dL = 0.0
     with tempfile.TemporaryDirectory() as folder:
         cases = arms.build_cases(args.arms, False, "semi-implicit", Path(folder), args.held_out)
         for case in cases:
@@ -71,7 +88,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                     worst = max(worst, r)
                 else:
                     line += " (hypersensitive: not checked)"
+                if args.position_space and position_space.applies(case.problem):
+                    ps = position_space.solve_position_space(case.problem, start=res.x)
+                    change = (ps.cost - res.cost) / max(abs(res.cost), 1e-300)
+                    dL = abs(change)
+                    ok = ps.converged and dL <= CONFIRM_TOL
+                    confirmed += ok
+                    worst_dL = max(worst_dL, dL) if ps.converged else worst_dL
+                    line += (
+                        f" | position space {'confirmed' if ok else 'not confirmed'}: "
+                        f"{'converged' if ps.converged else ps.message}, {ps.iterations} it, "
+                        f"L {change:+.1e}"
+                    )
             print(line, flush=True)
+    if args.position_space:
+        print(
+            f"position_space: converged={converged} confirmed={confirmed} worst_dL={worst_dL:.2g}"
+        )
     print(f"kkt: converged={converged} checked={checked} passed={passed} worst_checked={worst:.2g}")
     return 0
 

@@ -121,7 +121,7 @@ class _Transcription:
     knot index (the same for every joint).
     """
 
-    def __init__(self, problem: TransferProblem):
+    def __init__(self, problem: TransferProblem, delta: np.ndarray | None = None):
         self.problem = problem
         dm = problem.model
         self.pin_model = dm.dynamics_model
@@ -129,7 +129,8 @@ class _Transcription:
         self.damping = None if dm.damping is None else np.asarray(dm.damping, float)
         N, nv, T = problem.N, dm.nv, problem.dt
         self.N, self.nv, self.T = N, nv, T
-        delta = dm.difference_q(problem.q0, problem.q_end)
+        if delta is None:  # the goal's displacement: a continuous joint's shortest turn
+            delta = dm.difference_q(problem.q0, problem.q_end)
         theta_fixed = np.full((N + 1, nv), np.nan)
         theta_fixed[0] = 0.0
         theta_fixed[N] = delta
@@ -365,6 +366,32 @@ class _Merit:
         return out
 
 
+def unwrapped_displacements(problem: TransferProblem, xs: np.ndarray):
+    """Each knot's displacement from q0 along the path xs, and the goal's as it reaches it.
+
+    Unwrapped: a continuous joint that turns past pi between q0 and a knot (a whipping
+    wrist of a previous result: Kinova's paths turn 7 rad in a period) does not jump by
+    2 pi there, and the goal (the same state whatever its number of turns) is taken with
+    the turns the path makes. Returns theta (N+1, nv) [rad or m] and delta (nv,).
+    """
+    dm = problem.model
+    steps = [dm.difference_q(a[: dm.nq], b[: dm.nq]) for a, b in zip(xs[:-1], xs[1:])]
+    theta = np.concatenate([np.zeros((1, dm.nv)), np.cumsum(steps, axis=0)])
+    goal = dm.difference_q(problem.q0, problem.q_end)
+    delta = goal + np.round((theta[-1] - goal) / (2 * np.pi)) * 2 * np.pi * _continuous(dm)
+    return theta, delta
+
+
+def _continuous(dm) -> np.ndarray:
+    """1.0 for each continuous joint's tangent entry (cos, sin configuration), else 0.0."""
+    out = np.zeros(dm.nv)
+    m = dm.model
+    for j in range(1, m.njoints):
+        if m.joints[j].nq == 2 and m.joints[j].nv == 1:
+            out[m.joints[j].idx_v] = 1.0
+    return out
+
+
 def _evaluate(tr: _Transcription, y: np.ndarray):
     """(theta, q, q', a, u) of the free knots' displacements ``y``."""
     th = tr.theta(y)
@@ -447,11 +474,10 @@ def solve_position_space(
     """
     from .start import quintic_states
 
-    tr = _Transcription(problem)
-    dm = problem.model
-    merit = _Merit(problem, tr)
     xs0 = quintic_states(problem) if start is None else np.asarray(start, float)
-    th0 = np.array([dm.difference_q(problem.q0, x[: dm.nq]) for x in xs0])
+    th0, delta = unwrapped_displacements(problem, xs0)
+    tr = _Transcription(problem, delta)
+    merit = _Merit(problem, tr)
     y = th0[tr.free].copy()
     state = _evaluate(tr, y)
     L0 = max(problem.cost(state[4]), 1e-300)

@@ -5,7 +5,10 @@ problem's own step reproduce its states), central differences of its merit, the 
 forms of the Cartesian arm, and the torque-space solver's optimum on a UR5 transfer.
 """
 
+from pathlib import Path
+
 import numpy as np
+import pinocchio as pin
 import pytest
 from test_solver import box_qp_by_dual_newton, closed_form_exact, linear_model, reachability
 
@@ -187,3 +190,28 @@ def test_short_horizons_and_velocity_limits(ur5, steps, extra):
             )
     else:
         assert "position-space phase did not converge" in res.message
+
+
+def test_a_path_that_winds_a_continuous_joint_is_unwrapped():
+    """A previous result's wrist may turn past pi: its displacements must not jump by 2 pi.
+
+    Found on Kinova (continuous joints): started from the box DDP's converged results, the
+    phase read each knot's angle modulo 2 pi and ended 450-1900 times dearer; unwrapped,
+    it confirms three of the four in 9 iterations (`benchmarks/kkt_check.py`).
+    """
+    from ddp_pin import load_robot
+
+    r = load_robot(Path(__file__).parent / "data" / "meta_ma23_continuous_azimuth.urdf")
+    q0 = pin.neutral(r.model)
+    p = make_problem(r, q0, q0, 0.2, u_min=-1e4, u_max=1e4, integrator="semi-implicit")
+    # a path whose continuous joint turns once round (0 .. 2 pi) and comes back to q0
+    turns = 2 * np.pi * np.sin(np.linspace(0.0, np.pi, p.N + 1)) ** 2
+    xs = np.zeros((p.N + 1, p.model.nx))
+    iv = r.model.joints[1].idx_v
+    for k, angle in enumerate(turns):
+        dq = np.zeros(r.nv)
+        dq[iv] = angle
+        xs[k, : r.nq] = pin.integrate(r.model, q0, dq)
+    theta, delta = position_space.unwrapped_displacements(p, xs)
+    assert np.allclose(theta[:, iv], turns, atol=1e-12)  # past pi, not wrapped
+    assert abs(delta[iv]) < 1e-12  # back where it started: no net turn
