@@ -83,8 +83,9 @@ class PositionSpaceResult:
         iterations: Newton iterations taken.
         dual_residual: the last stationarity measure (unit-free).
         violation: the largest relative bound excess before clipping.
-        log: per iteration: (iteration, cost, merit, largest step [rad or m], dual residual
-            and bound violation before it, penalty, damping, multiplier updates).
+        log: per iteration: (iteration, cost, merit and its decrease, largest step [rad or
+            m], largest torque excess over its bounds after it [N or N m], the dual
+            residual before it, penalty, damping, multiplier updates).
         message: why it stopped.
         active_limits: the path bounds the states touch, as `SolveResult.active_limits`.
     """
@@ -527,7 +528,10 @@ def solve_position_space(
             break
         y, state, value_new, size, lm = step
         cost = problem.cost(state[4])
-        log.append((iters, cost, value_new, size, dual, viol, merit.c, lm, updates))
+        excess = float(max(np.max(state[4] - merit.u_hi), np.max(merit.u_lo - state[4]), 0.0))
+        log.append(
+            (iters, cost, value_new, value - value_new, size, excess, dual, merit.c, lm, updates)
+        )
 
     th, qs, vs, acc, us = state
     zl = merit.limited(th, vs)

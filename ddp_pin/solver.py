@@ -326,15 +326,15 @@ def _position_space_result(
     W = DEFAULT_TERMINAL_WEIGHT * np.eye(ndx)
     K = riccati_gains(Fx, Fu, problem.R, W)
     history = []
-    for it, cost, merit, step, dual, viol, c, lm, updates in phase.log:
+    for it, cost, merit, decrease, step, excess, dual, c, lm, updates in phase.log:
         rec = IterationRecord(
             iteration=it,
             cost=cost,
             merit=merit,
             rho=1.0,
-            decrease=0.0,
+            decrease=decrease,
             terminal_error=0.0,
-            bound_violation=viol,
+            bound_violation=excess,
             regularization=lm,
             penalty=c,
             step=step,

@@ -132,6 +132,12 @@ def test_ur5_transfer_reaches_the_torque_space_optimum(ur5):
     assert ps.terminal_error <= 1e-12
     # the regulator gets finite gains from it
     assert np.all(np.isfinite(ps.beta)) and ps.beta.shape == (p.N, 6, 12)
+    # its log: accepted steps lower the merit; the torque excess is in N m, and vanishes
+    recs = ps.iterations
+    assert all(r.decrease >= -1e-12 * abs(r.merit) for r in recs) and recs[0].decrease > 0
+    assert all(r.bound_violation >= 0.0 for r in recs)
+    assert recs[-1].bound_violation <= 1e-8 * np.abs(p.u_max).max()
+    assert abs(recs[-1].cost - ps.cost) <= 1e-8 * ps.cost
 
 
 def test_started_from_a_converged_result_it_confirms_it(ur5):
