@@ -249,8 +249,7 @@ class _Merit:
         nv, N = tr.nv, tr.N
         self.R = np.asarray(problem.R, float)
         self.u_lo, self.u_hi = np.asarray(problem.u_min, float), np.asarray(problem.u_max, float)
-        span = self.u_hi - self.u_lo
-        self.u_range = np.where(np.isfinite(span), span, np.inf)
+        self.u_range = self.u_hi - self.u_lo  # inf for an unbounded torque
         move = problem.joint_scales  # [rad or m] per joint
         self.y_scale = np.tile(move, (tr.free.size, 1))
         pb = problem.path_bounds

@@ -321,8 +321,7 @@ def _position_space_result(
     xs, us = phase.x, phase.u
     N, nv, ndx = problem.N, dm.nv, dm.ndx
     Fx, Fu = np.zeros((N, ndx, ndx)), np.zeros((N, ndx, nv))
-    for k in range(N):
-        dm.derivatives(xs[k], us[k], Fx[k], Fu[k])
+    dm.linearize(xs, us, Fx, Fu)  # one batch call (compiled where the model allows)
     W = DEFAULT_TERMINAL_WEIGHT * np.eye(ndx)
     K = riccati_gains(Fx, Fu, problem.R, W)
     history = []
