@@ -27,7 +27,9 @@ their own, each felt only by the three torques it enters.
 The method (`solve_position_space`): Newton's method on the augmented Lagrangian of the
 bounds (Powell-Hestenes-Rockafellar, as the torque-space solver's path limits), the
 Hessian with the second derivatives of inverse dynamics weighted by the torques'
-multipliers (central differences of Pinocchio's `computeRNEADerivatives`), its
+multipliers (central differences of the compiled RNEA derivatives of
+`ddp_pin._inverse_dynamics`, batched over the knots; Pinocchio's
+`computeRNEADerivatives` for a model those kernels do not cover), its
 block-banded system factorised by `scipy.linalg.cholesky_banded` (a Riccati recursion in
 all but name: each knot couples to the two on either side), Levenberg-Marquardt damping
 on the diagonal of the Gauss-Newton Hessian for the steps where that Hessian is
@@ -50,6 +52,7 @@ import pinocchio as pin
 import scipy.linalg
 import scipy.sparse
 
+from ._inverse_dynamics import compiled_inverse_dynamics
 from .problem import TransferProblem
 
 #: Newton iterations of one subproblem before the multipliers move anyway
@@ -128,6 +131,14 @@ class _Transcription:
         self.pin_model = dm.dynamics_model
         self.data = self.pin_model.createData()
         self.damping = None if dm.damping is None else np.asarray(dm.damping, float)
+        # the compiled inverse dynamics, batched over the knots (`ddp_pin._inverse_dynamics`:
+        # the model's compiled arrays, or the dynamics model's own); None, a joint the
+        # kernels do not cover: Pinocchio, knot by knot
+        self.inverse_dynamics = compiled_inverse_dynamics(
+            dm.compiled_model, self.pin_model, self.damping
+        )
+        #: whether `kinematics`, `torques`, `jacobians` and `weighted_hessians` run compiled
+        self.compiled: bool = self.inverse_dynamics is not None
         N, nv, T = problem.N, dm.nv, problem.dt
         self.N, self.nv, self.T = N, nv, T
         if delta is None:  # the goal's displacement: a continuous joint's shortest turn
@@ -169,7 +180,10 @@ class _Transcription:
     def kinematics(self, th: np.ndarray):
         """Configurations (N+1, nq), velocities (N+1, nv), accelerations (N, nv)."""
         q0 = self.problem.q0
-        qs = np.array([pin.integrate(self.pin_model, q0, t) for t in th])
+        if self.compiled and self.inverse_dynamics is not None:
+            qs = self.inverse_dynamics.integrate(q0, th)
+        else:
+            qs = np.array([pin.integrate(self.pin_model, q0, t) for t in th])
         vs = self.Dv @ th + self.cv
         acc = self.Da @ th + self.ca
         return qs, vs, acc
@@ -180,6 +194,8 @@ class _Transcription:
         With damping ``d`` the model's ``rnea`` has ``T d`` in its armature, so
         ``rnea + d q'_k`` is ``M a + b + d q'_{k+1}``: the implicit damping of both steps.
         """
+        if self.compiled and self.inverse_dynamics is not None:
+            return self.inverse_dynamics.torques(qs, vs[: self.N], acc)
         m, d = self.pin_model, self.data
         us = np.array([pin.rnea(m, d, qs[k], vs[k], acc[k]) for k in range(self.N)])
         if self.damping is not None:
@@ -188,6 +204,9 @@ class _Transcription:
 
     def jacobians(self, qs, vs, acc):
         """Jacobians of u_k over (q_k, v_k, a_k): three arrays (N, nv, nv)."""
+        if self.compiled and self.inverse_dynamics is not None:
+            _, Gq, Gv, Ga = self.inverse_dynamics.jacobians(qs, vs[: self.N], acc)
+            return Gq, Gv, Ga
         m, d = self.pin_model, self.data
         N, nv = self.N, self.nv
         Gq, Gv, Ga = np.empty((N, nv, nv)), np.empty((N, nv, nv)), np.empty((N, nv, nv))
@@ -205,6 +224,8 @@ class _Transcription:
         Central differences of the gradient ``(Gq' w, Gv' w, Ga' w)`` along q and v (u is
         affine in a; the damping is linear and adds nothing).
         """
+        if self.compiled and self.inverse_dynamics is not None:
+            return self.inverse_dynamics.weighted_hessians(qs, vs[: self.N], acc, w)
         m, d = self.pin_model, self.data
         N, nv = self.N, self.nv
         H = np.zeros((N, 3 * nv, 3 * nv))
