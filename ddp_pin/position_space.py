@@ -51,26 +51,34 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 import scipy.sparse
+import threadpoolctl
 
 from ._inverse_dynamics import compiled_inverse_dynamics
 from .problem import TransferProblem
 
-#: Newton iterations of one subproblem before the multipliers move anyway
-INNER_MAX_ITER = 30
-#: the penalty of a bound, in the energy its own unknowns carry: starts at, grows by, stops at
-PENALTY0, PENALTY_GROWTH, PENALTY_MAX = 10.0, 10.0, 1e8
-#: stationarity: the Lagrangian's gradient times each unknown's scale, over the energy
-DUAL_TOL = 1e-9
-#: a Newton model predicting less than this fraction of the merit: stationary
-STATIONARITY_TOL = 1e-20
-#: a predicted decrease below this fraction of the merit is not checked against it
+#: the barrier parameter: first value, lowest value (scaled objective units)
+MU0, MU_MIN = 0.1, 1e-10
+#: its decrease once its subproblem is solved to KAPPA_EPS mu: to min(KAPPA_MU mu, mu^THETA_MU)
+KAPPA_EPS, KAPPA_MU, THETA_MU = 10.0, 0.2, 1.5
+#: the objective's scale: the start's largest gradient entry (in the joints' scales) becomes
+OBJECTIVE_GRADIENT = 100.0
+#: slacks start at least PUSH inside their bound (relative to its scale), multipliers at Z0
+PUSH, Z0 = 1e-2, 1.0
+#: converged: stationarity (scaled objective per joint scale), the sides' residual,
+#: complementarity
+DUAL_TOL, PRIMAL_TOL, COMPL_TOL = 1e-8, 1e-10, 1e-9
+#: fraction to the boundary: at least TAU_MIN; the multipliers within KAPPA_SIGMA of mu / s
+TAU_MIN, KAPPA_SIGMA = 0.99, 1e10
+#: the filter: margins, the switching condition's exponents, Armijo's constant, halvings
+GAMMA_THETA, GAMMA_PHI, S_PHI, S_THETA, ETA_ARMIJO = 1e-5, 1e-8, 2.3, 1.1, 1e-4
+LINE_SEARCH_STEPS = 40
+#: damping of an indefinite Newton system (relative to the mean Gauss-Newton curvature):
+#: first value, growth, limit; after a failed line search at least FAILED_SEARCH_DELTA
+DELTA_FIRST, DELTA_GROWTH, DELTA_MAX, FAILED_SEARCH_DELTA = 1e-14, 8.0, 1e10, 1e-8
+#: a predicted change of the merit below this fraction of it is not checked against it
 UNMEASURABLE = 1e-10
-#: the schedule's first violation and stationarity targets (relative, as the tolerances)
-ETA0, OMEGA0 = 0.1, 1e-2
-#: bounds: torque excess over the torque range, limit excess over the joint's move
-VIOLATION_TOL = 1e-10
-#: Levenberg-Marquardt damping: first value (relative to the Gauss-Newton diagonal), limits
-LM0, LM_MIN, LM_MAX = 1e-8, 1e-14, 1e8
+#: an undamped Newton step below this fraction of every joint's move: stationary
+STEP_TOL = 1e-12
 
 
 @dataclasses.dataclass
@@ -91,6 +99,7 @@ class PositionSpaceResult:
             residual before it, penalty, damping, multiplier updates).
         message: why it stopped.
         active_limits: the path bounds the states touch, as `SolveResult.active_limits`.
+        derivatives_path: ``"compiled"`` (`ddp_pin._inverse_dynamics`) or ``"pinocchio"``.
     """
 
     converged: bool
@@ -103,6 +112,7 @@ class PositionSpaceResult:
     log: list
     message: str
     active_limits: list = dataclasses.field(default_factory=list)
+    derivatives_path: str = "pinocchio"
 
 
 def applies(problem: TransferProblem) -> bool:
@@ -255,14 +265,15 @@ class _Transcription:
         return H
 
 
-class _Merit:
-    """The augmented Lagrangian of the bounds over the free knots, its gradient and Hessian.
+class _Bounds:
+    """The torque bounds and path limits as scaled inequalities ``c >= 0``, per step.
 
-    The torque bounds and the path limits (on ``q_k`` and ``q'_k``, steps k = 0..N-1; the
-    fixed knots are the problem's own feasible states) each hold by a
-    Powell-Hestenes-Rockafellar term with multiplier ``mu`` and penalty ``c`` times a unit:
-    ``R_ii`` for a torque, the energy's mean Gauss-Newton curvature per knot for a
-    position (and ``T^2`` that for a velocity).
+    Four sides, each (N, m) over the steps k = 0..N-1 and masked where the bound is
+    infinite: ``(u_max - u_k) / s_u``, ``(u_k - u_min) / s_u``, ``(q_hi - z_k) / s_l``,
+    ``(z_k - q_lo) / s_l``, with ``z_k`` the limited entries (a position ``q_k`` or a velocity
+    ``q'_k``; the fixed knots are the problem's own feasible states), ``s_u`` the torque
+    range [N m] and ``s_l`` the joint's move [rad or m] (over the duration, a velocity).
+    Also the free knots' maps to z_k = (q_k, v_k, a_k) and the gradient over the knots.
     """
 
     def __init__(self, problem: TransferProblem, tr: _Transcription):
@@ -270,7 +281,13 @@ class _Merit:
         nv, N = tr.nv, tr.N
         self.R = np.asarray(problem.R, float)
         self.u_lo, self.u_hi = np.asarray(problem.u_min, float), np.asarray(problem.u_max, float)
-        self.u_range = self.u_hi - self.u_lo  # inf for an unbounded torque
+        rng = self.u_hi - self.u_lo  # inf for a torque bounded on one side or none
+        one_side = np.maximum(
+            np.abs(np.where(np.isfinite(self.u_hi), self.u_hi, 0.0)),
+            np.abs(np.where(np.isfinite(self.u_lo), self.u_lo, 0.0)),
+        )
+        self.u_scale = np.where(np.isfinite(rng), rng, one_side)
+        self.u_scale = np.where(self.u_scale > 0, self.u_scale, 1.0)
         move = problem.joint_scales  # [rad or m] per joint
         self.y_scale = np.tile(move, (tr.free.size, 1))
         pb = problem.path_bounds
@@ -285,62 +302,42 @@ class _Merit:
             self.velocity, move[self.joint] / problem.duration, move[self.joint]
         )
         self.nl = self.joint.size
-        self.mu_u = [np.zeros((N, nv)), np.zeros((N, nv))]  # upper, lower
-        self.mu_l = [np.zeros((N, self.nl)), np.zeros((N, self.nl))]
-        self.c = PENALTY0
-        self.rho_u_unit = np.diag(self.R)[None, :] * np.ones((N, nv))
-        self.rho_l_unit = np.zeros(self.nl)
+        self.masks = [
+            np.broadcast_to(np.isfinite(self.u_hi), (N, nv)).copy(),
+            np.broadcast_to(np.isfinite(self.u_lo), (N, nv)).copy(),
+            np.broadcast_to(np.isfinite(self.lim_hi), (N, self.nl)).copy(),
+            np.broadcast_to(np.isfinite(self.lim_lo), (N, self.nl)).copy(),
+        ]
         # z_k's dependence on the free knots
         self.Lq, self.Lv, self.La = (Lz[:, tr.free].tocsr() for Lz in (tr.Lq, tr.Lv, tr.La))
         self.windows = _windows(self.Lq, self.Lv, self.La)
-
-    def set_limit_units(self, Ga: np.ndarray) -> None:
-        """The limits' penalty units from the mass matrices ``Ga`` (N, nv, nv) of the start."""
-        T = self.tr.T
-        curv = np.einsum("kij,i,kij->kj", Ga, np.diag(self.R), Ga).mean(axis=0) / T**4
-        curv = np.maximum(curv, 1e-300)
-        self.rho_l_unit = np.where(self.velocity, curv[self.joint] * T**2, curv[self.joint])
 
     def limited(self, th: np.ndarray, vs: np.ndarray) -> np.ndarray:
         """The limited entries at steps 0..N-1, (N, n_lim)."""
         N = self.tr.N
         return np.where(self.velocity, vs[:N][:, self.joint], th[:N][:, self.joint])
 
-    def terms(self, us: np.ndarray, zl: np.ndarray):
-        """Energy, merit, d merit/du (N, nv), d merit/d zl (N, n_lim), active sets."""
-        R, c = self.R, self.c
-        L = 0.5 * float(np.einsum("ki,ij,kj->", us, R, us))
-        rho_u = c * self.rho_u_unit
-        g_hi = np.maximum(0.0, self.mu_u[0] + rho_u * (us - self.u_hi))
-        g_lo = np.maximum(0.0, self.mu_u[1] + rho_u * (self.u_lo - us))
-        phr = np.sum((g_hi**2 - self.mu_u[0] ** 2 + g_lo**2 - self.mu_u[1] ** 2) / (2 * rho_u))
-        du = us @ R.T + g_hi - g_lo
-        act_u = (g_hi > 0) | (g_lo > 0)
-        rho_l = c * self.rho_l_unit
-        l_hi = np.maximum(0.0, self.mu_l[0] + rho_l * (zl - self.lim_hi))
-        l_lo = np.maximum(0.0, self.mu_l[1] + rho_l * (self.lim_lo - zl))
-        if self.nl:
-            phr += np.sum((l_hi**2 - self.mu_l[0] ** 2 + l_lo**2 - self.mu_l[1] ** 2) / (2 * rho_l))
-        act_l = (l_hi > 0) | (l_lo > 0)
-        return L, L + float(phr), du, l_hi - l_lo, act_u, act_l
+    def values(self, us: np.ndarray, zl: np.ndarray) -> list[np.ndarray]:
+        """The four sides' ``c`` (0 where masked)."""
+        with np.errstate(invalid="ignore"):  # inf - inf where a side is masked
+            c = [
+                (self.u_hi - us) / self.u_scale,
+                (us - self.u_lo) / self.u_scale,
+                (self.lim_hi - zl) / self.lim_scale,
+                (zl - self.lim_lo) / self.lim_scale,
+            ]
+        return [np.where(m, ci, 0.0) for ci, m in zip(c, self.masks)]
 
-    def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
-        """Largest bound excess: torques over their range, limits over the joint's move."""
-        v_u = np.max(np.maximum(us - self.u_hi, self.u_lo - us) / self.u_range, initial=0.0)
-        v_l = np.max(np.maximum(zl - self.lim_hi, self.lim_lo - zl) / self.lim_scale, initial=0.0)
-        return float(max(v_u, v_l, 0.0))
+    def weights(self, v: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """d(sum v c)/du (N, nv) and d/dz_l (N, n_lim) for weights v on the four sides."""
+        du = (v[1] - v[0]) / self.u_scale
+        dl = (v[3] - v[2]) / self.lim_scale
+        return du, dl
 
-    def update(self, us: np.ndarray, zl: np.ndarray) -> None:
-        """The multipliers' first-order update ``mu <- max(0, mu + rho g)``."""
-        rho_u, rho_l = self.c * self.rho_u_unit, self.c * self.rho_l_unit
-        self.mu_u[0] = np.maximum(0.0, self.mu_u[0] + rho_u * (us - self.u_hi))
-        self.mu_u[1] = np.maximum(0.0, self.mu_u[1] + rho_u * (self.u_lo - us))
-        self.mu_l[0] = np.maximum(0.0, self.mu_l[0] + rho_l * (zl - self.lim_hi))
-        self.mu_l[1] = np.maximum(0.0, self.mu_l[1] + rho_l * (self.lim_lo - zl))
-
-    def any_multiplier(self) -> bool:
-        """Whether some bound has a positive multiplier."""
-        return any(bool(np.any(mu > 0)) for mu in self.mu_u + self.mu_l)
+    def change(self, dus: np.ndarray, dzl: np.ndarray) -> list[np.ndarray]:
+        """The sides' change for a change of the torques (N, nv) and limited entries."""
+        cu, cl = dus / self.u_scale, dzl / self.lim_scale
+        return [np.where(m, c, 0.0) for c, m in zip((-cu, cu, -cl, cl), self.masks)]
 
     def gradient(self, G: tuple, du: np.ndarray, dl: np.ndarray) -> np.ndarray:
         """Over the free knots (n_free, nv), from the Jacobians G = (Gq, Gv, Ga)."""
@@ -349,39 +346,59 @@ class _Merit:
             (gv if self.velocity[idx] else gq)[:, self.joint[idx]] += dl[:, idx]
         return self.Lq.T @ gq + self.Lv.T @ gv + self.La.T @ ga
 
-    def hessians(self, state, G: tuple, du, act_u, act_l) -> tuple[np.ndarray, np.ndarray]:
-        """Newton's and Gauss-Newton's Hessians over the free knots, upper banded."""
-        tr, nv = self.tr, self.tr.nv
-        Hz = tr.weighted_hessians(state[1], state[2], state[3], du)
-        Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
-        W = self.R[None, :, :] + np.einsum(
-            "ki,ij->kij", act_u * self.c * self.rho_u_unit, np.eye(nv)
+    def linear_change(self, G: tuple, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The torques' and the limited entries' first-order change along dy (n_free, nv)."""
+        dq, dv, da = self.Lq @ dy, self.Lv @ dy, self.La @ dy
+        Gq, Gv, Ga = G
+        dus = (
+            np.einsum("kij,kj->ki", Gq, dq)
+            + np.einsum("kij,kj->ki", Gv, dv)
+            + np.einsum("kij,kj->ki", Ga, da)
         )
+        return dus, np.where(self.velocity, dv[:, self.joint], dq[:, self.joint])
+
+    def hessian(self, state, G: tuple, w: np.ndarray, W: np.ndarray, wl: np.ndarray):
+        """Newton's and Gauss-Newton's Hessians over the free knots, upper banded.
+
+        ``w`` (N, nv): the weights of the torques' second derivatives (the Lagrangian's
+        gradient in u); ``W`` (N, nv, nv) the torques' Gauss-Newton weight; ``wl`` (N,
+        n_lim) the limited entries' (all in the scaled objective's units).
+        """
+        tr, nv = self.tr, self.tr.nv
+        Hz = tr.weighted_hessians(state[1], state[2], state[3], w)
+        Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
         Hgn = np.einsum("kai,kab,kbj->kij", Gz, W, Gz)
         for idx in range(self.nl):
             j = self.joint[idx] + (nv if self.velocity[idx] else 0)
-            Hgn[:, j, j] += act_l[:, idx] * self.c * self.rho_l_unit[idx]
-        nf = self.tr.free.size
+            Hgn[:, j, j] += wl[:, idx]
+        nf = tr.free.size
         return _assemble(Hz + Hgn, self.windows, nf, nv), _assemble(Hgn, self.windows, nf, nv)
 
-    def active_limits(self, zl: np.ndarray) -> list[dict]:
-        """The path bounds the states touch, as `SolveResult.active_limits`."""
+    def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
+        """Largest bound excess, relative: torques over their scale, limits over the move."""
+        return float(max(0.0, *(float(np.max(-c, initial=0.0)) for c in self.values(us, zl))))
+
+    def active_limits(self, zl: np.ndarray, z: list[np.ndarray], s: list[np.ndarray], unit):
+        """The path bounds the states touch, as `SolveResult.active_limits`.
+
+        A limit is active at a knot where its multiplier exceeds its slack (both scaled);
+        ``unit`` turns a scaled multiplier into energy per unit of the limit.
+        """
         out = []
+        bounds = self.p.path_bounds
         for b in range(self.nl):
-            for i, (side, value) in enumerate((("upper", self.lim_hi), ("lower", self.lim_lo))):
-                mu = self.mu_l[i][:, b]
-                hit = (mu > 0) | (np.abs(zl[:, b] - value[b]) <= VIOLATION_TOL * self.lim_scale[b])
+            for side, (i, value) in (("upper", (2, bounds.upper)), ("lower", (3, bounds.lower))):
+                hit = self.masks[i][:, b] & (z[i][:, b] > s[i][:, b])
                 hit[0] = False  # knot 0 is x0, not an unknown
                 knots = np.flatnonzero(hit)
                 if knots.size:
-                    bounds = self.p.path_bounds
                     out.append(
                         {
                             "limit": self.labels[b],
                             "bound": side,
-                            "value": float((bounds.upper if i == 0 else bounds.lower)[b]),
+                            "value": float(value[b]),
                             "knots": knots.tolist(),
-                            "multiplier": float(mu.max()),
+                            "multiplier": float(z[i][knots, b].max() * unit / self.lim_scale[b]),
                         }
                     )
         return out
@@ -420,56 +437,46 @@ def _evaluate(tr: _Transcription, y: np.ndarray):
     return th, qs, vs, acc, tr.torques(qs, vs, acc)
 
 
-def _newton_step(tr, merit: _Merit, y, value: float, g, H, H_gn, lm: float):
-    """A damped Newton step that decreases the merit, and whether the point is stationary.
+def _sum(parts, masks) -> float:
+    """The sum of the masked entries of the four sides."""
+    return sum(float(np.sum(p[m])) for p, m in zip(parts, masks))
 
-    Returns (step, stationary): step is (new point, its state, merit, largest move,
-    damping) or None; stationary, that the first Newton model, positive definite at a
-    damping of at most `LM0`, predicts a decrease below `STATIONARITY_TOL` of the merit
-    (a safety net: the stationarity test `DUAL_TOL` normally ends the solve first).
 
-    Levenberg-Marquardt damping, the same for every unknown in its joint's scale (the
-    Gauss-Newton diagonal instead leaves a light wrist, nearly free in energy, almost
-    undamped: UR10 transfer 1 in 1 s of benchmarks/arms.py ended at L = 18893 after 300
-    iterations, against 8245 with this damping and 8231 from IPOPT). Raised where the
-    Hessian is indefinite or the step's decrease falls short of a 1e-4 of the model's.
+def _largest(parts, masks) -> float:
+    """The largest masked entry of the four sides (0 when none)."""
+    return max(float(np.max(p[m], initial=0.0)) for p, m in zip(parts, masks))
+
+
+def _to_boundary(v, dv, masks, tau: float) -> float:
+    """The largest step in (0, 1] that keeps every ``v + a dv >= (1 - tau) v``."""
+    a = 1.0
+    for vi, dvi, m in zip(v, dv, masks):
+        neg = m & (dvi < 0)
+        if np.any(neg):
+            a = min(a, float(np.min(-tau * vi[neg] / dvi[neg])))
+    return a
+
+
+def _factorise(H, H_gn, y_scale, delta: float, floor: float):
+    """The banded Cholesky factor of ``H + delta D`` with the least ``delta`` that works.
+
+    ``D`` is uniform in the joints' scales (the mean Gauss-Newton curvature per unknown);
+    ``delta`` is tried at 0 (or ``floor``, after a failed search), then from
+    ``max(DELTA_FIRST, delta / 3)`` up by `DELTA_GROWTH` (IPOPT's inertia correction).
+    Returns (factor, damped matrix, delta), or None past `DELTA_MAX`.
     """
-    n = g.size
-    s2 = merit.y_scale.reshape(n) ** 2
-    damp = np.full(n, np.mean(H_gn[-1] * s2)) / s2
-    stationary = False
-    for attempt in range(60):
+    s2 = y_scale.reshape(-1) ** 2
+    damp = np.full(s2.size, np.mean(H_gn[-1] * s2)) / s2
+    lm = floor
+    while lm <= DELTA_MAX:
         ab = H.copy()
-        ab[-1] += lm * damp
+        if lm > 0:
+            ab[-1] += lm * damp
         try:
-            cf = scipy.linalg.cholesky_banded(ab, lower=False)
+            return scipy.linalg.cholesky_banded(ab, lower=False), ab, lm
         except np.linalg.LinAlgError:
-            lm = min(max(lm * 10, 1e-8), LM_MAX)
-            continue
-        p = -scipy.linalg.cho_solve_banded((cf, False), g)
-        pred = -(g @ p + 0.5 * p @ _banded_matvec(H, p))
-        if attempt == 0 and lm <= LM0 and pred <= STATIONARITY_TOL * abs(value):
-            stationary = True
-        y_new = y + p.reshape(y.shape)
-        state = _evaluate(tr, y_new)
-        if np.all(np.isfinite(state[4])):
-            _, value_new, *_ = merit.terms(state[4], merit.limited(state[0], state[2]))
-            ared = value - value_new
-            ratio = ared / pred if pred > 0 else -1.0
-            # a decrease below the merit's rounding cannot be measured: a positive
-            # definite model with little damping is trusted there (the Cartesian arm with
-            # a bound active stalled at a relative gradient of 1e-8 without this)
-            unmeasurable = pred <= UNMEASURABLE * abs(value) and lm <= LM0
-            if ratio > 1e-4 or unmeasurable:
-                if ratio > 0.75:
-                    lm = max(lm / 10, LM_MIN)
-                elif ratio < 0.25:
-                    lm = min(lm * 4, LM_MAX)
-                return (y_new, state, value_new, float(np.max(np.abs(p))), lm), stationary
-        if lm >= LM_MAX:
-            return None, stationary
-        lm = min(max(lm * 10, 1e-10), LM_MAX)
-    return None, stationary
+            lm = max(DELTA_FIRST, delta / 3) if lm == 0.0 else lm * DELTA_GROWTH
+    return None
 
 
 def solve_position_space(
@@ -479,84 +486,198 @@ def solve_position_space(
 ) -> PositionSpaceResult:
     """Minimum-energy transfer with the knots' positions as unknowns (module docstring).
 
-    The outer loop ends a subproblem when it is stationary to its target ``omega`` or has
-    had `INNER_MAX_ITER` iterations; then it moves the multipliers if the bounds' excess
-    is below its target ``eta`` (both targets then tighten), else raises the penalty
-    `PENALTY_GROWTH` times (the targets reset from `ETA0`, `OMEGA0`).
+    Runs with one BLAS thread (the banded factorisations are small; more threads only
+    contend on a busy machine).
 
     Args:
         problem: the transfer (`applies` must hold).
-        max_iter: Newton iterations at most.
+        max_iter: interior-point iterations at most.
         start: states (N+1, nq+nv) whose positions start the free knots (their velocities
             are not used); default the rest-to-rest quintic (`start.quintic_states`).
 
     Returns:
         The `PositionSpaceResult` (converged or not).
     """
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        return _interior_point(problem, max_iter, start)
+
+
+def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionSpaceResult:
+    """The primal-dual interior-point iterations of `solve_position_space`."""
     from .start import quintic_states
 
     xs0 = quintic_states(problem) if start is None else np.asarray(start, float)
-    th0, delta = unwrapped_displacements(problem, xs0)
-    tr = _Transcription(problem, delta)
-    merit = _Merit(problem, tr)
+    th0, delta_goal = unwrapped_displacements(problem, xs0)
+    tr = _Transcription(problem, delta_goal)
+    bd = _Bounds(problem, tr)
+    R, masks, eps = bd.R, bd.masks, np.finfo(float).eps
     y = th0[tr.free].copy()
     state = _evaluate(tr, y)
-    L0 = max(problem.cost(state[4]), 1e-300)
-    merit.set_limit_units(tr.jacobians(*state[1:4])[2])
+    G = tr.jacobians(*state[1:4])
+    # the objective's scale: the start's largest gradient entry becomes OBJECTIVE_GRADIENT
+    L0 = problem.cost(state[4])
+    g0 = bd.gradient(G, state[4] @ R.T, np.zeros((tr.N, bd.nl)))
+    g_ref = max(float(np.max(np.abs(g0) * bd.y_scale)), 1e-2 * L0, 1e-300)
+    unit = g_ref / OBJECTIVE_GRADIENT  # energy per unit of the scaled objective
+
+    def objective(us):
+        return 0.5 * float(np.einsum("ki,ij,kj->", us, R, us)) / unit
+
+    zl = bd.limited(state[0], state[2])
+    c = bd.values(state[4], zl)
+    mu = MU0
+    s = [np.where(m, np.maximum(ci, PUSH), 1.0) for ci, m in zip(c, masks)]
+    z = [np.where(m, Z0, 0.0) for m in masks]
+    filt: list[tuple[float, float]] = []
+    theta_max, theta_min = -1.0, 0.0  # set from the first theta
+    delta, floor = 0.0, 0.0
     log: list = []
-    lm, iters, inner, updates = LM0, 0, 0, 0
-    stationary = False
-    eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
+    iters, updates = 0, 0
     converged, message = False, ""
+    dual = np.inf
     while True:
         th, qs, vs, acc, us = state
-        zl = merit.limited(th, vs)
-        _, value, du, dl, act_u, act_l = merit.terms(us, zl)
-        G = tr.jacobians(qs, vs, acc)
-        grad = merit.gradient(G, du, dl)
-        dual = float(np.max(np.abs(grad) * merit.y_scale)) / L0
-        viol = merit.violation(us, zl)
-        # no bound touched and no multiplier yet: the subproblem is the problem
-        free = viol == 0.0 and not merit.any_multiplier()
-        solved = dual <= (DUAL_TOL if free else max(omega, DUAL_TOL)) or stationary
-        if solved or inner >= INNER_MAX_ITER:
-            # a subproblem solved (or its budget spent): the bound-constrained Lagrangian
-            # schedule of Conn, Gould and Toint (LANCELOT), as ProxDDP's
-            if viol <= VIOLATION_TOL and (dual <= DUAL_TOL or stationary):
-                converged, message = True, f"converged in {iters} position-space iterations"
+        df = us @ R.T / unit  # d objective / du
+        zu, zlim = bd.weights(z)
+        w = df - zu  # the Lagrangian's gradient in u
+        grad = bd.gradient(G, w, -zlim)
+        dual = float(np.max(np.abs(grad) * bd.y_scale))
+        primal = _largest([np.abs(ci - si) for ci, si in zip(c, s)], masks)
+        compl = _largest([si * zi for si, zi in zip(s, z)], masks)
+        if dual <= DUAL_TOL and primal <= PRIMAL_TOL and compl <= COMPL_TOL:
+            converged, message = True, f"converged in {iters} position-space iterations"
+            break
+        # the barrier parameter: lowered while its subproblem is solved (IPOPT's rule)
+        n_sides = sum(int(m.sum()) for m in masks)
+        sd = max(100.0, _sum([np.abs(zi) for zi in z], masks) / max(n_sides, 1)) / 100.0
+        while mu > MU_MIN:
+            centred = _largest([np.abs(si * zi - mu) for si, zi in zip(s, z)], masks)
+            if max(dual / sd, primal, centred / sd) > KAPPA_EPS * mu:
                 break
-            if viol <= max(eta, VIOLATION_TOL) or merit.c >= PENALTY_MAX:
-                merit.update(us, zl)
-                updates += 1
-                eta, omega = eta / merit.c**0.9, omega / merit.c
-            else:
-                merit.c = min(merit.c * PENALTY_GROWTH, PENALTY_MAX)
-                eta, omega = ETA0 / merit.c**0.1, OMEGA0 / merit.c
-            inner, lm, stationary = 0, LM0, False
-            continue
+            mu = max(MU_MIN, min(KAPPA_MU * mu, mu**THETA_MU))
+            filt, updates = [], updates + 1
         if iters >= max_iter:
             message = f"position space: iteration limit ({max_iter})"
             break
-        H, H_gn = merit.hessians(state, G, du, act_u, act_l)
-        step, stationary = _newton_step(tr, merit, y, value, grad.reshape(-1), H, H_gn, lm)
-        if stationary and viol <= VIOLATION_TOL:
-            continue  # converged or a subproblem solved, without a step of rounding size
-        iters += 1
-        inner += 1
-        if step is None:
-            message = "position space: no damped Newton step decreases the merit"
+        # the primal-dual Newton step, the slacks and multipliers eliminated
+        sig = [np.where(m, zi / si, 0.0) for zi, si, m in zip(z, s, masks)]
+        target = [
+            np.where(m, mu / si + sg * (si - ci), 0.0) for si, sg, ci, m in zip(s, sig, c, masks)
+        ]
+        tu, tl = bd.weights(target)
+        rhs = -bd.gradient(G, df - tu, -tl).reshape(-1)
+        W = R[None] / unit + np.einsum(
+            "ki,ij->kij", (sig[0] + sig[1]) / bd.u_scale**2, np.eye(tr.nv)
+        )
+        H, H_gn = bd.hessian(state, G, w, W, (sig[2] + sig[3]) / bd.lim_scale**2)
+        fact = _factorise(H, H_gn, bd.y_scale, delta, floor)
+        if fact is None:
+            message = "position space: no damping makes the Newton system positive definite"
             break
-        y, state, value_new, size, lm = step
+        cf, ab, delta = fact
+        dy = scipy.linalg.cho_solve_banded((cf, False), rhs).reshape(y.shape)
+        if (
+            delta == 0.0
+            and mu <= MU_MIN
+            and primal <= PRIMAL_TOL
+            and compl <= COMPL_TOL
+            and float(np.max(np.abs(dy) / bd.y_scale)) <= STEP_TOL
+        ):
+            # the undamped Newton step to the stationary point is below the unknowns'
+            # rounding: the gradient's own rounding is what is left of ``dual`` (long
+            # horizons: 2e-8 on MA23 in 3 s, 300 knots)
+            converged = True
+            message = f"converged in {iters} position-space iterations (stationary to rounding)"
+            break
+        dc = bd.change(*bd.linear_change(G, dy))
+        ds = [np.where(m, dci + ci - si, 0.0) for dci, ci, si, m in zip(dc, c, s, masks)]
+        dz = [
+            np.where(m, mu / si - zi - sg * dsi, 0.0)
+            for si, zi, sg, dsi, m in zip(s, z, sig, ds, masks)
+        ]
+        tau = max(TAU_MIN, 1.0 - mu)
+        a_s, a_z = _to_boundary(s, ds, masks, tau), _to_boundary(z, dz, masks, tau)
+        # the filter line search (Waechter and Biegler 2006) on the barrier objective phi
+        # and the constraints' residual theta
+        f0 = objective(us)
+        phi0 = f0 - mu * _sum([np.log(np.where(m, si, 1.0)) for si, m in zip(s, masks)], masks)
+        theta0 = _sum([np.abs(ci - si) for ci, si in zip(c, s)], masks)
+        if theta_max < 0:
+            theta_max, theta_min = 1e4 * max(1.0, theta0), 1e-4 * max(1.0, theta0)
+        gf = bd.gradient(G, df, np.zeros((tr.N, bd.nl))).reshape(-1)
+        D = float(gf @ dy.reshape(-1)) - mu * _sum([dsi / si for dsi, si in zip(ds, s)], masks)
+        slack = 10 * eps * abs(phi0)  # the merit's rounding
+        trusted = delta == 0.0 and abs(D) <= UNMEASURABLE * abs(phi0)
+        alpha, accepted = a_s, None
+        for _ in range(LINE_SEARCH_STEPS):
+            y_new = y + alpha * dy
+            st = _evaluate(tr, y_new)
+            if np.all(np.isfinite(st[4])):
+                s_new = [si + alpha * dsi for si, dsi in zip(s, ds)]
+                zl_new = bd.limited(st[0], st[2])
+                c_new = bd.values(st[4], zl_new)
+                if np.all([np.all(si[m] > 0) for si, m in zip(s_new, masks)]):
+                    phi = objective(st[4]) - mu * _sum(
+                        [np.log(np.where(m, si, 1.0)) for si, m in zip(s_new, masks)], masks
+                    )
+                    theta = _sum([np.abs(ci - si) for ci, si in zip(c_new, s_new)], masks)
+                    if trusted:  # a decrease below rounding: the positive definite model
+                        accepted = "f"
+                        break
+                    fresh = theta <= theta_max and all(theta < t or phi < p for t, p in filt)
+                    switching = D < 0 and alpha * (-D) ** S_PHI > theta0**S_THETA
+                    armijo = phi <= phi0 + ETA_ARMIJO * alpha * D + slack
+                    smaller = theta <= (1 - GAMMA_THETA) * theta0 or (
+                        phi <= phi0 - GAMMA_PHI * theta0 + slack
+                    )
+                    if fresh and switching and (armijo or (theta0 > theta_min and smaller)):
+                        accepted = "f" if armijo else "h"
+                        break
+                    if fresh and not switching and smaller:
+                        accepted = "h"
+                        break
+            alpha *= 0.5
+        iters += 1
+        if accepted is None:  # more damping: shorter, steeper steps
+            floor = max(delta * 10, FAILED_SEARCH_DELTA)
+            if floor > DELTA_MAX:
+                message = "position space: no step passes the filter line search"
+                break
+            continue
+        if accepted == "h":
+            filt.append(((1 - GAMMA_THETA) * theta0, phi0 - GAMMA_PHI * theta0))
+        floor = 0.0
+        y, state, zl = y_new, st, zl_new
+        # a slack below its constraint's value moves up to it (lowers theta and phi)
+        c = c_new
+        s = [np.where(m, np.maximum(si, ci), 1.0) for si, ci, m in zip(s_new, c, masks)]
+        z = [np.where(m, zi + a_z * dzi, 0.0) for zi, dzi, m in zip(z, dz, masks)]
+        # the multipliers kept within a factor KAPPA_SIGMA of mu / s
+        z = [
+            np.where(m, np.clip(zi, mu / (KAPPA_SIGMA * si), KAPPA_SIGMA * mu / si), 0.0)
+            for zi, si, m in zip(z, s, masks)
+        ]
+        G = tr.jacobians(*state[1:4])
         cost = problem.cost(state[4])
-        excess = float(max(np.max(state[4] - merit.u_hi), np.max(merit.u_lo - state[4]), 0.0))
+        excess = float(max(np.max(state[4] - bd.u_hi), np.max(bd.u_lo - state[4]), 0.0))
         log.append(
-            (iters, cost, value_new, value - value_new, size, excess, dual, merit.c, lm, updates)
+            (
+                iters,
+                cost,
+                phi * unit,
+                (phi0 - phi) * unit,
+                float(np.max(np.abs(alpha * dy))),
+                excess,
+                dual,
+                mu,
+                delta,
+                updates,
+            )
         )
 
     th, qs, vs, acc, us = state
-    zl = merit.limited(th, vs)
     xs = np.concatenate([qs, vs], axis=1)
-    u_out = np.clip(us, merit.u_lo, merit.u_hi)
+    u_out = np.clip(us, bd.u_lo, bd.u_hi)
     return PositionSpaceResult(
         converged,
         xs,
@@ -564,10 +685,11 @@ def solve_position_space(
         problem.cost(u_out),
         iters,
         dual,
-        merit.violation(us, zl),
+        bd.violation(us, zl),
         log,
         message,
-        merit.active_limits(zl),
+        bd.active_limits(zl, z, s, unit),
+        "compiled" if tr.compiled else "pinocchio",
     )
 
 

@@ -97,7 +97,7 @@ def test_gradient_and_hessian_against_central_differences():
 
 
 def test_cartesian_arm_equals_its_closed_forms(cartesian):
-    """Linear model: the free optimum (one Newton step) and the box-QP optimum (bound active)."""
+    """Linear model: the free optimum and the box-QP optimum (bound active)."""
     p = make_problem(cartesian, [0.1] * 3, [1.0] * 3, 0.8, u_min=-75, u_max=75)
     res = solve(p, position_space=True)
     assert res.status is Status.CONVERGED, res.message
@@ -108,7 +108,9 @@ def test_cartesian_arm_equals_its_closed_forms(cartesian):
     assert abs(res.cost - L_ref) <= 1e-9 * L_ref
     assert np.abs(res.u - u_ref).max() <= 1e-7 * np.abs(u_ref).max()
     assert res.terminal_error <= 1e-12
-    assert len(res.iterations) <= 3
+    # a quadratic problem: Newton steps, as many as the barrier parameter takes to fall
+    # from MU0 to the tolerance with no bound near (six decreases)
+    assert len(res.iterations) <= 10
 
     p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
     res = solve(p, position_space=True)
