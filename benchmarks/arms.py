@@ -465,14 +465,21 @@ def _accepts_max_iter() -> bool:
 #: ``solve`` options of every ddp-pin solve of the run (``--position-space``)
 SOLVE_OPTIONS: dict = {}
 #: the iterations of a position-space phase that did not converge, in the solve's message
-_PHASE_ITERATIONS = re.compile(r"position-space phase did not converge after (\d+) iterations")
+#: iterations a message reports that the result's log does not hold: a position-space
+#: phase that did not converge, the fallback's tries that did not (`ddp_pin.solver`)
+_PHASE_ITERATIONS = re.compile(
+    r"position-space phase did not converge after (\d+) iterations"
+    r"|and (\d+) position-space iterations from"
+    r"|position-space solver did not converge either \((\d+) iterations"
+)
 
 
 def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outcome:
     """ddp-pin's default solve (exact terminal state); any exception is an ``error`` outcome.
 
-    Its iterations count a position-space phase's too (``--position-space``), converged
-    or not: the phase's are in the log when it converged, in the message when it did not.
+    Its iterations count a position-space phase's too (``--position-space``) and the
+    position-space fallback's tries after an iteration limit, converged or not: those
+    that converged are in the log, the others in the message.
     """
     kwargs = {"max_iter": max_iter} if max_iter is not None and _accepts_max_iter() else {}
     kwargs.update(SOLVE_OPTIONS)
@@ -498,10 +505,10 @@ def run_ddp_pin(problem: ddp_pin.TransferProblem, max_iter: int | None) -> Outco
     if caught:
         message += f" [{len(caught)} {caught[0].category.__name__}: {caught[0].message}]"
     limit = getattr(ddp_pin.result, "DISCRETIZATION_ERROR_MAX", math.inf)
-    phase = _PHASE_ITERATIONS.search(message)
+    unlogged = sum(int(n) for m in _PHASE_ITERATIONS.finditer(message) for n in m.groups() if n)
     return Outcome(
         res.status.value,
-        len(res.iterations) + (int(phase.group(1)) if phase else 0),
+        len(res.iterations) + unlogged,
         elapsed,
         float(res.cost),
         float(res.terminal_error),

@@ -124,8 +124,14 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
     p.add_argument(
         "--position-space",
         action="store_true",
-        help="experimental: first solve with the knots' positions as unknowns "
-        "(position_space=True; Euler steps only), the box DDP if that does not converge",
+        help="first solve with the knots' positions as unknowns (position_space=True; "
+        "Euler steps only), the box DDP if that does not converge",
+    )
+    p.add_argument(
+        "--no-position-space-fallback",
+        action="store_true",
+        help="a box DDP cut short is not solved again with the positions as unknowns "
+        "(position_space_fallback=False)",
     )
     _add_limit_options(p)
 
@@ -456,6 +462,7 @@ def _cmd_solve(args) -> int:
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
         position_space=args.position_space,
+        position_space_fallback=not args.no_position_space_fallback,
     )
     print(
         f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
@@ -525,6 +532,7 @@ def _robot_and_options(args):
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
         position_space=args.position_space,
+        position_space_fallback=not args.no_position_space_fallback,
     )
     robot = load_robot(args.robot, joints=args.joints)
     _check_torque_bounds(robot, args)

@@ -72,10 +72,16 @@ class SolverOptions:
             (default method, exact terminal state; default True).
         position_space: first solve the transfer with the knots' positions as unknowns
             (`ddp_pin.position_space`: inverse dynamics of both Euler steps, Newton's
-            method on the augmented Lagrangian of the bounds); when that converges it is
-            the result, else the box DDP runs as without it (default method, exact terminal
-            state, Euler steps, 1-dof joints; default False: experimental, see
+            a primal-dual interior point on the bounds); when that converges it is the
+            result, else the box DDP runs as without it (default method, exact terminal
+            state, Euler steps, 1-dof joints; default False: see
             docs/findings.md#the-same-problem-with-the-positions-as-unknowns).
+        position_space_fallback: a solve from the default start that ends cut short
+            (iteration limit or stall) is solved again with the positions as unknowns
+            (`ddp_pin.position_space`), from the quintic and then from the box DDP's last
+            states, each with a budget of ``max_iter``; the first that converges is the
+            result, else the box DDP's (default method, exact terminal state, Euler steps,
+            1-dof joints; default True).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
@@ -108,6 +114,7 @@ class SolverOptions:
     projection: bool = True
     second_start: bool = True
     position_space: bool = False
+    position_space_fallback: bool = True
 
     def __post_init__(self):
         self._check_types_and_ranges()
@@ -206,4 +213,5 @@ BOOL_OPTIONS = (
     "projection",
     "second_start",
     "position_space",
+    "position_space_fallback",
 )

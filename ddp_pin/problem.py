@@ -45,10 +45,14 @@ def solve_memory(N: int, nq: int, nv: int) -> int:
     Newton pass (``ndx^3 + nv ndx^2 + nv^2 ndx``), plus 50 MB. Without the tensors it was
     measured with tracemalloc (peak of a solve, both methods) at 3.3 kB a knot on ma23
     (ndx = 6), where it is exact, and 10.8 kB on Panda (ndx = 14), overestimated by 20 %;
-    the tensors and their difference quotients' scratch add what they hold.
+    the tensors and their difference quotients' scratch add what they hold. At least the
+    position-space solver's ``10 (3 nv)^2 + 40 nv`` (`SolverOptions.position_space_fallback`
+    runs it after the box DDP's workspace is released; measured 8.4-10.2 (3 nv)^2 on
+    ma23, UR10 and Panda).
     """
     ndx, nx = 2 * nv, nq + nv
     per_knot = 5 * ndx * ndx + 5 * nv * ndx + 33 * nx + ndx**3 + nv * ndx * ndx + nv * nv * ndx
+    per_knot = max(per_knot, 10 * (3 * nv) ** 2 + 40 * nv)
     return int(8 * (N + 1) * per_knot) + 50_000_000
 
 

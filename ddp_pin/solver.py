@@ -243,7 +243,7 @@ def solve(
             start = None if phase_start is _QUINTIC else phase_start
             phase = position_space.solve_position_space(problem, options.max_iter, start)
             if phase.converged:
-                return _position_space_result(solver, phase, t_start, log)
+                return _position_space_result(problem, options, phase, t_start, log)
             phase_note = (
                 f"; note: the position-space phase did not converge after {phase.iterations} "
                 f"iterations ({phase.message}; "
@@ -262,6 +262,15 @@ def solve(
         result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
             result = _other_starts(problem, options, log, t_start, result)
+        if (
+            initial_guess is None
+            and phase_start is None
+            and options.position_space_fallback
+            and result.status in (Status.ITERATION_LIMIT, Status.STALLED)
+            and position_space.applies(problem)
+        ):
+            solver = None  # its workspace: the position-space solver needs its own
+            result = _position_space_fallback(problem, options, result, t_start, log)
         return result
     except ZeroDivisionError:
         # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
@@ -301,11 +310,52 @@ def _position_space_start(
     return None
 
 
+def _position_space_fallback(
+    problem: TransferProblem,
+    options: SolverOptions,
+    result: SolveResult,
+    t_start: float,
+    log: Logger | None,
+) -> SolveResult:
+    """A box DDP solve cut short (iteration limit or stall), solved again in position space.
+
+    `SolverOptions.position_space_fallback`: the position-space solver from the quintic,
+    then from the DDP's last states (where the DDP had got to, in torques within their
+    bounds), each with ``max_iter`` iterations; the first that converges is the result, its
+    iterations after the DDP's. On the gravity-unstable arms the DDP crawls on (UR10,
+    Panda: docs/findings.md) the positions-as-unknowns problem is far better conditioned.
+    Else the DDP's result, with a note of both tries.
+    """
+    tried: list[str] = []
+    spent = 0
+    for label, start in (("the quintic", None), ("the box DDP's last iterate", result.x)):
+        phase = position_space.solve_position_space(problem, options.max_iter, start)
+        if phase.converged:
+            res = _position_space_result(problem, options, phase, t_start, log, result.iterations)
+            res.message = (
+                f"converged in {phase.iterations} position-space iterations from {label}, "
+                f"after the box DDP's {len(result.iterations)} ({result.status.value})"
+                + (f" and {spent} position-space iterations from {tried[0]}" if tried else "")
+                + "; "
+                + res.message.split("; ", 1)[-1]
+            )
+            return res
+        tried.append(label)
+        spent += phase.iterations
+    result.message += (
+        f"; note: the position-space solver did not converge either ({spent} iterations "
+        "from the quintic and from this last iterate)"
+    )
+    return result
+
+
 def _position_space_result(
-    solver: _BoxDdpSolver,
+    problem: TransferProblem,
+    options: SolverOptions,
     phase: position_space.PositionSpaceResult,
     t_start: float,
     log: Logger | None,
+    before: list[IterationRecord] | None = None,
 ) -> SolveResult:
     """The `SolveResult` of a converged position-space phase (`SolverOptions.position_space`).
 
@@ -316,7 +366,6 @@ def _position_space_result(
     """
     from .regulator import DEFAULT_TERMINAL_WEIGHT, riccati_gains
 
-    problem, options = solver.p, solver.o
     dm = problem.model
     xs, us = phase.x, phase.u
     N, nv, ndx = problem.N, dm.nv, dm.ndx
@@ -324,10 +373,11 @@ def _position_space_result(
     dm.linearize(xs, us, Fx, Fu)  # one batch call (compiled where the model allows)
     W = DEFAULT_TERMINAL_WEIGHT * np.eye(ndx)
     K = riccati_gains(Fx, Fu, problem.R, W)
-    history = []
+    history = list(before or [])
+    offset = len(history)
     for it, cost, merit, decrease, step, excess, dual, c, lm, updates in phase.log:
         rec = IterationRecord(
-            iteration=it,
+            iteration=offset + it,
             cost=cost,
             merit=merit,
             rho=1.0,
@@ -366,7 +416,7 @@ def _position_space_result(
         terminal_multiplier=np.zeros(ndx),
         dual_residual=phase.dual_residual,
         active_limits=phase.active_limits,
-        derivatives_path="pinocchio",
+        derivatives_path=phase.derivatives_path,
     )
     res.message += res.resolution_note(dm, xs[1:])
     res.message += res.friction_note()

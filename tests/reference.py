@@ -166,7 +166,9 @@ def riccati_gains_reference(Fx, Fu, R, W):
     return K
 
 
-def kkt_residual(problem, xs: np.ndarray, us: np.ndarray, active_tol: float = 1e-7) -> float:
+def kkt_residual(
+    problem, xs: np.ndarray, us: np.ndarray, active_tol: float = 1e-7, clamp_tol: float = 1e-9
+) -> float:
     """How far a path is from a KKT point of the minimum-energy transfer, checked apart
     from the solver's own multipliers.
 
@@ -174,10 +176,11 @@ def kkt_residual(problem, xs: np.ndarray, us: np.ndarray, active_tol: float = 1e
     terminal state, on the position limits touched (within ``active_tol``) and on the
     clamped torques. The terminal and limit multipliers are fitted by least squares on
     the free torques, with the single-shooting sensitivities ``dx_k / du`` chained from
-    the model's step Jacobians; a clamped torque's residual counts only with the wrong
-    sign (pulling it into the box). Returns the unexplained part over ``|R u|``. In double
-    precision this is meaningful only where those sensitivities are well-conditioned
-    (the result's ``open_loop_gain`` below about 1e8).
+    the model's step Jacobians; a clamped torque (within ``clamp_tol`` of its bound's
+    width) counts only with the wrong sign (pulling it into the box). Returns the
+    unexplained part over ``|R u|``. In double precision this is meaningful only where
+    those sensitivities are well-conditioned (the result's ``open_loop_gain`` below about
+    1e8).
     """
     dm, b = problem.model, problem.path_bounds
     N, nv = us.shape
@@ -197,7 +200,7 @@ def kkt_residual(problem, xs: np.ndarray, us: np.ndarray, active_tol: float = 1e
     u = us.ravel()
     lo, hi = np.tile(problem.u_min, N), np.tile(problem.u_max, N)
     width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-    at_hi, at_lo = u >= hi - 1e-9 * width, u <= lo + 1e-9 * width
+    at_hi, at_lo = u >= hi - clamp_tol * width, u <= lo + clamp_tol * width
     free = ~(at_hi | at_lo)
     lam = np.linalg.lstsq(A[:, free].T, -g[free], rcond=None)[0]
     r = g + A.T @ lam

@@ -32,6 +32,8 @@ def test_solve_position_space(tmp_path, capsys):
     # refused where it does not apply, with exit 2 and the option named
     assert main(["solve", *SMALL, "--position-space", "--method", "paper"]) == 2
     assert "position_space" in capsys.readouterr().err
+    assert main(["solve", *SMALL, "--no-position-space-fallback", "--method", "paper"]) == 2
+    assert "position_space_fallback" in capsys.readouterr().err
 
 
 def test_solve_npz_and_paper_method(tmp_path, capsys):

@@ -459,7 +459,7 @@ def test_a_nan_result_is_strict_json(small_result, tmp_path):
 # ----------------------------------------------------------- item 11: huge horizons
 def test_huge_horizon_is_refused_with_the_estimate(ma23, monkeypatch, capsys):
     monkeypatch.setattr(ddp_pin.problem, "available_memory", lambda: 8 * 10**9)
-    with pytest.raises(ProblemError, match=r"N = 10000000 steps .* about 6\d\.?\d* GB .* 8 GB"):
+    with pytest.raises(ProblemError, match=r"N = 10000000 steps .* about 7\d\.?\d* GB .* 8 GB"):
         make_problem(ma23, [0, 0, 0], [0.1, 0.1, 0.1], 100.0, dt=1e-5)
     argv = [
         "solve",

@@ -322,9 +322,13 @@ def test_a_feasible_tight_transfer_the_least_squares_phase_misses_is_not_infeasi
     p = make_problem(
         r, q0, q_end, 1.49, dt=1.49 / 37, u_min=-u_max, u_max=u_max, integrator="euler"
     )
-    default = solve(p)
+    default = solve(p, position_space_fallback=False)
     assert default.status in (Status.ITERATION_LIMIT, Status.STALLED), default.message
     assert default.terminal_error <= 1e-8 and default.bound_violation == 0.0
+    # the position-space fallback then converges it to SLSQP's optimum
+    rescued = solve(p)
+    assert rescued.converged and rescued.cost == pytest.approx(21847.47, rel=1e-6), rescued.message
+    assert "position-space iterations" in rescued.message
     lq_pass = solver_module._BoxDdpSolver.lq_pass
     monkeypatch.setattr(
         solver_module._BoxDdpSolver,
@@ -333,7 +337,7 @@ def test_a_feasible_tight_transfer_the_least_squares_phase_misses_is_not_infeasi
             self, backward, Vx_N, Vx, Vxx
         ),
     )
-    res = solve(p)
+    res = solve(p, position_space_fallback=False)
     assert res.status is Status.ITERATION_LIMIT, res.message
     assert res.terminal_error <= 1e-8 and p.limit_violation(res.x) <= 1e-8
     assert res.bound_violation == 0.0
@@ -342,7 +346,7 @@ def test_a_feasible_tight_transfer_the_least_squares_phase_misses_is_not_infeasi
     assert warm.status is Status.CONVERGED and warm.dual_residual <= SolverOptions().dual_tol
     assert warm.cost == pytest.approx(21847.47, rel=1e-6) and warm.cost < 0.3 * res.cost
     _no_search(monkeypatch)
-    before = solve(p)
+    before = solve(p, position_space_fallback=False)
     assert before.status is Status.INFEASIBLE and 1e-5 < before.terminal_error < 1e-3
 
 
@@ -705,7 +709,7 @@ def test_a_second_stationary_point_in_the_stiff_model_is_no_convergence(ma23, mo
     )
     monkeypatch.setattr(solver_module._BoxDdpSolver, "stiff", lambda self, c: True)
     p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
-    res = solve(p)
+    res = solve(p, position_space_fallback=False)
     assert len(restarts) == 1
     assert res.status is Status.STALLED, res.message
     assert "stationary only in the model at the ceiling penalty" in res.message
@@ -1184,7 +1188,7 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
     converged = solve(p)
     assert converged.status is Status.CONVERGED
     rows = []
-    res = solve(p, max_iter=max_iter, log=rows.append)
+    res = solve(p, max_iter=max_iter, log=rows.append, position_space_fallback=False)
     assert res.status is Status.ITERATION_LIMIT
     assert rows[-1].terminal_error > 1e-8  # the last iterate missed the goal
     assert "projected onto it" in res.message, res.message
@@ -1193,7 +1197,9 @@ def test_a_solve_cut_short_near_the_goal_is_projected_onto_it(name, max_iter):
     assert res.cost < start
     assert abs(res.cost / converged.cost - 1) <= 1e-6, (res.cost, converged.cost)
     # (without other starts either: the Cartesian arm's last iterate is off the goal)
-    raw = solve(p, max_iter=max_iter, projection=False, second_start=False)
+    raw = solve(
+        p, max_iter=max_iter, projection=False, second_start=False, position_space_fallback=False
+    )
     assert "projected" not in raw.message
     if name == "ma23":  # the cheapest iterate at the goal: the start
         assert raw.cost == pytest.approx(start, rel=1e-12)
@@ -1379,12 +1385,18 @@ def test_no_convergence_is_claimed_on_a_regularised_model():
     p = make_problem(
         load_robot("so100"), q0, q1, 0.87, dt=0.01, u_min=-u_max, u_max=u_max, integrator="euler"
     )
-    res = solve(p)
+    res = solve(p, position_space_fallback=False)
     if res.status is Status.CONVERGED:
         assert res.open_loop_gain < 1e8 and kkt_residual(p, res.x, res.u) <= 1e-6, res.message
     else:
         assert res.status is Status.ITERATION_LIMIT, res.message
         assert res.terminal_error <= 1e-8  # the cheapest iterate at the goal comes back
+    # the position-space fallback converges it, to L = 5.1772 (the box DDP's iterate: 8.64):
+    # a KKT point whose clamped torques an interior point leaves within 1e-7 of their
+    # bounds' widths (complementarity 1e-9 with small multipliers), not 1e-9
+    res = solve(p)
+    assert res.converged and res.cost == pytest.approx(5.17722089, rel=1e-8), res.message
+    assert kkt_residual(p, res.x, res.u, clamp_tol=1e-7) <= 1e-6
 
 
 PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
@@ -1443,13 +1455,15 @@ def test_a_failed_solve_from_rest_says_when_the_bounds_cannot_hold_the_start():
     bounds that hold the start, get no such note."""
     r = load_robot("ma23")
     tight = make_problem(r, [0.1] * 3, [0.5] * 3, 0.4, u_min=[-20.0] * 3, u_max=[20.0] * 3)
-    res = solve(tight, max_iter=5)
+    res = solve(tight, max_iter=5, position_space_fallback=False)
     assert res.status is not Status.CONVERGED
     assert (
         "the torque bounds cannot hold the arm at rest at q0 against gravity (1 joint(s); "
         "joint 'shoulder_elevation' needs 39.4, its bound is 20)" in res.message
     ), res.message
-    held = solve(make_problem(r, [0.1] * 3, [0.5] * 3, 0.4), max_iter=5)
+    held = solve(
+        make_problem(r, [0.1] * 3, [0.5] * 3, 0.4), max_iter=5, position_space_fallback=False
+    )
     assert held.status is not Status.CONVERGED and "cannot hold" not in held.message
 
 
@@ -1523,7 +1537,7 @@ def test_a_tight_transfer_the_quintic_start_misses_converges_from_the_second_sta
         u_min=[-167.17758781857168, -162.77053609100608, -130.42713007170283],
         u_max=[-5.067123913734818, -35.46815462536888, 34.13376651849357],
     )
-    once = solve(p, second_start=False)
+    once = solve(p, second_start=False, position_space_fallback=False)
     assert once.status is Status.ITERATION_LIMIT and once.terminal_error > 1e-3
     res = solve(p)
     assert res.converged, res.message
