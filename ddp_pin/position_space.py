@@ -358,7 +358,7 @@ class _Bounds:
         return dus, np.where(self.velocity, dv[:, self.joint], dq[:, self.joint])
 
     def hessian(self, state, G: tuple, w: np.ndarray, W: np.ndarray, wl: np.ndarray):
-        """Newton's and Gauss-Newton's Hessians over the free knots, upper banded.
+        """Newton's Hessian over the free knots, upper banded, and Gauss-Newton's diagonal.
 
         ``w`` (N, nv): the weights of the torques' second derivatives (the Lagrangian's
         gradient in u); ``W`` (N, nv, nv) the torques' Gauss-Newton weight; ``wl`` (N,
@@ -367,12 +367,12 @@ class _Bounds:
         tr, nv = self.tr, self.tr.nv
         Hz = tr.weighted_hessians(state[1], state[2], state[3], w)
         Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
-        Hgn = np.einsum("kai,kab,kbj->kij", Gz, W, Gz)
+        Hgn = np.swapaxes(Gz, 1, 2) @ (W @ Gz)
         for idx in range(self.nl):
             j = self.joint[idx] + (nv if self.velocity[idx] else 0)
             Hgn[:, j, j] += wl[:, idx]
         nf = tr.free.size
-        return _assemble(Hz + Hgn, self.windows, nf, nv), _assemble(Hgn, self.windows, nf, nv)
+        return _assemble(Hz + Hgn, self.windows, nf, nv), _diagonal(Hgn, self.windows, nf, nv)
 
     def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
         """Largest bound excess, relative: torques over their scale, limits over the move."""
@@ -457,7 +457,7 @@ def _to_boundary(v, dv, masks, tau: float) -> float:
     return a
 
 
-def _factorise(H, H_gn, y_scale, delta: float, floor: float):
+def _factorise(H, gn_diagonal, y_scale, delta: float, floor: float):
     """The banded Cholesky factor of ``H + delta D`` with the least ``delta`` that works.
 
     ``D`` is uniform in the joints' scales (the mean Gauss-Newton curvature per unknown);
@@ -466,7 +466,7 @@ def _factorise(H, H_gn, y_scale, delta: float, floor: float):
     Returns (factor, damped matrix, delta), or None past `DELTA_MAX`.
     """
     s2 = y_scale.reshape(-1) ** 2
-    damp = np.full(s2.size, np.mean(H_gn[-1] * s2)) / s2
+    damp = np.full(s2.size, np.mean(gn_diagonal * s2)) / s2
     lm = floor
     while lm <= DELTA_MAX:
         ab = H.copy()
@@ -569,8 +569,8 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
         W = R[None] / unit + np.einsum(
             "ki,ij->kij", (sig[0] + sig[1]) / bd.u_scale**2, np.eye(tr.nv)
         )
-        H, H_gn = bd.hessian(state, G, w, W, (sig[2] + sig[3]) / bd.lim_scale**2)
-        fact = _factorise(H, H_gn, bd.y_scale, delta, floor)
+        H, gn_diagonal = bd.hessian(state, G, w, W, (sig[2] + sig[3]) / bd.lim_scale**2)
+        fact = _factorise(H, gn_diagonal, bd.y_scale, delta, floor)
         if fact is None:
             message = "position space: no damping makes the Newton system positive definite"
             break
@@ -746,7 +746,8 @@ def _assemble(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
     n = nf * nv
     bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
     Hk = Hz.reshape(N, 3, nv, 3, nv)
-    B = np.einsum("ksa,ktb,ksitj->kaibj", C, C, Hk)  # (N, 3, nv, 3, nv)
+    # (N, 3, nv, 3, nv), in two contractions (one three-operand einsum loops naively)
+    B = np.einsum("ktb,kaitj->kaibj", C, np.einsum("ksa,ksitj->kaitj", C, Hk))
     band = np.zeros((nf + 3, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
     for a in range(3):
         for b in range(a, 3):
@@ -755,6 +756,19 @@ def _assemble(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
     ab = np.zeros((bw + 1, n))
     ab[bw + rows - cols, cols] = band[src]
     return ab
+
+
+def _diagonal(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
+    """The diagonal of ``sum_k L_k' Hz_k L_k`` (`_assemble`), shape (nf nv,)."""
+    start, C = windows
+    N = Hz.shape[0]
+    Hk = Hz.reshape(N, 3, nv, 3, nv)
+    Hd = np.einsum("ksiti->ksti", Hk)  # (N, 3, 3, nv): the blocks' diagonals
+    D = np.einsum("ksa,kta,ksti->kai", C, C, Hd, optimize=True)  # (N, 3 offsets, nv)
+    out = np.zeros((nf + 3, nv))
+    for a in range(3):
+        np.add.at(out, start + a, D[:, a])
+    return out[:nf].reshape(-1)
 
 
 @functools.lru_cache(maxsize=16)

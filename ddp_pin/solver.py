@@ -321,15 +321,19 @@ def _position_space_fallback(
 
     `SolverOptions.position_space_fallback`: the position-space solver from the quintic,
     then from the DDP's last states (where the DDP had got to, in torques within their
-    bounds), each with ``max_iter`` iterations; the first that converges is the result, its
-    iterations after the DDP's. On the gravity-unstable arms the DDP crawls on (UR10,
-    Panda: docs/findings.md) the positions-as-unknowns problem is far better conditioned.
-    Else the DDP's result, with a note of both tries.
+    bounds), ``max_iter`` iterations in all (at most half for the first); the first that
+    converges is the result, its iterations after the DDP's. On the gravity-unstable arms
+    the DDP crawls on (UR10, Panda: docs/findings.md) the positions-as-unknowns problem is
+    far better conditioned. Else the DDP's result, with a note of both tries.
     """
     tried: list[str] = []
     spent = 0
     for label, start in (("the quintic", None), ("the box DDP's last iterate", result.x)):
-        phase = position_space.solve_position_space(problem, options.max_iter, start)
+        # max_iter in all: at most half for the first try, the rest for the second
+        budget = max(options.max_iter // 2, 1) if start is None else options.max_iter - spent
+        if budget < 1:
+            break
+        phase = position_space.solve_position_space(problem, budget, start)
         if phase.converged:
             res = _position_space_result(problem, options, phase, t_start, log, result.iterations)
             res.message = (

@@ -223,3 +223,17 @@ def test_a_path_that_winds_a_continuous_joint_is_unwrapped():
     theta, delta = position_space.unwrapped_displacements(p, xs)
     assert np.allclose(theta[:, iv], turns, atol=1e-12)  # past pi, not wrapped
     assert abs(delta[iv]) < 1e-12  # back where it started: no net turn
+
+
+@pytest.mark.parametrize("integrator", ["semi-implicit", "euler"])
+def test_the_gauss_newton_diagonal_is_the_assembled_one(integrator):
+    """`_diagonal`, the damping's scale, equals the diagonal `_assemble` builds."""
+    p = make_problem("ur5", UR5_Q0, UR5_Q0 + UR5_MOVE, 0.2, integrator=integrator)
+    tr = position_space._Transcription(p)
+    bounds = position_space._Bounds(p, tr)
+    rng = np.random.default_rng(1)
+    Hz = rng.standard_normal((tr.N, 3 * tr.nv, 3 * tr.nv))
+    Hz = Hz + Hz.transpose(0, 2, 1)
+    band = position_space._assemble(Hz, bounds.windows, tr.free.size, tr.nv)
+    diagonal = position_space._diagonal(Hz, bounds.windows, tr.free.size, tr.nv)
+    assert np.abs(diagonal - band[-1]).max() <= 1e-12 * np.abs(band[-1]).max()
