@@ -55,6 +55,9 @@ from ddp_pin.result import OPEN_LOOP_GAIN_MAX  # noqa: E402
 KKT_TOL = 1e-6
 #: confirmed when the position-space solve from it converges within this relative energy
 CONFIRM_TOL = 1e-8
+#: a torque counts as clamped within this share of its bounds' width: a box-DDP result,
+#: a position-space (interior-point) result
+CLAMP_TOL = {False: 1e-9, True: 1e-7}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -80,8 +83,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
             if res.converged:
                 converged += 1
-                r = kkt_residual(case.problem, res.x, res.u)
-                line += f" kkt={r:9.2e}"
+                # an interior point leaves its clamped torques within 1e-7 of their
+                # bounds' widths (complementarity 1e-9), a box QP exactly on them
+                interior = "position-space iterations" in res.message
+                r = kkt_residual(case.problem, res.x, res.u, clamp_tol=CLAMP_TOL[interior])
+                line += f" kkt={r:9.2e}" + (" (position space)" if interior else "")
                 if res.open_loop_gain < OPEN_LOOP_GAIN_MAX:
                     checked += 1
                     passed += r <= KKT_TOL

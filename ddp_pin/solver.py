@@ -266,6 +266,7 @@ def solve(
             initial_guess is None
             and phase_start is None
             and options.position_space_fallback
+            and options.terminal == "exact"  # (the transcription meets x_N exactly)
             and result.status in (Status.ITERATION_LIMIT, Status.STALLED)
             and position_space.applies(problem)
         ):
@@ -299,7 +300,9 @@ def _position_space_start(
     array as guess leaves it out (its states would be a rollout, which diverges on the
     arms the phase is for).
     """
-    if not (options.position_space and position_space.applies(problem)):
+    if not (
+        options.position_space and options.terminal == "exact" and position_space.applies(problem)
+    ):
         return None
     if initial_guess is None:
         return _QUINTIC

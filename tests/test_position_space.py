@@ -237,3 +237,15 @@ def test_the_gauss_newton_diagonal_is_the_assembled_one(integrator):
     band = position_space._assemble(Hz, bounds.windows, tr.free.size, tr.nv)
     diagonal = position_space._diagonal(Hz, bounds.windows, tr.free.size, tr.nv)
     assert np.abs(diagonal - band[-1]).max() <= 1e-12 * np.abs(band[-1]).max()
+
+
+def test_the_fallback_solves_exact_terminal_states_only(ma23):
+    """A solve cut short is solved again in position space, whose transcription meets
+    ``x_N = x_end`` exactly: an exact solve, never a penalty one (its answer would be
+    another problem's; the scaling benchmark's 2-iteration penalty solves took 38 ms
+    instead of 4 while it was)."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    cut = solve(p, terminal="penalty", penalty=1e6, max_iter=2)
+    assert cut.status is Status.ITERATION_LIMIT and "position-space" not in cut.message
+    exact = solve(p, max_iter=2)  # one position-space iteration from each start
+    assert "the position-space solver did not converge either (2 iterations" in exact.message
