@@ -346,6 +346,14 @@ def _position_space_fallback(
                 + "; "
                 + res.message.split("; ", 1)[-1]
             )
+            if result.terminal_error <= options.terminal_tol and result.cost < res.cost:
+                # another local minimum: the DDP's path was on its way to a cheaper one
+                res.message += (
+                    f"; note: the box DDP's path, not converged, had less energy (L = "
+                    f"{result.cost:.10g} against {res.cost:.10g}): another local minimum "
+                    "is likely near it (position_space_fallback=False and a larger "
+                    "max_iter follow it)"
+                )
             return res
         tried.append(label)
         spent += phase.iterations

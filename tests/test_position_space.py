@@ -249,3 +249,20 @@ def test_the_fallback_solves_exact_terminal_states_only(ma23):
     assert cut.status is Status.ITERATION_LIMIT and "position-space" not in cut.message
     exact = solve(p, max_iter=2)  # one position-space iteration from each start
     assert "the position-space solver did not converge either (2 iterations" in exact.message
+
+
+def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so():
+    """UR10 transfer 0 in 1 s of `benchmarks/arms.py`: the box DDP ends at its limit at
+    the goal with L = 100528, not converged; the fallback converges from the quintic to
+    another local minimum, L = 104504. The result is the converged one, and its message
+    says that the DDP's path had less energy and how to follow it."""
+    q0 = [1.420510014633512, 0.20003134622184682, -0.5402392809895915]
+    q0 += [0.3393112888485619, 0.7065312964000277, 1.2611768694667687]
+    q1 = [1.8677515797917177, 0.06195223066864594, -0.863069414093563]
+    q1 += [0.5528828301949843, 0.974474702863666, 1.0879288972896233]
+    p = make_problem("ur10", q0, q1, 1.0, dt=0.01, integrator="semi-implicit")
+    res = solve(p)
+    assert res.converged and "position-space iterations from the quintic" in res.message
+    assert res.terminal_error == 0.0 and res.bound_violation == 0.0
+    assert res.cost == pytest.approx(104503.8876, rel=1e-6)
+    assert "the box DDP's path, not converged, had less energy (L = 100527" in res.message
