@@ -1,4 +1,4 @@
-"""The default method's first phase: the transfer solved with the positions as unknowns.
+"""The transfer solved with the knots' positions as unknowns: the fallback, or a first phase.
 
 Both Euler steps are invertible. Given the configurations of the knots, the velocities
 are their differences over ``T`` and each step's torque is inverse dynamics:
@@ -24,18 +24,21 @@ arms of issue 10 the torque-space solve crawls where the goal's response to the 
 wrists is this curved (`docs/findings.md`); here the wrists' positions are unknowns of
 their own, each felt only by the three torques it enters.
 
-The method (`solve_position_space`): Newton's method on the augmented Lagrangian of the
-bounds (Powell-Hestenes-Rockafellar, as the torque-space solver's path limits), the
-Hessian with the second derivatives of inverse dynamics weighted by the torques'
-multipliers (central differences of the compiled RNEA derivatives of
-`ddp_pin._inverse_dynamics`, batched over the knots; Pinocchio's
-`computeRNEADerivatives` for a model those kernels do not cover), its
-block-banded system factorised by `scipy.linalg.cholesky_banded` (a Riccati recursion in
-all but name: each knot couples to the two on either side), Levenberg-Marquardt damping
-on the diagonal of the Gauss-Newton Hessian for the steps where that Hessian is
-indefinite or the model poor. Every constant is relative: the penalties in the energy
-the problem gives each unknown, the tolerances in the start's energy and the joints'
-moves.
+The method (`solve_position_space`): a primal-dual interior point after IPOPT (Waechter
+and Biegler, "On the implementation of an interior-point filter line-search algorithm",
+2006). The bounds are scaled inequalities ``c >= 0`` (`_Bounds`) with slacks and
+multipliers; each iteration takes the Newton step of the barrier problem's KKT
+conditions, the slacks and multipliers eliminated: a block-banded system (each knot
+couples to the two on either side) with the second derivatives of inverse dynamics
+weighted by the Lagrangian's gradient in u (central differences of the compiled RNEA
+derivatives of `ddp_pin._inverse_dynamics`, batched over the knots; Pinocchio's
+`computeRNEADerivatives` for a model those kernels do not cover), factorised by
+`scipy.linalg.cholesky_banded` with the least damping that makes it positive definite.
+The fraction to the boundary keeps slacks and multipliers positive, a filter line search
+accepts the step, and the barrier parameter falls by IPOPT's rule. Every constant is
+relative: the objective scaled by the start's gradient, the bounds by their ranges, the
+unknowns by the joints' moves. `ddp_pin.solver` runs it after a box DDP cut short
+(`SolverOptions.position_space_fallback`) or first (`SolverOptions.position_space`).
 
 Works on models whose joints are all one-dimensional (revolute, prismatic, continuous:
 the tangent displacement from ``q0`` then adds). It does not apply
@@ -86,17 +89,18 @@ class PositionSpaceResult:
     """What the position-space phase found.
 
     Attributes:
-        converged: the bounds met to `VIOLATION_TOL` and the Lagrangian stationary to
-            `DUAL_TOL`.
+        converged: stationary to `DUAL_TOL`, the sides' residual below `PRIMAL_TOL` and
+            complementarity below `COMPL_TOL` (or an undamped Newton step below
+            `STEP_TOL` of every joint's move).
         x: states (q, q') of the knots, shape (N+1, nq+nv); ``x_N = x_end`` exactly.
         u: inverse-dynamics torques, shape (N, nv), clipped to the bounds.
         cost: L(u) = 1/2 sum u' R u.
-        iterations: Newton iterations taken.
+        iterations: interior-point iterations taken.
         dual_residual: the last stationarity measure (unit-free).
         violation: the largest relative bound excess before clipping.
         log: per iteration: (iteration, cost, merit and its decrease, largest step [rad or
             m], largest torque excess over its bounds after it [N or N m], the dual
-            residual before it, penalty, damping, multiplier updates).
+            residual before it, the barrier parameter, damping, barrier decreases).
         message: why it stopped.
         active_limits: the path bounds the states touch, as `SolveResult.active_limits`.
         derivatives_path: ``"compiled"`` (`ddp_pin._inverse_dynamics`) or ``"pinocchio"``.
