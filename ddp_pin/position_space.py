@@ -524,8 +524,14 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
     g_ref = max(float(np.max(np.abs(g0) * bd.y_scale)), 1e-2 * L0, 1e-300)
     unit = g_ref / OBJECTIVE_GRADIENT  # energy per unit of the scaled objective
 
-    def objective(us):
-        return 0.5 * float(np.einsum("ki,ij,kj->", us, R, us)) / unit
+    def barrier_objective(us, s) -> float:
+        """phi: the scaled energy minus mu times the slacks' logarithms."""
+        logs = [np.log(np.where(m, si, 1.0)) for si, m in zip(s, masks)]
+        return 0.5 * float(np.einsum("ki,ij,kj->", us, R, us)) / unit - mu * _sum(logs, masks)
+
+    def residuals(c, s) -> list[np.ndarray]:
+        """|c - s| on the four sides."""
+        return [np.abs(ci - si) for ci, si in zip(c, s)]
 
     zl = bd.limited(state[0], state[2])
     c = bd.values(state[4], zl)
@@ -539,20 +545,20 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
     iters, updates = 0, 0
     converged, message = False, ""
     dual = np.inf
+    n_sides = sum(int(m.sum()) for m in masks)
     while True:
-        th, qs, vs, acc, us = state
+        us = state[4]
         df = us @ R.T / unit  # d objective / du
         zu, zlim = bd.weights(z)
         w = df - zu  # the Lagrangian's gradient in u
         grad = bd.gradient(G, w, -zlim)
         dual = float(np.max(np.abs(grad) * bd.y_scale))
-        primal = _largest([np.abs(ci - si) for ci, si in zip(c, s)], masks)
+        primal = _largest(residuals(c, s), masks)
         compl = _largest([si * zi for si, zi in zip(s, z)], masks)
         if dual <= DUAL_TOL and primal <= PRIMAL_TOL and compl <= COMPL_TOL:
             converged, message = True, f"converged in {iters} position-space iterations"
             break
         # the barrier parameter: lowered while its subproblem is solved (IPOPT's rule)
-        n_sides = sum(int(m.sum()) for m in masks)
         sd = max(100.0, _sum([np.abs(zi) for zi in z], masks) / max(n_sides, 1)) / 100.0
         while mu > MU_MIN:
             centred = _largest([np.abs(si * zi - mu) for si, zi in zip(s, z)], masks)
@@ -603,9 +609,8 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
         a_s, a_z = _to_boundary(s, ds, masks, tau), _to_boundary(z, dz, masks, tau)
         # the filter line search (Waechter and Biegler 2006) on the barrier objective phi
         # and the constraints' residual theta
-        f0 = objective(us)
-        phi0 = f0 - mu * _sum([np.log(np.where(m, si, 1.0)) for si, m in zip(s, masks)], masks)
-        theta0 = _sum([np.abs(ci - si) for ci, si in zip(c, s)], masks)
+        phi0 = barrier_objective(us, s)
+        theta0 = _sum(residuals(c, s), masks)
         if theta_max < 0:
             theta_max, theta_min = 1e4 * max(1.0, theta0), 1e-4 * max(1.0, theta0)
         gf = bd.gradient(G, df, np.zeros((tr.N, bd.nl))).reshape(-1)
@@ -620,26 +625,24 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
                 s_new = [si + alpha * dsi for si, dsi in zip(s, ds)]
                 zl_new = bd.limited(st[0], st[2])
                 c_new = bd.values(st[4], zl_new)
-                if np.all([np.all(si[m] > 0) for si, m in zip(s_new, masks)]):
-                    phi = objective(st[4]) - mu * _sum(
-                        [np.log(np.where(m, si, 1.0)) for si, m in zip(s_new, masks)], masks
-                    )
-                    theta = _sum([np.abs(ci - si) for ci, si in zip(c_new, s_new)], masks)
-                    if trusted:  # a decrease below rounding: the positive definite model
-                        accepted = "f"
-                        break
-                    fresh = theta <= theta_max and all(theta < t or phi < p for t, p in filt)
-                    switching = D < 0 and alpha * (-D) ** S_PHI > theta0**S_THETA
-                    armijo = phi <= phi0 + ETA_ARMIJO * alpha * D + slack
-                    smaller = theta <= (1 - GAMMA_THETA) * theta0 or (
-                        phi <= phi0 - GAMMA_PHI * theta0 + slack
-                    )
-                    if fresh and switching and (armijo or (theta0 > theta_min and smaller)):
-                        accepted = "f" if armijo else "h"
-                        break
-                    if fresh and not switching and smaller:
-                        accepted = "h"
-                        break
+                # (alpha <= a_s: the fraction to the boundary keeps s_new positive)
+                phi = barrier_objective(st[4], s_new)
+                theta = _sum(residuals(c_new, s_new), masks)
+                if trusted:  # a decrease below rounding: the positive definite model
+                    accepted = "f"
+                    break
+                fresh = theta <= theta_max and all(theta < t or phi < p for t, p in filt)
+                switching = D < 0 and alpha * (-D) ** S_PHI > theta0**S_THETA
+                armijo = phi <= phi0 + ETA_ARMIJO * alpha * D + slack
+                smaller = theta <= (1 - GAMMA_THETA) * theta0 or (
+                    phi <= phi0 - GAMMA_PHI * theta0 + slack
+                )
+                if fresh and switching and (armijo or (theta0 > theta_min and smaller)):
+                    accepted = "f" if armijo else "h"
+                    break
+                if fresh and not switching and smaller:
+                    accepted = "h"
+                    break
             alpha *= 0.5
         iters += 1
         if accepted is None:  # more damping: shorter, steeper steps
