@@ -14,13 +14,15 @@ at every step k = 0..N-1 of ``z_k = (q_k, v_k, a_k)``:
   `ddp_pin._aba_derivatives` (Carpentier and Mansard 2018) at the given acceleration,
   without its Cholesky factor;
 - `weighted_hessians_batch`: the Hessian of ``w_k' u_k`` over ``z_k`` (3nv, 3nv), by
-  central differences along q and v of the gradient ``(du/dq' w, du/dv' w, M w)``,
-  which one O(nv) backward pass gives (the columns of the Jacobians summed with their
-  weights as the recursion goes: ``P_j = sum_(i in subtree j) w_i Yc_i s_i`` and the
-  ancestors' ``sum w_i s_i``), so a knot costs 4 nv such passes, no Jacobian. The steps
-  and the symmetrisation are those of ``position_space._Transcription`` on Pinocchio (step
-  ``eps^(1/3)`` along q, ``eps^(1/3) max(1, max_k |v_k,i|)`` along v_i, the a-columns by
-  symmetry, ``(H + H') / 2``).
+  differences of the gradient ``(du/dq' w, du/dv' w, M w)``, which one O(nv) backward
+  pass gives (the columns of the Jacobians summed with their weights as the recursion
+  goes: ``P_j = sum_(i in subtree j) w_i Yc_i s_i`` and the ancestors' ``sum w_i s_i``),
+  no Jacobian. Along q: central differences, step ``eps^(1/3)``, 2 nv passes. Along v_i:
+  one forward difference of the v-rows, step ``max(1, max_k |v_k,i|)``, nv + 1 passes:
+  ``du/dv`` is linear in v (u is quadratic in v), so that difference is exact but for
+  rounding; the q-rows of those columns come from the q-columns, the a-rows are zero (M
+  does not depend on v). Then the a-columns by symmetry (u is affine in a) and
+  ``(H + H') / 2``. ``position_space._Transcription`` does the same on Pinocchio.
 
 Conventions are `ddp_pin._aba`'s and `ddp_pin._aba_derivatives`' (kernels inlined into one
 kernel per knot, at most 30 arguments a call, nothing raises, numpy's error model, nogil):
@@ -643,10 +645,17 @@ def _hessian_knot(
     tmp,
     xv,
 ):
-    """H[k]: the Hessian of w[k]' u over z_k by central differences of `_gradient`.
+    """H[k]: the Hessian of w[k]' u over z_k from `_gradient` passes (see the module).
+
+    Along q: central differences (2 nv passes), every row. Along v: the v-rows only, by
+    one forward difference each (nv + 1 passes): ``dtau/dv`` is linear in v, so that
+    difference is exact whatever the step, and the step is the velocity scale (rounding
+    error about eps); the q-rows come from the q-columns, the a-rows are zero (M does
+    not depend on v).
 
     xv rows: 0 the perturbed q, 1 the perturbed v, 2 the tangent step, 3 and 4 the
-    gradients at +h and -h, 5 the velocity scales (set by the caller).
+    gradients at +h and -h (along v: at v + h and at v), 5 the velocity scales (set by
+    the caller).
     """
     nv = vs.shape[1]
     nq = qs.shape[1]
@@ -654,44 +663,64 @@ def _hessian_knot(
     qq, vv, dz = xv[0, :nq], xv[1, :nv], xv[2, :nv]
     gp, gm, scale_v = xv[3, : 3 * nv], xv[4, : 3 * nv], xv[5, :nv]
     Hk = H[k]
-    for e in range(4 * nv):
-        blk = e // (2 * nv)  # 0: along q, 1: along v
-        i = (e // 2) % nv
+    for e in range(2 * nv):  # along q, central
+        i = e // 2
         sgn = 1.0 if e % 2 == 0 else -1.0
-        h = eps if blk == 0 else eps * scale_v[i]
         for j in range(nv):
             dz[j] = 0.0
-            vv[j] = v[j]
-        dz[i] = sgn * h
-        if blk == 0:  # q (+) dz, as pin.integrate (a continuous joint's pair renormalised)
-            _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)
-        else:
-            vv[i] += dz[i]
-            for j in range(nq):
-                qq[j] = q[j]
-        if blk == 0 or e == 2 * nv:
-            _geometry(
-                parents,
-                jtype,
-                axis,
-                rot,
-                trans,
-                idx_q,
-                mass,
-                com,
-                inertia_com,
-                qq,
-                pose,
-                mats,
-                vecs,
-                tmp,
-            )
-        _motion(parents, gravity, idx_v, vv, a, mats, vecs)
+        dz[i] = sgn * eps
+        _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)  # q (+) dz, as pin.integrate
+        _geometry(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            idx_q,
+            mass,
+            com,
+            inertia_com,
+            qq,
+            pose,
+            mats,
+            vecs,
+            tmp,
+        )
+        _motion(parents, gravity, idx_v, v, a, mats, vecs)
         _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp if sgn > 0.0 else gm)
         if sgn < 0.0:
-            col = blk * nv + i
             for r in range(3 * nv):
-                Hk[r, col] = (gp[r] - gm[r]) / (2.0 * h)
+                Hk[r, i] = (gp[r] - gm[r]) / (2.0 * eps)
+    _geometry(
+        parents,
+        jtype,
+        axis,
+        rot,
+        trans,
+        idx_q,
+        mass,
+        com,
+        inertia_com,
+        q,
+        pose,
+        mats,
+        vecs,
+        tmp,
+    )
+    _motion(parents, gravity, idx_v, v, a, mats, vecs)
+    _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gm)
+    for i in range(nv):  # along v, forward: exact in the v-rows
+        h = scale_v[i]
+        for j in range(nv):
+            vv[j] = v[j]
+        vv[i] += h
+        _motion(parents, gravity, idx_v, vv, a, mats, vecs)
+        _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp)
+        col = nv + i
+        for r in range(nv):
+            Hk[r, col] = Hk[col, r]
+            Hk[nv + r, col] = (gp[nv + r] - gm[nv + r]) / h
+            Hk[2 * nv + r, col] = 0.0
     _symmetrise(Hk, nv)
 
 

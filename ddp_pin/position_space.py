@@ -235,8 +235,11 @@ class _Transcription:
     def weighted_hessians(self, qs, vs, acc, w: np.ndarray) -> np.ndarray:
         """Hessian of ``w_k' u_k`` over z_k = (q_k, v_k, a_k), shape (N, 3nv, 3nv).
 
-        Central differences of the gradient ``(Gq' w, Gv' w, Ga' w)`` along q and v (u is
-        affine in a; the damping is linear and adds nothing).
+        Differences of the gradient ``(Gq' w, Gv' w, Ga' w)``: central along q; along v,
+        one forward difference of the v-rows (``Gv`` is linear in v: exact but for
+        rounding, at the velocity's scale), the q-rows from the q-columns. u is affine in
+        a (and M does not depend on v); the damping is linear and adds nothing. As
+        `ddp_pin._inverse_dynamics.weighted_hessians_batch`.
         """
         if self.compiled and self.inverse_dynamics is not None:
             return self.inverse_dynamics.weighted_hessians(qs, vs[: self.N], acc, w)
@@ -245,23 +248,28 @@ class _Transcription:
         H = np.zeros((N, 3 * nv, 3 * nv))
         scale_v = np.maximum(np.abs(vs[:N]).max(axis=0), 1.0)
         eps = np.finfo(float).eps ** (1 / 3)
+
+        def gradient(qq, vv, k):
+            dq, dv, da = pin.computeRNEADerivatives(m, d, qq, vv, acc[k])
+            return np.concatenate([dq.T @ w[k], dv.T @ w[k], _symmetric(da) @ w[k]])
+
         for k in range(N):
-            q, v, a = qs[k], vs[k], acc[k]
-            for i in range(nv):
-                for block, h in ((0, eps), (1, eps * scale_v[i])):
-                    grads = []
-                    for sgn in (1.0, -1.0):
-                        dz = np.zeros(nv)
-                        dz[i] = sgn * h
-                        if block == 0:
-                            qq, vv = pin.integrate(m, q, dz), v
-                        else:
-                            qq, vv = q, v + dz
-                        dq, dv, da = pin.computeRNEADerivatives(m, d, qq, vv, a)
-                        M = _symmetric(da)
-                        grads.append(np.concatenate([dq.T @ w[k], dv.T @ w[k], M @ w[k]]))
-                    H[k, :, block * nv + i] = (grads[0] - grads[1]) / (2 * h)
+            q, v = qs[k], vs[k]
             Hk = H[k]
+            for i in range(nv):
+                dz = np.zeros(nv)
+                dz[i] = eps
+                gp = gradient(pin.integrate(m, q, dz), v, k)
+                gm = gradient(pin.integrate(m, q, -dz), v, k)
+                Hk[:, i] = (gp - gm) / (2 * eps)
+            g0 = gradient(q, v, k)
+            for i in range(nv):
+                vv = v.copy()
+                vv[i] += scale_v[i]
+                Hk[nv : 2 * nv, nv + i] = (gradient(q, vv, k)[nv : 2 * nv] - g0[nv : 2 * nv]) / (
+                    scale_v[i]
+                )
+            Hk[:nv, nv : 2 * nv] = Hk[nv : 2 * nv, :nv].T
             # the a-columns by symmetry (d2u/da2 = 0, d2u/dv da = 0)
             Hk[:, 2 * nv :] = 0.0
             Hk[: 2 * nv, 2 * nv :] = Hk[2 * nv :, : 2 * nv].T
@@ -315,6 +323,7 @@ class _Bounds:
         # z_k's dependence on the free knots
         self.Lq, self.Lv, self.La = (Lz[:, tr.free].tocsr() for Lz in (tr.Lq, tr.Lv, tr.La))
         self.windows = _windows(self.Lq, self.Lv, self.La)
+        self._transposed = (self.Lq.T, self.Lv.T, self.La.T)  # (a transpose per call: 7 %)
 
     def limited(self, th: np.ndarray, vs: np.ndarray) -> np.ndarray:
         """The limited entries at steps 0..N-1, (N, n_lim)."""
@@ -348,7 +357,8 @@ class _Bounds:
         gq, gv, ga = (np.einsum("kji,kj->ki", g, du) for g in G)
         for idx in range(self.nl):
             (gv if self.velocity[idx] else gq)[:, self.joint[idx]] += dl[:, idx]
-        return self.Lq.T @ gq + self.Lv.T @ gv + self.La.T @ ga
+        LqT, LvT, LaT = self._transposed
+        return LqT @ gq + LvT @ gv + LaT @ ga
 
     def linear_change(self, G: tuple, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The torques' and the limited entries' first-order change along dy (n_free, nv)."""
