@@ -57,6 +57,7 @@ import scipy.sparse
 import threadpoolctl
 
 from ._inverse_dynamics import compiled_inverse_dynamics
+from ._newton_band import newton_band
 from .problem import TransferProblem
 
 #: the barrier parameter: first value, lowest value (scaled objective units)
@@ -380,13 +381,14 @@ class _Bounds:
         """
         tr, nv = self.tr, self.tr.nv
         Hz = tr.weighted_hessians(state[1], state[2], state[3], w)
-        Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
-        Hgn = np.swapaxes(Gz, 1, 2) @ (W @ Gz)
+        extra = np.zeros((tr.N, 3 * nv))  # the limited entries' weights, on z_k's diagonal
         for idx in range(self.nl):
-            j = self.joint[idx] + (nv if self.velocity[idx] else 0)
-            Hgn[:, j, j] += wl[:, idx]
+            extra[:, self.joint[idx] + (nv if self.velocity[idx] else 0)] += wl[:, idx]
         nf = tr.free.size
-        return _assemble(Hz + Hgn, self.windows, nf, nv), _diagonal(Hgn, self.windows, nf, nv)
+        ab, gn_diagonal = np.empty((3 * nv, nf * nv)), np.empty(nf * nv)
+        start, C = self.windows
+        newton_band(Hz, *(_f64(g) for g in G), _f64(W), extra, start, C, nf, ab, gn_diagonal)
+        return ab, gn_diagonal
 
     def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
         """Largest bound excess, relative: torques over their scale, limits over the move."""
@@ -751,52 +753,8 @@ def _windows(Lq, Lv, La) -> tuple[np.ndarray, np.ndarray]:
     return start, C
 
 
-def _assemble(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
-    """sum_k L_k' Hz_k L_k over the free knots, in upper banded storage (bandwidth 3 knots).
-
-    ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k) (`_windows`: each
-    is a combination of three consecutive knots), so the result couples knots at most two
-    apart. ``Hz`` (N, 3nv, 3nv); ``nf`` free knots of ``nv`` joints.
-    """
-    start, C = windows
-    N = Hz.shape[0]
-    n = nf * nv
-    bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
-    Hk = Hz.reshape(N, 3, nv, 3, nv)
-    # (N, 3, nv, 3, nv), in two contractions (one three-operand einsum loops naively)
-    B = np.einsum("ktb,kaitj->kaibj", C, np.einsum("ksa,ksitj->kaitj", C, Hk))
-    band = np.zeros((nf + 3, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
-    for a in range(3):
-        for b in range(a, 3):
-            np.add.at(band[:, b - a], start + a, B[:, a, :, b, :])
-    rows, cols, src = _band_indices(nf, nv)
-    ab = np.zeros((bw + 1, n))
-    ab[bw + rows - cols, cols] = band[src]
-    return ab
-
-
-def _diagonal(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
-    """The diagonal of ``sum_k L_k' Hz_k L_k`` (`_assemble`), shape (nf nv,)."""
-    start, C = windows
-    N = Hz.shape[0]
-    Hk = Hz.reshape(N, 3, nv, 3, nv)
-    Hd = np.einsum("ksiti->ksti", Hk)  # (N, 3, 3, nv): the blocks' diagonals
-    D = np.einsum("ksa,kta,ksti->kai", C, C, Hd, optimize=True)  # (N, 3 offsets, nv)
-    out = np.zeros((nf + 3, nv))
-    for a in range(3):
-        np.add.at(out, start + a, D[:, a])
-    return out[:nf].reshape(-1)
-
-
-@functools.lru_cache(maxsize=16)
-def _band_indices(nf: int, nv: int) -> tuple[np.ndarray, np.ndarray, tuple]:
-    """Rows, columns and block indices (f, d, i, j) of the upper band's entries."""
-    f, d, i, j = np.meshgrid(
-        np.arange(nf), np.arange(3), np.arange(nv), np.arange(nv), indexing="ij"
-    )
-    r, c = f * nv + i, (f + d) * nv + j
-    keep = (c >= r) & (f + d < nf)
-    return r[keep], c[keep], (f[keep], d[keep], i[keep], j[keep])
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def _banded_matvec(ab: np.ndarray, x: np.ndarray) -> np.ndarray:

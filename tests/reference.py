@@ -206,3 +206,64 @@ def kkt_residual(
     r = g + A.T @ lam
     wrong = np.concatenate([r[free], np.maximum(r[at_hi], 0.0), np.minimum(r[at_lo], 0.0)])
     return float(np.linalg.norm(wrong) / np.linalg.norm(g))
+
+
+# ----------------------------------------------------------- the position-space band
+def newton_band_reference(Hz, G, W, extra, windows, nf: int, nv: int):
+    """`ddp_pin._newton_band.newton_band` in numpy: (upper band, Gauss-Newton diagonal).
+
+    ``sum_k L_k' (Hz_k + Gz_k' W_k Gz_k + diag(extra_k)) L_k`` and the diagonal of its
+    Gauss-Newton part, as position_space assembled them until session 19.
+    """
+    Gz = np.concatenate(G, axis=2)  # (N, nv, 3nv)
+    Hgn = np.swapaxes(Gz, 1, 2) @ (W @ Gz)
+    idx = np.arange(3 * nv)
+    Hgn[:, idx, idx] += extra
+    return _assemble_reference(Hz + Hgn, windows, nf, nv), _diagonal_reference(Hgn, windows, nf, nv)
+
+
+def _assemble_reference(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
+    """sum_k L_k' Hz_k L_k over the free knots, in upper banded storage (bandwidth 3 knots).
+
+    ``L_k`` maps the free knots' displacements to z_k = (q_k, v_k, a_k) (`_windows`: each
+    is a combination of three consecutive knots), so the result couples knots at most two
+    apart. ``Hz`` (N, 3nv, 3nv); ``nf`` free knots of ``nv`` joints.
+    """
+    start, C = windows
+    N = Hz.shape[0]
+    n = nf * nv
+    bw = 3 * nv - 1  # superdiagonals: knots two apart, all joints
+    Hk = Hz.reshape(N, 3, nv, 3, nv)
+    # (N, 3, nv, 3, nv), in two contractions (one three-operand einsum loops naively)
+    B = np.einsum("ktb,kaitj->kaibj", C, np.einsum("ksa,ksitj->kaitj", C, Hk))
+    band = np.zeros((nf + 3, 3, nv, nv))  # band[f, d]: the block of knots (f, f + d)
+    for a in range(3):
+        for b in range(a, 3):
+            np.add.at(band[:, b - a], start + a, B[:, a, :, b, :])
+    rows, cols, src = _band_indices(nf, nv)
+    ab = np.zeros((bw + 1, n))
+    ab[bw + rows - cols, cols] = band[src]
+    return ab
+
+
+def _diagonal_reference(Hz: np.ndarray, windows: tuple, nf: int, nv: int) -> np.ndarray:
+    """The diagonal of ``sum_k L_k' Hz_k L_k`` (`_assemble_reference`), shape (nf nv,)."""
+    start, C = windows
+    N = Hz.shape[0]
+    Hk = Hz.reshape(N, 3, nv, 3, nv)
+    Hd = np.einsum("ksiti->ksti", Hk)  # (N, 3, 3, nv): the blocks' diagonals
+    D = np.einsum("ksa,kta,ksti->kai", C, C, Hd, optimize=True)  # (N, 3 offsets, nv)
+    out = np.zeros((nf + 3, nv))
+    for a in range(3):
+        np.add.at(out, start + a, D[:, a])
+    return out[:nf].reshape(-1)
+
+
+def _band_indices(nf: int, nv: int) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """Rows, columns and block indices (f, d, i, j) of the upper band's entries."""
+    f, d, i, j = np.meshgrid(
+        np.arange(nf), np.arange(3), np.arange(nv), np.arange(nv), indexing="ij"
+    )
+    r, c = f * nv + i, (f + d) * nv + j
+    keep = (c >= r) & (f + d < nf)
+    return r[keep], c[keep], (f[keep], d[keep], i[keep], j[keep])

@@ -10,9 +10,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+import reference
 from test_solver import box_qp_by_dual_newton, closed_form_exact, linear_model, reachability
 
 from ddp_pin import ProblemError, position_space
+from ddp_pin._newton_band import newton_band
 from ddp_pin.problem import make_problem
 from ddp_pin.result import Status
 from ddp_pin.solver import SolverOptions, solve
@@ -87,10 +89,12 @@ def test_gradient_and_hessian_against_central_differences():
     qs, vs, acc = tr.kinematics(tr.theta(y0))
     us = tr.torques(qs, vs, acc)
     Gq, Gv, Ga = tr.jacobians(qs, vs, acc)
-    G = np.concatenate([Gq, Gv, Ga], axis=2)
-    Hz = tr.weighted_hessians(qs, vs, acc, us) + np.einsum("kai,kaj->kij", G, G)
-    windows = position_space._windows(Lq, Lv, La)
-    ab = position_space._assemble(Hz, windows, tr.free.size, tr.nv)
+    Hz = tr.weighted_hessians(qs, vs, acc, us)
+    start, C = position_space._windows(Lq, Lv, La)
+    nf, nv = tr.free.size, tr.nv
+    ab, _ = np.empty((3 * nv, nf * nv)), np.empty(nf * nv)
+    W = np.broadcast_to(np.eye(nv), (tr.N, nv, nv)).copy()
+    newton_band(Hz, Gq, Gv, Ga, W, np.zeros((tr.N, 3 * nv)), start, C, nf, ab, _)
     H = np.column_stack([position_space._banded_matvec(ab, col) for col in np.eye(n)])
     assert np.abs(H - H_fd).max() <= 1e-6 * np.abs(H_fd).max()
     assert np.abs(H - H.T).max() <= 1e-12 * np.abs(H).max()
@@ -226,17 +230,29 @@ def test_a_path_that_winds_a_continuous_joint_is_unwrapped():
 
 
 @pytest.mark.parametrize("integrator", ["semi-implicit", "euler"])
-def test_the_gauss_newton_diagonal_is_the_assembled_one(integrator):
-    """`_diagonal`, the damping's scale, equals the diagonal `_assemble` builds."""
+def test_the_compiled_band_is_the_numpy_one(integrator):
+    """`newton_band` against the numpy assembly it replaced (tests/reference.py), on random
+    curvatures, Jacobians, weights (not diagonal) and limit weights; and its Gauss-Newton
+    diagonal, the damping's scale, is the band's diagonal without Hz."""
     p = make_problem("ur5", UR5_Q0, UR5_Q0 + UR5_MOVE, 0.2, integrator=integrator)
     tr = position_space._Transcription(p)
     bounds = position_space._Bounds(p, tr)
     rng = np.random.default_rng(1)
-    Hz = rng.standard_normal((tr.N, 3 * tr.nv, 3 * tr.nv))
+    N, nv, nf = tr.N, tr.nv, tr.free.size
+    Hz = rng.standard_normal((N, 3 * nv, 3 * nv))
     Hz = Hz + Hz.transpose(0, 2, 1)
-    band = position_space._assemble(Hz, bounds.windows, tr.free.size, tr.nv)
-    diagonal = position_space._diagonal(Hz, bounds.windows, tr.free.size, tr.nv)
-    assert np.abs(diagonal - band[-1]).max() <= 1e-12 * np.abs(band[-1]).max()
+    G = tuple(rng.standard_normal((N, nv, nv)) for _ in range(3))
+    A = rng.standard_normal((N, nv, nv))
+    W = A @ A.transpose(0, 2, 1)
+    extra = rng.uniform(0.0, 2.0, (N, 3 * nv))
+    ab, diagonal = np.empty((3 * nv, nf * nv)), np.empty(nf * nv)
+    newton_band(Hz, *G, W, extra, *bounds.windows, nf, ab, diagonal)
+    ab_ref, diagonal_ref = reference.newton_band_reference(Hz, G, W, extra, bounds.windows, nf, nv)
+    assert np.abs(ab - ab_ref).max() <= 1e-12 * np.abs(ab_ref).max()
+    assert np.abs(diagonal - diagonal_ref).max() <= 1e-12 * np.abs(diagonal_ref).max()
+    gn_only, _ = np.empty_like(ab), np.empty(nf * nv)
+    newton_band(np.zeros_like(Hz), *G, W, extra, *bounds.windows, nf, gn_only, _)
+    assert np.abs(diagonal - gn_only[-1]).max() <= 1e-12 * np.abs(diagonal).max()
 
 
 def test_the_fallback_solves_exact_terminal_states_only(ma23):
