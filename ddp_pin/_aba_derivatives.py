@@ -304,6 +304,49 @@ def aba_derivatives(
 
 
 @_inline
+def _world_inertia(mass, com, inertia_com, i, pose, Y, tmp):
+    """Y[i] = the 6x6 inertia of body i about the world origin (tmp[2], tmp[3] scratch)."""
+    m = mass[i]
+    cl0, cl1, cl2 = com[i, 0], com[i, 1], com[i, 2]
+    c0 = pose[i, 3, 0] + pose[i, 0, 0] * cl0 + pose[i, 0, 1] * cl1 + pose[i, 0, 2] * cl2
+    c1 = pose[i, 3, 1] + pose[i, 1, 0] * cl0 + pose[i, 1, 1] * cl1 + pose[i, 1, 2] * cl2
+    c2 = pose[i, 3, 2] + pose[i, 2, 0] * cl0 + pose[i, 2, 1] * cl1 + pose[i, 2, 2] * cl2
+    # I = R Ic R'
+    for a_ in range(3):
+        for b in range(3):
+            tmp[2, a_, b] = (
+                inertia_com[i, a_, 0] * pose[i, b, 0]
+                + inertia_com[i, a_, 1] * pose[i, b, 1]
+                + inertia_com[i, a_, 2] * pose[i, b, 2]
+            )
+    for a_ in range(3):
+        for b in range(3):
+            tmp[3, a_, b] = (
+                pose[i, a_, 0] * tmp[2, 0, b]
+                + pose[i, a_, 1] * tmp[2, 1, b]
+                + pose[i, a_, 2] * tmp[2, 2, b]
+            )
+    # [[m 1, -m [c]x], [m [c]x, I + m (|c|^2 1 - c c')]]
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    mc0, mc1, mc2 = m * c0, m * c1, m * c2
+    for a_ in range(3):
+        for b in range(3):
+            Y[i, a_, b] = m if a_ == b else 0.0
+    Y[i, 0, 4], Y[i, 0, 5] = mc2, -mc1
+    Y[i, 1, 3], Y[i, 1, 5] = -mc2, mc0
+    Y[i, 2, 3], Y[i, 2, 4] = mc1, -mc0
+    Y[i, 0, 3] = Y[i, 1, 4] = Y[i, 2, 5] = 0.0
+    for a_ in range(3):
+        for b in range(3):
+            Y[i, 3 + b, a_] = Y[i, a_, 3 + b]
+    for a_ in range(3):
+        ca = c0 if a_ == 0 else (c1 if a_ == 1 else c2)
+        for b in range(3):
+            cb = c0 if b == 0 else (c1 if b == 1 else c2)
+            Y[i, 3 + a_, 3 + b] = tmp[3, a_, b] + m * ((cc if a_ == b else 0.0) - ca * cb)
+
+
+@_inline
 def _rnea_derivatives(
     parents,
     jtype,
@@ -398,45 +441,7 @@ def _rnea_derivatives(
             A[i, k] += C[i, k]
             DV[i, k] = DV[par, k] + S[i, k] * qd
             DA[i, k] = DA[par, k] + S[i, k] * qdd + V[i, k] * qd
-        # world inertia: m, c = p + R com, I = R Ic R' ; 6x6 about the world origin
-        m = mass[i]
-        cl0, cl1, cl2 = com[i, 0], com[i, 1], com[i, 2]
-        c0 = pose[i, 3, 0] + pose[i, 0, 0] * cl0 + pose[i, 0, 1] * cl1 + pose[i, 0, 2] * cl2
-        c1 = pose[i, 3, 1] + pose[i, 1, 0] * cl0 + pose[i, 1, 1] * cl1 + pose[i, 1, 2] * cl2
-        c2 = pose[i, 3, 2] + pose[i, 2, 0] * cl0 + pose[i, 2, 1] * cl1 + pose[i, 2, 2] * cl2
-        for a_ in range(3):
-            for b in range(3):
-                tmp[2, a_, b] = (
-                    inertia_com[i, a_, 0] * pose[i, b, 0]
-                    + inertia_com[i, a_, 1] * pose[i, b, 1]
-                    + inertia_com[i, a_, 2] * pose[i, b, 2]
-                )
-        for a_ in range(3):
-            for b in range(3):
-                tmp[3, a_, b] = (
-                    pose[i, a_, 0] * tmp[2, 0, b]
-                    + pose[i, a_, 1] * tmp[2, 1, b]
-                    + pose[i, a_, 2] * tmp[2, 2, b]
-                )
-        # [c]x and I - m [c]x [c]x = I + m (|c|^2 1 - c c')
-        cc = c0 * c0 + c1 * c1 + c2 * c2
-        mc0, mc1, mc2 = m * c0, m * c1, m * c2
-        for a_ in range(3):
-            for b in range(3):
-                Yc[i, a_, b] = m if a_ == b else 0.0
-        Yc[i, 0, 4], Yc[i, 0, 5] = mc2, -mc1
-        Yc[i, 1, 3], Yc[i, 1, 5] = -mc2, mc0
-        Yc[i, 2, 3], Yc[i, 2, 4] = mc1, -mc0
-        Yc[i, 0, 3] = Yc[i, 1, 4] = Yc[i, 2, 5] = 0.0
-        for a_ in range(3):
-            for b in range(3):
-                Yc[i, 3 + b, a_] = Yc[i, a_, 3 + b]
-        cv0, cv1, cv2 = c0, c1, c2
-        for a_ in range(3):
-            ca = cv0 if a_ == 0 else (cv1 if a_ == 1 else cv2)
-            for b in range(3):
-                cb = cv0 if b == 0 else (cv1 if b == 1 else cv2)
-                Yc[i, 3 + a_, 3 + b] = tmp[3, a_, b] + m * ((cc if a_ == b else 0.0) - ca * cb)
+        _world_inertia(mass, com, inertia_com, i, pose, Yc, tmp)
         # h_i = Y_i v_i ; f_i = Y_i a_i + v_i x* h_i (into F, summed over subtrees below)
         for a_ in range(6):
             sh = 0.0

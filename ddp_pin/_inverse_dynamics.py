@@ -58,7 +58,13 @@ from ._aba import (  # noqa: E402
     _turn_q,
     compile_model,
 )
-from ._aba_derivatives import _dot6, _fcross_add, _matvec_add, _mcross  # noqa: E402
+from ._aba_derivatives import (  # noqa: E402
+    _dot6,
+    _fcross_add,
+    _matvec_add,
+    _mcross,
+    _world_inertia,
+)
 
 #: the kernels, as `ddp_pin._aba_derivatives.njit` (numpy's error model: nothing raises)
 njit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
@@ -247,49 +253,6 @@ def _geometry(
             S[i, 0], S[i, 1], S[i, 2] = o0, o1, o2
             S[i, 3], S[i, 4], S[i, 5] = 0.0, 0.0, 0.0
         _world_inertia(mass, com, inertia_com, i, pose, Y0, tmp)
-
-
-@_inline
-def _world_inertia(mass, com, inertia_com, i, pose, Y, tmp):
-    """Y[i] = the 6x6 inertia of body i about the world origin (tmp[2], tmp[3] scratch)."""
-    m = mass[i]
-    cl0, cl1, cl2 = com[i, 0], com[i, 1], com[i, 2]
-    c0 = pose[i, 3, 0] + pose[i, 0, 0] * cl0 + pose[i, 0, 1] * cl1 + pose[i, 0, 2] * cl2
-    c1 = pose[i, 3, 1] + pose[i, 1, 0] * cl0 + pose[i, 1, 1] * cl1 + pose[i, 1, 2] * cl2
-    c2 = pose[i, 3, 2] + pose[i, 2, 0] * cl0 + pose[i, 2, 1] * cl1 + pose[i, 2, 2] * cl2
-    # I = R Ic R'
-    for a_ in range(3):
-        for b in range(3):
-            tmp[2, a_, b] = (
-                inertia_com[i, a_, 0] * pose[i, b, 0]
-                + inertia_com[i, a_, 1] * pose[i, b, 1]
-                + inertia_com[i, a_, 2] * pose[i, b, 2]
-            )
-    for a_ in range(3):
-        for b in range(3):
-            tmp[3, a_, b] = (
-                pose[i, a_, 0] * tmp[2, 0, b]
-                + pose[i, a_, 1] * tmp[2, 1, b]
-                + pose[i, a_, 2] * tmp[2, 2, b]
-            )
-    # [[m 1, -m [c]x], [m [c]x, I + m (|c|^2 1 - c c')]]
-    cc = c0 * c0 + c1 * c1 + c2 * c2
-    mc0, mc1, mc2 = m * c0, m * c1, m * c2
-    for a_ in range(3):
-        for b in range(3):
-            Y[i, a_, b] = m if a_ == b else 0.0
-    Y[i, 0, 4], Y[i, 0, 5] = mc2, -mc1
-    Y[i, 1, 3], Y[i, 1, 5] = -mc2, mc0
-    Y[i, 2, 3], Y[i, 2, 4] = mc1, -mc0
-    Y[i, 0, 3] = Y[i, 1, 4] = Y[i, 2, 5] = 0.0
-    for a_ in range(3):
-        for b in range(3):
-            Y[i, 3 + b, a_] = Y[i, a_, 3 + b]
-    for a_ in range(3):
-        ca = c0 if a_ == 0 else (c1 if a_ == 1 else c2)
-        for b in range(3):
-            cb = c0 if b == 0 else (c1 if b == 1 else c2)
-            Y[i, 3 + a_, 3 + b] = tmp[3, a_, b] + m * ((cc if a_ == b else 0.0) - ca * cb)
 
 
 @_inline
