@@ -68,6 +68,10 @@ KAPPA_EPS, KAPPA_MU, THETA_MU = 10.0, 0.2, 1.5
 OBJECTIVE_GRADIENT = 100.0
 #: slacks start at least PUSH inside their bound (relative to its scale), multipliers at Z0
 PUSH, Z0 = 1e-2, 1.0
+#: from given states within the bounds (a warm start, to WARM_VIOLATION of a bound's
+#: scale), the barrier parameter starts at WARM_MU0: MU0 would push a path that is
+#: nearly optimal well inside its bounds first (docs/findings.md#warm-starts-of-the-interior-point)
+WARM_MU0, WARM_VIOLATION = 1e-3, 1e-6
 #: converged: stationarity (scaled objective per joint scale), the sides' residual,
 #: complementarity
 DUAL_TOL, PRIMAL_TOL, COMPL_TOL = 1e-8, 1e-10, 1e-9
@@ -387,7 +391,8 @@ class _Bounds:
         nf = tr.free.size
         ab, gn_diagonal = np.empty((3 * nv, nf * nv)), np.empty(nf * nv)
         start, C = self.windows
-        newton_band(Hz, *(_f64(g) for g in G), _f64(W), extra, start, C, nf, ab, gn_diagonal)
+        Gq, Gv, Ga = (_f64(g) for g in G)
+        newton_band(Hz, Gq, Gv, Ga, _f64(W), extra, start, C, nf, ab, gn_diagonal)
         return ab, gn_diagonal
 
     def violation(self, us: np.ndarray, zl: np.ndarray) -> float:
@@ -518,6 +523,28 @@ def solve_position_space(
         return _interior_point(problem, max_iter, start)
 
 
+def _objective_unit(problem: TransferProblem, tr, bd, state, G) -> float:
+    """Energy per unit of the scaled objective, from the energy's gradient at ``state``.
+
+    Its largest entry (in the joints' scales; at least 1e-2 of the energy) over
+    `OBJECTIVE_GRADIENT`.
+    """
+    g0 = bd.gradient(G, state[4] @ bd.R.T, np.zeros((tr.N, bd.nl)))
+    L0 = problem.cost(state[4])
+    return max(float(np.max(np.abs(g0) * bd.y_scale)), 1e-2 * L0, 1e-300) / OBJECTIVE_GRADIENT
+
+
+def _quintic_unit(problem: TransferProblem) -> float:
+    """`_objective_unit` at the rest-to-rest quintic, in its own transcription."""
+    from .start import quintic_states
+
+    th, delta = unwrapped_displacements(problem, quintic_states(problem))
+    tr = _Transcription(problem, delta)
+    bd = _Bounds(problem, tr)
+    state = _evaluate(tr, th[tr.free])
+    return _objective_unit(problem, tr, bd, state, tr.jacobians(*state[1:4]))
+
+
 def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionSpaceResult:
     """The primal-dual interior-point iterations of `solve_position_space`."""
     from .start import quintic_states
@@ -530,11 +557,10 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
     y = th0[tr.free].copy()
     state = _evaluate(tr, y)
     G = tr.jacobians(*state[1:4])
-    # the objective's scale: the start's largest gradient entry becomes OBJECTIVE_GRADIENT
-    L0 = problem.cost(state[4])
-    g0 = bd.gradient(G, state[4] @ R.T, np.zeros((tr.N, bd.nl)))
-    g_ref = max(float(np.max(np.abs(g0) * bd.y_scale)), 1e-2 * L0, 1e-300)
-    unit = g_ref / OBJECTIVE_GRADIENT  # energy per unit of the scaled objective
+    # the objective's scale: the quintic's largest gradient entry becomes OBJECTIVE_GRADIENT
+    # (also from given states: near an optimum the gradient is small, and scaling by it
+    # would put the stationarity test below the gradient's rounding)
+    unit = _objective_unit(problem, tr, bd, state, G) if start is None else _quintic_unit(problem)
 
     def barrier_objective(us, s) -> float:
         """phi: the scaled energy minus mu times the slacks' logarithms."""
@@ -547,7 +573,11 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
 
     zl = bd.limited(state[0], state[2])
     c = bd.values(state[4], zl)
-    mu = MU0
+    # a warm start: given states whose torques are within their bounds and limits held (to
+    # WARM_VIOLATION: a path clipped to its bounds comes back out of inverse dynamics with
+    # rounding errors, but a whipping path that turns past pi in a period does not)
+    warm = start is not None and bd.violation(state[4], zl) <= WARM_VIOLATION
+    mu = WARM_MU0 if warm else MU0
     s = [np.where(m, np.maximum(ci, PUSH), 1.0) for ci, m in zip(c, masks)]
     z = [np.where(m, Z0, 0.0) for m in masks]
     filt: list[tuple[float, float]] = []
@@ -557,6 +587,7 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
     iters, updates = 0, 0
     converged, message = False, ""
     dual = np.inf
+    at_rounding = False  # the last undamped Newton step was below STEP_TOL
     n_sides = sum(int(m.sum()) for m in masks)
     while True:
         us = state[4]
@@ -574,8 +605,11 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
         sd = max(100.0, _sum([np.abs(zi) for zi in z], masks) / max(n_sides, 1)) / 100.0
         while mu > MU_MIN:
             centred = _largest([np.abs(si * zi - mu) for si, zi in zip(s, z)], masks)
-            if max(dual / sd, primal, centred / sd) > KAPPA_EPS * mu:
+            # (or solved to rounding: the last undamped Newton step below STEP_TOL, while
+            # the stationarity sits at the gradient's rounding above KAPPA_EPS mu)
+            if max(dual / sd, primal, centred / sd) > KAPPA_EPS * mu and not at_rounding:
                 break
+            at_rounding = False
             mu = max(MU_MIN, min(KAPPA_MU * mu, mu**THETA_MU))
             filt, updates = [], updates + 1
         if iters >= max_iter:
@@ -598,13 +632,8 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
             break
         cf, ab, delta = fact
         dy = scipy.linalg.cho_solve_banded((cf, False), rhs).reshape(y.shape)
-        if (
-            delta == 0.0
-            and mu <= MU_MIN
-            and primal <= PRIMAL_TOL
-            and compl <= COMPL_TOL
-            and float(np.max(np.abs(dy) / bd.y_scale)) <= STEP_TOL
-        ):
+        at_rounding = delta == 0.0 and float(np.max(np.abs(dy) / bd.y_scale)) <= STEP_TOL
+        if at_rounding and mu <= COMPL_TOL and primal <= PRIMAL_TOL and compl <= COMPL_TOL:
             # the undamped Newton step to the stationary point is below the unknowns'
             # rounding: the gradient's own rounding is what is left of ``dual`` (long
             # horizons: 2e-8 on MA23 in 3 s, 300 knots)

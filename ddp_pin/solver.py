@@ -322,18 +322,19 @@ def _position_space_fallback(
 ) -> SolveResult:
     """A box DDP solve cut short (iteration limit or stall), solved again in position space.
 
-    `SolverOptions.position_space_fallback`: the position-space solver from the quintic,
-    then from the DDP's last states (where the DDP had got to, in torques within their
-    bounds), ``max_iter`` iterations in all (at most half for the first); the first that
-    converges is the result, its iterations after the DDP's. On the gravity-unstable arms
-    the DDP crawls on (UR10, Panda: docs/findings.md) the positions-as-unknowns problem is
-    far better conditioned. Else the DDP's result, with a note of both tries.
+    `SolverOptions.position_space_fallback`: the position-space solver from the DDP's last
+    states (where the DDP had got to, in torques within their bounds: a warm start), then
+    from the quintic, ``max_iter`` iterations in all (at most half for the first); the
+    first that converges is the result, its iterations after the DDP's. On the
+    gravity-unstable arms the DDP crawls on (UR10, Panda: docs/findings.md) the
+    positions-as-unknowns problem is far better conditioned. Else the DDP's result, with a
+    note of both tries.
     """
     tried: list[str] = []
     spent = 0
-    for label, start in (("the quintic", None), ("the box DDP's last iterate", result.x)):
+    for label, start in (("the box DDP's last iterate", result.x), ("the quintic", None)):
         # max_iter in all: at most half for the first try, the rest for the second
-        budget = max(options.max_iter // 2, 1) if start is None else options.max_iter - spent
+        budget = max(options.max_iter // 2, 1) if not tried else options.max_iter - spent
         if budget < 1:
             break
         phase = position_space.solve_position_space(problem, budget, start)
@@ -359,7 +360,7 @@ def _position_space_fallback(
         spent += phase.iterations
     result.message += (
         f"; note: the position-space solver did not converge either ({spent} iterations "
-        "from the quintic and from this last iterate)"
+        "from this last iterate and from the quintic)"
     )
     return result
 

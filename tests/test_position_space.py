@@ -267,18 +267,60 @@ def test_the_fallback_solves_exact_terminal_states_only(ma23):
     assert "the position-space solver did not converge either (2 iterations" in exact.message
 
 
-def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so():
-    """UR10 transfer 0 in 1 s of `benchmarks/arms.py`: the box DDP ends at its limit at
-    the goal with L = 100528, not converged; the fallback converges from the quintic to
-    another local minimum, L = 104504. The result is the converged one, and its message
-    says that the DDP's path had less energy and how to follow it."""
+def _ur10_transfer_0_in_1s():
+    """UR10 transfer 0 in 1 s of `benchmarks/arms.py` (the box DDP: 500 iterations, at the
+    goal with L = 100528, not converged)."""
     q0 = [1.420510014633512, 0.20003134622184682, -0.5402392809895915]
     q0 += [0.3393112888485619, 0.7065312964000277, 1.2611768694667687]
     q1 = [1.8677515797917177, 0.06195223066864594, -0.863069414093563]
     q1 += [0.5528828301949843, 0.974474702863666, 1.0879288972896233]
-    p = make_problem("ur10", q0, q1, 1.0, dt=0.01, integrator="semi-implicit")
-    res = solve(p)
+    return make_problem("ur10", q0, q1, 1.0, dt=0.01, integrator="semi-implicit")
+
+
+def test_the_fallback_starts_warm_from_the_ddp_iterate():
+    """The fallback's first try starts from the box DDP's last states (warm: its barrier
+    parameter at WARM_MU0, its scale the quintic's) and converges in tens of iterations,
+    to less energy than both the DDP's path and the quintic's minimum (L = 104504)."""
+    res = solve(_ur10_transfer_0_in_1s())
+    assert res.converged and "iterations from the box DDP's last iterate" in res.message
+    assert len(res.iterations) <= 500 + 100
+    assert res.terminal_error == 0.0 and res.bound_violation == 0.0
+    assert res.cost == pytest.approx(96321.84, rel=1e-6)
+    assert "had less energy" not in res.message
+
+
+def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so(monkeypatch):
+    """With the warm try cut to one iteration, the fallback converges from the quintic to
+    another local minimum, L = 104504, dearer than the DDP's unconverged path at the goal
+    (100528). The result is the converged one, and its message says that the DDP's path
+    had less energy and how to follow it."""
+    solve_ps = position_space.solve_position_space
+
+    def cold_only(problem, max_iter=500, start=None):
+        return solve_ps(problem, 1 if start is not None else max_iter, start)
+
+    monkeypatch.setattr(position_space, "solve_position_space", cold_only)
+    res = solve(_ur10_transfer_0_in_1s())
     assert res.converged and "position-space iterations from the quintic" in res.message
     assert res.terminal_error == 0.0 and res.bound_violation == 0.0
     assert res.cost == pytest.approx(104503.8876, rel=1e-6)
     assert "the box DDP's path, not converged, had less energy (L = 100527" in res.message
+
+
+def test_a_solve_started_at_its_optimum_stays_there():
+    """UR3 transfer 0 in 1 s of `benchmarks/arms.py`: the box DDP's optimum, given to the
+    position-space solver, is a warm start (torques within their bounds): it converges
+    again in a few iterations to the same energy. Before warm starts (barrier parameter
+    MU0, the objective scaled by the optimum's own small gradient) it did not converge in
+    500: the stationarity test sat below the gradient's rounding."""
+    q0 = [0.9853346558235923, 0.03841384930969438, 1.025243172936837]
+    q0 += [1.3707780103600986, 0.22728164383354077, 0.9813118110743861]
+    q1 = [1.1891755608631658, 0.21305491085070452, 0.5807249330462714]
+    q1 += [1.0580235116576104, -0.04182601240224726, 1.4579627434286246]
+    p = make_problem("ur3", q0, q1, 1.0, dt=0.01, integrator="semi-implicit")
+    optimum = solve(p)
+    assert optimum.converged and "position-space" not in optimum.message
+    again = solve(p, position_space=True, initial_guess=optimum)
+    assert again.converged and "position-space" in again.message
+    assert len(again.iterations) <= 30
+    assert again.cost == pytest.approx(optimum.cost, rel=1e-9)
