@@ -431,10 +431,17 @@ def unwrapped_displacements(problem: TransferProblem, xs: np.ndarray):
     Unwrapped: a continuous joint that turns past pi between q0 and a knot (a whipping
     wrist of a previous result: Kinova's paths turn 7 rad in a period) does not jump by
     2 pi there, and the goal (the same state whatever its number of turns) is taken with
-    the turns the path makes. Returns theta (N+1, nv) [rad or m] and delta (nv,).
+    the turns the path makes. A step is the shortest turn between the knots plus the
+    whole turns that bring it nearest to what the knots' velocities say it is (``T
+    q'_{k+1}`` for semi-implicit Euler, ``T q'_k`` for explicit): a wrist that turns more
+    than pi in one period (7.8 rad on Kinova) keeps its turns. Returns theta (N+1, nv)
+    [rad or m] and delta (nv,).
     """
     dm = problem.model
-    steps = [dm.difference_q(a[: dm.nq], b[: dm.nq]) for a, b in zip(xs[:-1], xs[1:])]
+    steps = np.array([dm.difference_q(a[: dm.nq], b[: dm.nq]) for a, b in zip(xs[:-1], xs[1:])])
+    vs = xs[1:, dm.nq :] if problem.integrator == "semi-implicit" else xs[:-1, dm.nq :]
+    turns = np.round((problem.dt * vs - steps) / (2 * np.pi))
+    steps = steps + 2 * np.pi * turns * _continuous(dm)
     theta = np.concatenate([np.zeros((1, dm.nv)), np.cumsum(steps, axis=0)])
     goal = dm.difference_q(problem.q0, problem.q_end)
     delta = goal + np.round((theta[-1] - goal) / (2 * np.pi)) * 2 * np.pi * _continuous(dm)

@@ -230,6 +230,40 @@ def test_a_path_that_winds_a_continuous_joint_is_unwrapped():
 
 
 @pytest.mark.parametrize("integrator", ["semi-implicit", "euler"])
+def test_a_wrist_that_turns_past_pi_in_one_period_keeps_its_turns(integrator):
+    """Kinova transfer 2 in 0.6 s of `benchmarks/arms.py`: the box DDP's wrist turns 7.8
+    rad in a 10 ms period. The shortest turn between two knots loses 2 pi there; the
+    knots' velocities (``T q'_{k+1}`` semi-implicit, ``T q'_k`` explicit) say how far
+    the joint went. Read as the shortest turns, that path's inverse dynamics needed 13x
+    its energy and the interior point found no step from it; unwrapped, it is a warm
+    start and converges in 69 iterations."""
+    from ddp_pin import load_robot
+
+    r = load_robot(Path(__file__).parent / "data" / "meta_ma23_continuous_azimuth.urdf")
+    q0 = pin.neutral(r.model)
+    p = make_problem(r, q0, q0, 0.2, u_min=-1e4, u_max=1e4, integrator=integrator)
+    iv, nq, T = r.model.joints[1].idx_v, r.nq, p.dt
+    rng = np.random.default_rng(3)
+    steps = rng.uniform(-7.8, 7.8, p.N)  # [rad] per period, most past pi
+    turns = np.concatenate([[0.0], np.cumsum(steps)])
+    xs = np.zeros((p.N + 1, p.model.nx))
+    for k, angle in enumerate(turns):
+        dq = np.zeros(r.nv)
+        dq[iv] = angle
+        xs[k, :nq] = pin.integrate(r.model, q0, dq)
+    rate = steps / T
+    if integrator == "semi-implicit":
+        xs[1:, nq + iv] = rate  # q_{k+1} = q_k (+) T q'_{k+1}
+    else:
+        xs[:-1, nq + iv] = rate  # q_{k+1} = q_k (+) T q'_k
+    theta, delta = position_space.unwrapped_displacements(p, xs)
+    assert np.abs(theta[:, iv] - turns).max() < 1e-9
+    assert np.abs(steps).max() > np.pi  # (the case the shortest turn gets wrong)
+    goal_turns = round(turns[-1] / (2 * np.pi))
+    assert abs(delta[iv] - 2 * np.pi * goal_turns) < 1e-9  # q_end = q0, with those turns
+
+
+@pytest.mark.parametrize("integrator", ["semi-implicit", "euler"])
 def test_the_compiled_band_is_the_numpy_one(integrator):
     """`newton_band` against the numpy assembly it replaced (tests/reference.py), on random
     curvatures, Jacobians, weights (not diagonal) and limit weights; and its Gauss-Newton
