@@ -22,7 +22,9 @@ at every step k = 0..N-1 of ``z_k = (q_k, v_k, a_k)``:
   ``du/dv`` is linear in v (u is quadratic in v), so that difference is exact but for
   rounding; the q-rows of those columns come from the q-columns, the a-rows are zero (M
   does not depend on v). Then the a-columns by symmetry (u is affine in a) and
-  ``(H + H') / 2``. ``position_space._Transcription`` does the same on Pinocchio.
+  ``(H + H') / 2``. A perturbation of joint j moves only its subtree, the joints from j
+  on: the forward passes (placements, motion) start at j. ``position_space._Transcription``
+  does the same differences on Pinocchio.
 
 Conventions are `ddp_pin._aba`'s and `ddp_pin._aba_derivatives`' (kernels inlined into one
 kernel per knot, at most 30 arguments a call, nothing raises, numpy's error model, nogil):
@@ -71,11 +73,12 @@ njit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 
 # rows of the (NVEC, nj, 6) work array ``vecs``: world axes S, V = v_par x S, the A term,
 # momenta H, forces F, velocities DV, accelerations DA, RY = Yc S, RB = Bc' S, the Q and W
-# columns, scratch C, weighted subtree sums P, PB and the ancestors' weighted axes WA. The
+# columns, scratch C, weighted subtree sums P, PB, the ancestors' weighted axes WA, and the
+# bodies' own H and F at the Hessians' unperturbed state (H0, F0). The
 # joint-frame RNEA (`torques_batch`) uses rows 0-3: velocities, accelerations, forces,
 # momenta.
-_S, _V, _A, _H, _F, _DV, _DA, _RY, _RB, _Q, _W, _C, _P, _PB, _WA = range(15)
-NVEC = 15
+_S, _V, _A, _H, _F, _DV, _DA, _RY, _RB, _Q, _W, _C, _P, _PB, _WA, _H0, _F0 = range(17)
+NVEC = 17
 #: the Hessians' steps: the cube root of the machine epsilon, as the Pinocchio path's
 EPS = float(np.finfo(float).eps ** (1 / 3))
 
@@ -83,14 +86,15 @@ EPS = float(np.finfo(float).eps ** (1 / 3))
 def make_work(njoints: int, nv: int, nq: int) -> tuple[np.ndarray, ...]:
     """Work arrays of the kernels here, in order: pose, mats, vecs, tmp, xv.
 
-    pose (nj, 4, 3) placements (rotation rows 0-2, translation row 3); mats (3, nj, 6, 6)
-    subtree inertias, their variations and the bodies' world inertias; vecs (NVEC, nj, 6);
+    pose (nj, 4, 3) placements (rotation rows 0-2, translation row 3); mats (4, nj, 6, 6)
+    subtree inertias, their variations, the bodies' world inertias and their own
+    variations at the Hessians' unperturbed state; vecs (NVEC, nj, 6);
     tmp (6, 3, 3) scratch; xv (6, max(nq, 3nv)) the Hessians' perturbed states, gradients
     and steps.
     """
     return (
         np.zeros((njoints, 4, 3)),
-        np.zeros((3, njoints, 6, 6)),
+        np.zeros((4, njoints, 6, 6)),
         np.zeros((NVEC, njoints, 6)),
         np.zeros((6, 3, 3)),
         np.zeros((6, max(nq, 3 * nv))),
@@ -209,9 +213,14 @@ def _rnea(
 
 @_inline
 def _geometry(
-    parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp
+    parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, first
 ):
-    """World placements oMi (pose), axes S and body inertias (mats[2]) at q."""
+    """World placements oMi (pose), axes S and body inertias (mats[2]) at q.
+
+    Joints ``first`` .. nj-1 only: those before hold their values (a perturbation of
+    joint ``first``'s coordinate moves its subtree, which comes after it in Pinocchio's
+    order, and the joints after the subtree are computed again unchanged).
+    """
     nj = parents.shape[0]
     S = vecs[_S]
     Y0 = mats[2]
@@ -219,7 +228,7 @@ def _geometry(
         for b in range(3):
             pose[0, a_, b] = 1.0 if a_ == b else 0.0
         pose[0, 3, a_] = 0.0
-    for i in range(1, nj):
+    for i in range(first, nj):
         par = parents[i]
         _placement(jtype, axis, rot, trans, idx_q, q, i, pose, tmp)
         # oMi = oMpar liMi (liMi through tmp[0], tmp[1, 0])
@@ -256,11 +265,11 @@ def _geometry(
 
 
 @_inline
-def _motion(parents, gravity, idx_v, v, a, mats, vecs):
+def _motion(parents, gravity, idx_v, v, a, mats, vecs, first):
     """Velocities, accelerations, momenta, forces, dY at (v, a) on `_geometry`'s state.
 
     Yc (mats[0]) starts as the bodies' inertias (mats[2]); the backward passes sum it
-    over the subtrees.
+    over the subtrees. Joints ``first`` .. nj-1 only (as `_geometry`).
     """
     nj = parents.shape[0]
     Yc, dY, Y0 = mats[0], mats[1], mats[2]
@@ -277,7 +286,7 @@ def _motion(parents, gravity, idx_v, v, a, mats, vecs):
     for k in range(6):
         DV[0, k] = 0.0
         DA[0, k] = -gravity[k]
-    for i in range(1, nj):
+    for i in range(first, nj):
         par = parents[i]
         iv = idx_v[i]
         # V_i = v_par x s_i; v_i = v_par + s_i qd; a_i = a_par + s_i qdd + V_i qd
@@ -560,8 +569,9 @@ def _jacobians_knot(
         mats,
         vecs,
         tmp,
+        1,
     )
-    _motion(parents, gravity, idx_v, v, a, mats, vecs)
+    _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)
     _jacobians_backward(parents, idx_v, dof_terms, v, a, mats, vecs, us[k], Gq[k], Gv[k], Ga[k])
 
 
@@ -579,6 +589,36 @@ def _symmetrise(Hk, nv):
             Hk[c, r] = Hk[r, c]
         for c in range(n2, 3 * nv):
             Hk[r, c] = 0.0
+
+
+@_inline
+def _restore_before(first, mats, vecs):
+    """Joints 1 .. first-1 back to their own Yc, dY, H and F at the unperturbed state.
+
+    From Y0 (mats[2]), mats[3], H0 and F0: the backward passes summed their subtrees in.
+    """
+    Yc, dY, Y0, dY0 = mats[0], mats[1], mats[2], mats[3]
+    H, F, H0, F0 = vecs[_H], vecs[_F], vecs[_H0], vecs[_F0]
+    for j in range(1, first):
+        for a_ in range(6):
+            for b in range(6):
+                Yc[j, a_, b] = Y0[j, a_, b]
+                dY[j, a_, b] = dY0[j, a_, b]
+            H[j, a_] = H0[j, a_]
+            F[j, a_] = F0[j, a_]
+
+
+@_inline
+def _save_bodies(nj, mats, vecs):
+    """Keep each body's own dY, H and F (`_motion`'s, before any backward pass)."""
+    dY, dY0 = mats[1], mats[3]
+    H, F, H0, F0 = vecs[_H], vecs[_F], vecs[_H0], vecs[_F0]
+    for j in range(1, nj):
+        for a_ in range(6):
+            for b in range(6):
+                dY0[j, a_, b] = dY[j, a_, b]
+            H0[j, a_] = H[j, a_]
+            F0[j, a_] = F[j, a_]
 
 
 @njit
@@ -614,7 +654,10 @@ def _hessian_knot(
     one forward difference each (nv + 1 passes): ``dtau/dv`` is linear in v, so that
     difference is exact whatever the step, and the step is the velocity scale (rounding
     error about eps); the q-rows come from the q-columns, the a-rows are zero (M does
-    not depend on v).
+    not depend on v). A perturbation of joint j's coordinate moves only the joints from j
+    on (its subtree, in Pinocchio's order): the forward passes start there, the joints
+    taken last to first so that those before j still hold the unperturbed state (their
+    summed inertias, dY, H and F restored from `_save_bodies`').
 
     xv rows: 0 the perturbed q, 1 the perturbed v, 2 the tangent step, 3 and 4 the
     gradients at +h and -h (along v: at v + h and at v), 5 the velocity scales (set by
@@ -622,63 +665,62 @@ def _hessian_knot(
     """
     nv = vs.shape[1]
     nq = qs.shape[1]
+    nj = parents.shape[0]
     q, v, a, wk = qs[k], vs[k], acc[k], w[k]
     qq, vv, dz = xv[0, :nq], xv[1, :nv], xv[2, :nv]
     gp, gm, scale_v = xv[3, : 3 * nv], xv[4, : 3 * nv], xv[5, :nv]
     Hk = H[k]
-    for e in range(2 * nv):  # along q, central
-        i = e // 2
-        sgn = 1.0 if e % 2 == 0 else -1.0
-        for j in range(nv):
-            dz[j] = 0.0
-        dz[i] = sgn * eps
-        _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)  # q (+) dz, as pin.integrate
-        _geometry(
-            parents,
-            jtype,
-            axis,
-            rot,
-            trans,
-            idx_q,
-            mass,
-            com,
-            inertia_com,
-            qq,
-            pose,
-            mats,
-            vecs,
-            tmp,
-        )
-        _motion(parents, gravity, idx_v, v, a, mats, vecs)
-        _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp if sgn > 0.0 else gm)
-        if sgn < 0.0:
-            for r in range(3 * nv):
-                Hk[r, i] = (gp[r] - gm[r]) / (2.0 * eps)
     _geometry(
-        parents,
-        jtype,
-        axis,
-        rot,
-        trans,
-        idx_q,
-        mass,
-        com,
-        inertia_com,
-        q,
-        pose,
-        mats,
-        vecs,
-        tmp,
+        parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, 1
     )
-    _motion(parents, gravity, idx_v, v, a, mats, vecs)
+    _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)
+    _save_bodies(nj, mats, vecs)
+    for j in range(nv):
+        dz[j] = 0.0
+    for jj in range(nj - 1, 0, -1):  # along q, central, the last joint first
+        i = idx_v[jj]
+        for e in range(2):
+            sgn = 1.0 if e == 0 else -1.0
+            dz[i] = sgn * eps
+            _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)  # q (+) dz, as pin.integrate
+            _restore_before(jj, mats, vecs)
+            _geometry(
+                parents,
+                jtype,
+                axis,
+                rot,
+                trans,
+                idx_q,
+                mass,
+                com,
+                inertia_com,
+                qq,
+                pose,
+                mats,
+                vecs,
+                tmp,
+                jj,
+            )
+            _motion(parents, gravity, idx_v, v, a, mats, vecs, jj)
+            _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp if e == 0 else gm)
+        dz[i] = 0.0
+        for r in range(3 * nv):
+            Hk[r, i] = (gp[r] - gm[r]) / (2.0 * eps)
+    _geometry(
+        parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, 1
+    )
+    _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)
     _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gm)
-    for i in range(nv):  # along v, forward: exact in the v-rows
+    for j in range(nv):
+        vv[j] = v[j]
+    for jj in range(nj - 1, 0, -1):  # along v, forward: exact in the v-rows
+        i = idx_v[jj]
         h = scale_v[i]
-        for j in range(nv):
-            vv[j] = v[j]
-        vv[i] += h
-        _motion(parents, gravity, idx_v, vv, a, mats, vecs)
+        vv[i] = v[i] + h
+        _restore_before(jj, mats, vecs)
+        _motion(parents, gravity, idx_v, vv, a, mats, vecs, jj)
         _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp)
+        vv[i] = v[i]
         col = nv + i
         for r in range(nv):
             Hk[r, col] = Hk[col, r]
