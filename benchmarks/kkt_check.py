@@ -58,6 +58,10 @@ CONFIRM_TOL = 1e-8
 #: a torque counts as clamped within this share of its bounds' width: a box-DDP result,
 #: a position-space (interior-point) result
 CLAMP_TOL = {False: 1e-9, True: 1e-7}
+#: a position limit counts as touched within this distance [rad or m]: a box-DDP result
+#: (`reference.kkt_residual`'s default), a position-space one (the barrier leaves UR10's
+#: wrists up to 4e-7 rad inside the limits they touch: docs/findings.md)
+ACTIVE_TOL = {False: 1e-7, True: 1e-5}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -84,9 +88,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             if res.converged:
                 converged += 1
                 # an interior point leaves its clamped torques within 1e-7 of their
-                # bounds' widths (complementarity 1e-9), a box QP exactly on them
+                # bounds' widths (complementarity 1e-9), a box QP exactly on them; and
+                # its touched limits a little inside them
                 interior = "position-space iterations" in res.message
-                r = kkt_residual(case.problem, res.x, res.u, clamp_tol=CLAMP_TOL[interior])
+                r = kkt_residual(
+                    case.problem,
+                    res.x,
+                    res.u,
+                    active_tol=ACTIVE_TOL[interior],
+                    clamp_tol=CLAMP_TOL[interior],
+                )
                 line += f" kkt={r:9.2e}" + (" (position space)" if interior else "")
                 if res.open_loop_gain < OPEN_LOOP_GAIN_MAX:
                     checked += 1

@@ -323,18 +323,17 @@ def _position_space_fallback(
     """A box DDP solve cut short (iteration limit or stall), solved again in position space.
 
     `SolverOptions.position_space_fallback`: the position-space solver from the DDP's last
-    states (where the DDP had got to, in torques within their bounds: a warm start), then
-    from the quintic, ``max_iter`` iterations in all (at most half for the first); the
-    first that converges is the result, its iterations after the DDP's. On the
-    gravity-unstable arms the DDP crawls on (UR10, Panda: docs/findings.md) the
-    positions-as-unknowns problem is far better conditioned. Else the DDP's result, with a
-    note of both tries.
+    states (where the DDP had got to, in torques within their bounds: a warm start), with
+    ``max_iter`` iterations at most; if it stops short of converging and of that budget
+    (no acceptable step), from the quintic with the rest. The first that converges is the
+    result, its iterations after the DDP's. On the gravity-unstable arms the DDP crawls on
+    (UR10, Panda: docs/findings.md) the positions-as-unknowns problem is far better
+    conditioned. Else the DDP's result, with a note of the tries.
     """
-    tried: list[str] = []
+    tried: list[tuple[str, int]] = []  # (start, iterations) of each try that failed
     spent = 0
     for label, start in (("the box DDP's last iterate", result.x), ("the quintic", None)):
-        # max_iter in all: at most half for the first try, the rest for the second
-        budget = max(options.max_iter // 2, 1) if not tried else options.max_iter - spent
+        budget = options.max_iter - spent  # max_iter in all
         if budget < 1:
             break
         phase = position_space.solve_position_space(problem, budget, start)
@@ -343,7 +342,7 @@ def _position_space_fallback(
             res.message = (
                 f"converged in {phase.iterations} position-space iterations from {label}, "
                 f"after the box DDP's {len(result.iterations)} ({result.status.value})"
-                + (f" and {spent} position-space iterations from {tried[0]}" if tried else "")
+                + "".join(f" and {n} position-space iterations from {t}" for t, n in tried)
                 + "; "
                 + res.message.split("; ", 1)[-1]
             )
@@ -356,11 +355,13 @@ def _position_space_fallback(
                     "max_iter follow it)"
                 )
             return res
-        tried.append(label)
+        tried.append((label, phase.iterations))
         spent += phase.iterations
+    where = ", ".join(
+        f"{n} from {'this last iterate' if t.startswith('the box') else t}" for t, n in tried
+    )
     result.message += (
-        f"; note: the position-space solver did not converge either ({spent} iterations "
-        "from this last iterate and from the quintic)"
+        f"; note: the position-space solver did not converge either ({spent} iterations: {where})"
     )
     return result
 

@@ -297,8 +297,9 @@ def test_the_fallback_solves_exact_terminal_states_only(ma23):
     p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
     cut = solve(p, terminal="penalty", penalty=1e6, max_iter=2)
     assert cut.status is Status.ITERATION_LIMIT and "position-space" not in cut.message
-    exact = solve(p, max_iter=2)  # one position-space iteration from each start
-    assert "the position-space solver did not converge either (2 iterations" in exact.message
+    exact = solve(p, max_iter=2)  # two position-space iterations from the DDP's iterate
+    note = "the position-space solver did not converge either (2 iterations: 2 from this last"
+    assert note in exact.message
 
 
 def _ur10_transfer_0_in_1s():
