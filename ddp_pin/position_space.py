@@ -440,8 +440,11 @@ def unwrapped_displacements(problem: TransferProblem, xs: np.ndarray):
     dm = problem.model
     steps = np.array([dm.difference_q(a[: dm.nq], b[: dm.nq]) for a, b in zip(xs[:-1], xs[1:])])
     vs = xs[1:, dm.nq :] if problem.integrator == "semi-implicit" else xs[:-1, dm.nq :]
-    turns = np.round((problem.dt * vs - steps) / (2 * np.pi))
-    steps = steps + 2 * np.pi * turns * _continuous(dm)
+    with np.errstate(invalid="ignore", over="ignore"):
+        turns = np.round((problem.dt * vs - steps) / (2 * np.pi))
+    # (no turns where a velocity is not finite, nor on a joint that is not continuous)
+    turns = np.where(np.isfinite(turns) & (_continuous(dm) > 0), turns, 0.0)
+    steps = steps + 2 * np.pi * turns
     theta = np.concatenate([np.zeros((1, dm.nv)), np.cumsum(steps, axis=0)])
     goal = dm.difference_q(problem.q0, problem.q_end)
     delta = goal + np.round((theta[-1] - goal) / (2 * np.pi)) * 2 * np.pi * _continuous(dm)
