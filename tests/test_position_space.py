@@ -359,3 +359,19 @@ def test_a_solve_started_at_its_optimum_stays_there():
     assert again.converged and "position-space" in again.message
     assert len(again.iterations) <= 30
     assert again.cost == pytest.approx(optimum.cost, rel=1e-9)
+
+
+def test_a_start_outside_the_bounds_is_not_warm(ma23):
+    """Given states start warm (barrier parameter `WARM_MU0`) only when their torques are
+    within the bounds: MA23's optimum at +-100 N m needs more than +-45, so under the
+    tighter bounds the same states start cold, at `MU0` (a warm barrier from outside the
+    bounds found no step on Kinova: docs/findings.md#warm-starts-of-the-interior-point)."""
+    wide = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    optimum = solve(wide)
+    assert optimum.converged and np.abs(optimum.u).max() > 45.0
+    tight = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, u_min=-45.0, u_max=45.0)
+    warm = position_space.solve_position_space(wide, 1, optimum.x)
+    cold = position_space.solve_position_space(tight, 1, optimum.x)
+    mu = 7  # the log's barrier parameter
+    assert warm.log[0][mu] <= position_space.WARM_MU0
+    assert cold.log[0][mu] == position_space.MU0
