@@ -85,7 +85,8 @@ LINE_SEARCH_STEPS = 40
 DELTA_FIRST, DELTA_GROWTH, DELTA_MAX, FAILED_SEARCH_DELTA = 1e-14, 8.0, 1e10, 1e-8
 #: a predicted change of the merit below this fraction of it is not checked against it
 UNMEASURABLE = 1e-10
-#: an undamped Newton step below this fraction of every joint's move: stationary
+#: an undamped Newton step below this fraction of every unknown (or of its joint's move,
+#: if larger): stationary to rounding
 STEP_TOL = 1e-12
 
 
@@ -642,7 +643,10 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
             break
         cf, ab, delta = fact
         dy = scipy.linalg.cho_solve_banded((cf, False), rhs).reshape(y.shape)
-        at_rounding = delta == 0.0 and float(np.max(np.abs(dy) / bd.y_scale)) <= STEP_TOL
+        # (relative to each unknown's size or its joint's move, the larger: a whipping
+        # wrist's knots are tens of radians from q0 for a move of tenths)
+        size = np.maximum(bd.y_scale, np.abs(y))
+        at_rounding = delta == 0.0 and float(np.max(np.abs(dy) / size)) <= STEP_TOL
         if at_rounding and mu <= COMPL_TOL and primal <= PRIMAL_TOL and compl <= COMPL_TOL:
             # the undamped Newton step to the stationary point is below the unknowns'
             # rounding: the gradient's own rounding is what is left of ``dual`` (long
