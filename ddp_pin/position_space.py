@@ -56,7 +56,7 @@ import scipy.linalg
 import scipy.sparse
 import threadpoolctl
 
-from ._inverse_dynamics import compiled_inverse_dynamics
+from ._inverse_dynamics import _f64, compiled_inverse_dynamics
 from ._newton_band import newton_band
 from .problem import TransferProblem
 
@@ -794,10 +794,6 @@ def _windows(Lq, Lv, La) -> tuple[np.ndarray, np.ndarray]:
     C = np.zeros((N, 3, 3))
     np.add.at(C, (r, b, offset), v)
     return start, C
-
-
-def _f64(a: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=float)
 
 
 def _banded_matvec(ab: np.ndarray, x: np.ndarray) -> np.ndarray:
