@@ -86,7 +86,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 import ddp_pin  # noqa: E402
-from ddp_pin import load_robot, make_problem, solve  # noqa: E402
+from ddp_pin import SolverOptions, load_robot, make_problem, solve  # noqa: E402
 
 BENCH_DIR = Path(__file__).resolve().parent
 
@@ -760,6 +760,9 @@ def run_suite(
     full = make_problem(robot("ma23"), [0.1] * 3, [0.3] * 3, 0.2, dt=DT, integrator=args.integrator)
     for p in (full, full.with_(velocity_limits="urdf")) if args.velocity_limits else (full,):
         run_ddp_pin(p, None)
+    # the position-space solver's kernels are their own (the fallback's: 88 s to compile
+    # on a new install, which session 19's figures did not time only by a warm cache)
+    solve(full, SolverOptions(position_space=True))
     warm_up = time.perf_counter() - t0
     print(
         f"ddp-pin {ddp_pin.__version__} from {ddp_pin_revision()}; pin {pin.__version__}, "

@@ -711,6 +711,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         for opts in (SolverOptions(), penalty_options(settings.penalty)):
             solve(warm, opts)
+    # the fallback's kernels are their own (88 s to compile on a new install)
+    solve(warm.with_(integrator="semi-implicit"), SolverOptions(position_space=True))
     warm_up = time.perf_counter() - t0
     print(
         f"crocoddyl {crocoddyl.__version__}, pin {pin.__version__}, numpy {np.__version__}, "

@@ -838,10 +838,10 @@ def _compile_notice(args: argparse.Namespace) -> None:
     """
     from .dynamics import notify_before_compile
 
-    def notice() -> None:
+    def notice(kernels: str) -> None:
         print(
-            "ddp-pin: first run of this install: compiling the numba kernels for this machine "
-            "(about 2 minutes on 2 cores, once; cached in ddp_pin/__pycache__)",
+            f"ddp-pin: first run of this install: compiling the {kernels} numba kernels for "
+            "this machine (about 1.5-2 minutes on 2 cores, once; cached in ddp_pin/__pycache__)",
             file=sys.stderr,
             flush=True,
         )

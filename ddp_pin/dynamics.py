@@ -624,19 +624,30 @@ class DiscreteModel:
 _MINV_FULL: list[bool] = []
 
 
-def compile_pending(integrator: str) -> bool:
+def compile_pending(integrator: str, position_space: bool = False) -> bool:
     """Whether a solve with ``integrator`` will first compile numba kernels on this machine.
 
     True when the on-disk cache of a kernel the solve runs is missing or older than its
     source (a new install: about one to two minutes, once); False once cached, or when
-    numba's cache cannot be inspected.
+    numba's cache cannot be inspected. ``position_space``: the position-space solver's
+    kernels instead (`ddp_pin.position_space`, the default solve's fallback; about 1.5
+    minutes more on a new install).
     """
-    kernels: tuple[Any, ...] = (
-        _ad.linearize_kernel(_ad.SCHEMES[integrator]),
-        _core.stored_backward_pass,
-        _aba.rollout,
-    )
-    for kernel in kernels:
+    kernels: tuple[Any, ...]
+    if position_space:
+        from . import _inverse_dynamics as _id
+        from ._newton_band import newton_band
+
+        kernels = (_id.torques_batch, _id.jacobians_batch, _id.weighted_hessians_batch)
+        kernels += (newton_band,)
+    else:
+        kernels = (
+            _ad.linearize_kernel(_ad.SCHEMES[integrator]),
+            _core.stored_backward_pass,
+            _aba.rollout,
+        )
+    for dispatcher in kernels:
+        kernel: Any = dispatcher
         try:
             index = kernel._cache._cache_file._index_path  # numba's cache index (private)
             source = inspect.getsourcefile(kernel.py_func)
@@ -649,23 +660,31 @@ def compile_pending(integrator: str) -> bool:
     return False
 
 
-#: the notice `announce_compile` gives once, before kernels compile (the CLI sets one)
-_COMPILE_NOTICE: list[Callable[[], None]] = []
+#: the notice `announce_compile` gives before kernels compile (the CLI sets one), called
+#: with which kernels: "solver" or "position-space"
+_COMPILE_NOTICE: list[Callable[[str], None]] = []
+#: the kernel groups announced in this process
+_ANNOUNCED: set[str] = set()
 
 
-def notify_before_compile(notice: Callable[[], None] | None) -> None:
-    """Have `announce_compile` call ``notice()`` once in this process (None: no notice)."""
+def notify_before_compile(notice: Callable[[str], None] | None) -> None:
+    """Have `announce_compile` call ``notice(kernels)`` once per kernel group (None: none)."""
     _COMPILE_NOTICE[:] = [] if notice is None else [notice]
+    _ANNOUNCED.clear()
 
 
-def announce_compile(integrator: str) -> None:
-    """Give the notice of `notify_before_compile` if ``integrator``'s kernels compile now.
+def announce_compile(integrator: str, position_space: bool = False) -> None:
+    """Give the notice of `notify_before_compile` if these kernels compile now.
 
-    Called by `ddp_pin.solve` once its inputs are checked, before its first kernel runs;
-    costs nothing when no notice is set.
+    Called by `ddp_pin.solve` once its inputs are checked, before its first kernel runs,
+    and by the position-space solver before its own (``position_space``); each group is
+    announced once; costs nothing when no notice is set.
     """
-    if _COMPILE_NOTICE and compile_pending(integrator):
-        _COMPILE_NOTICE.pop()()
+    group = "position-space" if position_space else "solver"
+    if _COMPILE_NOTICE and group not in _ANNOUNCED:
+        if compile_pending(integrator, position_space=position_space):
+            _ANNOUNCED.add(group)
+            _COMPILE_NOTICE[0](group)
 
 
 def _minv_full(model: pin.Model) -> bool:

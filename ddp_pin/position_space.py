@@ -58,6 +58,7 @@ import threadpoolctl
 
 from ._inverse_dynamics import _f64, compiled_inverse_dynamics
 from ._newton_band import newton_band
+from .dynamics import announce_compile
 from .problem import TransferProblem
 
 #: the barrier parameter: first value, lowest value (scaled objective units)
@@ -530,6 +531,7 @@ def solve_position_space(
     Returns:
         The `PositionSpaceResult` (converged or not).
     """
+    announce_compile(problem.integrator, position_space=True)
     with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
         return _interior_point(problem, max_iter, start)
 

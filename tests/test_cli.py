@@ -373,12 +373,14 @@ def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending
 
     asked = []
     monkeypatch.setattr(
-        ddp_pin.dynamics, "compile_pending", lambda integrator: asked.append(integrator) or pending
+        ddp_pin.dynamics,
+        "compile_pending",
+        lambda integrator, position_space=False: asked.append(integrator) or pending,
     )
     argv = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.2", "0.1", "0.1"]
     assert main([*argv, "--duration", "0.4", "--integrator", "rk4", "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert ("compiling the numba kernels" in err) is pending
+    assert ("compiling the solver numba kernels" in err) is pending
     assert asked == ["rk4"]
     assert main(["robots"]) == 0  # a command that does not solve asks nothing
     assert asked == ["rk4"]
@@ -387,6 +389,26 @@ def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending
     err = capsys.readouterr().err
     assert err.startswith("ddp-pin: error: ") and err.count("\n") == 1, err
     assert asked == ["rk4"]
+
+
+def test_the_position_space_kernels_are_announced_on_their_own(monkeypatch, capsys):
+    """The position-space solver's kernels are compiled apart (about 1.5 minutes on a new
+    install, in the default solve's fallback too): a solve that reaches them says so
+    before they compile, once, even when the solver's kernels were cached."""
+    import ddp_pin.dynamics
+
+    monkeypatch.setattr(
+        ddp_pin.dynamics,
+        "compile_pending",
+        lambda integrator, position_space=False: position_space,
+    )
+    argv = ["solve", "cartesian", "--q0", "0.1", "0.1", "0.1", "--qf", "0.2", "0.1", "0.1"]
+    assert main([*argv, "--duration", "0.4", "--quiet"]) == 0
+    assert "compiling" not in capsys.readouterr().err
+    assert main([*argv, "--duration", "0.4", "--position-space", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("compiling the position-space numba kernels") == 1, err
+    assert "solver numba kernels" not in err
 
 
 def _other_problem(d):

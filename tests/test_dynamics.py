@@ -364,10 +364,13 @@ def test_compile_pending_tells_a_cold_cache_from_a_warm_one(tmp_path):
 
     solve(make_problem(load_robot("cartesian"), [0.1] * 3, [0.2] * 3, 0.1), max_iter=2)
     assert compile_pending("euler") is False
-    code = "from ddp_pin.dynamics import compile_pending; print(compile_pending('euler'))"
+    code = (
+        "from ddp_pin.dynamics import compile_pending; "
+        "print(compile_pending('euler'), compile_pending('euler', position_space=True))"
+    )
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.split() == ["True"], out.stderr
+    assert out.stdout.split() == ["True", "True"], out.stderr
 
 
 def test_small_angle_differences_of_continuous_joints_are_not_rounded_to_zero():

@@ -676,7 +676,9 @@ def test_more_local_workers_than_cores_is_refused_before_anything_runs(
 def test_a_sweep_says_once_that_it_compiles_and_only_for_a_good_spec(tmp_path, capsys, monkeypatch):
     import ddp_pin.dynamics
 
-    monkeypatch.setattr(ddp_pin.dynamics, "compile_pending", lambda integrator: True)
+    monkeypatch.setattr(
+        ddp_pin.dynamics, "compile_pending", lambda integrator, position_space=False: True
+    )
     spec, out = (
         _write(tmp_path, SPEC16.replace("[[transfer]]", "max_iter = 2\n[[transfer]]")),
         tmp_path / "r",
@@ -686,7 +688,7 @@ def test_a_sweep_says_once_that_it_compiles_and_only_for_a_good_spec(tmp_path, c
     assert "compiling" not in capsys.readouterr().err
     main(["sweep", str(spec), "--out", str(out), "--workers", "0", "--no-progress"])
     cap = capsys.readouterr()
-    assert cap.err.count("compiling the numba kernels") == 1, cap.err
+    assert cap.err.count("compiling the solver numba kernels") == 1, cap.err
     assert cap.out.startswith(f"{spec}: 16 rows")  # the header first, then the notice
 
 
