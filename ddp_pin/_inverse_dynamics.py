@@ -70,6 +70,11 @@ from ._aba_derivatives import (  # noqa: E402
 
 #: the kernels, as `ddp_pin._aba_derivatives.njit` (numpy's error model: nothing raises)
 njit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+#: the passes the kernels call several times (the Hessian's 3 x 3 of them): compiled once
+#: and called, not inlined at every call site, which took the position-space kernels'
+#: first compilation from 114 s to 40 s (a fresh cache, MA23) at the same time per
+#: iteration (`benchmarks/position_space_iteration.py`, within its noise)
+_called = njit
 
 # rows of the (NVEC, nj, 6) work array ``vecs``: world axes S, V = v_par x S, the A term,
 # momenta H, forces F, velocities DV, accelerations DA, RY = Yc S, RB = Bc' S, the Q and W
@@ -211,7 +216,7 @@ def _rnea(
             _force_act_add(pose, i, f, i, f, par)
 
 
-@_inline
+@_called
 def _geometry(
     parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, first
 ):
@@ -264,7 +269,7 @@ def _geometry(
         _world_inertia(mass, com, inertia_com, i, pose, Y0, tmp)
 
 
-@_inline
+@_called
 def _motion(parents, gravity, idx_v, v, a, mats, vecs, first):
     """Velocities, accelerations, momenta, forces, dY at (v, a) on `_geometry`'s state.
 
@@ -387,7 +392,7 @@ def _to_parent(i, par, mats, vecs, weighted):
             PB[par, a_] += PB[i, a_]
 
 
-@_inline
+@_called
 def _jacobians_backward(parents, idx_v, dof_terms, v, a, mats, vecs, tau, dq, dv, M):
     """tau, dtau/dq, dtau/dv and M (armature, damping included) from `_motion`'s state."""
     nj = parents.shape[0]
@@ -435,7 +440,7 @@ def _jacobians_backward(parents, idx_v, dof_terms, v, a, mats, vecs, tau, dq, dv
             _to_parent(i, par, mats, vecs, False)
 
 
-@_inline
+@_called
 def _gradient(parents, idx_v, dof_terms, w, mats, vecs, g):
     """The gradient g = (dtau/dq' w, dtau/dv' w, M w) (3nv,) of `_motion`'s state, no damping.
 
