@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import inspect
 import math
-import os
 from collections.abc import Callable
 from typing import Any, Literal, get_args
 
@@ -627,11 +625,11 @@ _MINV_FULL: list[bool] = []
 def compile_pending(integrator: str, position_space: bool = False) -> bool:
     """Whether a solve with ``integrator`` will first compile numba kernels on this machine.
 
-    True when the on-disk cache of a kernel the solve runs is missing or older than its
+    True when the on-disk cache of a kernel the solve runs is missing or stale for its
     source (a new install: about one to two minutes, once); False once cached, or when
     numba's cache cannot be inspected. ``position_space``: the position-space solver's
-    kernels instead (`ddp_pin.position_space`, the default solve's fallback; about 1.5
-    minutes more on a new install).
+    kernels instead (`ddp_pin.position_space`, the default solve's fallback; about 40 s
+    more on a new install).
     """
     kernels: tuple[Any, ...]
     if position_space:
@@ -649,13 +647,13 @@ def compile_pending(integrator: str, position_space: bool = False) -> bool:
     for dispatcher in kernels:
         kernel: Any = dispatcher
         try:
-            index = kernel._cache._cache_file._index_path  # numba's cache index (private)
-            source = inspect.getsourcefile(kernel.py_func)
-        except (AttributeError, TypeError):
+            # numba's cache index (private): empty when missing or stale, numba's own test
+            # (a hash of the source file in numba 0.68: a file touched but not changed
+            # stays cached)
+            cached = kernel._cache._cache_file._load_index()
+        except Exception:  # noqa: BLE001 - any numba that does not work this way
             return False
-        if source is None:
-            return False
-        if not os.path.exists(index) or os.path.getmtime(index) < os.path.getmtime(source):
+        if not cached:
             return True
     return False
 

@@ -371,6 +371,14 @@ def test_compile_pending_tells_a_cold_cache_from_a_warm_one(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.split() == ["True", "True"], out.stderr
+    # numba's own freshness test, a hash of the source: a kernel file touched, as a git
+    # checkout does, stays cached (an mtime test said "compiling" where nothing compiled)
+    import ddp_pin._core
+
+    os.utime(ddp_pin._core.__file__)
+    code = "from ddp_pin.dynamics import compile_pending; print(compile_pending('euler'))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.split() == ["False"], out.stderr
 
 
 def test_small_angle_differences_of_continuous_joints_are_not_rounded_to_zero():
