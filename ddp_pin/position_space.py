@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -516,6 +517,7 @@ def solve_position_space(
     problem: TransferProblem,
     max_iter: int = 500,
     start: np.ndarray | None = None,
+    progress: Callable[[tuple], None] | None = None,
 ) -> PositionSpaceResult:
     """Minimum-energy transfer with the knots' positions as unknowns (module docstring).
 
@@ -527,13 +529,14 @@ def solve_position_space(
         max_iter: interior-point iterations at most.
         start: states (N+1, nq+nv) whose positions start the free knots (their velocities
             are not used); default the rest-to-rest quintic (`start.quintic_states`).
+        progress: called with each entry of `PositionSpaceResult.log` as it is made.
 
     Returns:
         The `PositionSpaceResult` (converged or not).
     """
     announce_compile(problem.integrator, position_space=True)
     with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
-        return _interior_point(problem, max_iter, start)
+        return _interior_point(problem, max_iter, start, progress)
 
 
 def _objective_unit(problem: TransferProblem, tr, bd, state, G) -> float:
@@ -558,7 +561,9 @@ def _quintic_unit(problem: TransferProblem) -> float:
     return _objective_unit(problem, tr, bd, state, tr.jacobians(*state[1:4]))
 
 
-def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionSpaceResult:
+def _interior_point(
+    problem: TransferProblem, max_iter: int, start, progress: Callable[[tuple], None] | None
+) -> PositionSpaceResult:
     """The primal-dual interior-point iterations of `solve_position_space`."""
     from .start import quintic_states
 
@@ -738,6 +743,8 @@ def _interior_point(problem: TransferProblem, max_iter: int, start) -> PositionS
                 updates,
             )
         )
+        if progress is not None:
+            progress(log[-1])
 
     th, qs, vs, acc, us = state
     xs = np.concatenate([qs, vs], axis=1)

@@ -173,7 +173,9 @@ def solve(
             `initial_trajectory` (a quintic and its inverse dynamics; for the paper's
             method, gravity compensation at q0). With ``position_space=True`` a result's
             states start the position-space phase (`_position_space_start`).
-        log: called with each `IterationRecord` as it is made (e.g. `print_log_row`).
+        log: called with each `IterationRecord` as it is made (e.g. `print_log_row`),
+            the position-space solver's too, numbered on after the box DDP's; those of a
+            position-space try that does not converge are logged, not in the result.
         **option_overrides: fields of `SolverOptions` to change (``method="paper"``, ...).
 
     Returns:
@@ -241,9 +243,11 @@ def solve(
         phase_start = _position_space_start(problem, options, initial_guess)
         if phase_start is not None:
             start = None if phase_start is _QUINTIC else phase_start
-            phase = position_space.solve_position_space(problem, options.max_iter, start)
+            phase = position_space.solve_position_space(
+                problem, options.max_iter, start, _phase_progress(log, 0)
+            )
             if phase.converged:
-                return _position_space_result(problem, options, phase, t_start, log)
+                return _position_space_result(problem, options, phase, t_start)
             phase_note = (
                 f"; note: the position-space phase did not converge after {phase.iterations} "
                 f"iterations ({phase.message}; "
@@ -281,6 +285,33 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def _phase_record(entry: tuple, offset: int) -> IterationRecord:
+    """The `IterationRecord` of one `PositionSpaceResult.log` entry, numbered after ``offset``."""
+    it, cost, merit, decrease, step, excess, dual, c, lm, updates = entry
+    return IterationRecord(
+        iteration=offset + it,
+        cost=cost,
+        merit=merit,
+        rho=1.0,
+        decrease=decrease,
+        terminal_error=0.0,
+        bound_violation=excess,
+        regularization=lm,
+        penalty=c,
+        step=step,
+        updates=updates,
+        dual_residual=dual,
+        newton=True,
+    )
+
+
+def _phase_progress(log: Logger | None, offset: int) -> Callable[[tuple], None] | None:
+    """The position-space solver's ``progress``: each iteration to ``log`` as it is made."""
+    if log is None:
+        return None
+    return lambda entry: log(_phase_record(entry, offset))
 
 
 #: `_position_space_start`'s answer for the phase's own start (the quintic)
@@ -336,9 +367,14 @@ def _position_space_fallback(
         budget = options.max_iter - spent  # max_iter in all
         if budget < 1:
             break
-        phase = position_space.solve_position_space(problem, budget, start)
+        offset = len(result.iterations) + spent  # the DDP's and the failed tries'
+        phase = position_space.solve_position_space(
+            problem, budget, start, _phase_progress(log, offset)
+        )
         if phase.converged:
-            res = _position_space_result(problem, options, phase, t_start, log, result.iterations)
+            res = _position_space_result(
+                problem, options, phase, t_start, result.iterations, offset
+            )
             res.message = (
                 f"converged in {phase.iterations} position-space iterations from {label}, "
                 f"after the box DDP's {len(result.iterations)} ({result.status.value})"
@@ -371,10 +407,13 @@ def _position_space_result(
     options: SolverOptions,
     phase: position_space.PositionSpaceResult,
     t_start: float,
-    log: Logger | None,
     before: list[IterationRecord] | None = None,
+    offset: int | None = None,
 ) -> SolveResult:
     """The `SolveResult` of a converged position-space phase (`SolverOptions.position_space`).
+
+    Its history: ``before`` (the box DDP's records), then the phase's, numbered from
+    ``offset`` (default after ``before``; the fallback's counts its failed tries too).
 
     Its states meet ``x_N = x_end`` by construction; ``alpha`` is zero (a converged path
     has no step left) and ``beta`` the LQ feedback of the torque model linearised along
@@ -391,26 +430,8 @@ def _position_space_result(
     W = DEFAULT_TERMINAL_WEIGHT * np.eye(ndx)
     K = riccati_gains(Fx, Fu, problem.R, W)
     history = list(before or [])
-    offset = len(history)
-    for it, cost, merit, decrease, step, excess, dual, c, lm, updates in phase.log:
-        rec = IterationRecord(
-            iteration=offset + it,
-            cost=cost,
-            merit=merit,
-            rho=1.0,
-            decrease=decrease,
-            terminal_error=0.0,
-            bound_violation=excess,
-            regularization=lm,
-            penalty=c,
-            step=step,
-            updates=updates,
-            dual_residual=dual,
-            newton=True,
-        )
-        history.append(rec)
-        if log is not None:
-            log(rec)
+    offset = len(history) if offset is None else offset
+    history += [_phase_record(entry, offset) for entry in phase.log]
     err = float(np.abs(dm.state_difference(problem.x_end, xs[-1])).max())
     res = SolveResult(
         problem=problem,

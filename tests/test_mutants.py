@@ -248,7 +248,8 @@ def test_a_solve_cut_short_returns_the_cheapest_iterate_at_the_goal():
     # without the projection of the last iterate, which would otherwise rescue the result
     res = solve(p, terminal_tol=1e-2, max_iter=60, log=rows.append, projection=False)
     assert res.status is Status.ITERATION_LIMIT, res.message
-    at_goal = [row.cost for row in rows[:-1] if row.terminal_error <= 1e-2]
+    ddp_rows = rows[: len(res.iterations)]  # (then the fallback's, not converged)
+    at_goal = [row.cost for row in ddp_rows[:-1] if row.terminal_error <= 1e-2]
     assert len(at_goal) >= 2  # the case does what the test is about
     assert res.terminal_error <= 1e-2
     assert res.cost <= min(at_goal) * (1 + 1e-9)

@@ -328,15 +328,20 @@ def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so(monkeypatch):
     """With the warm try cut to one iteration, the fallback converges from the quintic to
     another local minimum, L = 104504, dearer than the DDP's unconverged path at the goal
     (100528). The result is the converged one, and its message says that the DDP's path
-    had less energy and how to follow it."""
+    had less energy and how to follow it. Its iterations reach the log as they are made,
+    numbered by the iterations spent: the failed try's one is logged, not in the result."""
     solve_ps = position_space.solve_position_space
 
-    def cold_only(problem, max_iter=500, start=None):
-        return solve_ps(problem, 1 if start is not None else max_iter, start)
+    def cold_only(problem, max_iter=500, start=None, progress=None):
+        return solve_ps(problem, 1 if start is not None else max_iter, start, progress)
 
     monkeypatch.setattr(position_space, "solve_position_space", cold_only)
-    res = solve(_ur10_transfer_0_in_1s())
+    logged: list = []
+    res = solve(_ur10_transfer_0_in_1s(), log=logged.append)
     assert res.converged and "position-space iterations from the quintic" in res.message
+    assert [r.iteration for r in logged] == list(range(1, len(logged) + 1))
+    assert [r for r in logged if r in res.iterations] == res.iterations
+    assert len(logged) == len(res.iterations) + 1  # the warm try's one iteration
     assert res.terminal_error == 0.0 and res.bound_violation == 0.0
     assert res.cost == pytest.approx(104503.8876, rel=1e-6)
     assert "the box DDP's path, not converged, had less energy (L = 100527" in res.message

@@ -1224,6 +1224,7 @@ def test_a_solve_cut_short_on_an_unstable_path_is_projected_in_closed_loop():
     start = p.cost(initial_trajectory(p)[1])
     rows = []
     res = solve(p, max_iter=30, log=rows.append)
+    rows = rows[: len(res.iterations)]  # the box DDP's (then the fallback's, not converged)
     assert res.status is Status.ITERATION_LIMIT
     assert rows[-1].terminal_error > 1e-2  # the last iterate missed the goal
     assert "projected onto it" in res.message, res.message
