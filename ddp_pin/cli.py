@@ -839,9 +839,10 @@ def _compile_notice(args: argparse.Namespace) -> None:
     from .dynamics import notify_before_compile
 
     def notice(kernels: str) -> None:
+        takes = "about 40 s" if kernels == "position-space" else "about 1.5-2 minutes"
         print(
             f"ddp-pin: first run of this install: compiling the {kernels} numba kernels for "
-            "this machine (about 1.5-2 minutes on 2 cores, once; cached in ddp_pin/__pycache__)",
+            f"this machine ({takes} on 2 cores, once; cached in ddp_pin/__pycache__)",
             file=sys.stderr,
             flush=True,
         )
