@@ -392,7 +392,7 @@ def test_a_first_solve_says_it_compiles_the_kernels(monkeypatch, capsys, pending
 
 
 def test_the_position_space_kernels_are_announced_on_their_own(monkeypatch, capsys):
-    """The position-space solver's kernels are compiled apart (about 1.5 minutes on a new
+    """The position-space solver's kernels are compiled apart (about 40 s on a new
     install, in the default solve's fallback too): a solve that reaches them says so
     before they compile, once, even when the solver's kernels were cached."""
     import ddp_pin.dynamics
