@@ -78,10 +78,10 @@ class SolverOptions:
             docs/findings.md#the-same-problem-with-the-positions-as-unknowns).
         position_space_fallback: a solve from the default start that ends cut short
             (iteration limit or stall) is solved again with the positions as unknowns
-            (`ddp_pin.position_space`), from the quintic and then from the box DDP's last
-            states, with a budget of ``max_iter`` iterations in all (at most half for the
-            first); the first that converges is the result, else the box DDP's (default
-            method, exact terminal state, Euler steps, 1-dof joints; default True).
+            (`ddp_pin.position_space`), from the box DDP's last states (warm) and then,
+            with what is left, from the quintic, ``max_iter`` iterations in all; the first
+            that converges is the result, else the box DDP's (default method, exact
+            terminal state, Euler steps, 1-dof joints; default True).
         compiled: use the numba kernels (`ddp_pin._core`, the compiled dynamics and
             derivatives of `ddp_pin._aba` and `ddp_pin._aba_derivatives`; default). False
             is the reference path: the same backward pass interpreted by Python, the
