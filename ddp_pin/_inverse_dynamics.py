@@ -17,8 +17,11 @@ at every step k = 0..N-1 of ``z_k = (q_k, v_k, a_k)``:
   differences of the gradient ``(du/dq' w, du/dv' w, M w)``, which one O(nv) backward
   pass gives (the columns of the Jacobians summed with their weights as the recursion
   goes: ``P_j = sum_(i in subtree j) w_i Yc_i s_i`` and the ancestors' ``sum w_i s_i``),
-  no Jacobian. Along q: central differences, step ``eps^(1/3)``, 2 nv passes. Along v_i:
-  one forward difference of the v-rows, step ``max(1, max_k |v_k,i|)``, nv + 1 passes:
+  no Jacobian. Along q: forward differences from the gradient at ``z_k``, step
+  ``eps^(1/2)``, nv + 1 passes (central ones, 2 nv passes, made the Hessian 1.5 times
+  dearer for an error of 1e-11 instead of 1e-7 of its scale, which Newton's steps do not
+  need: docs/findings.md#the-interior-points-hessian-by-forward-differences). Along v_i:
+  one forward difference of the v-rows, step ``max(1, max_k |v_k,i|)``, nv passes:
   ``du/dv`` is linear in v (u is quadratic in v), so that difference is exact but for
   rounding; the q-rows of those columns come from the q-columns, the a-rows are zero (M
   does not depend on v). Then the a-columns by symmetry (u is affine in a) and
@@ -84,8 +87,10 @@ _called = njit
 # momenta.
 _S, _V, _A, _H, _F, _DV, _DA, _RY, _RB, _Q, _W, _C, _P, _PB, _WA, _H0, _F0 = range(17)
 NVEC = 17
-#: the Hessians' steps: the cube root of the machine epsilon, as the Pinocchio path's
-EPS = float(np.finfo(float).eps ** (1 / 3))
+#: the Hessians' step along q: the square root of the machine epsilon (forward
+#: differences: truncation and rounding both about 1e-8 of the scale), as the Pinocchio
+#: path's
+EPS = float(np.finfo(float).eps ** (1 / 2))
 
 
 def make_work(njoints: int, nv: int, nq: int) -> tuple[np.ndarray, ...]:
@@ -655,8 +660,9 @@ def _hessian_knot(
 ):
     """H[k]: the Hessian of w[k]' u over z_k from `_gradient` passes (see the module).
 
-    Along q: central differences (2 nv passes), every row. Along v: the v-rows only, by
-    one forward difference each (nv + 1 passes): ``dtau/dv`` is linear in v, so that
+    Along q: forward differences from the gradient at z_k (nv + 1 passes), every row.
+    Along v: the v-rows only, by one forward difference each (nv passes, from the same
+    gradient at z_k): ``dtau/dv`` is linear in v, so that
     difference is exact whatever the step, and the step is the velocity scale (rounding
     error about eps); the q-rows come from the q-columns, the a-rows are zero (M does
     not depend on v). A perturbation of joint j's coordinate moves only the joints from j
@@ -664,58 +670,55 @@ def _hessian_knot(
     taken last to first so that those before j still hold the unperturbed state (their
     summed inertias, dY, H and F restored from `_save_bodies`').
 
-    xv rows: 0 the perturbed q, 1 the perturbed v, 2 the tangent step, 3 and 4 the
-    gradients at +h and -h (along v: at v + h and at v), 5 the velocity scales (set by
-    the caller).
+    xv rows: 0 the perturbed q, 1 the perturbed v, 2 the tangent step, 3 the gradient
+    at the perturbed state, 4 at z_k, 5 the velocity scales (set by the caller).
     """
     nv = vs.shape[1]
     nq = qs.shape[1]
     nj = parents.shape[0]
     q, v, a, wk = qs[k], vs[k], acc[k], w[k]
     qq, vv, dz = xv[0, :nq], xv[1, :nv], xv[2, :nv]
-    gp, gm, scale_v = xv[3, : 3 * nv], xv[4, : 3 * nv], xv[5, :nv]
+    gp, g0, scale_v = xv[3, : 3 * nv], xv[4, : 3 * nv], xv[5, :nv]
     Hk = H[k]
     _geometry(
         parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, 1
     )
     _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)
     _save_bodies(nj, mats, vecs)
+    _gradient(parents, idx_v, dof_terms, wk, mats, vecs, g0)
     for j in range(nv):
         dz[j] = 0.0
-    for jj in range(nj - 1, 0, -1):  # along q, central, the last joint first
+    for jj in range(nj - 1, 0, -1):  # along q, forward, the last joint first
         i = idx_v[jj]
-        for e in range(2):
-            sgn = 1.0 if e == 0 else -1.0
-            dz[i] = sgn * eps
-            _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)  # q (+) dz, as pin.integrate
-            _restore_before(jj, mats, vecs)
-            _geometry(
-                parents,
-                jtype,
-                axis,
-                rot,
-                trans,
-                idx_q,
-                mass,
-                com,
-                inertia_com,
-                qq,
-                pose,
-                mats,
-                vecs,
-                tmp,
-                jj,
-            )
-            _motion(parents, gravity, idx_v, v, a, mats, vecs, jj)
-            _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp if e == 0 else gm)
+        dz[i] = eps
+        _turn_q(jtype, idx_q, idx_v, q, dz, 1.0, qq)  # q (+) dz, as pin.integrate
         dz[i] = 0.0
+        _restore_before(jj, mats, vecs)
+        _geometry(
+            parents,
+            jtype,
+            axis,
+            rot,
+            trans,
+            idx_q,
+            mass,
+            com,
+            inertia_com,
+            qq,
+            pose,
+            mats,
+            vecs,
+            tmp,
+            jj,
+        )
+        _motion(parents, gravity, idx_v, v, a, mats, vecs, jj)
+        _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gp)
         for r in range(3 * nv):
-            Hk[r, i] = (gp[r] - gm[r]) / (2.0 * eps)
+            Hk[r, i] = (gp[r] - g0[r]) / eps
     _geometry(
         parents, jtype, axis, rot, trans, idx_q, mass, com, inertia_com, q, pose, mats, vecs, tmp, 1
     )
-    _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)
-    _gradient(parents, idx_v, dof_terms, wk, mats, vecs, gm)
+    _motion(parents, gravity, idx_v, v, a, mats, vecs, 1)  # z_k again, for the v-passes
     for j in range(nv):
         vv[j] = v[j]
     for jj in range(nj - 1, 0, -1):  # along v, forward: exact in the v-rows
@@ -729,7 +732,7 @@ def _hessian_knot(
         col = nv + i
         for r in range(nv):
             Hk[r, col] = Hk[col, r]
-            Hk[nv + r, col] = (gp[nv + r] - gm[nv + r]) / h
+            Hk[nv + r, col] = (gp[nv + r] - g0[nv + r]) / h
             Hk[2 * nv + r, col] = 0.0
     _symmetrise(Hk, nv)
 
@@ -877,7 +880,7 @@ def weighted_hessians_batch(
 ):
     """H[k] (3nv, 3nv): the Hessian of ``w[k]' u`` over z_k = (q_k, v_k, a_k), k < N.
 
-    Central differences of the gradient along q (step eps) and v_i (step eps max(1,
+    Forward differences of the gradient along q (step eps) and v_i (step max(1,
     max_k |vs[k, i]|)), the a-columns by symmetry, symmetrised (see the module). w (N,
     nv), H (N, 3nv, 3nv); the rest as `jacobians_batch`.
     """

@@ -30,7 +30,7 @@ and Biegler, "On the implementation of an interior-point filter line-search algo
 multipliers; each iteration takes the Newton step of the barrier problem's KKT
 conditions, the slacks and multipliers eliminated: a block-banded system (each knot
 couples to the two on either side) with the second derivatives of inverse dynamics
-weighted by the Lagrangian's gradient in u (central differences of the compiled RNEA
+weighted by the Lagrangian's gradient in u (forward differences of the compiled RNEA
 derivatives of `ddp_pin._inverse_dynamics`, batched over the knots; Pinocchio's
 `computeRNEADerivatives` for a model those kernels do not cover), factorised by
 `scipy.linalg.cholesky_banded` with the least damping that makes it positive definite.
@@ -243,11 +243,11 @@ class _Transcription:
     def weighted_hessians(self, qs, vs, acc, w: np.ndarray) -> np.ndarray:
         """Hessian of ``w_k' u_k`` over z_k = (q_k, v_k, a_k), shape (N, 3nv, 3nv).
 
-        Differences of the gradient ``(Gq' w, Gv' w, Ga' w)``: central along q; along v,
-        one forward difference of the v-rows (``Gv`` is linear in v: exact but for
-        rounding, at the velocity's scale), the q-rows from the q-columns. u is affine in
-        a (and M does not depend on v); the damping is linear and adds nothing. As
-        `ddp_pin._inverse_dynamics.weighted_hessians_batch`.
+        Differences of the gradient ``(Gq' w, Gv' w, Ga' w)``: forward along q (step
+        ``eps^(1/2)``); along v, one forward difference of the v-rows (``Gv`` is linear
+        in v: exact but for rounding, at the velocity's scale), the q-rows from the
+        q-columns. u is affine in a (and M does not depend on v); the damping is linear
+        and adds nothing. As `ddp_pin._inverse_dynamics.weighted_hessians_batch`.
         """
         if self.compiled and self.inverse_dynamics is not None:
             return self.inverse_dynamics.weighted_hessians(qs, vs[: self.N], acc, w)
@@ -255,7 +255,7 @@ class _Transcription:
         N, nv = self.N, self.nv
         H = np.zeros((N, 3 * nv, 3 * nv))
         scale_v = np.maximum(np.abs(vs[:N]).max(axis=0), 1.0)
-        eps = np.finfo(float).eps ** (1 / 3)
+        eps = np.finfo(float).eps ** (1 / 2)
 
         def gradient(qq, vv, k):
             dq, dv, da = pin.computeRNEADerivatives(m, d, qq, vv, acc[k])
@@ -264,13 +264,11 @@ class _Transcription:
         for k in range(N):
             q, v = qs[k], vs[k]
             Hk = H[k]
+            g0 = gradient(q, v, k)
             for i in range(nv):
                 dz = np.zeros(nv)
                 dz[i] = eps
-                gp = gradient(pin.integrate(m, q, dz), v, k)
-                gm = gradient(pin.integrate(m, q, -dz), v, k)
-                Hk[:, i] = (gp - gm) / (2 * eps)
-            g0 = gradient(q, v, k)
+                Hk[:, i] = (gradient(pin.integrate(m, q, dz), v, k) - g0) / eps
             for i in range(nv):
                 vv = v.copy()
                 vv[i] += scale_v[i]

@@ -89,7 +89,10 @@ def compiled_gradient(ind: idyn.InverseDynamics, q, v, a, w) -> np.ndarray:
 def test_weighted_hessian_is_the_derivative_of_the_compiled_gradient(name):
     """Every column of H (q, v and a, both blocks by symmetry) against central differences
     of the compiled gradient (eps = 1e-5: truncation ~1e-10, round-off ~1e-16 / eps ~1e-11
-    of the scale); the a-a block is 0 (u is affine in a); H symmetric exactly."""
+    of the scale). H's own q-columns are forward differences, step eps^(1/2) (truncation
+    and round-off both ~1e-8 of the scale; measured 1e-8-1.8e-7), its v-v block exact but
+    for rounding (u is quadratic in v); the a-a block is 0 (u is affine in a); H
+    symmetric exactly."""
     model, damping = variant(name, True, True)
     ind = idyn.compiled_inverse_dynamics(None, model, damping)
     assert ind is not None
@@ -113,7 +116,9 @@ def test_weighted_hessian_is_the_derivative_of_the_compiled_gradient(name):
                 qq = pin.integrate(model, q, s[:nv])
                 grads.append(compiled_gradient(ind, qq, v + s[nv : 2 * nv], a + s[2 * nv :], w[k]))
             fd[:, i] = (grads[0] - grads[1]) / (2 * eps)
-        assert rel_err(H[k], fd) < 1e-8, (k, rel_err(H[k], fd))
+        assert rel_err(H[k], fd) < 1e-6, (k, rel_err(H[k], fd))
+        vv = slice(nv, 2 * nv)
+        assert rel_err(H[k][vv, vv], fd[vv, vv]) < 1e-9, (k, rel_err(H[k][vv, vv], fd[vv, vv]))
 
 
 def ur_like_problem(name: str, damping=None, integrator="semi-implicit"):
@@ -149,7 +154,8 @@ def transcription_outputs(tr, rng):
 def test_transcription_matches_its_pinocchio_path(name, damping, integrator):
     """`_Transcription` compiled against itself on Pinocchio (``compiled = False``): the
     kinematics 1e-13, torques and Jacobians 1e-10 of their scale, the weighted Hessians
-    1e-6 (both central differences of the same steps: measured <= 1e-10). The model's own
+    1e-6 (both forward differences of the same steps, which turn the gradients' rounding
+    differences of ~1e-16 into ~1e-8: measured 2e-8-4e-8). The model's own
     compiled arrays are reused (damping: T d in the armature, d in dof_terms)."""
     p = ur_like_problem(name, damping, integrator)
     fast = position_space._Transcription(p)
