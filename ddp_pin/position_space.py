@@ -106,9 +106,11 @@ class PositionSpaceResult:
         iterations: interior-point iterations taken.
         dual_residual: the last stationarity measure (unit-free).
         violation: the largest relative bound excess before clipping.
-        log: per iteration: (iteration, cost, merit and its decrease, largest step [rad or
-            m], largest torque excess over its bounds after it [N or N m], the dual
-            residual before it, the barrier parameter, damping, barrier decreases).
+        log: per iteration, a rejected one (no step passed the line search) included:
+            (iteration, cost, merit and its decrease, the step length taken (0: rejected),
+            the largest step [rad or m], largest torque excess over its bounds after it [N
+            or N m], the dual residual before it, the barrier parameter, damping, barrier
+            decreases).
         message: why it stopped.
         active_limits: the path bounds the states touch, as `SolveResult.active_limits`.
         derivatives_path: ``"compiled"`` (`ddp_pin._inverse_dynamics`) or ``"pinocchio"``.
@@ -587,6 +589,15 @@ def _interior_point(
         """|c - s| on the four sides."""
         return [np.abs(ci - si) for ci, si in zip(c, s)]
 
+    def record(us, phi, decrease, alpha) -> None:
+        """One `PositionSpaceResult.log` entry for iteration ``iters`` (alpha 0: rejected)."""
+        excess = float(max(np.max(us - bd.u_hi), np.max(bd.u_lo - us), 0.0))
+        step = float(np.max(np.abs(alpha * dy)))
+        entry = (iters, problem.cost(us), phi * unit, decrease * unit, alpha, step, excess)
+        log.append(entry + (dual, mu, delta, updates))
+        if progress is not None:
+            progress(log[-1])
+
     zl = bd.limited(state[0], state[2])
     c = bd.values(state[4], zl)
     # a warm start: given states whose torques are within their bounds and limits held (to
@@ -707,6 +718,7 @@ def _interior_point(
         iters += 1
         if accepted is None:  # more damping: shorter, steeper steps
             floor = max(delta * 10, FAILED_SEARCH_DELTA)
+            record(us, phi0, 0.0, 0.0)  # the iterate unchanged, as the box DDP logs it
             if floor > DELTA_MAX:
                 message = "position space: no step passes the filter line search"
                 break
@@ -725,24 +737,7 @@ def _interior_point(
             for zi, si, m in zip(z, s, masks)
         ]
         G = tr.jacobians(*state[1:4])
-        cost = problem.cost(state[4])
-        excess = float(max(np.max(state[4] - bd.u_hi), np.max(bd.u_lo - state[4]), 0.0))
-        log.append(
-            (
-                iters,
-                cost,
-                phi * unit,
-                (phi0 - phi) * unit,
-                float(np.max(np.abs(alpha * dy))),
-                excess,
-                dual,
-                mu,
-                delta,
-                updates,
-            )
-        )
-        if progress is not None:
-            progress(log[-1])
+        record(state[4], phi, phi0 - phi, alpha)
 
     th, qs, vs, acc, us = state
     xs = np.concatenate([qs, vs], axis=1)

@@ -289,12 +289,12 @@ def solve(
 
 def _phase_record(entry: tuple, offset: int) -> IterationRecord:
     """The `IterationRecord` of one `PositionSpaceResult.log` entry, numbered after ``offset``."""
-    it, cost, merit, decrease, step, excess, dual, c, lm, updates = entry
+    it, cost, merit, decrease, alpha, step, excess, dual, c, lm, updates = entry
     return IterationRecord(
         iteration=offset + it,
         cost=cost,
         merit=merit,
-        rho=1.0,
+        rho=alpha,
         decrease=decrease,
         terminal_error=0.0,
         bound_violation=excess,

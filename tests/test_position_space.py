@@ -5,6 +5,7 @@ problem's own step reproduce its states), central differences of its merit, the 
 forms of the Cartesian arm, and the torque-space solver's optimum on a UR5 transfer.
 """
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from ddp_pin import ProblemError, position_space
 from ddp_pin._newton_band import newton_band
 from ddp_pin.problem import make_problem
 from ddp_pin.result import Status
-from ddp_pin.solver import SolverOptions, solve
+from ddp_pin.solver import SolverOptions, _phase_record, solve
 
 UR5_Q0 = np.array([0.3, -1.2, 1.0, -0.8, 0.5, 0.2])
 UR5_MOVE = np.array([0.3, -0.2, 0.25, 0.3, -0.3, 0.2])
@@ -319,6 +320,9 @@ def test_the_fallback_starts_warm_from_the_ddp_iterate():
     res = solve(_ur10_transfer_0_in_1s())
     assert res.converged and "iterations from the box DDP's last iterate" in res.message
     assert len(res.iterations) <= 500 + 100
+    # every iteration the message counts is in the history, rejected ones included
+    k = int(re.search(r"converged in (\d+) position-space iterations", res.message).group(1))
+    assert len(res.iterations) == 500 + k
     assert res.terminal_error == 0.0 and res.bound_violation == 0.0
     assert res.cost == pytest.approx(96321.84, rel=1e-6)
     assert "had less energy" not in res.message
@@ -345,6 +349,27 @@ def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so(monkeypatch):
     assert res.terminal_error == 0.0 and res.bound_violation == 0.0
     assert res.cost == pytest.approx(104503.8876, rel=1e-6)
     assert "the box DDP's path, not converged, had less energy (L = 100527" in res.message
+
+
+def test_rejected_iterations_are_logged(ma23):
+    """MA23 at +-45 N m from the quintic (it needs 82 N m at the shoulder): the filter finds
+    no step on half of its 40 iterations, then none at all. Each iteration is logged, a
+    rejected one with step length 0, no decrease and the iterate unchanged, as the box DDP
+    logs its rejected line searches; the solver's records carry the step length as rho."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, u_min=-45.0, u_max=45.0)
+    p = p.with_(integrator="semi-implicit")
+    seen: list = []
+    phase = position_space.solve_position_space(p, 200, progress=seen.append)
+    assert not phase.converged and "no step passes" in phase.message
+    assert len(phase.log) == phase.iterations and seen == phase.log
+    assert [e[0] for e in phase.log] == list(range(1, phase.iterations + 1))
+    rejected = [e for e in phase.log if e[4] == 0.0]
+    assert rejected and all(e[3] == 0.0 and e[5] == 0.0 for e in rejected)
+    for before, e in zip(phase.log, phase.log[1:]):
+        if e[4] == 0.0:
+            assert e[1] == before[1]  # the cost of the iterate it did not leave
+    records = [_phase_record(e, 0) for e in phase.log]
+    assert [r.rho for r in records] == [e[4] for e in phase.log]
 
 
 def test_a_solve_started_at_its_optimum_stays_there():
@@ -377,6 +402,6 @@ def test_a_start_outside_the_bounds_is_not_warm(ma23):
     tight = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4, u_min=-45.0, u_max=45.0)
     warm = position_space.solve_position_space(wide, 1, optimum.x)
     cold = position_space.solve_position_space(tight, 1, optimum.x)
-    mu = 7  # the log's barrier parameter
+    mu = 8  # the log's barrier parameter
     assert warm.log[0][mu] <= position_space.WARM_MU0
     assert cold.log[0][mu] == position_space.MU0
