@@ -84,7 +84,9 @@ class IterationRecord:
     """One row of the iteration log (the paper's Table 1 plus diagnostics).
 
     Attributes:
-        iteration: DDP iteration number, from 1.
+        iteration: the iteration's number in its `solve` call, from 1, counted on over
+            all the call's runs (a result from a second start or a fallback starts after
+            the runs before it).
         cost: L(u) = 1/2 sum u' R u after the iteration.
         merit: the function the line search decreases (L plus terminal and bound terms).
         rho: accepted step length (the paper's rho).

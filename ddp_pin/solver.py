@@ -227,7 +227,12 @@ def solve(
         if not np.all(np.isfinite(us0)):
             raise ProblemError("initial guess has non-finite torques")
     announce_compile(problem.integrator)  # the inputs are checked: kernels run from here
-    solver = None if options.method == "paper" else _BoxDdpSolver(problem, options, log, t_start)
+    numbering = _Numbering()
+    solver = (
+        None
+        if options.method == "paper"
+        else _BoxDdpSolver(problem, options, log, t_start, numbering)
+    )
     if initial_guess is None:
         if solver is not None:
             # the states too, gapped or not: a tracked start's own rollout may drift away
@@ -246,6 +251,7 @@ def solve(
             phase = position_space.solve_position_space(
                 problem, options.max_iter, start, _phase_progress(log, 0)
             )
+            numbering.done = phase.iterations  # the box DDP's records count on after them
             if phase.converged:
                 return _position_space_result(problem, options, phase, t_start)
             phase_note = (
@@ -265,7 +271,7 @@ def solve(
         result = solver.run(us0, xs0)
         result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
-            result = _other_starts(problem, options, log, t_start, result)
+            result = _other_starts(problem, options, log, t_start, result, numbering)
         if (
             initial_guess is None
             and phase_start is None
@@ -275,7 +281,7 @@ def solve(
             and position_space.applies(problem)
         ):
             solver = None  # its workspace: the position-space solver needs its own
-            result = _position_space_fallback(problem, options, result, t_start, log)
+            result = _position_space_fallback(problem, options, result, t_start, log, numbering)
         return result
     except ZeroDivisionError:
         # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
@@ -350,6 +356,7 @@ def _position_space_fallback(
     result: SolveResult,
     t_start: float,
     log: Logger | None,
+    numbering: _Numbering,
 ) -> SolveResult:
     """A box DDP solve cut short (iteration limit or stall), solved again in position space.
 
@@ -367,10 +374,11 @@ def _position_space_fallback(
         budget = options.max_iter - spent  # max_iter in all
         if budget < 1:
             break
-        offset = len(result.iterations) + spent  # the DDP's and the failed tries'
+        offset = numbering.done  # the DDP runs' iterations and the failed tries'
         phase = position_space.solve_position_space(
             problem, budget, start, _phase_progress(log, offset)
         )
+        numbering.done = offset + phase.iterations
         if phase.converged:
             res = _position_space_result(
                 problem, options, phase, t_start, result.iterations, offset
@@ -477,6 +485,7 @@ def _other_starts(
     log: Logger | None,
     t_start: float,
     first: SolveResult,
+    numbering: _Numbering,
 ) -> SolveResult:
     """The solve again from other starts, in turn, after one that ended away from the goal.
 
@@ -498,7 +507,7 @@ def _other_starts(
 
     def attempt(label: str, us: np.ndarray) -> bool:
         try:
-            res = _BoxDdpSolver(problem, options, log, t_start).run(us)
+            res = _BoxDdpSolver(problem, options, log, t_start, numbering).run(us)
         except ProblemError:  # its rollout overflows: no solve from there
             return False
         results.append((label, res))
@@ -683,6 +692,18 @@ class _Workspace:
         (t.xs, t.us, t.cost), self._spare = self._spare, (t.xs, t.us, t.cost)
 
 
+class _Numbering:
+    """The iterations one `solve` call has made so far, over all its runs.
+
+    The box DDP, its other starts and the position-space tries number their records on
+    from it, so that the log (the CLI's table) counts on from one run to the next
+    instead of starting again at 1.
+    """
+
+    def __init__(self) -> None:
+        self.done = 0
+
+
 class _SolverBase:
     def __init__(
         self,
@@ -690,10 +711,12 @@ class _SolverBase:
         options: SolverOptions,
         log: Logger | None,
         t_start: float | None = None,
+        numbering: _Numbering | None = None,
     ):
         self.p = problem
         self.o = options
         self.log = log
+        self.numbering = _Numbering() if numbering is None else numbering
         # a model of its own (Pinocchio Data included): solves of one problem from several
         # threads do not share scratch memory
         shared = problem.model
@@ -858,7 +881,8 @@ class _SolverBase:
         return _core.box_excess(us, self.p.u_min, self.p.u_max)
 
     def record(self, **kw) -> IterationRecord:
-        rec = IterationRecord(iteration=len(self.history) + 1, **kw)
+        self.numbering.done += 1
+        rec = IterationRecord(iteration=self.numbering.done, **kw)
         self.history.append(rec)
         if self.log is not None:
             self.log(rec)

@@ -351,6 +351,17 @@ def test_a_fallback_minimum_dearer_than_the_ddp_path_says_so(monkeypatch):
     assert "the box DDP's path, not converged, had less energy (L = 100527" in res.message
 
 
+def test_the_box_ddp_after_a_phase_that_did_not_converge_numbers_on(ur5):
+    """position_space=True with max_iter = 3: the phase stops at its limit, the box DDP
+    runs its own 3 iterations; the log counts 1 .. 6, the result holds the DDP's 4 .. 6."""
+    p = make_problem(ur5, UR5_Q0, UR5_Q0 + UR5_MOVE, 0.5, integrator="semi-implicit")
+    logged: list = []
+    res = solve(p, position_space=True, max_iter=3, log=logged.append)
+    assert "position-space phase did not converge after 3 iterations" in res.message
+    assert [r.iteration for r in logged] == list(range(1, 7))
+    assert res.iterations == logged[3:]
+
+
 def test_rejected_iterations_are_logged(ma23):
     """MA23 at +-45 N m from the quintic (it needs 82 N m at the shoulder): the filter finds
     no step on half of its 40 iterations, then none at all. Each iteration is logged, a

@@ -1540,8 +1540,12 @@ def test_a_tight_transfer_the_quintic_start_misses_converges_from_the_second_sta
     )
     once = solve(p, second_start=False, position_space_fallback=False)
     assert once.status is Status.ITERATION_LIMIT and once.terminal_error > 1e-3
-    res = solve(p)
+    logged: list = []
+    res = solve(p, log=logged.append)
     assert res.converged, res.message
+    # the log counts on through both runs; the result's records are the second run's
+    assert [r.iteration for r in logged] == list(range(1, len(logged) + 1))
+    assert res.iterations == logged[len(once.iterations) :]
     assert res.cost == pytest.approx(673832.496, rel=1e-6)
     assert "started again (second_start) from the quintic start: iteration limit" in res.message
     assert "this is the result of gravity compensation at q0" in res.message
