@@ -174,8 +174,9 @@ def solve(
             method, gravity compensation at q0). With ``position_space=True`` a result's
             states start the position-space phase (`_position_space_start`).
         log: called with each `IterationRecord` as it is made (e.g. `print_log_row`),
-            the position-space solver's too, numbered on after the box DDP's; those of a
-            position-space try that does not converge are logged, not in the result.
+            the position-space solver's too, numbered on over all of the call's runs
+            (`_Numbering`); those of a run that is not the result (a failed try, a start
+            not returned) are logged, not in the result.
         **option_overrides: fields of `SolverOptions` to change (``method="paper"``, ...).
 
     Returns:
