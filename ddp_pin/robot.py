@@ -15,6 +15,7 @@ share folder.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
 import io
@@ -23,7 +24,7 @@ import sys
 import threading
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -576,7 +577,9 @@ _AXIS_MIN_NORM = 1e-9
 _INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
 
-def check_urdf(path: Path) -> yourdfpy.Robot:
+def check_urdf(
+    path: Path, joints: Sequence[str] | None = None, bodies: bool = True
+) -> yourdfpy.Robot:
     """Check what Pinocchio would accept silently or fail on obscurely; return the robot.
 
     The file is read strictly as XML, then parsed and validated by yourdfpy (required
@@ -603,9 +606,17 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
     is accepted, as a point mass (what many hand-written URDFs write; example-robot-data's
     tool frames write zero mass and zero inertia), and so are thin rods (a = 0) and flat
     plates (a + b = c); a negative, non-finite or triangle-violating inertia is refused.
+    Mass and inertia are checked on the links that move, those with a controlled joint
+    between them and the root: a link fixed to the root (Tiago's antennas) or moved only by
+    locked joints never enters the dynamics, and its inertia is only noted
+    (`inertia_notes`), not refused.
 
     Args:
         path: the URDF file.
+        joints: the controlled joints (None: every movable joint); names not in the file
+            are left to `load_robot` to refuse.
+        bodies: False leaves out the mass and inertia checks (`check_bodies`), for a
+            caller that runs them once it knows the controlled joints.
 
     Returns:
         The robot as parsed by yourdfpy (links, joints, inertials, mimic data).
@@ -628,8 +639,18 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
     if root.tag != "robot":
         raise RobotError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
     _check_xacro(path, root)
+    with _xacro_hinted(path):
+        robot = _check_parsed(path, root)
+        if bodies:
+            check_bodies(path, robot, joints)
+    return robot
+
+
+@contextlib.contextmanager
+def _xacro_hinted(path: Path) -> Iterator[None]:
+    """A `RobotError` raised inside gets the hint to run xacro, when the file looks like xacro."""
     try:
-        return _check_parsed(path, root)
+        yield
     except RobotError as exc:
         hint = _xacro_hint(path)
         if hint is None:
@@ -638,18 +659,82 @@ def check_urdf(path: Path) -> yourdfpy.Robot:
 
 
 def _check_parsed(path: Path, root: ET.Element) -> yourdfpy.Robot:
-    """The checks of `check_urdf` from its elements on; the robot as yourdfpy reads it."""
+    """The structure checks of `check_urdf` (elements, tree, joints); the robot yourdfpy reads."""
     _check_elements(path, root)
     robot = _parse_with_yourdfpy(path, root)
     _check_tree(path, robot)
     for j in robot.joints:
         _check_joint(path, j, robot)
-    raw = {ln.get("name"): ln for ln in root.findall("link")}
-    for ln in robot.links:
-        if ln.inertial is not None:
-            _check_inertial(path, ln, raw[ln.name])
-    _check_moving_masses(path, robot)
     return robot
+
+
+def _controlled(robot: yourdfpy.Robot, joints: Sequence[str] | None) -> set[str]:
+    """The movable joints of ``robot`` named in ``joints`` (None: all of them)."""
+    controlled = {j.name for j in robot.joints if j.type in _MOVABLE}
+    return controlled if joints is None else controlled & set(joints)
+
+
+def moving_links(robot: yourdfpy.Robot, joints: Sequence[str] | None = None) -> set[str]:
+    """The links a controlled joint moves (``joints``; None: every movable joint)."""
+    controlled = _controlled(robot, joints)
+    return {ln.name for ln in robot.links if _movers(robot, ln.name, controlled)}
+
+
+def check_bodies(path: Path, robot: yourdfpy.Robot, joints: Sequence[str] | None = None) -> None:
+    """Mass and inertia of the links that ``joints`` move (`check_urdf`); RobotError if not."""
+    moving = moving_links(robot, joints)
+    raw = {ln.get("name"): ln for ln in ET.parse(path).getroot().findall("link")}
+    controlled = _controlled(robot, joints)
+    for ln in robot.links:
+        if ln.inertial is None:
+            continue
+        try:
+            _check_inertial(path, ln, raw[ln.name], consistency=ln.name in moving)
+        except RobotError as exc:
+            movers = _movers(robot, ln.name, controlled)
+            if not movers or "no rigid body" not in str(exc) and "semidefinite" not in str(exc):
+                raise
+            raise RobotError(
+                f"{exc}; correct it in the URDF, or leave {_listed(movers)} "
+                "out of the controlled joints (joints=..., --joints): a link that does not "
+                "move does not enter the dynamics"
+            ) from None
+    _check_moving_masses(path, robot, controlled)
+
+
+def _listed(names: Sequence[str]) -> str:
+    """'a', 'b' and 'c'."""
+    quoted = [repr(n) for n in names]
+    return quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} and {quoted[-1]}"
+
+
+def _movers(robot: yourdfpy.Robot, link: str, controlled: set[str]) -> list[str]:
+    """The controlled joints between ``link`` and the root, nearest first."""
+    parent = {j.child: j for j in robot.joints}
+    movers = []
+    while link in parent:
+        if parent[link].name in controlled:
+            movers.append(parent[link].name)
+        link = parent[link].parent
+    return movers
+
+
+def inertia_notes(robot: yourdfpy.Robot, joints: Sequence[str] | None = None) -> list[str]:
+    """One note per link that does not move and whose inertia `check_urdf` would refuse."""
+    moving = moving_links(robot, joints)
+    notes = []
+    for ln in robot.links:
+        if ln.inertial is None or ln.name in moving:
+            continue
+        fault = _inertia_fault(np.asarray(ln.inertial.inertia, dtype=float))
+        if fault is not None:
+            fault = fault.split("; ", 1)[0]
+            notes.append(
+                f"link {ln.name!r} has an inertia {fault}, which no rigid body has; it does "
+                "not move (no controlled joint between it and the root), so the dynamics "
+                "do not use it"
+            )
+    return notes
 
 
 #: the joint types of the URDF format; ddp-pin refuses floating and planar (`_check_tree`).
@@ -922,8 +1007,14 @@ def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
                 raise RobotError(f"{where} has <mimic {key}={value:g}>; it must be finite")
 
 
-def _check_inertial(path: Path, link: yourdfpy.Link, raw: ET.Element) -> None:
-    """Mass and inertia of one link (their presence is checked by `_check_elements`)."""
+def _check_inertial(
+    path: Path, link: yourdfpy.Link, raw: ET.Element, consistency: bool = True
+) -> None:
+    """Mass and inertia of one link (their presence is checked by `_check_elements`).
+
+    ``consistency``: also the principal moments (>= 0, the triangle inequality); off for a
+    link that does not move, whose numbers need only be finite.
+    """
     inertial = link.inertial
     where = f"{path}: link {link.name!r}"
     text = raw.find("inertial/mass").get("value", "")  # type: ignore[union-attr]
@@ -942,25 +1033,36 @@ def _check_inertial(path: Path, link: yourdfpy.Link, raw: ET.Element) -> None:
             f"{where} has inertia {bad}={attrs[bad]!r}; every one of {values} must be a "
             "finite number [kg m^2]"
         )
+    fault = _inertia_fault(I) if consistency else None
+    if fault is not None:
+        raise RobotError(f"{where} has inertia {values} {fault}")
+
+
+def _inertia_fault(I: np.ndarray) -> str | None:
+    """What makes a finite 3 x 3 inertia [kg m^2] one no rigid body has; None if it is one."""
     moments = np.linalg.eigvalsh(I)  # ascending: a <= b <= c
     scale = float(np.abs(moments).sum())
     if scale == 0.0:
-        return  # a point mass
+        return None  # a point mass
     a, b, c = moments
     if a < -INERTIA_RTOL * scale:
-        raise RobotError(
-            f"{where} has inertia {values} with principal moment {a:.3g} kg m^2 < 0 "
-            f"(moments {_fmt(moments)}); an inertia matrix must be positive semidefinite"
+        return (
+            f"with principal moment {a:.3g} kg m^2 < 0 (moments {_fmt(moments)}); an inertia "
+            "matrix must be positive semidefinite"
         )
     if a + b < c - INERTIA_RTOL * scale:
-        raise RobotError(
-            f"{where} has inertia {values} whose principal moments break the triangle "
-            f"inequality: {a:.3g} + {b:.3g} < {c:.3g} kg m^2; no rigid body has such moments"
+        return (
+            f"whose principal moments break the triangle inequality: {a:.3g} + {b:.3g} < "
+            f"{c:.3g} kg m^2; no rigid body has such moments"
         )
+    return None
 
 
-def _check_moving_masses(path: Path, robot: yourdfpy.Robot) -> None:
-    """A body moved by a joint has mass, itself or through links fixed to it."""
+def _check_moving_masses(path: Path, robot: yourdfpy.Robot, controlled: set[str]) -> None:
+    """A body moved by a controlled joint has mass, itself or through links fixed to it.
+
+    ``controlled``: the controlled joints; the others are fixed (locked) like fixed joints.
+    """
     links = {ln.name: ln for ln in robot.links}
     children: dict[str, list[yourdfpy.Joint]] = {}
     for j in robot.joints:
@@ -973,11 +1075,11 @@ def _check_moving_masses(path: Path, robot: yourdfpy.Robot) -> None:
     def rigid_mass(name: str) -> float:
         """Mass of a link plus everything fixed to it (the tree is checked: no cycle)."""
         return mass(name) + sum(
-            rigid_mass(j.child) for j in children.get(name, []) if j.type == "fixed"
+            rigid_mass(j.child) for j in children.get(name, []) if j.name not in controlled
         )
 
     for j in robot.joints:
-        if j.type not in _MOVABLE:
+        if j.name not in controlled:
             continue
         child = links[j.child]
         if child.inertial is not None and not mass(j.child) > 0:
@@ -1027,7 +1129,7 @@ def load_robot(
             joint list out of tree order, with a duplicate, or with a mimic joint.
     """
     name, path, package_dirs = resolve_spec(spec)
-    urdf = check_urdf(path)
+    urdf = check_urdf(path, bodies=False)  # bodies once the controlled joints are known
     dirs = [str(d) for d in package_dirs]
     try:
         model = pin.buildModelFromUrdf(str(path))
@@ -1049,8 +1151,10 @@ def load_robot(
                 "supported, so they and the joints they mimic are locked, which leaves no "
                 f"joint to control (movable joints: {all_joints})"
             )
+    with _xacro_hinted(path):
+        check_bodies(path, urdf, joints)
     locked_q = None
-    notes: list[str] = []
+    notes = inertia_notes(urdf, joints)
     if joints is not None:
         q_ref = _locked_configuration(model, name, locked_configuration, joints)
         _place_mimic_joints(model, name, q_ref, mimic, locked_configuration)

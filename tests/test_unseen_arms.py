@@ -91,3 +91,36 @@ def test_an_empty_robot_is_refused_saying_so(tmp_path):
     )
     with pytest.raises(RobotError, match=r"<robot> element has no name attribute"):
         load_robot(named)
+
+
+TIAGO_ARM = [f"arm_{i}_joint" for i in range(1, 8)]
+PR2_RIGHT_ARM = [
+    "r_shoulder_pan_joint", "r_shoulder_lift_joint", "r_upper_arm_roll_joint",
+    "r_elbow_flex_joint", "r_forearm_roll_joint", "r_wrist_flex_joint", "r_wrist_roll_joint",
+]  # fmt: skip
+
+
+def test_tiago_and_the_pr2_arm_load_around_inertias_that_never_move():
+    """Both were refused whole (session 22's audit): Tiago for its antennas, fixed to the
+    base, PR2 for two head sensors; neither link moves with the arm's joints."""
+    erd = example_robot_data_dir()
+    tiago = load_robot(erd / "tiago_description/robots/tiago_no_hand.urdf", joints=TIAGO_ARM)
+    assert tiago.joint_names == tuple(TIAGO_ARM)
+    assert [n.split("'")[1] for n in tiago.notes] == [
+        "base_antenna_left_link",
+        "base_antenna_right_link",
+    ]
+    pr2_path = erd / "pr2_description/urdf/pr2.urdf"
+    with pytest.raises(
+        RobotError, match=r"'sensor_mount_link'.*leave 'head_tilt_joint', 'head_pan_joint'"
+    ):
+        load_robot(pr2_path)
+    pr2 = load_robot(pr2_path, joints=PR2_RIGHT_ARM)
+    assert pr2.model.nv == 7
+    assert any("sensor_mount_link" in n and "does not move" in n for n in pr2.notes)
+    # and a transfer of the Tiago arm solves to its goal inside the bounds
+    q0 = np.array([0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    p = make_problem(tiago, q0, q0 + 0.2, 0.4, dt=0.02, integrator="semi-implicit")
+    res = solve(p)
+    assert res.converged, res.message
+    assert np.all(res.u <= p.u_max) and np.all(res.u >= p.u_min)

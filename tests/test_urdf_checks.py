@@ -505,3 +505,54 @@ def test_locked_mimic_joints_are_named_by_describe(tmp_path):
         "controlled joints)",
     )
     assert load_robot("ma23").notes == ()
+
+
+BAD_MOMENTS = inertia(ixx=0.001, iyy=0.001, izz=0.01)  # 0.001 + 0.001 < 0.01: PR2's sensor mount
+
+
+def test_a_bad_inertia_that_never_moves_is_noted_not_refused(tmp_path):
+    """Tiago's antennas (fixed to its base) have a negative principal moment, PR2's head
+    sensors break the triangle inequality: refused, those robots did not load at all,
+    although a link that does not move never enters the dynamics."""
+    path = tmp_path / "arm.urdf"
+    fixed = '<joint name="f" type="fixed"><parent link="base"/><child link="antenna"/></joint>'
+    path.write_text(
+        robot(
+            link(),
+            joint(),
+            link("antenna", inertia=inertia(ixx=1e-8, iyy=1e-8, izz=1e-8, ixy=6e-8)),
+            fixed,
+            link("head", inertia=BAD_MOMENTS),
+            joint("head_j", parent="base", child="head"),
+        )
+    )
+    with pytest.raises(RobotError) as err:  # the head moves: refused, saying what to do
+        load_robot(path)
+    assert re.search(
+        r"link 'head'.*triangle inequality.*leave 'head_j' out of the controlled", str(err.value)
+    )
+    r = load_robot(path, joints=["j1"])  # the head locked: it no longer moves
+    assert r.joint_names == ("j1",)
+    notes = "\n".join(r.notes)
+    assert re.search(
+        r"link 'antenna' has an inertia with principal moment -5e-08 kg m\^2 < 0", notes
+    )
+    assert re.search(r"link 'head' has an inertia whose principal moments break", notes)
+    assert "link 'l1'" not in notes
+    # the dynamics are those of the arm alone: the locked head's inertia is nowhere in them
+    alone = tmp_path / "alone.urdf"
+    alone.write_text(robot(link(), joint()))
+    assert np.allclose(
+        r.model.inertias[1].inertia, load_robot(alone).model.inertias[1].inertia, atol=1e-15
+    )
+    assert r.describe().count("does not move") == 2
+
+
+def test_a_massless_link_moved_only_by_a_locked_joint_loads(tmp_path):
+    path = tmp_path / "arm.urdf"
+    path.write_text(
+        robot(link(), joint(), '<link name="flag"/>', joint("flag_j", parent="l1", child="flag"))
+    )
+    with pytest.raises(RobotError, match=r"link 'flag' moved by joint 'flag_j' has no <inertial>"):
+        load_robot(path)
+    assert load_robot(path, joints=["j1"]).joint_names == ("j1",)
