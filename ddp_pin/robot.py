@@ -593,8 +593,9 @@ def check_urdf(
     Joints: a movable joint's axis must be 3 finite numbers, not zero; limits must not
     be NaN, effort and velocity must be >= 0, and a revolute or prismatic joint needs
     lower <= upper (lower == upper is accepted: example-robot-data writes 0, 0 for
-    unlimited pendulum joints). A ``<mimic>`` joint must mimic a defined joint; whether
-    it is controlled is decided by `load_robot`.
+    unlimited pendulum joints; a lower or upper left out is 0, with a warning, as the URDF
+    format and urdfdom say: `_urdfdom_limits`). A ``<mimic>`` joint must mimic a defined
+    joint; whether it is controlled is decided by `load_robot`.
 
     Inertia: an ``<inertial>`` needs ``<mass value>`` and ``<inertia>`` with all six
     ``ixx .. iyz`` (as urdfdom, the reference parser, requires; yourdfpy and Pinocchio
@@ -661,7 +662,7 @@ def _xacro_hinted(path: Path) -> Iterator[None]:
 def _check_parsed(path: Path, root: ET.Element) -> yourdfpy.Robot:
     """The structure checks of `check_urdf` (elements, tree, joints); the robot yourdfpy reads."""
     _check_elements(path, root)
-    robot = _parse_with_yourdfpy(path, root)
+    robot = _parse_with_yourdfpy(path, root, _urdfdom_limits(path, root))
     _check_tree(path, robot)
     for j in robot.joints:
         _check_joint(path, j, robot)
@@ -841,12 +842,46 @@ def _yourdfpy():
     return yourdfpy
 
 
-def _parse_with_yourdfpy(path: Path, root: ET.Element) -> yourdfpy.Robot:
-    """The robot as yourdfpy reads and validates it; a failure names the element at fault."""
+def _urdfdom_limits(path: Path, root: ET.Element) -> bytes | None:
+    """The file with the ``lower``/``upper`` a revolute or prismatic ``<limit>`` leaves out.
+
+    The URDF format makes both optional, 0 by default, and urdfdom (Pinocchio's parser)
+    reads them so; yourdfpy refuses the joint (example-robot-data's Centauro wheels,
+    "actually continuous"). The missing ones are written as 0 in a copy for yourdfpy, with
+    a warning that names them: lower = upper = 0 is no limit to ddp-pin. None: nothing
+    missing.
+    """
+    filled = []
+    for j in root.findall("joint"):
+        lim = j.find("limit")
+        if j.get("type") not in ("revolute", "prismatic") or lim is None:
+            continue
+        missing = [k for k in ("lower", "upper") if k not in lim.attrib]
+        for key in missing:
+            lim.set(key, "0")
+        if missing:
+            filled.append(f"{j.get('name')!r} ({' and '.join(missing)})")
+    if not filled:
+        return None
+    warnings.warn(
+        f"{path}: the <limit> of joint(s) {', '.join(filled)} gives no lower or upper "
+        "limit; read as 0, as the URDF format and Pinocchio's parser do (lower = upper = 0 "
+        'is no limit to ddp-pin: give both, or type="continuous", to say what is meant)',
+        stacklevel=5,
+    )
+    return ET.tostring(root)
+
+
+def _parse_with_yourdfpy(path: Path, root: ET.Element, text: bytes | None) -> yourdfpy.Robot:
+    """The robot as yourdfpy reads and validates it; a failure names the element at fault.
+
+    ``text``: the file as yourdfpy should read it, when not the file itself.
+    """
     error: object
+    source = str(path) if text is None else io.BytesIO(text)
     try:
         with np.errstate(all="ignore"):  # an inf in an <origin> warns in trimesh
-            urdf = _yourdfpy().URDF.load(str(path), **_YOURDFPY_LOAD)
+            urdf = _yourdfpy().URDF.load(source, **_YOURDFPY_LOAD)
         if urdf.validate():
             return urdf.robot
         error = urdf.errors[0]

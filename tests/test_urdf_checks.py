@@ -109,10 +109,6 @@ BAD = {
         one_joint(limit='lower="-1" upper="1" effort="10" velocity="-1"'),
         r"joint 'j1' has limit velocity=-1",
     ),
-    "limit-missing": (
-        one_joint(limit='effort="10" velocity="1"'),
-        r"joint 'j1'.*missing attribute 'upper'",
-    ),
     "limit-not-a-number": (
         one_joint(limit='lower="-1" upper="one" effort="10" velocity="1"'),
         r"joint 'j1'.*'one'",
@@ -556,3 +552,19 @@ def test_a_massless_link_moved_only_by_a_locked_joint_loads(tmp_path):
     with pytest.raises(RobotError, match=r"link 'flag' moved by joint 'flag_j' has no <inertial>"):
         load_robot(path)
     assert load_robot(path, joints=["j1"]).joint_names == ("j1",)
+
+
+def test_a_limit_without_lower_or_upper_is_read_as_urdfdom_reads_it(tmp_path):
+    """The URDF format makes both optional (0); yourdfpy refused the joint, so Centauro
+    of example-robot-data did not load ("Tag <limit> of joint is missing attribute
+    'upper'"), while Pinocchio reads 0."""
+    path = tmp_path / "arm.urdf"
+    path.write_text(one_joint(limit='effort="10" velocity="1"'))
+    with pytest.warns(UserWarning, match=r"joint\(s\) 'j1' \(lower and upper\).*read as 0"):
+        r = load_robot(path)
+    assert r.model.lowerPositionLimit[0] == r.model.upperPositionLimit[0] == 0.0
+    assert "unlimited" in r.describe()  # lower = upper = 0: no limit
+    path.write_text(one_joint(limit='lower="-1" effort="10" velocity="1"'))
+    with pytest.warns(UserWarning, match=r"'j1' \(upper\)"):
+        r = load_robot(path)
+    assert (r.model.lowerPositionLimit[0], r.model.upperPositionLimit[0]) == (-1.0, 0.0)
