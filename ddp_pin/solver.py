@@ -2384,11 +2384,12 @@ class _PaperSolver(_SolverBase):
 
         def merit_of(us, xN):
             e = self.terminal_error_vec(xN)
-            return (
-                p.cost(us)
-                + float(np.sum(v1 * (p.u_min - us)) + np.sum(v2 * (us - p.u_max)))
-                + P * float(e @ e)
-            )
+            with np.errstate(over="ignore"):  # a diverged trial's merit is inf: rejected
+                return (
+                    p.cost(us)
+                    + float(np.sum(v1 * (p.u_min - us)) + np.sum(v2 * (us - p.u_max)))
+                    + P * float(e @ e)
+                )
 
         w.nom.us[:] = us0
         with np.errstate(over="ignore", invalid="ignore"):
