@@ -1116,15 +1116,10 @@ def _check_moving_masses(path: Path, robot: yourdfpy.Robot, controlled: set[str]
     for j in robot.joints:
         if j.name not in controlled:
             continue
-        child = links[j.child]
-        if child.inertial is not None and not mass(j.child) > 0:
-            raise RobotError(
-                f"{path}: link {j.child!r} moved by joint {j.name!r} has mass "
-                f"{mass(j.child):g}; a moving link needs mass > 0"
-            )
         if not rigid_mass(j.child) > 0:
+            has = "no <inertial>" if links[j.child].inertial is None else "mass 0"
             raise RobotError(
-                f"{path}: link {j.child!r} moved by joint {j.name!r} has no <inertial> "
+                f"{path}: link {j.child!r} moved by joint {j.name!r} has {has} "
                 "(and nothing with mass is fixed to it); a moving link needs mass > 0"
             )
 

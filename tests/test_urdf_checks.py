@@ -568,3 +568,16 @@ def test_a_limit_without_lower_or_upper_is_read_as_urdfdom_reads_it(tmp_path):
     with pytest.warns(UserWarning, match=r"'j1' \(upper\)"):
         r = load_robot(path)
     assert (r.model.lowerPositionLimit[0], r.model.upperPositionLimit[0]) == (-1.0, 0.0)
+
+
+def test_a_massless_link_with_mass_fixed_to_it_loads(tmp_path):
+    """A link of mass 0 whose fixed child has the mass was refused ("has mass 0"), though
+    Pinocchio puts the child's 1 kg on the joint (session 22's audit)."""
+    fixed = '<joint name="f" type="fixed"><parent link="l1"/><child link="l1b"/></joint>'
+    path = tmp_path / "arm.urdf"
+    path.write_text(robot(link(mass="0", inertia=inertia(0, 0, 0)), joint(), link("l1b"), fixed))
+    r = load_robot(path)
+    assert r.model.inertias[1].mass == pytest.approx(1.0)
+    path.write_text(robot(link(mass="0", inertia=inertia(0, 0, 0)), joint()))
+    with pytest.raises(RobotError, match=r"link 'l1' moved by joint 'j1' has mass 0 \(and nothing"):
+        load_robot(path)
