@@ -28,6 +28,12 @@ from .result import SolveResult, Status
 from .robot import Robot
 from .solver import SolverOptions, solve
 
+#: the upward search stops when the duration has grown NO_NEARER_SPAN times since an
+#: infeasible solve last came NEARER (a share of the best terminal error) the goal: a
+#: 1-joint pendulum that cannot hold its goal ran 8 minutes, N doubled to 12100 periods
+NEARER = 0.9
+NO_NEARER_SPAN = 4.0
+
 
 @dataclasses.dataclass(frozen=True)
 class DurationSolve:
@@ -159,6 +165,46 @@ def _check_max_duration(max_duration, dt: float) -> None:
         )
 
 
+def _search_up(
+    ok: Callable[[int], bool], results: dict[int, SolveResult], start: int, N_max: int
+) -> tuple[int, int | None, tuple[float, int] | None]:
+    """The upward bracket from an infeasible ``start``: N doubles its step to N_max.
+
+    Returns (lo, hi, stopped): the last N without the goal, the first with it (None: not
+    found), and, when the search stopped early (`NO_NEARER_SPAN`), the best infeasible
+    terminal error and its N.
+    """
+    lo, step = start, 1
+    nearest = (math.inf, start)  # best infeasible terminal error, and where it was
+    while True:
+        cand = min(N_max, lo + step)
+        if ok(cand):
+            return lo, cand, None
+        if cand >= N_max:
+            return lo, None, None
+        lo = cand
+        step *= 2
+        res = results[cand]
+        if res.status is not Status.INFEASIBLE:
+            continue
+        if res.terminal_error < NEARER * nearest[0]:
+            nearest = (res.terminal_error, cand)
+        elif cand >= NO_NEARER_SPAN * nearest[1]:
+            return lo, None, nearest
+
+
+def _how_far(stopped: tuple[float, int] | None, lo: int, N_max: int, dt: float) -> str:
+    """How far the search went without a feasible duration, for the message."""
+    if stopped is None:
+        return f"up to {N_max * dt:g} s"
+    return (
+        f"found: the search stopped at {lo * dt:g} s, since the durations it tried from "
+        f"{stopped[1] * dt:g} s on ({lo / stopped[1]:.3g} times longer) were all infeasible, "
+        f"none nearer the goal than {stopped[0]:.3g}: a longer transfer does not seem to help "
+        f"(not a proof; max_duration searches on, to {N_max * dt:g} s by default here)"
+    )
+
+
 def min_duration(
     robot: Robot | str,
     q0,
@@ -179,7 +225,9 @@ def min_duration(
         q_end: goal configuration, shape (nq,).
         dt: sampling period [s].
         max_duration: give up above this [s] (default: 100 times the lower estimate, at
-            least 10 s).
+            least 10 s). Without a feasible duration the search also stops once the
+            duration has grown `NO_NEARER_SPAN` times since an infeasible solve last came
+            nearer the goal (its message says so: not a proof).
         options: solver options of every solve.
         warm_start: start each solve from the nearest feasible one's torques, resampled
             (default False: the solver's own start, which did as well or better).
@@ -236,6 +284,8 @@ def min_duration(
 
     # ---- bracket: lo infeasible (or 0), hi feasible
     start = min(N_max, max(1, int(math.ceil(guess / dt)) if math.isfinite(guess) else 1))
+    hi: int | None
+    stopped = None
     if ok(start):
         hi, lo = start, 0
         step = 1
@@ -255,17 +305,7 @@ def min_duration(
                 # feasible (MA23: 0.64 s stalled where 0.45 s converges); look further down
                 step *= 2
     else:
-        lo, hi = start, None
-        step = 1
-        while hi is None:
-            cand = min(N_max, lo + step)
-            if ok(cand):
-                hi = cand
-            elif cand >= N_max:
-                break
-            else:
-                lo = cand
-                step *= 2
+        lo, hi, stopped = _search_up(ok, results, start, N_max)
     elapsed = time.perf_counter() - t0
     if hi is None:
         best = min(results.values(), key=lambda r: r.terminal_error)
@@ -278,8 +318,8 @@ def min_duration(
             None,
             solves,
             elapsed,
-            f"no feasible duration up to {N_max * dt:g} s ({len(solves)} solves); the "
-            f"closest came within {best.terminal_error:.3g} of the goal",
+            f"no feasible duration {_how_far(stopped, lo, N_max, dt)} ({len(solves)} "
+            f"solves); the closest came within {best.terminal_error:.3g} of the goal",
         )
     # ---- bisect: lo infeasible (or 0), hi feasible
     while hi - lo > 1:

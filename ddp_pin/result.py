@@ -604,8 +604,9 @@ DEFECT_RTOL = 1e-6
 def _check_consistent(res: SolveResult, path: Path) -> None:
     """Refuse a loaded result whose numbers are not those of its own problem.
 
-    Its cost must be the energy of its torques, and each state the problem's step from
-    the one before under its torque: a file whose problem block was edited, or copied from
+    Its cost must be the energy of its torques, each state the problem's step from the
+    one before under its torque, the first state the problem's x0 and the last one as far
+    from x_end as the result says: a file whose problem block was edited, or copied from
     another result, would otherwise play another robot driven by these torques. Skipped
     for a result whose states are not finite (a diverged solve, saved as it ended), and
     the states of one that says they are not its torques' path (an infinite terminal
@@ -636,6 +637,20 @@ def _check_consistent(res: SolveResult, path: Path) -> None:
             f"{path}: broken result: its states are not its problem's path under its torques "
             f"(step {at} misses the next state by {worst:.3g}, relative): a problem block "
             "from another result, or an edited file"
+        )
+    # the path's two ends: its problem's start, and the terminal error it reports
+    start = float(np.abs(dm.state_difference(p.x0, x[0])).max())
+    if not start <= DEFECT_RTOL * (1.0 + float(np.abs(p.x0).max())):
+        raise DdpPinError(
+            f"{path}: broken result: its path starts {start:.3g} from its problem's x0: a "
+            "problem block from another result, or an edited file"
+        )
+    end = float(np.abs(dm.state_difference(p.x_end, x[-1])).max())
+    if not abs(end - res.terminal_error) <= DEFECT_RTOL * (1.0 + float(np.abs(p.x_end).max())):
+        raise DdpPinError(
+            f"{path}: broken result: its path ends {end:.3g} from its problem's x_end, where "
+            f"the result says {res.terminal_error:.3g}: a problem block from another result, "
+            "or an edited file"
         )
 
 

@@ -425,8 +425,16 @@ def _other_problem(d):
         (_other_problem, r"its states are not its problem's path under its torques \(step 0"),
         (lambda d: dict(d, cost=float("nan")), r"its cost nan is not the energy of its torques"),
         (lambda d: dict(d, cost=d["cost"] * 1.01), r"is not the energy of its torques"),
+        (
+            lambda d: dict(d, problem=dict(d["problem"], q_end=[0.3, 0.5, 0.5])),
+            r"its path ends 0\.2 from its problem's x_end, where the result says [0-9.e-]+:",
+        ),
+        (
+            lambda d: dict(d, problem=dict(d["problem"], q0=[0.2, 0.1, 0.1])),
+            r"its path starts 0\.1 from its problem's x0",
+        ),
     ],
-    ids=["another problem", "nan cost", "edited cost"],
+    ids=["another problem", "nan cost", "edited cost", "edited goal", "edited start"],
 )
 def test_play_refuses_a_result_that_is_not_its_problems(
     tmp_path, capsys, saved_result, corrupt, match

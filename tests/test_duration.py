@@ -284,3 +284,32 @@ def test_cli_bad_max_duration_before_the_header(capsys):
     assert cap.out == "" and cap.err == (
         "ddp-pin: error: max_duration = inf s: need a finite number of seconds >= dt = 0.01 s\n"
     )
+
+
+_PENDULUM = """<?xml version="1.0"?>
+<robot name="one"><link name="base"/>
+<link name="l1"><inertial><origin xyz="0 0 0.25"/><mass value="1.0"/>
+<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+<axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="100" velocity="5"/></joint>
+</robot>"""
+
+
+def test_a_search_that_comes_no_nearer_the_goal_stops(tmp_path):
+    """Session 22's audit: a pendulum whose goal needs 1.18 N m against gravity, +-0.1 N m
+    allowed. At dt = 0.01 the search doubled N towards 12100 periods (100 times its
+    estimate) and ran for more than 8 minutes; it now stops once the duration has grown 4
+    times with no infeasible solve nearer the goal, and says so."""
+    from ddp_pin import load_robot
+    from ddp_pin.duration import NO_NEARER_SPAN
+
+    path = tmp_path / "one.urdf"
+    path.write_text(_PENDULUM)
+    found = min_duration(load_robot(path), [0.0], [0.5], dt=0.05, u_min=-0.1, u_max=0.1)
+    assert math.isnan(found.t_min) and not found.certified and found.result is None
+    assert "the search stopped at" in found.message and "not a proof" in found.message
+    assert all(s.status == "infeasible" for s in found.solves[-3:])
+    errors = [s.terminal_error for s in found.solves]
+    last = found.solves[-1].N
+    best_at = next(s.N for s in found.solves if s.terminal_error == min(errors))
+    assert last >= NO_NEARER_SPAN * best_at and last < 120.0 / 0.05 / 4
