@@ -244,7 +244,7 @@ def solve(
     try:
         if solver is None:
             paper = _PaperSolver(problem, options, log, t_start)
-            return paper.run(us0, guessed=initial_guess is not None)
+            return _timed(paper.run(us0, guessed=initial_guess is not None), t_start)
         phase_note = ""
         phase_start = _position_space_start(problem, options, initial_guess)
         if phase_start is not None:
@@ -254,7 +254,7 @@ def solve(
             )
             numbering.done = phase.iterations  # the box DDP's records count on after them
             if phase.converged:
-                return _position_space_result(problem, options, phase, t_start)
+                return _timed(_position_space_result(problem, options, phase, t_start), t_start)
             phase_note = (
                 f"; note: the position-space phase did not converge after {phase.iterations} "
                 f"iterations ({phase.message}; "
@@ -268,7 +268,7 @@ def solve(
                 if lam0.shape == (problem.model.ndx,):
                     result = solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
                     result.message += phase_note
-                    return result
+                    return _timed(result, t_start)
         result = solver.run(us0, xs0)
         result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
@@ -283,7 +283,7 @@ def solve(
         ):
             solver = None  # its workspace: the position-space solver needs its own
             result = _position_space_fallback(problem, options, result, t_start, log, numbering)
-        return result
+        return _timed(result, t_start)
     except ZeroDivisionError:
         # the compiled articulated-body algorithm divided by a zero pivot: `load_robot`
         # checks the mass matrix at a few configurations, not along every path
@@ -292,6 +292,16 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def _timed(result: SolveResult, t_start: float) -> SolveResult:
+    """``result`` with ``solve_time`` the whole call's wall time since ``t_start`` [s].
+
+    A run stamps its own result when it ends; the other starts and the position-space
+    fallback after it would otherwise not count (a pendulum solve of 1.9 s said 0.55 s).
+    """
+    result.solve_time = time.perf_counter() - t_start
+    return result
 
 
 def _phase_record(entry: tuple, offset: int) -> IterationRecord:

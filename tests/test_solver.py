@@ -1605,3 +1605,23 @@ def test_joint_scales_are_continuous_in_the_move():
         assert np.allclose(scales[0], MOVE_FLOOR * unit)
         moved = make_problem(robot, q0, q0 + 0.2, 0.5).joint_scales
         assert np.allclose(moved, 0.2)
+
+
+def test_solve_time_counts_every_run_of_the_call(monkeypatch):
+    """The result's solve_time was its own run's: the other starts and the position-space
+    fallback after it did not count (a pendulum solve of 1.9 s wall time said 0.55 s)."""
+    import time
+
+    import ddp_pin.solver
+
+    def slow_fallback(problem, options, result, *args):
+        time.sleep(0.3)
+        return result
+
+    monkeypatch.setattr(ddp_pin.solver, "_position_space_fallback", slow_fallback)
+    p = make_problem("ur5", [0, -1, 1, 0, 0, 0], [0.3, -1.3, 1.3, 0.3, 0.3, 0.3], 0.6)
+    t = time.perf_counter()
+    res = solve(p, SolverOptions(max_iter=3))
+    wall = time.perf_counter() - t
+    assert res.status is Status.ITERATION_LIMIT
+    assert 0.3 <= res.solve_time <= wall
