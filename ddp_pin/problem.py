@@ -489,6 +489,23 @@ class TransferProblem:
         z = xs[:, b.ix]
         return float(max(0.0, (z - b.upper).max(), (b.lower - z).max()))
 
+    def worst_limit(self, xs: np.ndarray) -> str:
+        """Which path bound the states xs (K, nq+nv) leave farthest, in words ("" if none).
+
+        E.g. ``"j1 velocity at 1.45 (limit 1)"``: a position or a velocity limit.
+        """
+        b = self.path_bounds
+        if b.ix.size == 0:
+            return ""
+        z = xs[:, b.ix]
+        over = np.maximum(z - b.upper, b.lower - z).max(axis=0)
+        i = int(np.argmax(over))
+        if not over[i] > 0:
+            return ""
+        k = int(np.argmax(np.maximum(z[:, i] - b.upper[i], b.lower[i] - z[:, i])))
+        bound = b.upper[i] if z[k, i] > b.upper[i] else b.lower[i]
+        return f"{b.labels[i]} at {z[k, i]:.4g} (limit {bound:.4g})"
+
     def cost(self, us: np.ndarray) -> float:
         """``L(u) = 1/2 sum u' R u`` of a torque sequence (N, nv)."""
         return 0.5 * float(np.einsum("ki,ij,kj->", us, self.R, us))

@@ -1194,7 +1194,7 @@ class _BoxDdpSolver(_SolverBase):
         status, message = self.verdict_message(status, message, xs, err, returned)
         viol = p.limit_violation(xs)
         if viol > o.terminal_tol and phase != "penalty":
-            message += f"; the path leaves the joint limits by {viol:.3g}"
+            message += f"; the path leaves its limits by {viol:.3g} ({p.worst_limit(xs)})"
             if status is Status.CONVERGED:
                 status = Status.STALLED
         return self.make_result(xs, us, status, message, lam, err)
@@ -2518,8 +2518,14 @@ class _PaperSolver(_SolverBase):
         )
         message = base + (f" ({message})" if message else "")
         if outside:
+            velocity = "velocity" in p.worst_limit(w.nom.xs)
             message += (
-                f"; the path leaves the joint limits by {limits:.3g}: the paper's method does "
-                "not hold them (the default method does; position_limits=False drops them)"
+                f"; the path leaves its limits by {limits:.3g} ({p.worst_limit(w.nom.xs)}): "
+                "the paper's method does not hold them (the default method does; "
+                + (
+                    "velocity_limits=None drops them)"
+                    if velocity
+                    else "position_limits=False drops them)"
+                )
             )
         return self.make_result(w.nom.xs, w.nom.us, status, message, np.zeros(ndx))

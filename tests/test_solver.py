@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import numpy as np
@@ -451,12 +452,23 @@ def test_the_paper_method_is_not_converged_on_a_path_outside_the_joint_limits(tm
     paper = solve(p, method="paper")
     assert paper.status is Status.STALLED
     assert paper.position_limit_violation > 0.05
-    assert "the path leaves the joint limits by" in paper.message
+    assert re.search(
+        r"the path leaves its limits by [0-9.]+ \(j2 position at -0\.\d+ \(limit -0\.05\)\)",
+        paper.message,
+    ), paper.message
     assert "the paper's method does not hold them" in paper.message
+    assert "position_limits=False drops them" in paper.message
     default = solve(p)
     assert default.converged and default.position_limit_violation <= 1e-8
     free = solve(p.with_(position_limits=False), method="paper")
     assert free.status is Status.CONVERGED
+    # a velocity limit is named as one, with its own way out (session 22's audit: "the
+    # joint limits" and position_limits=False, for a velocity 1.45 past its limit 1)
+    fast = solve(
+        p.with_(position_limits=False, velocity_limits=np.array([1.0, 1.0])), method="paper"
+    )
+    assert re.search(r"\(j1 velocity at [0-9.]+ \(limit 1\)\)", fast.message), fast.message
+    assert "velocity_limits=None drops them" in fast.message
 
 
 def test_warm_start_from_a_result(cartesian):
