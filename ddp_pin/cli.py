@@ -434,7 +434,7 @@ def _cmd_info(args) -> int:
 
 def _cmd_solve(args) -> int:
     from .result import check_writable
-    from .solver import SolverOptions, print_log_header, print_log_row, solve
+    from .solver import SolverOptions, checked_options, print_log_header, print_log_row, solve
 
     if args.out is not None:
         check_writable(args.out, (".json", ".npz"), "--out")  # before a minutes-long solve
@@ -464,6 +464,7 @@ def _cmd_solve(args) -> int:
         position_space=args.position_space,
         position_space_fallback=not args.no_position_space_fallback,
     )
+    checked_options(problem, options)  # a misfit is refused before the first line
     print(
         f"{problem.robot.name}: {problem.N} steps of {problem.dt * 1e3:g} ms, "
         f"{args.integrator}, method {args.method}"
@@ -599,7 +600,7 @@ def _cmd_min_duration(args) -> int:
 
 
 def _cmd_tradeoff(args) -> int:
-    from .tradeoff import tradeoff, write_tradeoff
+    from .tradeoff import durations_from_min, tradeoff, write_tradeoff
 
     robot, options = _robot_and_options(args)
     if args.duration is not None:
@@ -619,6 +620,7 @@ def _cmd_tradeoff(args) -> int:
     if args.from_min is not None:
         if not args.dt > 0:  # before the header line, which would print the bad period
             raise DdpPinError(f"--dt {args.dt} s: the sampling period must be > 0")
+        durations_from_min(1.0, args.from_min, 1.0)  # a bad K, likewise
         print(f"{robot.name}: the shortest duration first, in periods of {args.dt:g} s", flush=True)
     out = tradeoff(
         robot,

@@ -131,14 +131,22 @@ class PositionSpaceResult:
 
 def applies(problem: TransferProblem) -> bool:
     """Whether the phase can solve ``problem`` (Euler steps, 1-dof joints, N >= 3, exact goal)."""
+    return why_not(problem) is None
+
+
+def why_not(problem: TransferProblem) -> str | None:
+    """Why the phase cannot solve ``problem``, as "rk4 steps" and the like; None if it can."""
     m = problem.robot.model
-    one_dof = all(m.joints[j].nv == 1 for j in range(1, m.njoints))
-    return (
-        problem.integrator in ("euler", "semi-implicit")
-        and problem.terminal_penalty is None
-        and problem.N >= 3
-        and one_dof
-    )
+    if problem.integrator not in ("euler", "semi-implicit"):
+        return f"{problem.integrator} steps (the transcription needs an Euler step)"
+    if problem.terminal_penalty is not None:
+        return "a terminal penalty (the transcription meets x_N exactly)"
+    if problem.N < 3:
+        return f"N = {problem.N} periods (it needs 3 or more)"
+    several = [m.names[j] for j in range(1, m.njoints) if m.joints[j].nv != 1]
+    if several:
+        return f"joints of several degrees of freedom ({', '.join(several)})"
+    return None
 
 
 class _Transcription:

@@ -203,12 +203,7 @@ def solve(
     except TypeError as exc:  # an unknown option name
         fields = ", ".join(f.name for f in dataclasses.fields(SolverOptions))
         raise ProblemError(f"{exc}; valid options: {fields}") from None
-    options = _with_problem_terminal(options, problem)
-    if options.method == "paper" and problem.damping is not None:
-        raise ProblemError(
-            f"method='paper' solves the paper's model, without joint damping; this problem has "
-            f"damping = {problem.damping.tolist()}: use the default method, or damping=None"
-        )
+    options = checked_options(problem, options)
     t_start = time.perf_counter()  # solve_time includes building the initial guess
     xs0 = None
     if initial_guess is not None:
@@ -269,6 +264,16 @@ def solve(
                     result = solver.run(us0, None, lam0, initial_guess.iterations[-1].penalty)
                     result.message += phase_note
                     return _timed(result, t_start)
+        if options.position_space and phase_start is None:
+            why = (
+                position_space.why_not(problem)
+                if options.terminal == "exact"
+                else ("a terminal penalty (the transcription meets x_N exactly)")
+            )
+            if why is not None:
+                phase_note += (
+                    f"; note: position_space=True does not apply to {why}: the box DDP ran alone"
+                )
         result = solver.run(us0, xs0)
         result.message += phase_note
         if initial_guess is None and _away_without_verdict(result, options):
@@ -292,6 +297,21 @@ def solve(
             "solve's path (a division by zero in the dynamics): a joint there moves no "
             "inertia about its axis; check the URDF's inertias"
         ) from None
+
+
+def checked_options(problem: TransferProblem, options: SolverOptions) -> SolverOptions:
+    """The options ``solve`` runs ``problem`` with, or a `ProblemError` if they do not fit it.
+
+    The problem's terminal condition goes into them (`_with_problem_terminal`); the paper's
+    method has no joint damping. The CLI calls this before its first line of output.
+    """
+    options = _with_problem_terminal(options, problem)
+    if options.method == "paper" and problem.damping is not None:
+        raise ProblemError(
+            f"method='paper' solves the paper's model, without joint damping; this problem has "
+            f"damping = {problem.damping.tolist()}: use the default method, or damping=None"
+        )
+    return options
 
 
 def _timed(result: SolveResult, t_start: float) -> SolveResult:

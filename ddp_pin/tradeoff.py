@@ -143,6 +143,8 @@ def tradeoff(
     """
     if (durations is None) == (from_min is None):
         raise ProblemError("give either durations or from_min (K durations from t_min)")
+    if from_min is not None:
+        durations_from_min(1.0, from_min, 1.0)  # a bad K is refused before the search
     t0 = time.perf_counter()
     found = None
     if from_min is not None:

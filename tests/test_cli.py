@@ -177,9 +177,18 @@ def test_simulation_error_is_a_ddp_pin_error():
             ["play", *SMALL, "--loads", "-1", "--html", "{tmp}/p.html"],
             "--loads -1: mass for joint 'z' must be > 0 kg, got -1.0",
         ),
+        (
+            ["tradeoff", "cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5",
+             "0.5", "--from-min", "0"],
+            "--from-min 0: need at least 1 duration",
+        ),
+        (
+            ["solve", *SMALL, "--method", "paper", "--damping", "1", "1", "1"],
+            "method='paper' solves the paper's model, without joint damping",
+        ),
     ],
     ids=["sweep-spec-folder", "sweep-trajectories-file", "min-duration-steps", "tradeoff-grid",
-         "play-load"],
+         "play-load", "tradeoff-from-min", "solve-paper-damping"],
 )  # fmt: skip
 def test_bad_input_of_the_other_commands_is_one_line_before_any_solve(
     tmp_path, capsys, argv, match
@@ -197,6 +206,8 @@ def test_bad_input_of_the_other_commands_is_one_line_before_any_solve(
     assert captured.err.count("\n") == 1
     assert "converged" not in captured.out  # no solve before the refusal
     assert not (tmp_path / "o.parquet").exists() and not (tmp_path / "t").exists()
+    if argv[0] in ("solve", "tradeoff"):
+        assert captured.out == ""  # not even a header line
 
 
 #: The arrays of a result's .npz archive (beside its "meta" JSON).

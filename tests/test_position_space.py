@@ -416,3 +416,15 @@ def test_a_start_outside_the_bounds_is_not_warm(ma23):
     mu = 8  # the log's barrier parameter
     assert warm.log[0][mu] <= position_space.WARM_MU0
     assert cold.log[0][mu] == position_space.MU0
+
+
+def test_position_space_where_it_does_not_apply_says_so():
+    """position_space=True with RK4 ran the box DDP alone without a word (session 22's
+    audit; the CLI's help says "Euler steps only")."""
+    p = make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4, integrator="rk4")
+    res = solve(p, position_space=True)
+    assert res.converged
+    assert "position_space=True does not apply to rk4 steps" in res.message
+    assert "the box DDP ran alone" in res.message
+    euler = solve(p.with_(integrator="semi-implicit"), position_space=True)
+    assert "does not apply" not in euler.message
