@@ -216,9 +216,10 @@ def _parser() -> argparse.ArgumentParser:
         "--initial-guess",
         type=Path,
         metavar="RESULT",
-        help="start from a result of the same transfer written by --out (.json or .npz): "
-        "its torques and, for the default method, its terminal multiplier and penalty "
-        "(to go on after an iteration limit)",
+        help="start from a result written by --out (.json or .npz) with the same robot, "
+        "duration and dt: its torques and, for the default method, its terminal multiplier "
+        "and penalty (to go on after an iteration limit; a result of another goal or "
+        "bounds is a warm start)",
     )
     p.add_argument("--quiet", action="store_true", help="no iteration table")
 

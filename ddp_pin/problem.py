@@ -110,9 +110,22 @@ def _weight(R, nv: int) -> np.ndarray:
     return arr
 
 
+def _has_bool(value) -> bool:
+    """Whether ``value`` holds a bool (``True`` would be taken as 1.0): a likely slip."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype == bool
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return False
+
+
 def _vector(name: str, value, size: int, what: str) -> np.ndarray:
     if value is None:
         raise ProblemError(f"{name} is None; give {size} numbers ({what})")
+    if _has_bool(value):
+        raise ProblemError(f"{name} = {value!r} holds a bool: give {size} numbers ({what})")
     try:
         arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
     except (TypeError, ValueError):
@@ -145,6 +158,8 @@ def _configuration(name: str, value, robot: Robot) -> np.ndarray:
             f"{name} is None; give {robot.nv} values, one per joint of "
             f"{', '.join(robot.joint_names)}"
         )
+    if _has_bool(value):
+        raise ProblemError(f"{name} = {value!r} holds a bool: give {robot.nv} numbers")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -512,6 +527,12 @@ class TransferProblem:
 
     def with_(self, **changes) -> TransferProblem:
         """A copy with some fields changed (validated again)."""
+        fields = [f.name for f in dataclasses.fields(self) if f.init]
+        unknown = [k for k in changes if k not in fields]
+        if unknown:
+            raise ProblemError(
+                f"TransferProblem has no field {unknown[0]!r}; the fields: {', '.join(fields)}"
+            )
         return dataclasses.replace(self, **changes)
 
     def summary(self) -> ProblemSummary:

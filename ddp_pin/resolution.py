@@ -12,6 +12,7 @@ barely moves; one that feeds on the integrator's error moves far and costs much 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -110,7 +111,9 @@ def check_resolution(
     # in the tangent space: a continuous joint's (cos, sin) compared as an angle
     turns = p.model.state_differences(result.x, fine.x[::refine])[:, : p.robot.nv]
     moved = np.abs(turns).max()
-    change = (fine.cost * fine_problem.dt) / max(result.cost * p.dt, np.finfo(float).tiny) - 1
+    coarse, refined = result.cost * p.dt, fine.cost * fine_problem.dt
+    # no energy on either side is no change; energy from none is an infinite one
+    change = 0.0 if refined == coarse else (refined / coarse - 1 if coarse > 0 else math.inf)
     return ResolutionCheck(result, fine, float(change), float(moved))
 
 

@@ -429,9 +429,17 @@ class SolveResult:
                 f"; joint {r.joint_names[i]!r} turns up to {turn:.3g} rad in one "
                 f"{dt * 1e3:g} ms period ({speed:.4g} rad/s{urdf})"
             )
+        pr = self.problem
+        still = not np.abs(pr.model.difference_q(pr.q0, pr.q_end)).max() > 0
+        # a transfer that does not move is measured against the robot (`joint_scales`)
+        scale = (
+            "the robot's own scale (the transfer does not move)"
+            if still
+            else ("a joint's displacement")
+        )
         return (
             f"; note: the time step does not resolve this path: the integrator's errors "
-            f"along it add up to {ratio:.3g} times a joint's displacement{whip}; the "
+            f"along it add up to {ratio:.3g} times {scale}{whip}; the "
             f"least-energy path of the discrete model is then not the robot's (try a smaller "
             f"dt, integrator='rk4' or velocity_limits='urdf')"
         )

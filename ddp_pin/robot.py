@@ -533,6 +533,10 @@ def known_robot_names() -> list[str]:
 def resolve_spec(spec: str | Path) -> tuple[str, Path, tuple[Path, ...]]:
     """Turn a robot spec into (name, URDF path, package dirs), or raise `RobotError`."""
     s = str(spec)
+    if not s.strip():
+        raise RobotError(
+            f"robot {s!r} is empty: give a URDF path or one of {', '.join(known_robot_names())}"
+        )
     if s in BUNDLED_ROBOTS:
         d = bundled_robots_dir()
         return s, d / f"{s}.urdf", (d,)

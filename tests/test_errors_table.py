@@ -101,6 +101,27 @@ def _with(c, **changes) -> str:
 
 #: id -> (callable of a Context, exception class, regular expression of the message)
 ROWS = {
+    # session 22's audit: a raw TypeError, a bool taken as 1.0, "'.' is a directory"
+    "with-unknown-field": (
+        lambda c: c.problem.with_(foo=1),
+        ProblemError,
+        r"TransferProblem has no field 'foo'; the fields: robot, q0, q_end, duration",
+    ),
+    "q0-bool": (
+        lambda c: make_problem(c.robot, [True, 0.1, 0.1], [0.5] * 3, 0.4),
+        ProblemError,
+        r"q0 = \[True, 0\.1, 0\.1\] holds a bool: give 3 numbers",
+    ),
+    "bounds-bool": (
+        lambda c: make_problem(c.robot, [0.1] * 3, [0.5] * 3, 0.4, u_max=np.array([True] * 3)),
+        ProblemError,
+        r"u_max = array\(\[ True,  True,  True\]\) holds a bool",
+    ),
+    "robot-empty": (
+        lambda c: load_robot(""),
+        RobotError,
+        r"robot '' is empty: give a URDF path or one of cartesian, ma23",
+    ),
     # solve: the initial guess
     "guess-shape": (
         lambda c: solve(c.problem, initial_guess=np.zeros((3, 3))),
