@@ -996,7 +996,9 @@ class _SolverBase:
         if status is Status.CONVERGED or np.any(p.v0 != 0.0):
             return ""
         g = self.dm.gravity(p.q0)
-        over = np.flatnonzero((g > p.u_max) | (g < p.u_min))
+        # rounding is no excess: UR5's pan joint "needs 1.4e-15" against a bound of 0
+        tol = 1e-9 * max(float(np.abs(g).max()), float(np.abs(p.u_max - p.u_min).max()))
+        over = np.flatnonzero((g > p.u_max + tol) | (g < p.u_min - tol))
         if over.size == 0:
             return ""
         i = int(over[np.argmax(np.abs(g[over]))])

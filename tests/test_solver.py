@@ -1478,6 +1478,12 @@ def test_a_failed_solve_from_rest_says_when_the_bounds_cannot_hold_the_start():
         make_problem(r, [0.1] * 3, [0.5] * 3, 0.4), max_iter=5, position_space_fallback=False
     )
     assert held.status is not Status.CONVERGED and "cannot hold" not in held.message
+    # a gravity torque of rounding size against a bound of 0 is held (UR5's pan joint
+    # "needed 1.4e-15, its bound is 0" with --umax 0)
+    ur5 = make_problem("ur5", [0, -1, 1, 0, 0, 0], [0.3, -1.3, 1.3, 0.3, 0.3, 0.3], 0.6)
+    zero = solve(ur5.with_(u_max=np.zeros(6)), max_iter=2, second_start=False)
+    assert zero.status is not Status.CONVERGED
+    assert "shoulder_pan_joint' needs" not in zero.message, zero.message
 
 
 def test_a_path_far_beyond_the_move_s_scale_is_named_diverged(ma23):
