@@ -432,11 +432,9 @@ class SolveResult:
         pr = self.problem
         still = not np.abs(pr.model.difference_q(pr.q0, pr.q_end)).max() > 0
         # a transfer that does not move is measured against the robot (`joint_scales`)
-        scale = (
-            "the robot's own scale (the transfer does not move)"
-            if still
-            else ("a joint's displacement")
-        )
+        scale = "a joint's displacement"
+        if still:
+            scale = "the robot's own scale (the transfer does not move)"
         return (
             f"; note: the time step does not resolve this path: the integrator's errors "
             f"along it add up to {ratio:.3g} times {scale}{whip}; the "
