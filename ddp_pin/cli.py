@@ -41,8 +41,14 @@ def _add_q_end(p: argparse.ArgumentParser, required: bool, text: str) -> None:
     )  # fmt: skip
 
 
-def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> None:
-    """Options that define a transfer (shared by ``solve`` and ``play``)."""
+def _add_transfer_options(
+    p: argparse.ArgumentParser, required: bool = True, duration: bool | None = None
+) -> None:
+    """Options that define a transfer (shared by ``solve``, ``min-duration``, ``tradeoff``).
+
+    ``required``: --q0 and --q-end must be given; ``duration``: --duration must be given
+    (default: as ``required``).
+    """
     p.add_argument(
         "robot",
         help="bundled name (cartesian, ma23), example-robot-data name "
@@ -67,7 +73,7 @@ def _add_transfer_options(p: argparse.ArgumentParser, required: bool = True) -> 
     p.add_argument(
         "--duration",
         type=float,
-        required=required,
+        required=required if duration is None else duration,
         metavar="S",
         help="transfer time [s], a whole number of periods",
     )
@@ -224,7 +230,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no iteration table")
 
     p = sub.add_parser("min-duration", help="the shortest feasible duration of a transfer")
-    _add_transfer_options(p, required=False)
+    _add_transfer_options(p, duration=False)
     for action in p._actions:
         if "--duration" in action.option_strings:
             # what min-duration finds: kept only to refuse it with a clear message
@@ -240,7 +246,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_sweep_parser(sub)
 
     p = sub.add_parser("tradeoff", help="energy against duration for one transfer")
-    _add_transfer_options(p, required=False)
+    _add_transfer_options(p, duration=False)
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--durations",
@@ -297,8 +303,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_q_end(p, False, "goal configuration [m or rad]" + solved)
     p.add_argument("--duration", type=float, metavar="S", help="transfer time [s]" + solved)
+    # no defaults here: given with a RESULT.json they are refused, not silently ignored
     p.add_argument(
-        "--dt", type=float, default=0.01, metavar="S", help="sampling period [s] (default 0.01)"
+        "--dt", type=float, metavar="S", help="sampling period [s] (default 0.01)" + solved
     )
     p.add_argument(
         "--umin", nargs="+", type=float, metavar="U", help="lower torque bounds" + solved
@@ -307,9 +314,11 @@ def _parser() -> argparse.ArgumentParser:
         "--umax", nargs="+", type=float, metavar="U", help="upper torque bounds" + solved
     )
     p.add_argument(
-        "--integrator", choices=INTEGRATORS, default="euler", help="discrete model" + solved
+        "--integrator",
+        choices=INTEGRATORS,
+        help="discrete model (default euler)" + solved,
     )
-    p.add_argument("--method", choices=METHODS, default="default", help="solver" + solved)
+    p.add_argument("--method", choices=METHODS, help="solver (default default)" + solved)
     _add_limit_options(p)
     p.add_argument(
         "--with-min-duration",
@@ -523,11 +532,6 @@ def _robot_and_options(args):
     from .robot import load_robot
     from .solver import SolverOptions
 
-    missing = [
-        opt for opt, dest in (("--q0", "q0"), ("--q-end", "qf")) if getattr(args, dest) is None
-    ]
-    if missing:
-        raise DdpPinError(f"{' '.join(missing)} needed to define the transfer")
     options = SolverOptions(
         method=args.method,
         terminal_tol=args.terminal_tol,
@@ -719,11 +723,16 @@ _TRANSFER_OPTIONS = (
     "q0",
     "qf",
     "duration",
+    "dt",
     "umin",
     "umax",
+    "integrator",
+    "method",
     "velocity_limits",
     "damping",
 )
+#: play's defaults for a robot to solve first (None in the parser: see `_TRANSFER_OPTIONS`)
+_PLAY_DEFAULTS = {"dt": 0.01, "integrator": "euler", "method": "default"}
 
 
 def _check_loads(robot, loads) -> None:
@@ -759,6 +768,9 @@ def _cmd_play(args) -> int:
         result = load_result(args.robot)  # one line for a missing, foreign or stale file
         _check_loads(result.problem.robot, args.loads)
     else:
+        for name, value in _PLAY_DEFAULTS.items():
+            if getattr(args, name) is None:
+                setattr(args, name, value)
         problem = build_problem(args)
         _check_loads(problem.robot, args.loads)  # a bad load refused before the solve
         result = solve(problem, SolverOptions(method=args.method))

@@ -210,6 +210,10 @@ def test_play_takes_the_result_alone(small_result, cartesian, tmp_path, capsys):
     path = small_result.save(tmp_path / "r.json")
     assert main(["play", str(path), "--q0", "0", "0", "0"]) == 2
     assert "leave out --q0" in _one_error_line(capsys.readouterr().err)
+    # --dt, --integrator and --method too (--dt 0.005 played the 10 ms result, exit 0)
+    more = ["--dt", "0.005", "--integrator", "rk4", "--method", "paper"]
+    assert main(["play", str(path), *more]) == 2
+    assert "leave out --dt --integrator --method" in _one_error_line(capsys.readouterr().err)
 
 
 # ------------------------------------------------------------- item 4: threads
