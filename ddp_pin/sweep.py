@@ -97,7 +97,7 @@ import os
 import sys
 import time
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -1028,6 +1028,34 @@ def read_results(out: str | Path):
     return table.sort_by([("block", "ascending"), ("index", "ascending")])
 
 
+def _renumbered(out: Path, before, rows: Sequence[dict]):
+    """The rows found in ``out``, with this spec's ``block`` and ``index`` (a resume).
+
+    A row of an edited spec keeps its ``id`` (its inputs) but may move (a duration added
+    before it): its stored place is then rewritten, as one new part in place of the old
+    ones, so that the folder reads back in this spec's order. Rows of no row of this spec
+    (stale) keep theirs. Returns the rows as they now are in ``out``.
+    """
+    place = {r["id"]: (r["block"], r["index"]) for r in rows}
+    ids = before.column("id").to_pylist()
+    blocks, indices = before.column("block").to_pylist(), before.column("index").to_pylist()
+    new = [place.get(i, (b, k)) for i, b, k in zip(ids, blocks, indices)]
+    if all(n == (b, k) for n, b, k in zip(new, blocks, indices)):
+        return before
+    pa, _ = _pa()
+    fixed = before.set_column(
+        before.schema.get_field_index("block"), "block", pa.array([b for b, _ in new], pa.int32())
+    )
+    fixed = fixed.set_column(
+        fixed.schema.get_field_index("index"), "index", pa.array([k for _, k in new], pa.int64())
+    )
+    old_parts = _parts(out)
+    _write_part(out, fixed.to_pylist(), "renumbered-" + uuid.uuid4().hex[:8], 0)
+    for part in old_parts:  # after the new part is in place: nothing is lost on a crash
+        part.unlink()
+    return fixed.sort_by([("block", "ascending"), ("index", "ascending")])
+
+
 def _write_part(out: Path, records: list[dict], token: str, n: int):
     """Write records as ``out/part-<token>-<n>.parquet`` (atomically); return the table."""
     pa, pq = _pa()
@@ -1401,6 +1429,8 @@ def sweep(
     out = Path(out)
     pa, _ = _pa()
     before = check_output(out, resume, trajectories)  # the rows already in out (resume)
+    if before is not None:
+        before = _renumbered(out, before, sw.rows)
     done_ids = set() if before is None else set(before.column("id").to_pylist())
     traj_dir = None if trajectories is None else Path(trajectories)
     out.mkdir(parents=True, exist_ok=True)

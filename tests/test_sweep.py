@@ -969,6 +969,22 @@ def test_a_resume_with_another_spec_says_which_rows_are_not_its_own(tmp_path, ca
     assert again.stale == 0 and "note:" not in again.summary()
 
 
+def test_a_resume_with_an_edited_spec_reads_back_in_its_order(tmp_path):
+    """A duration inserted before the others moves the kept rows: their stored index was
+    the old spec's, two rows shared an index and the table came back out of spec order
+    (session 22's audit)."""
+    out = tmp_path / "r.parquet"
+    sweep(SPEC16, out, workers=0, progress=False)
+    edited = SPEC16.replace("duration = [0.4, 0.6]", "duration = [0.3, 0.4, 0.6]")
+    res = sweep(edited, out, workers=0, progress=False, resume=True)
+    assert (res.new, res.skipped, res.stale) == (8, 16, 0)
+    want = [(r["id"], r["block"], r["index"]) for r in load_spec(edited).rows]
+    for table in (res.table, read_results(out)):
+        got = list(zip(*(table.column(c).to_pylist() for c in ("id", "block", "index"))))
+        assert got == want
+    assert res.table.column("cost").to_pylist() == read_results(out).column("cost").to_pylist()
+
+
 def test_a_script_without_a_main_guard_is_told_why_the_cluster_fails(tmp_path):
     """Dask's workers import the calling script again: without ``if __name__ ==
     '__main__':`` the cluster cannot start; an audit found only 'Nanny failed to start'."""
