@@ -854,7 +854,11 @@ def _compile_notice(args: argparse.Namespace) -> None:
     from .dynamics import notify_before_compile
 
     def notice(kernels: str) -> None:
-        takes = "about 40 s" if kernels == "position-space" else "about 1.5-2 minutes"
+        takes = (
+            "about 40 s"
+            if kernels == "position-space"
+            else "about 1.5-2 minutes for the first integrator, about 40 s for another"
+        )
         print(
             f"ddp-pin: first run of this install: compiling the {kernels} numba kernels for "
             f"this machine ({takes} on 2 cores, once; cached in ddp_pin/__pycache__)",

@@ -1611,6 +1611,11 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
     ax1.set_title("energy against duration")
     if ax1.get_legend_handles_labels()[0]:
         ax1.legend(title="payload", fontsize=8)
+    if not (ok & fixed).any():
+        ax1.text(
+            0.5, 0.5, "no converged row of a fixed duration", ha="center", va="center",
+            transform=ax1.transAxes,
+        )  # fmt: skip
     # heat map
     value = value or (
         "t_min" if any(v is not None and not math.isnan(v) for v in cols["t_min"]) else "cost"
