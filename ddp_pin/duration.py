@@ -28,9 +28,10 @@ from .result import SolveResult, Status
 from .robot import Robot
 from .solver import SolverOptions, solve
 
-#: the upward search stops when the duration has grown NO_NEARER_SPAN times since an
-#: infeasible solve last came NEARER (a share of the best terminal error) the goal: a
-#: 1-joint pendulum that cannot hold its goal ran 8 minutes, N doubled to 12100 periods
+#: the upward search stops when the duration has grown NO_NEARER_SPAN times since a solve
+#: last came NEARER (a share of the best terminal error) the goal, infeasible verdicts
+#: among them: a 1-joint pendulum that cannot hold its goal ran 49 minutes at dt = 10 ms,
+#: N doubled to 12041 periods
 NEARER = 0.9
 NO_NEARER_SPAN = 4.0
 
@@ -175,7 +176,10 @@ def _search_up(
     terminal error and its N.
     """
     lo, step = start, 1
-    nearest = (math.inf, start)  # best infeasible terminal error, and where it was
+    # the nearest the goal any solve came so far, and where: an iteration limit nearer the
+    # goal is progress too; a stop needs an infeasible verdict among them (evidence)
+    nearest = (results[start].terminal_error, start)
+    verdict = results[start].status is Status.INFEASIBLE
     while True:
         cand = min(N_max, lo + step)
         if ok(cand):
@@ -185,11 +189,10 @@ def _search_up(
         lo = cand
         step *= 2
         res = results[cand]
-        if res.status is not Status.INFEASIBLE:
-            continue
+        verdict = verdict or res.status is Status.INFEASIBLE
         if res.terminal_error < NEARER * nearest[0]:
             nearest = (res.terminal_error, cand)
-        elif cand >= NO_NEARER_SPAN * nearest[1]:
+        elif verdict and cand >= NO_NEARER_SPAN * nearest[1]:
             return lo, None, nearest
 
 
@@ -198,10 +201,11 @@ def _how_far(stopped: tuple[float, int] | None, lo: int, N_max: int, dt: float) 
     if stopped is None:
         return f"up to {N_max * dt:g} s"
     return (
-        f"found: the search stopped at {lo * dt:g} s, since the durations it tried from "
-        f"{stopped[1] * dt:g} s on ({lo / stopped[1]:.3g} times longer) were all infeasible, "
-        f"none nearer the goal than {stopped[0]:.3g}: a longer transfer does not seem to help "
-        f"(not a proof; max_duration searches on, to {N_max * dt:g} s by default here)"
+        f"found: the search stopped at {lo * dt:g} s, since none of the durations it tried "
+        f"from {stopped[1] * dt:g} s on ({lo / stopped[1]:.3g} times longer) came nearer the "
+        f"goal than {stopped[0]:.3g}, infeasible verdicts among them: a longer transfer does "
+        f"not seem to help (not a proof; max_duration searches on, to {N_max * dt:g} s by "
+        "default here)"
     )
 
 
@@ -226,8 +230,8 @@ def min_duration(
         dt: sampling period [s].
         max_duration: give up above this [s] (default: 100 times the lower estimate, at
             least 10 s). Without a feasible duration the search also stops once the
-            duration has grown `NO_NEARER_SPAN` times since an infeasible solve last came
-            nearer the goal (its message says so: not a proof).
+            duration has grown `NO_NEARER_SPAN` times since a solve last came nearer the
+            goal, with an infeasible verdict among them (its message says so: not a proof).
         options: solver options of every solve.
         warm_start: start each solve from the nearest feasible one's torques, resampled
             (default False: the solver's own start, which did as well or better).

@@ -1673,6 +1673,8 @@ class _BoxDdpSolver(_SolverBase):
                 # Gramian's condition number was 4e2-8e3 on the hard arms' paths
                 d = np.sqrt(np.maximum(np.diag(W), 0.0))
                 d = np.maximum(d, 1e-300 + 1e-12 * d.max())
+                if not (np.all(np.isfinite(W)) and np.all(np.isfinite(d))):
+                    return None  # overflowed: LAPACK would print DLASCL errors on stdout
                 try:
                     y = np.linalg.lstsq(W / d[:, None] / d[None, :], -residual / d, rcond=None)[0]
                 except np.linalg.LinAlgError:

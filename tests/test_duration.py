@@ -297,9 +297,10 @@ _PENDULUM = """<?xml version="1.0"?>
 
 def test_a_search_that_comes_no_nearer_the_goal_stops(tmp_path):
     """Session 22's audit: a pendulum whose goal needs 1.18 N m against gravity, +-0.1 N m
-    allowed. At dt = 0.01 the search doubled N towards 12100 periods (100 times its
-    estimate) and ran for more than 8 minutes; it now stops once the duration has grown 4
-    times with no infeasible solve nearer the goal, and says so."""
+    allowed. At dt = 0.01 the search doubled N to 12041 periods (100 times its estimate)
+    and ran for 49 minutes; it now stops once the duration has grown 4 times with no
+    solve nearer the goal (infeasible verdicts among them), and says so: at 42 s, in 3
+    minutes. At dt = 0.05, here, at 14 s in 5 s."""
     from ddp_pin import load_robot
     from ddp_pin.duration import NO_NEARER_SPAN
 
