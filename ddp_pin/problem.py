@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from .dynamics import (
@@ -240,7 +241,9 @@ class TransferProblem:
             URDF's ``<dynamics damping>``; None when it gives none), or one value >= 0
             per joint. Both Euler steps take it implicitly (stable at any dt); RK4
             explicitly, refused where a joint's damping time constant is below dt / 2.5
-            (`DiscreteModel`). Coulomb friction stays out (the message notes it).
+            at a configuration the path may reach (`_damping_configurations`: the ends,
+            the straight path between them, seeded samples in the joint ranges;
+            `DiscreteModel`). Coulomb friction stays out (the message notes it).
     """
 
     # The fields as validated (arrays of floats, Pinocchio's form); the types accepted are
@@ -641,6 +644,41 @@ def _qname(robot: Robot, iq: int) -> str:
     return "?"
 
 
+#: seeded configurations in the joint ranges at which RK4's damped stability is checked
+DAMPING_SAMPLES = 64
+
+
+def _damping_configurations(robot: Robot, p: TransferProblem) -> np.ndarray:
+    """Where a path of ``p`` may go, for RK4's damping check: (K, nq) configurations.
+
+    q0, q_end, 9 points of the straight (tangent) path between them, and `DAMPING_SAMPLES`
+    seeded configurations in the joint ranges (a continuous or unlimited joint anywhere on
+    its circle; an unlimited prismatic joint between its q0 and q_end): a path may leave
+    the ends' neighbourhood (a planar arm folded on the way, its elbow's inertia 3.5 times
+    smaller than at both ends, was accepted and came back "converged" on a path RK4 cannot
+    integrate).
+    """
+    m = robot.model
+    qs = [pin.interpolate(m, p.q0, p.q_end, s) for s in np.linspace(0.0, 1.0, 11)]
+    a0, a1 = robot.angles_from_q(p.q0), robot.angles_from_q(p.q_end)
+    lo, hi = np.minimum(a0, a1), np.maximum(a0, a1)
+    units = robot.units()
+    for jid in range(1, m.njoints):
+        j = m.joints[jid]
+        if j.nv != 1:
+            continue
+        i = j.idx_v
+        a, b = m.lowerPositionLimit[j.idx_q], m.upperPositionLimit[j.idx_q]
+        if j.nq == 1 and np.isfinite(a) and np.isfinite(b) and a < b:
+            lo[i], hi[i] = a, b
+        elif units[i] == "rad":
+            lo[i], hi[i] = -np.pi, np.pi
+    rng = np.random.default_rng(0)
+    for _ in range(DAMPING_SAMPLES):
+        qs.append(robot.q_from_angles(rng.uniform(lo, hi)))
+    return np.array(qs)
+
+
 def _damping_of(value: Any, robot: Robot, p: TransferProblem) -> np.ndarray | None:
     """The damping setting as validated: None, or (nv,) values >= 0 (read-only)."""
     if value is None:
@@ -666,7 +704,7 @@ def _damping_of(value: Any, robot: Robot, p: TransferProblem) -> np.ndarray | No
                 f"one per joint of {joints}"
             )
     if p.integrator == "rk4" and np.any(d > 0):
-        tau, q = damping_time_constant(robot.model, d, np.array([p.q0, p.q_end]))
+        tau, q = damping_time_constant(robot.model, d, _damping_configurations(robot, p))
         if p.dt > RK4_DAMPING_STEPS * tau:
             raise ProblemError(
                 f"damping = {d.tolist()} with integrator 'rk4' and dt = {p.dt:g} s: the "

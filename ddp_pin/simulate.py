@@ -308,7 +308,8 @@ def simulate_closed_loop(
     u_req = np.empty((K, nv))
     if dm.damping is not None and method == "rk4":
         # RK4 takes the damping explicitly: stable only on substeps of < 2.5 time constants
-        qs = np.array([x[0, :nq], regulator.x_ref[-1, :nq]])
+        # along the whole reference (a path may fold the arm on the way), and the start
+        qs = np.vstack([x[0, :nq], regulator.x_ref[:, :nq]])
         tau, _ = damping_time_constant(real_robot.model, dm.damping, qs)
         need = math.ceil(T / (RK4_DAMPING_STEPS * tau)) if tau < math.inf else 1
         if not given:

@@ -82,7 +82,8 @@ def test_damping_setting_is_checked_and_resolved():
         with pytest.raises(ProblemError, match=match):
             make_problem(xarm, q0, qf, 1.0, damping=bad)
     # RK4 takes damping explicitly: xArm7's wrist (70 us) is refused at 10 ms, with the dt
-    with pytest.raises(ProblemError, match=r"time constant of 6.8\de-05 s.*dt <= 0.00017"):
+    # (6.8e-05 s at the ends; 6.72e-05 s where the seeded samples put the arm)
+    with pytest.raises(ProblemError, match=r"time constant of 6.\d+e-05 s.*dt <= 0.0001[67]"):
         make_problem(xarm, q0, qf, 1.0, integrator="rk4", damping="urdf")
     ok = make_problem("ma23", [0.1] * 3, [0.5] * 3, 0.4, integrator="rk4", damping=[1.0] * 3)
     assert ok.damping.tolist() == [1.0] * 3
@@ -156,3 +157,34 @@ def test_cli_damping(capsys):
     assert main([*argv, "--damping", "2", "x", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("ddp-pin: error: --damping 2 x 1: give 'urdf'") and err.count("\n") == 1
+
+
+_FOLDING = """<?xml version="1.0"?>
+<robot name="planar"><link name="base"/>
+<link name="l1"><inertial><mass value="1"/><origin xyz="0.25 0 0"/>
+<inertia ixx="0.001" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<link name="l2"><inertial><mass value="1"/><origin xyz="0.25 0 0"/>
+<inertia ixx="0.001" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+<limit lower="-3" upper="3" effort="50" velocity="5"/></joint>
+<joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/><origin xyz="0.5 0 0"/>
+<axis xyz="0 0 1"/><limit effort="50" velocity="5"/></joint></robot>"""
+
+
+def test_rk4_damping_is_checked_where_the_path_may_fold_the_arm(tmp_path):
+    """Session 22's audit: the check read the inertia at q0 and q_end only (dt = 2.08 time
+    constants there); the elbow folds on the way (3.49 there, past RK4's limit), and the
+    solve came back "converged" on a path RK4 cannot integrate (replayed at dt / 50, 2.3
+    from the goal)."""
+    from ddp_pin import load_robot
+
+    path = tmp_path / "planar.urdf"
+    path.write_text(_FOLDING)
+    r = load_robot(path)
+    th = np.pi - 0.8
+    with pytest.raises(
+        ProblemError, match=r"time constant of 0\.00286 s \(at q = \[[-0-9.]+, 3\.1416\]\)"
+    ):
+        make_problem(r, [0, th], [0.1, -th], 0.5, integrator="rk4", damping=[50.0, 0.0])
+    make_problem(r, [0, th], [0.1, -th], 0.5, integrator="semi-implicit", damping=[50.0, 0.0])
+    make_problem(r, [0, th], [0.1, -th], 0.5, dt=0.005, integrator="rk4", damping=[50.0, 0.0])
