@@ -381,7 +381,8 @@ class Robot:
         for jid in range(1, m.njoints):
             j = m.joints[jid]
             if j.nq == 2 and j.nv == 1:
-                out[j.idx_v] = np.arctan2(q[j.idx_q + 1], q[j.idx_q])
+                a = np.arctan2(q[j.idx_q + 1], q[j.idx_q])
+                out[j.idx_v] = np.pi if a == -np.pi else a  # (-pi, pi]: sin(-pi) is -1e-16
             else:
                 out[j.idx_v : j.idx_v + j.nv] = q[j.idx_q : j.idx_q + j.nq]
         return out

@@ -285,6 +285,11 @@ def simulate_closed_loop(
     if method not in SIM_METHODS:
         raise ProblemError(f"unknown simulation method {method!r}; valid: {', '.join(SIM_METHODS)}")
     given = substeps is not None
+    if given and method != "rk4":
+        raise ProblemError(
+            f"substeps = {substeps!r} is for method='rk4'; method={method!r} chooses its own "
+            "steps: leave substeps out"
+        )
     if substeps is not None and not (_is_whole(substeps) and substeps >= 1):
         raise ProblemError(f"substeps = {substeps!r} must be a whole number >= 1")
     substeps = SUBSTEPS if substeps is None else int(substeps)
@@ -381,7 +386,9 @@ def predicted_static_error(
 
     Warns:
         RuntimeWarning: the rest torque ``u_hold - Kp_hold e`` is outside the torque
-            bounds: the saturated real hold does not rest at the value returned.
+            bounds: the saturated real hold does not rest at the value returned; or the
+            rest point is unstable (``Kp_hold + dg/dq`` not positive definite: Newton
+            finds the nearest rest point, stable or not).
     """
     _check_real_robot(regulator, real_robot, "predicted_static_error")
     if not (_is_whole(iterations) and iterations >= 1):
@@ -421,6 +428,19 @@ def predicted_static_error(
             f"predicted_static_error: Newton did not converge in {n} iteration"
             f"{'s' * (n != 1)} (torque residual {np.abs(F).max():.3g} N or N m at e = "
             f"{e.tolist()}): give more iterations, or the hold has no rest point near the goal"
+        )
+    # a rest point the hold can keep: its stiffness Kp_hold + dg/dq positive definite
+    # (Newton finds the nearest rest point, stable or not: on a 4-joint arm with a 0.5 kg
+    # payload one with an eigenvalue of -0.47, where the simulation settles elsewhere)
+    Kq = pin.computeGeneralizedGravityDerivatives(m, d, residual(e)[0]) + Kp
+    lowest = float(np.linalg.eigvalsh(0.5 * (Kq + Kq.T)).min())
+    if not lowest > 0:
+        warnings.warn(
+            f"predicted_static_error: the rest point e = {np.round(e, 6).tolist()} is "
+            f"unstable (Kp_hold + dg/dq has eigenvalue {lowest:.3g}): the real hold does not "
+            "stay there; simulate_closed_loop shows where it settles",
+            RuntimeWarning,
+            stacklevel=2,
         )
     u_rest = regulator.u_hold - Kp @ e
     out = (u_rest < regulator.u_min) | (u_rest > regulator.u_max)

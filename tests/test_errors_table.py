@@ -117,6 +117,11 @@ ROWS = {
         ProblemError,
         r"u_max = array\(\[ True,  True,  True\]\) holds a bool",
     ),
+    "simulate-substeps-not-rk4": (
+        lambda c: simulate_closed_loop(c.regulator, c.robot, method="solve_ivp", substeps=5),
+        ProblemError,
+        r"substeps = 5 is for method='rk4'; method='solve_ivp' chooses its own steps",
+    ),
     "robot-empty": (
         lambda c: load_robot(""),
         RobotError,

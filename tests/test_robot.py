@@ -271,3 +271,14 @@ def test_unlimited_effort_names_the_joints_without_a_finite_effort_limit(tmp_pat
         '<axis xyz="0 0 1"/></joint></robot>'
     )
     assert load_robot(urdf).unlimited_effort() == [("spin", "no <limit>")]
+
+
+def test_a_continuous_joint_at_minus_pi_reads_pi():
+    """angles_from_q says (-pi, pi]: atan2 of sin(-pi) = -1.2e-16 gave -pi (session 22's
+    audit)."""
+    from ddp_pin import load_robot
+
+    r = load_robot("double_pendulum_continuous")
+    a = r.angles_from_q(r.q_from_angles([-np.pi, -np.pi]))
+    assert np.all(a == np.pi)
+    assert np.allclose(r.angles_from_q(r.q_from_angles([3.0, -3.0])), [3.0, -3.0])

@@ -283,3 +283,24 @@ def test_predicted_static_error_warns_when_the_rest_torque_is_out_of_bounds(smal
     assert e[2] == pytest.approx(-8.0 * G0 / reg.Kp_hold[2, 2], rel=1e-12)
     cl = simulate_closed_loop(reg, real, settle_time=2.0)
     assert cl.static_error[2] < 5 * e[2] and cl.u[-1, 2] == 100.0
+
+
+def test_an_unstable_predicted_rest_point_is_warned_about():
+    """Newton finds the nearest rest point of the hold, stable or not: on an arm of four
+    joint types (continuous, prismatic, revolute) with a 0.5 kg payload it found one where
+    Kp_hold + dg/dq has an eigenvalue of -0.47, and the simulation settled elsewhere
+    (session 22's audit, its URDF in tests/data)."""
+    import warnings
+    from pathlib import Path
+
+    path = Path(__file__).parent / "data" / "mixed_joint_types.urdf"
+    p = make_problem(
+        load_robot(path), [3.0, 0, 0.3, -0.2], [-3.0, 0.15, -0.5, 0.4], 0.5,
+        velocity_limits="urdf", damping="urdf",
+    )  # fmt: skip
+    reg = design_regulator(solve(p))
+    with pytest.warns(RuntimeWarning, match=r"is unstable \(Kp_hold \+ dg/dq has eigenvalue -0\.4"):
+        predicted_static_error(reg, p.robot.with_payload(0.5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a light payload rests where predicted, stably
+        predicted_static_error(reg, p.robot.with_payload(0.1))

@@ -1317,6 +1317,7 @@ def test_the_open_loop_gain_is_how_a_state_error_grows_and_a_large_one_is_report
     pc = make_problem(chain, q0, q_end, 2.4, dt=0.02, integrator="semi-implicit")
     rc = solve(pc, max_iter=20)
     assert rc.open_loop_gain > OPEN_LOOP_GAIN_MAX and "hypersensitive" in rc.message
+    assert "design_regulator(result, gains='ddp')" in rc.message
     log_gains = np.log10(_open_loop_gains(pc, rc))
     assert np.log10(rc.open_loop_gain) == pytest.approx(log_gains.max(), rel=1e-6)
 
