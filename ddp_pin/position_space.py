@@ -134,12 +134,16 @@ def applies(problem: TransferProblem) -> bool:
     return why_not(problem) is None
 
 
-def why_not(problem: TransferProblem) -> str | None:
-    """Why the phase cannot solve ``problem``, as "rk4 steps" and the like; None if it can."""
+def why_not(problem: TransferProblem, penalty: bool = False) -> str | None:
+    """Why the phase cannot solve ``problem``, as "rk4 steps" and the like; None if it can.
+
+    ``penalty``: the solve has a terminal penalty whatever the problem says (the options'
+    ``terminal="penalty"``).
+    """
     m = problem.robot.model
     if problem.integrator not in ("euler", "semi-implicit"):
         return f"{problem.integrator} steps (the transcription needs an Euler step)"
-    if problem.terminal_penalty is not None:
+    if penalty or problem.terminal_penalty is not None:
         return "a terminal penalty (the transcription meets x_N exactly)"
     if problem.N < 3:
         return f"N = {problem.N} periods (it needs 3 or more)"

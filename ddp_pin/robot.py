@@ -694,17 +694,17 @@ def check_bodies(path: Path, robot: yourdfpy.Robot, joints: Sequence[str] | None
     for ln in robot.links:
         if ln.inertial is None:
             continue
-        try:
-            _check_inertial(path, ln, raw[ln.name], consistency=ln.name in moving)
-        except RobotError as exc:
-            movers = _movers(robot, ln.name, controlled)
-            if not movers or "no rigid body" not in str(exc) and "semidefinite" not in str(exc):
-                raise
+        _check_inertial(path, ln, raw[ln.name])
+        fault = _inertia_fault(np.asarray(ln.inertial.inertia, dtype=float))
+        if fault is not None and ln.name in moving:
+            attrs = raw[ln.name].find("inertial/inertia").attrib  # type: ignore[union-attr]
+            values = " ".join(f"{k}={attrs[k]}" for k in _INERTIA_KEYS)
             raise RobotError(
-                f"{exc}; correct it in the URDF, or leave {_listed(movers)} "
-                "out of the controlled joints (joints=..., --joints): a link that does not "
-                "move does not enter the dynamics"
-            ) from None
+                f"{path}: link {ln.name!r} has inertia {values} {fault}; correct it in the "
+                f"URDF, or leave {_listed(_movers(robot, ln.name, controlled))} out of the "
+                "controlled joints (joints=..., --joints): a link that does not move does "
+                "not enter the dynamics"
+            )
     _check_moving_masses(path, robot, controlled)
 
 
@@ -1047,13 +1047,11 @@ def _check_joint(path: Path, j: yourdfpy.Joint, robot: yourdfpy.Robot) -> None:
                 raise RobotError(f"{where} has <mimic {key}={value:g}>; it must be finite")
 
 
-def _check_inertial(
-    path: Path, link: yourdfpy.Link, raw: ET.Element, consistency: bool = True
-) -> None:
-    """Mass and inertia of one link (their presence is checked by `_check_elements`).
+def _check_inertial(path: Path, link: yourdfpy.Link, raw: ET.Element) -> None:
+    """Mass and inertia of one link are numbers: finite, the mass >= 0.
 
-    ``consistency``: also the principal moments (>= 0, the triangle inequality); off for a
-    link that does not move, whose numbers need only be finite.
+    Their presence is checked by `_check_elements`, whether the inertia is a rigid body's
+    by `_inertia_fault` (`check_bodies`: on the links that move).
     """
     inertial = link.inertial
     where = f"{path}: link {link.name!r}"
@@ -1073,9 +1071,6 @@ def _check_inertial(
             f"{where} has inertia {bad}={attrs[bad]!r}; every one of {values} must be a "
             "finite number [kg m^2]"
         )
-    fault = _inertia_fault(I) if consistency else None
-    if fault is not None:
-        raise RobotError(f"{where} has inertia {values} {fault}")
 
 
 def _inertia_fault(I: np.ndarray) -> str | None:

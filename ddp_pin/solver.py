@@ -265,11 +265,7 @@ def solve(
                     result.message += phase_note
                     return _timed(result, t_start)
         if options.position_space and phase_start is None:
-            why = (
-                position_space.why_not(problem)
-                if options.terminal == "exact"
-                else ("a terminal penalty (the transcription meets x_N exactly)")
-            )
+            why = position_space.why_not(problem, penalty=options.terminal != "exact")
             if why is not None:
                 phase_note += (
                     f"; note: position_space=True does not apply to {why}: the box DDP ran alone"
