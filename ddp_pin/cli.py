@@ -534,6 +534,7 @@ def _robot_and_options(args):
 
     options = SolverOptions(
         method=args.method,
+        penalty=args.penalty,  # was left out: tradeoff --method paper --penalty 1e4 ran 1e8
         terminal_tol=args.terminal_tol,
         max_iter=args.max_iter,
         second_order=not args.gauss_newton,
@@ -573,6 +574,9 @@ def _cmd_min_duration(args) -> int:
         from .duration import _check_max_duration
 
         _check_max_duration(args.max_duration, args.dt)  # before the header line too
+    from .duration import require_exact
+
+    require_exact(options)
     print(f"{robot.name}: shortest duration in periods of {args.dt * 1e3:g} ms, {args.integrator}")
     out = min_duration(
         robot,
@@ -626,6 +630,9 @@ def _cmd_tradeoff(args) -> int:
         if not args.dt > 0:  # before the header line, which would print the bad period
             raise DdpPinError(f"--dt {args.dt} s: the sampling period must be > 0")
         durations_from_min(1.0, args.from_min, 1.0)  # a bad K, likewise
+        from .duration import require_exact
+
+        require_exact(options)  # the search needs the goal reached exactly
         print(f"{robot.name}: the shortest duration first, in periods of {args.dt:g} s", flush=True)
     out = tradeoff(
         robot,

@@ -26,7 +26,7 @@ from .errors import ProblemError
 from .problem import MAX_STEPS, TransferProblem, make_problem
 from .result import SolveResult, Status
 from .robot import Robot
-from .solver import SolverOptions, solve
+from .solver import SolverOptions, checked_options, solve
 
 #: the upward search stops when the duration has grown NO_NEARER_SPAN times since a solve
 #: last came NEARER (a share of the best terminal error) the goal, infeasible verdicts
@@ -141,6 +141,22 @@ def reaches_goal(result: SolveResult, tol: float) -> bool:
     return err <= tol and p.limit_violation(xs) <= tol
 
 
+def require_exact(options: SolverOptions) -> None:
+    """Refuse options whose solves converge off the goal: the paper's, a terminal penalty.
+
+    A penalty solve converges to its relaxation, whose end misses the goal by what the
+    penalty allows: an audit had "t_min = 0.32 s at most" from the paper method 0.078 from
+    the goal, where the exact terminal state proves 0.35 s infeasible.
+    """
+    if options.method == "paper" or options.terminal == "penalty":
+        raise ProblemError(
+            "min_duration needs the goal reached exactly: "
+            + ("method='paper'" if options.method == "paper" else "a terminal penalty")
+            + " solves a relaxation whose end misses the goal by what its penalty allows; "
+            "use the default method (the exact terminal state)"
+        )
+
+
 def resample(us: np.ndarray, N: int) -> np.ndarray:
     """Torques (M, nv) held on M periods, resampled to N periods in normalised time."""
     M = us.shape[0]
@@ -249,6 +265,7 @@ def min_duration(
     probe = make_problem(robot, q0, q_end, dt, dt=dt, **problem_kwargs)
     robot = probe.robot
     options = options or SolverOptions()
+    require_exact(checked_options(probe, options))
     guess = lower_estimate(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
     if max_duration is None:
         max_duration = max(10.0, 100.0 * guess) if math.isfinite(guess) else 10.0

@@ -179,6 +179,18 @@ class GainFit:
 #: most periods of the hold phase's Riccati pass (`design_regulator`'s hold_horizon)
 MAX_HOLD_STEPS = 100_000
 
+#: `design_regulator` runs its regulator on the nominal robot through the transfer and a
+#: hold of NOMINAL_CHECK_HOLDS transfer durations (or hold horizons, the longer), and warns
+#: when a joint then ends more than NOMINAL_CHECK_SHARE of its move
+#: (`TransferProblem.joint_scales`) from the goal: the linear test of the hold (its spectral
+#: radius) misses a tracking lost during the transfer and a basin narrower than the
+#: transfer's end error (UR5, diagonal gains: radius 0.989, yet 3.5 rad off after 10 s)
+NOMINAL_CHECK_HOLDS = 5.0
+NOMINAL_CHECK_SHARE = 0.1
+#: `design_regulator` warns when a converged reference itself ends farther than this
+#: share of a joint's move from the goal (a penalty solve's relaxation)
+REFERENCE_GOAL_SHARE = 1e-3
+
 
 def _is_real(value) -> bool:
     """True for a real number (int, float, NumPy scalar), not a bool."""
@@ -267,6 +279,9 @@ class Regulator:
         gains_source: ``riccati`` or ``ddp``.
         terminal_weight: W of the Riccati design, shape (2nv, 2nv).
         hold_spectral_radius: spectral radius of the nominal discrete hold loop.
+        nominal_error: ``q (-) q_end`` [m or rad] of the nominal robot (the design model,
+            RK4) under this regulator, `NOMINAL_CHECK_HOLDS` durations into the hold, shape
+            (nv,); None when not checked (a `Regulator` built by hand).
     """
 
     model: DiscreteModel
@@ -287,6 +302,7 @@ class Regulator:
     gains_source: str = "riccati"
     terminal_weight: np.ndarray | None = None
     hold_spectral_radius: float = float("nan")
+    nominal_error: np.ndarray | None = None
 
     def __post_init__(self):
         N, nv, nx = len(self.u_ref), self.model.nv, self.model.nx
@@ -397,6 +413,7 @@ class Regulator:
             "kv_hold": self.Kv_hold[d, d].tolist(),
             "u_hold": self.u_hold.tolist(),
             "hold_spectral_radius": self.hold_spectral_radius,
+            "nominal_error": None if self.nominal_error is None else self.nominal_error.tolist(),
             "fit": self.fit.summary(),
         }
 
@@ -533,6 +550,24 @@ def _check_result(problem: TransferProblem, result: SolveResult) -> None:
             RuntimeWarning,
             stacklevel=3,
         )
+        return
+    dm = problem.model
+    off = np.abs(dm.difference_q(problem.q_end, np.asarray(result.x[-1][: dm.nq], float)))
+    share = off / problem.joint_scales
+    if share.max() > REFERENCE_GOAL_SHARE:
+        i = int(np.argmax(share))
+        # a penalty solve (the paper's method, terminal="penalty") converges to its
+        # relaxation: the regulator then tracks a path to elsewhere and holds the goal
+        warnings.warn(
+            f"the reference ends away from the goal: joint "
+            f"{problem.robot.joint_names[i]!r} at {off[i]:.3g} {problem.robot.units()[i]} "
+            f"from q_end (its move: {problem.joint_scales[i]:.3g} {problem.robot.units()[i]}; "
+            "a penalty solve misses "
+            "the goal by what its penalty allows: a larger penalty, or the default method, "
+            "whose terminal state is exact)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 def _riccati_of_weight(Fx, Fu, R, W) -> np.ndarray:
@@ -599,7 +634,11 @@ def design_regulator(
             result's.
 
     Warns:
-        RuntimeWarning: the hold gains do not stabilise the nominal model at the goal.
+        RuntimeWarning: the hold gains do not stabilise the nominal model at the goal; or
+            the regulator, run on the nominal robot, leaves a joint more than
+            `NOMINAL_CHECK_SHARE` of its move from the goal `NOMINAL_CHECK_HOLDS` durations
+            after the transfer (`Regulator.nominal_error`); or the reference itself ends
+            away from the goal.
 
     Note:
         ``gains="ddp"`` on a ``method="default"`` result inherits its zero rows where a
@@ -686,7 +725,7 @@ def design_regulator(
             stacklevel=2,
         )
     tau = result.t[:N] / result.t[N]
-    return Regulator(
+    regulator = Regulator(
         model=dm,
         joint_names=tuple(problem.robot.joint_names),
         t=np.asarray(result.t, float).copy(),
@@ -706,3 +745,46 @@ def design_regulator(
         terminal_weight=W,
         hold_spectral_radius=rho,
     )
+    period = max(problem.duration, horizon)
+    return _checked_on_nominal(regulator, problem, period, rho < 1.0, diagonal)
+
+
+def _checked_on_nominal(
+    regulator: Regulator, problem: TransferProblem, period: float, warn: bool, diagonal: bool
+) -> Regulator:
+    """The regulator with its `Regulator.nominal_error`, warned about when it is large.
+
+    The nominal robot is driven through the transfer and NOMINAL_CHECK_HOLDS ``period``
+    [s] of hold (`ddp_pin.simulate.simulate_closed_loop`, RK4); ``warn`` False when the hold
+    test has warned already, ``diagonal`` as `design_regulator`'s (the hint).
+    """
+    from .simulate import simulate_closed_loop  # simulate builds on this module
+
+    settle = NOMINAL_CHECK_HOLDS * period
+    with np.errstate(all="ignore"):
+        try:
+            run = simulate_closed_loop(regulator, problem.robot, settle_time=settle)
+            error = run.static_error
+        except ProblemError:  # too many periods to simulate: not checked
+            return regulator
+    regulator = dataclasses.replace(regulator, nominal_error=error)
+    scales = problem.joint_scales
+    share = np.where(np.isfinite(error), np.abs(error) / scales, np.inf)
+    worst = int(np.argmax(share))
+    if warn and share[worst] > NOMINAL_CHECK_SHARE:
+        name = problem.robot.joint_names[worst]
+        unit = problem.robot.units()[worst]
+        lost = np.abs(run.transfer_end_error[worst]) / scales[worst] > NOMINAL_CHECK_SHARE
+        hint = "; try diagonal=False" if diagonal and regulator.nv > 1 else "; try"
+        warnings.warn(
+            f"the regulator does not bring the nominal robot itself to the goal: "
+            f"{settle:g} s after the transfer joint {name!r} is {error[worst]:.3g} {unit} "
+            f"from q_end (its move: {scales[worst]:.3g} {unit})"
+            + ("; it lost the reference during the transfer" if lost else "")
+            + hint
+            + (", " if hint != "; try" else " ")
+            + "gains='ddp' or another terminal_weight / hold_horizon",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return regulator

@@ -9,7 +9,6 @@ mass (`loaded_robots`); on any other robot a payload is added at the tool (`PAYL
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Hashable, Mapping, Sequence
 from typing import TypeVar
 
@@ -108,9 +107,9 @@ def closed_loop_runs(
     Returns:
         label -> closed-loop run.
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an unstable hold shows in the view
-        regulator = design_regulator(result, problem)
+    # its warnings (an unstable hold, a nominal robot left off the goal) reach the caller:
+    # `ddp-pin play` prints them, where the view alone had hidden them
+    regulator = design_regulator(result, problem)
     robots = perturbed_robots(result.problem.robot, loads)
     return regulated_runs(regulator, robots, settle_time)
 

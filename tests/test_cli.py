@@ -478,3 +478,30 @@ def test_play_of_a_result_refuses_bad_loads_before_any_output(tmp_path, capsys, 
     captured = capsys.readouterr()
     assert captured.out == ""
     assert "--loads -1: mass for joint 'z' must be > 0 kg" in captured.err
+
+
+def test_tradeoff_uses_the_penalty_given(tmp_path, capsys):
+    """`tradeoff --method paper --penalty 1e4` solved with 1e8 (an audit: L = 203806.56
+    either way), where `solve` with the same options gives 22665.46."""
+    base = ["--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5", "--method", "paper"]
+    assert main(["solve", "cartesian", *base, "--duration", "0.4", "--penalty", "1e4"]) == 0
+    solved = re.search(r"L = ([0-9.]+)", capsys.readouterr().out).group(1)
+    argv = ["tradeoff", "cartesian", *base, "--penalty", "1e4", "--durations", "0.4"]
+    assert main([*argv, "--out", str(tmp_path / "t")]) == 0
+    row = json.loads((tmp_path / "t" / "tradeoff.json").read_text())["rows"][0]
+    assert abs(row["cost"] - float(solved)) <= 1e-6 * float(solved)
+
+
+@pytest.mark.parametrize(
+    "method", [["--method", "paper"], ["--method", "paper", "--penalty", "1e4"]]
+)
+def test_min_duration_refuses_a_relaxation_before_any_output(method, capsys):
+    """The paper method converges off the goal: its "t_min = 0.32 s at most" was false
+    (the exact terminal state proves 0.35 s infeasible). Refused, exit 2, no header."""
+    argv = ["cartesian", "--q0", "0.1", "0.1", "0.1", "--q-end", "0.5", "0.5", "0.5", *method]
+    assert main(["min-duration", *argv]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "min_duration needs the goal reached exactly" in out.err
+    assert main(["tradeoff", *argv, "--from-min", "2"]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "the goal reached exactly" in out.err

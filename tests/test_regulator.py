@@ -385,6 +385,48 @@ def test_unstable_diagonal_hold_warns(pendulum):
     assert full.hold_spectral_radius < 1.0
 
 
+def test_a_regulator_that_loses_its_own_nominal_robot_warns():
+    """UR5, 0.3 rad on each joint in 1 s: the diagonal gains (eqn 36) pass the linear
+    hold test (spectral radius 0.99) but, run on the nominal robot itself, drift away
+    from the goal (0.25 rad after 5 s, 3.5 rad after 10 s; an audit found it silent).
+    The full gains bring the same robot to the goal (3e-6 rad after 5 s), silently; the
+    nominal run is what `Regulator.nominal_error` says, checked by simulating again."""
+    r = load_robot("ur5")
+    q0 = np.full(6, 0.1)
+    q0[1] = -1.0
+    res = solve(make_problem(r, q0, q0 + 0.3, 1.0, integrator="semi-implicit"))
+    assert res.converged
+    with pytest.warns(RuntimeWarning, match="does not bring the nominal robot itself to the"):
+        diag = design_regulator(res)
+    assert diag.hold_spectral_radius < 1.0  # the linear test alone sees nothing
+    assert np.abs(diag.nominal_error).max() > 0.1 * 0.3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        full = design_regulator(res, diagonal=False)
+    again = simulate_closed_loop(full, r, settle_time=5.0)
+    assert np.abs(full.nominal_error).max() < 1e-4  # still settling: 2e-9 after 10 s
+    np.testing.assert_allclose(full.nominal_error, again.static_error, atol=1e-12)
+    assert full.summary()["nominal_error"] == full.nominal_error.tolist()
+
+
+def test_a_regulator_on_a_penalty_reference_off_the_goal_warns(cartesian):
+    """The paper's method with p = 1e4 converges to its relaxation, 0.58 m from the goal:
+    `converged`, so the status gave no warning, and the regulator tracked that path to
+    elsewhere as if it were the transfer. It now says so (with p = 1e8 too: 2.6 mm, more
+    than REFERENCE_GOAL_SHARE of the 0.4 m move); the exact terminal state does not."""
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.4)
+    for penalty in (1e4, 1e8):
+        far = solve(p, method="paper", penalty=penalty)
+        assert far.converged and far.terminal_error > 1e-3
+        with pytest.warns(RuntimeWarning, match="the reference ends away from the goal: joint"):
+            design_regulator(far)
+    near = solve(p)
+    assert near.converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        design_regulator(near)
+
+
 def test_riccati_gains_equal_the_numpy_recursion_on_random_systems():
     """The regulator's gains come from the solver's compiled LQ kernel; a plain numpy
     Riccati recursion gives the same gains on random systems and weights."""

@@ -47,3 +47,16 @@ def test_closed_loop_runs_one_per_load(cartesian):
     assert list(runs) == ["load 2 kg", "load 6 kg"]
     # the heavier real arm sags more under the same regulator (z is vertical)
     assert runs["load 6 kg"].static_error[2] < 0 < runs["load 2 kg"].static_error[2]
+
+
+def test_closed_loop_runs_pass_the_regulators_warnings_on(ur5):
+    """`ddp-pin play` runs these: the regulator's warnings reach the caller (the CLI
+    prints them) where they were silenced (an audit played an arm that ends 2.65 rad off
+    with exit 0 and not a word). UR5, diagonal gains that lose their own nominal robot."""
+    import numpy as np
+
+    q0 = np.full(6, 0.1)
+    q0[1] = -1.0
+    res = solve(make_problem(ur5, q0, q0 + 0.3, 1.0, integrator="semi-implicit"))
+    with pytest.warns(RuntimeWarning, match="does not bring the nominal robot itself"):
+        closed_loop_runs(res, [0.5], settle_time=0.1)
