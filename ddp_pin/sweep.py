@@ -94,6 +94,7 @@ import itertools
 import json
 import math
 import os
+import re
 import sys
 import time
 import uuid
@@ -570,6 +571,22 @@ def _durations(
             # the problem's message names the duration too: once is enough
             why, prefix = str(exc), f"duration = {float(d)} s: "
             raise _fail(where, "duration", d, why.removeprefix(prefix)) from None
+    periods: dict[int, float] = {}
+    for d in durations:
+        if d == "min":
+            continue
+        n = make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds).N
+        if n in periods and float(d) != periods[n]:
+            # two rows of one transfer under two labels (a spec's rounding, 0.4 and
+            # 0.40000000001); the same value twice is a duplicate row, dropped as such
+            raise _fail(
+                where,
+                "duration",
+                value,
+                f"{periods[n]:g} s and {float(d)!r} s are both N = {n} periods of dt = "
+                f"{s['dt']:g} s: the same transfer twice; give each duration once",
+            )
+        periods[n] = float(d)
     return durations
 
 
@@ -1012,7 +1029,13 @@ def read_results(out: str | Path):
     if not out.exists():
         raise DdpPinError(f"sweep output {str(out)!r} does not exist")
     if out.is_file():
-        return pq.read_table(out)
+        try:
+            return pq.read_table(out)
+        except (pa.ArrowException, OSError) as exc:
+            raise DdpPinError(
+                f"sweep output {str(out)!r} is not a Parquet table ({type(exc).__name__}: "
+                f"{exc}); give the folder that `ddp-pin sweep --out` wrote, or one of its parts"
+            ) from None
     tables = []
     for p in _parts(out):
         try:
@@ -1545,6 +1568,43 @@ def _coordinate(cols: dict[str, list], name: str) -> np.ndarray:
     return np.array([math.nan if v is None else v for v in cols[name]], float)
 
 
+#: the plain columns `sweep_plots` can put on a heat map's axes or in its cells
+PLOT_COLUMNS = ("duration", "payload", "cost", "t_min", "iterations", "solve_time")
+
+
+def _check_coordinate(cols: dict[str, list], name, what: str) -> None:
+    """Refuse a heat-map coordinate or value that names no column of the table."""
+    nq = min((len(v) for v in cols.get("q0", [])), default=0)
+    valid = f"q0[i] or q_end[i] with 0 <= i < {nq}, or one of {', '.join(PLOT_COLUMNS)}"
+    if not isinstance(name, str):
+        raise ProblemError(f"{what} = {name!r}: give a column name ({valid})")
+    if "[" in name:
+        key, _, rest = name.partition("[")
+        index = rest[:-1] if rest.endswith("]") else ""
+        if key in ("q0", "q_end") and index.isdigit() and int(index) < nq:
+            return
+    elif name in PLOT_COLUMNS and name in cols:
+        return
+    raise ProblemError(f"{what} = {name!r} names no coordinate of the table; valid: {valid}")
+
+
+def _one_robot(cols: dict[str, list], robot: str | None) -> tuple[dict[str, list], str]:
+    """The rows of one robot (``robot``, or the only one) and its name."""
+    names = sorted(set(cols["robot"]))
+    if robot is None:
+        if len(names) > 1:
+            raise ProblemError(
+                f"the table holds {len(names)} robots ({', '.join(names)}): give robot=NAME, "
+                "one figure per robot (their units and energies differ; one curve or heat map "
+                "of several would show medians of no transfer)"
+            )
+        return cols, (names[0] if names else "")
+    if robot not in names:
+        raise ProblemError(f"robot = {robot!r} is not in the table; its robots: {', '.join(names)}")
+    keep = [i for i, r in enumerate(cols["robot"]) if r == robot]
+    return {k: [v[i] for i in keep] for k, v in cols.items()}, robot
+
+
 def _auto_axes(cols: dict[str, list]) -> tuple[str, str] | None:
     """The first two coordinates of q_end (then q0) that take several values."""
     names = []
@@ -1556,12 +1616,20 @@ def _auto_axes(cols: dict[str, list]) -> tuple[str, str] | None:
     return (names[0], names[1]) if len(names) >= 2 else None
 
 
-def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None = None):
+def sweep_plots(
+    table,
+    *,
+    robot: str | None = None,
+    heat: tuple[str, str] | None = None,
+    value: str | None = None,
+):
     """Three panels of a sweep: energy against duration per payload, a heat map, failures.
 
     Args:
         table: a sweep's rows: a ``pyarrow.Table`` (`read_results`), a mapping of
             columns, or the output folder.
+        robot: the robot whose rows are drawn; needed when the table holds several
+            (one figure per robot: their units and energies differ).
         heat: the two coordinates of the heat map, e.g. ``("q_end[0]", "q_end[1]")``
             (default: the first two swept coordinates of q_end, then of q0).
         value: the heat map's value, ``cost`` or ``t_min`` (default t_min when the sweep
@@ -1577,7 +1645,18 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
     """
     from .plots import panels
 
-    cols = _columns(table)
+    cols, name = _one_robot(_columns(table), robot)
+    if not cols.get("status"):
+        raise ProblemError("the sweep table has no rows: nothing to plot")
+    if heat is not None:
+        if isinstance(heat, str) or len(heat) != 2:
+            raise ProblemError(
+                f"heat = {heat!r}: give two coordinates, e.g. ('q_end[0]', 'q_end[1]')"
+            )
+        for h in heat:
+            _check_coordinate(cols, h, "heat")
+    if value is not None:
+        _check_coordinate(cols, value, "value")
     status = np.array(cols["status"], dtype=object)
     ok = status == Status.CONVERGED.value
     duration = _coordinate(cols, "duration")
@@ -1671,6 +1750,8 @@ def sweep_plots(table, *, heat: tuple[str, str] | None = None, value: str | None
     ax3.set_ylim(0, 1)
     ax3.set_title("infeasible (or failed) transfers")
     ax3.legend(title="payload", fontsize=8)
+    if name:
+        fig.suptitle(name)
     return fig
 
 
@@ -1769,5 +1850,9 @@ def run_cli(args: argparse.Namespace, out: Callable[..., None] = print) -> int:
         from .plots import save_figure
 
         path = args.out.with_suffix(".png") if args.plot is True else args.plot
-        out(f"wrote {save_figure(sweep_plots(res.table), path)}")
+        robots = sorted(set(res.table.column("robot").to_pylist()))
+        for robot in robots:  # one figure per robot: FILE_<robot>.png when several
+            tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(robot).stem or robot)
+            where = path if len(robots) == 1 else path.with_name(f"{path.stem}_{tag}{path.suffix}")
+            out(f"wrote {save_figure(sweep_plots(res.table, robot=robot), where)}")
     return 0 if res.lost == 0 and res.counts.get("error", 0) == 0 else 1

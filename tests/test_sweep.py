@@ -26,7 +26,7 @@ from dask.distributed import Client  # noqa: E402
 
 from ddp_pin import load_robot, make_problem, solve, sweep, sweep_plots  # noqa: E402
 from ddp_pin.cli import main  # noqa: E402
-from ddp_pin.errors import DdpPinError  # noqa: E402
+from ddp_pin.errors import DdpPinError, ProblemError  # noqa: E402
 from ddp_pin.result import SolveResult  # noqa: E402
 from ddp_pin.sweep import (  # noqa: E402
     CHUNKS_PER_WORKER,
@@ -1104,6 +1104,47 @@ payload = [0.0, 2.0]
     plt.close(fig2)
 
 
+def test_sweep_plots_draw_one_robot_a_figure(tmp_path, capsys):
+    """Two robots on one grid: their heat-map cells were the median of the Cartesian arm's
+    cost and MA23's (52000, no transfer's), in m and rad at once. The plots now take one
+    robot (``robot=``, refused without it when there are several) and the CLI writes one
+    figure per robot; unknown coordinates are refused with the valid ones named."""
+    spec = tmp_path / "two.toml"
+    block = (
+        "q0 = [0.1, 0.1, 0.1]\nq_end = {{ grid = [2, 2, 1], low = [0.3, 0.3, 0.5], high = "
+        "[0.7, 0.7, 0.5] }}\nduration = [0.5]\n"
+    )
+    spec.write_text(
+        "".join(f'[[transfer]]\nrobot = "{r}"\n' + block.format() for r in ("cartesian", "ma23"))
+    )
+    out = tmp_path / "r.parquet"
+    argv = ["sweep", str(spec), "--out", str(out), "--workers", "0", "--no-progress"]
+    assert main([*argv, "--plot", str(tmp_path / "m.png")]) == 0
+    assert "m_cartesian.png" in capsys.readouterr().out
+    assert (tmp_path / "m_cartesian.png").is_file() and (tmp_path / "m_ma23.png").is_file()
+    assert not (tmp_path / "m.png").exists()
+    with pytest.raises(ProblemError, match=r"holds 2 robots \(cartesian, ma23\): give robot="):
+        sweep_plots(out)
+    rows = [r for r in read_results(out).to_pylist() if r["robot"] == "ma23"]
+    fig = sweep_plots(out, robot="ma23")
+    grid = fig.axes[1].collections[0].get_array()
+    assert sorted(np.asarray(grid).ravel().tolist()) == pytest.approx(
+        sorted(r["cost"] for r in rows)
+    )
+    assert fig._suptitle.get_text() == "ma23"
+    for kw, match in (
+        ({"robot": "x"}, "robot = 'x' is not in the table; its robots: cartesian, ma23"),
+        ({"robot": "ma23", "heat": ("q_end[0]", "foo")}, "heat = 'foo' names no coordinate"),
+        ({"robot": "ma23", "heat": ("q_end[7]", "q_end[0]")}, r"0 <= i < 3"),
+        ({"robot": "ma23", "value": "foo"}, "value = 'foo' names no coordinate"),
+    ):
+        with pytest.raises(ProblemError, match=match):
+            sweep_plots(out, **kw)
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
 def test_read_results_json_roundtrip(tmp_path):
     res = sweep(SPEC16, tmp_path / "r.parquet", workers=0, progress=False)
     rows = res.table.to_pylist()
@@ -1183,3 +1224,22 @@ def test_a_min_row_without_a_feasible_duration_is_not_called_infeasible_unproved
     assert res is None and rec["error"] is None
     assert rec["status"] == longest and rec["iterations"] == 512
     assert rec["terminal_error"] == 0.02 and math.isnan(rec["cost"])
+
+
+def test_two_durations_of_the_same_periods_and_a_file_that_is_no_table(tmp_path):
+    """An audit's spec ran N = 40 twice as two rows (0.4 and 0.40000000001 s; `tradeoff`
+    refuses that), and `read_results` of a TOML file raised pyarrow's ArrowInvalid."""
+    spec = (
+        '[[transfer]]\nrobot = "cartesian"\nq0 = [0.1, 0.1, 0.1]\nq_end = [0.5, 0.5, 0.5]\n'
+        "duration = [0.4, 0.40000000001]\n"
+    )
+    with pytest.raises(SpecError, match=r"0.4 s and 0.40000000001 s are both N = 40 periods"):
+        load_spec(spec)
+    assert len(load_spec(spec.replace("0.40000000001", "0.4")).rows) == 1  # a duplicate
+    toml = tmp_path / "s.toml"
+    toml.write_text(spec)
+    with pytest.raises(DdpPinError, match="is not a Parquet table"):
+        read_results(toml)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ProblemError, match="no rows: nothing to plot"):
+        sweep_plots(tmp_path / "empty")
