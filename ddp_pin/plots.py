@@ -92,10 +92,13 @@ def _unit_list(units: Any, n: int, item: Any = None) -> tuple[str, ...]:
     if units is None and item is not None:
         robot: Any = getattr(getattr(item, "problem", None), "robot", None)
         model = getattr(getattr(item, "model", None), "model", None)
+        own = getattr(item, "joint_units", None)  # a ClosedLoopResult's
         if robot is not None and hasattr(robot, "units"):
             units = robot.units()
         elif isinstance(model, pin.Model):
             units = joint_units(model)
+        elif isinstance(own, tuple) and len(own) == n:
+            units = own
     if units is None:
         return ("m",) * n
     if hasattr(units, "units"):
@@ -318,16 +321,16 @@ def plot_joint(
             lo, hi = found
             lim = (lo[joint], hi[joint])
         if lim is not None:
-            for b, text in zip(lim, ("lower bound", "upper bound")):
-                ax.axhline(
-                    b,
-                    color="k",
-                    linestyle="--",
-                    linewidth=1.0,
-                    label=f"torque bound ±{abs(b):g} {unit('torque', dof_unit)}"
-                    if text == "upper bound"
-                    else None,
-                )
+            lo, hi = (float(b) for b in lim)
+            what = unit("torque", dof_unit)
+            # ±b only where the bounds are symmetric (an audit: "±100 N" for [0, 100])
+            text = (
+                f"torque bound ±{hi:g} {what}"
+                if lo == -hi
+                else f"torque bounds {lo:g}, {hi:g} {what}"
+            )
+            for k, b in enumerate((lo, hi)):
+                ax.axhline(b, color="k", linestyle="--", linewidth=1.0, label=text if k else None)
     _finish(ax, title, ylabel=f"{name} {quantity} [{unit(quantity, dof_unit)}]")
     return fig
 
@@ -443,12 +446,16 @@ def plot_alpha(
     return fig
 
 
+#: the units `plot_error_norm` labels a position error norm with (both: a mixed arm)
+ERROR_UNITS = ("m", "rad", "m, rad")
+
+
 def plot_error_norm(
     runs: Any,
     *,
     labels: Sequence[str] | None = None,
     which: str = "position",
-    unit_label: str = "m",
+    unit_label: str | None = None,
     logy: bool = False,
     t_max: float | None = None,
     ax: Axes | None = None,
@@ -461,7 +468,8 @@ def plot_error_norm(
         labels: legend names of the runs.
         which: ``position`` (``|q (-) q_ref|``, joint space) or ``tool`` (distance of the
             real tool from the reference tool, Cartesian space, m).
-        unit_label: unit of the position error norm (``m`` or ``rad``; ``tool`` is m).
+        unit_label: unit of the position error norm, ``m``, ``rad`` or ``m, rad``; default
+            that of the first run's joints (`ClosedLoopResult.joint_units`; ``tool`` is m).
         logy: logarithmic error axis.
         t_max: draw up to this time [s].
         ax: axes to draw on; default a new figure.
@@ -473,6 +481,11 @@ def plot_error_norm(
     _check_t_max(t_max)
     for run in items:
         _need(run, ("t", "error_norm", "n_transfer"), "closed-loop runs (simulate_closed_loop)")
+    if unit_label is None:
+        own = tuple(getattr(items[0], "joint_units", ()) or ("m",))
+        unit_label = ", ".join(u for u in ("m", "rad") if u in own)
+    if unit_label not in ERROR_UNITS:
+        raise ValueError(f"unit_label = {unit_label!r}; valid: {', '.join(map(repr, ERROR_UNITS))}")
     fig, ax = _axes(ax)
     for i, (run, label) in enumerate(zip(items, labels)):
         e = run.error_norm if which == "position" else run.tool_error

@@ -34,7 +34,7 @@ import pinocchio as pin
 from .dynamics import RK4_DAMPING_STEPS, DiscreteModel, damping_time_constant
 from .errors import ProblemError, RobotError, SimulationError
 from .regulator import Regulator, _is_whole
-from .robot import Robot
+from .robot import Robot, joint_units
 
 #: The integrators of the real robot in `simulate_closed_loop` (module docstring).
 SimMethod = Literal["rk4", "solve_ivp"]
@@ -63,6 +63,8 @@ class ClosedLoopResult:
         u_min: lower torque bounds, shape (nv,).
         u_max: upper torque bounds, shape (nv,).
         joint_names: the joints, in the order of q and u.
+        joint_units: each joint's position unit, ``m`` or ``rad``, in that order (the
+            plots' labels).
     """
 
     t: np.ndarray
@@ -77,6 +79,7 @@ class ClosedLoopResult:
     u_min: np.ndarray
     u_max: np.ndarray
     joint_names: tuple[str, ...]
+    joint_units: tuple[str, ...] = ()
 
     @property
     def error_norm(self) -> np.ndarray:
@@ -360,6 +363,7 @@ def simulate_closed_loop(
         u_min=regulator.u_min.copy(),
         u_max=regulator.u_max.copy(),
         joint_names=tuple(regulator.joint_names),
+        joint_units=joint_units(dm.model),
     )
 
 

@@ -286,3 +286,26 @@ def test_save_figure_writes_the_path_it_returns_or_refuses(cart_case, tmp_path):
         plots.save_figure(plots.plot_joint(res, 0), tmp_path / "f" / "a.png")
     out = plots.save_figure(plots.plot_joint(res, 0), tmp_path / "sub" / "a.png")
     assert out.is_file()
+
+
+def test_units_of_a_closed_loop_run_and_asymmetric_bounds(ma23, cartesian):
+    """An audit: `plot_joint` of MA23's closed-loop run said [N] and [m] (its joints are
+    revolute; from the SolveResult it said [N m]), `plot_error_norm` [m], and z bounds of
+    [0, 100] were labelled "±100 N"."""
+    import matplotlib.pyplot as plt
+
+    res = solve(make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4))
+    run = simulate_closed_loop(design_regulator(res), ma23, settle_time=0.1)
+    assert run.joint_units == ("rad",) * 3
+    assert plots.plot_joint(run, 1, "torque").axes[0].get_ylabel() == "joint 1 torque [N m]"
+    assert plots.plot_joint(run, 1, "position").axes[0].get_ylabel() == "joint 1 position [rad]"
+    assert plots.plot_error_norm(run).axes[0].get_ylabel().endswith("[rad]")
+    with pytest.raises(ValueError, match="unit_label = 'furlong'; valid: 'm', 'rad'"):
+        plots.plot_error_norm(run, unit_label="furlong")
+    p = make_problem(cartesian, [0.1] * 3, [0.5] * 3, 0.6, u_min=[-100, -100, 0], u_max=100)
+    ax = plots.plot_joint(solve(p), 2, "torque").axes[0]
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "torque bounds 0, 100 N" in texts
+    ax = plots.plot_joint(solve(p), 0, "torque").axes[0]
+    assert "torque bound ±100 N" in [t.get_text() for t in ax.get_legend().get_texts()]
+    plt.close("all")
