@@ -321,15 +321,15 @@ def plot_joint(
             lo, hi = found
             lim = (lo[joint], hi[joint])
         if lim is not None:
-            lo, hi = (float(b) for b in lim)
+            low, high = float(lim[0]), float(lim[1])
             what = unit("torque", dof_unit)
             # ±b only where the bounds are symmetric (an audit: "±100 N" for [0, 100])
             text = (
-                f"torque bound ±{hi:g} {what}"
-                if lo == -hi
-                else f"torque bounds {lo:g}, {hi:g} {what}"
+                f"torque bound ±{high:g} {what}"
+                if low == -high
+                else f"torque bounds {low:g}, {high:g} {what}"
             )
-            for k, b in enumerate((lo, hi)):
+            for k, b in enumerate((low, high)):
                 ax.axhline(b, color="k", linestyle="--", linewidth=1.0, label=text if k else None)
     _finish(ax, title, ylabel=f"{name} {quantity} [{unit(quantity, dof_unit)}]")
     return fig
