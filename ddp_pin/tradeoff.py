@@ -189,22 +189,19 @@ def tradeoff(
 
 
 def tradeoff_figure(result: TradeoffResult, title: str | None = None):
-    """Energy against duration (log axes), infeasible or failed rows marked, t_min drawn."""
+    """Energy against duration (log axes), t_min drawn; a duration not converged is a
+    dotted vertical line (it has no energy to show)."""
     from .plots import _axes
 
     fig, ax = _axes(None)
     ok = [r for r in result.rows if r.status == "converged"]
     bad = [r for r in result.rows if r.status != "converged"]
     ax.plot([r.duration for r in ok], [r.cost for r in ok], "o-", label="converged")
-    if bad:
-        top = max((r.cost for r in ok), default=1.0)
-        ax.plot(
-            [r.duration for r in bad],
-            [top] * len(bad),
-            "x",
-            color="C3",
-            label="not converged (" + ", ".join(sorted({r.status for r in bad})) + ")",
-        )
+    # a duration without an optimum has no energy to draw: a vertical line marks it (an
+    # audit read the 'x' drawn at the largest converged energy as that row's energy)
+    for k, r in enumerate(bad):
+        label = "not converged, no energy (" + ", ".join(sorted({b.status for b in bad})) + ")"
+        ax.axvline(r.duration, color="C3", ls=":", lw=1.5, label=None if k else label)
     if result.t_min is not None:
         ax.axvline(result.t_min, color="k", ls="--", lw=1, label=f"t_min = {result.t_min:g} s")
     costs = [r.cost for r in ok]

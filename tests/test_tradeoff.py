@@ -148,3 +148,21 @@ def test_from_min_shows_its_search_as_it_runs(cartesian, capsys, tmp_path):
     assert lines[0] == "cartesian: the shortest duration first, in periods of 0.01 s"
     search = [line for line in lines if line.startswith("  N = ")]
     assert len(search) == len(seen) and "converged" in search[0]
+
+
+def test_the_figure_draws_no_energy_for_a_duration_not_converged(ma23):
+    """An audit: the infeasible 0.1 s point was drawn at L = 42645, the largest converged
+    energy (its CSV said 143390.46). It is a dotted vertical line now, at no energy."""
+    import matplotlib.pyplot as plt
+
+    from ddp_pin.tradeoff import tradeoff_figure
+
+    out = tradeoff(ma23, [0.1] * 3, [0.5] * 3, [0.1, 0.4])
+    assert [r.status for r in out.rows] == ["infeasible", "converged"]
+    ax = tradeoff_figure(out).axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert list(lines["converged"].get_xdata()) == [0.4]
+    marks = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+    assert len(marks) == 1 and list(marks[0].get_xdata()) == [0.1, 0.1]
+    assert marks[0].get_label().startswith("not converged, no energy (infeasible)")
+    plt.close("all")
