@@ -189,8 +189,10 @@ def tradeoff(
 
 
 def tradeoff_figure(result: TradeoffResult, title: str | None = None):
-    """Energy against duration (log axes), t_min drawn; a duration not converged is a
-    dotted vertical line (it has no energy to show)."""
+    """Energy against duration (log axes), t_min drawn, a duration not converged dotted.
+
+    A duration without an optimum is a dotted vertical line: it has no energy to show.
+    """
     from .plots import _axes
 
     fig, ax = _axes(None)
