@@ -62,7 +62,11 @@ def diag_r2(reg: Regulator) -> tuple[np.ndarray, np.ndarray]:
 
 
 def feedback_peak(run: ClosedLoopResult, reg: Regulator) -> float:
-    """Largest |u - u*| during the transfer [N or N m] (the regulator's correction)."""
+    """Largest |u - u*| the regulator requests during the transfer [N or N m].
+
+    Before saturation (``u_requested``): the correction its gains ask for, which the torque
+    bounds may clip (so it can exceed ``u_max - u_min``; the applied torques cannot).
+    """
     n = run.n_transfer
     return float(np.abs(run.u_requested[:n] - reg.u_ref).max())
 
