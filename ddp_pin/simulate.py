@@ -367,6 +367,39 @@ def simulate_closed_loop(
     )
 
 
+def _rest_spectral_radius(
+    regulator: Regulator, real_robot: Robot, q: np.ndarray, u: np.ndarray
+) -> float:
+    """Spectral radius of the sampled hold linearised at the rest point (q, 0), torque u.
+
+    The real robot's continuous dynamics at rest, ``d(dx)/dt = A dx + B du`` (Pinocchio's
+    ABA derivatives, the joints' damping), sampled exactly with the torque held over each
+    period (``expm``, as `simulate_closed_loop` holds it), in closed loop with the hold
+    gains ``du = -(Kp_hold dq + Kv_hold dq')``. Below 1: the rest point is stable. An
+    audit found the symmetric part of ``Kp_hold + dg/dq`` (the test before) not positive
+    definite where the simulation rested there (UR5, full LQR gains).
+    """
+    from scipy.linalg import expm
+
+    m = real_robot.model
+    nv, T = m.nv, regulator.dt
+    d = m.createData()
+    pin.computeABADerivatives(m, d, q, np.zeros(nv), u)
+    Minv = np.triu(d.Minv) + np.triu(d.Minv, 1).T
+    da_dv = d.ddq_dv.copy()
+    if regulator.model.damping is not None:
+        da_dv -= Minv * regulator.model.damping  # the torque -damping q'
+    block = np.zeros((3 * nv, 3 * nv))
+    block[:nv, nv : 2 * nv] = np.eye(nv)
+    block[nv : 2 * nv, :nv] = d.ddq_dq
+    block[nv : 2 * nv, nv : 2 * nv] = da_dv
+    block[nv : 2 * nv, 2 * nv :] = Minv
+    F = expm(T * block)
+    A, B = F[: 2 * nv, : 2 * nv], F[: 2 * nv, 2 * nv :]
+    closed = A - B @ np.hstack([regulator.Kp_hold, regulator.Kv_hold])
+    return float(np.abs(np.linalg.eigvals(closed)).max())
+
+
 def predicted_static_error(
     regulator: Regulator, real_robot: Robot, iterations: int = 20
 ) -> np.ndarray:
@@ -391,8 +424,9 @@ def predicted_static_error(
     Warns:
         RuntimeWarning: the rest torque ``u_hold - Kp_hold e`` is outside the torque
             bounds: the saturated real hold does not rest at the value returned; or the
-            rest point is unstable (``Kp_hold + dg/dq`` not positive definite: Newton
-            finds the nearest rest point, stable or not).
+            rest point is unstable (the sampled hold linearised there has a spectral
+            radius >= 1, `_rest_spectral_radius`: Newton finds the nearest rest point,
+            stable or not).
     """
     _check_real_robot(regulator, real_robot, "predicted_static_error")
     if not (_is_whole(iterations) and iterations >= 1):
@@ -433,20 +467,18 @@ def predicted_static_error(
             f"{'s' * (n != 1)} (torque residual {np.abs(F).max():.3g} N or N m at e = "
             f"{e.tolist()}): give more iterations, or the hold has no rest point near the goal"
         )
-    # a rest point the hold can keep: its stiffness Kp_hold + dg/dq positive definite
-    # (Newton finds the nearest rest point, stable or not: on a 4-joint arm with a 0.5 kg
-    # payload one with an eigenvalue of -0.47, where the simulation settles elsewhere)
-    Kq = pin.computeGeneralizedGravityDerivatives(m, d, residual(e)[0]) + Kp
-    lowest = float(np.linalg.eigvalsh(0.5 * (Kq + Kq.T)).min())
-    if not lowest > 0:
+    # a rest point the hold can keep (Newton finds the nearest rest point, stable or not:
+    # on a 4-joint arm with a 0.5 kg payload one where the simulation settles elsewhere)
+    u_rest = regulator.u_hold - Kp @ e
+    rho = _rest_spectral_radius(regulator, real_robot, residual(e)[0], u_rest)
+    if not rho < 1.0:
         warnings.warn(
             f"predicted_static_error: the rest point e = {np.round(e, 6).tolist()} is "
-            f"unstable (Kp_hold + dg/dq has eigenvalue {lowest:.3g}): the real hold does not "
-            "stay there; simulate_closed_loop shows where it settles",
+            f"unstable (the sampled hold linearised there has spectral radius {rho:.4g} >= 1): "
+            "the real hold does not stay there; simulate_closed_loop shows where it settles",
             RuntimeWarning,
             stacklevel=2,
         )
-    u_rest = regulator.u_hold - Kp @ e
     out = (u_rest < regulator.u_min) | (u_rest > regulator.u_max)
     if np.any(out):
         joints = [regulator.joint_names[j] for j in np.flatnonzero(out)]

@@ -298,9 +298,32 @@ def test_an_unstable_predicted_rest_point_is_warned_about():
         load_robot(path), [3.0, 0, 0.3, -0.2], [-3.0, 0.15, -0.5, 0.4], 0.5,
         velocity_limits="urdf", damping="urdf",
     )  # fmt: skip
-    reg = design_regulator(solve(p))
-    with pytest.warns(RuntimeWarning, match=r"is unstable \(Kp_hold \+ dg/dq has eigenvalue -0\.4"):
-        predicted_static_error(reg, p.robot.with_payload(0.5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the diagonal gains: a nominal-check warning
+        reg = design_regulator(solve(p))
+    heavy = p.robot.with_payload(0.5)
+    with pytest.warns(RuntimeWarning, match=r"is unstable \(the sampled hold linearised there"):
+        e = predicted_static_error(reg, heavy)
+    settled = simulate_closed_loop(reg, heavy, settle_time=5.0).static_error
+    assert np.abs(settled - e).max() > 0.1  # it does not rest there
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a light payload rests where predicted, stably
         predicted_static_error(reg, p.robot.with_payload(0.1))
+
+
+def test_a_stable_rest_point_is_not_called_unstable(ur5):
+    """UR5 with the full LQR hold gains: the rest point e = 0 is stable (the simulation
+    rests there to 2e-9 after 10 s), but the test before (the symmetric part of Kp_hold +
+    dg/dq positive definite) warned "unstable, eigenvalue -0.068" (an audit). The sampled
+    hold's spectral radius decides now."""
+    import warnings
+
+    q0 = np.full(6, 0.1)
+    q0[1] = -1.0
+    res = solve(make_problem(ur5, q0, q0 + 0.3, 1.0, integrator="semi-implicit"))
+    reg = design_regulator(res, diagonal=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        e = predicted_static_error(reg, ur5)
+    assert np.abs(e).max() < 1e-12
+    assert np.abs(simulate_closed_loop(reg, ur5, settle_time=10.0).static_error).max() < 1e-6
