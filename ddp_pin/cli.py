@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .dynamics import INTEGRATORS
-from .errors import DdpPinError, RobotError
+from .errors import DdpPinError, ProblemError, RobotError
 from .solver import METHODS
 from .sweep import add_parser as _add_sweep_parser
 from .sweep import run_cli as _run_sweep
@@ -332,8 +332,9 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         metavar="KG",
         help="masses of the perturbed robots: on the bundled arms (cartesian, ma23) "
-        "the last body with its load (default 2 6, nominal 4); elsewhere a "
-        "payload added at the tool (default 1 2 kg)",
+        "the last body with its load (default 2 6; the regulator assumes the nominal "
+        "robot's, 4 in the URDF, or that of a RESULT solved with another); elsewhere a "
+        "payload added at the tool (default 1 2 kg); each mass once",
     )
     p.add_argument(
         "--html",
@@ -750,7 +751,7 @@ def _check_loads(robot, loads) -> None:
 
     try:
         perturbed_robots(robot, loads)
-    except RobotError as exc:
+    except (RobotError, ProblemError) as exc:
         raise DdpPinError(f"--loads {' '.join(f'{m:g}' for m in loads)}: {exc}") from None
 
 
@@ -763,7 +764,7 @@ def _cmd_play(args) -> int:
         raise DdpPinError(f"--port {args.port}: a TCP port is 1..65535")
     if args.html is not None:
         check_writable(args.html, (".html", ".htm"), "--html")
-    if Path(args.robot).suffix in (".json", ".npz"):
+    if Path(args.robot).suffix.lower() in (".json", ".npz"):
         given = [
             f"--{n.replace('_', '-')}" for n in _TRANSFER_OPTIONS if getattr(args, n) is not None
         ]

@@ -340,7 +340,8 @@ def min_duration(
             solves,
             elapsed,
             f"no feasible duration {_how_far(stopped, lo, N_max, dt)} ({len(solves)} "
-            f"solves); the closest came within {best.terminal_error:.3g} of the goal",
+            f"solves); the ends their searches found nearest the goal (in the energy "
+            f"metric) are at max|x_N - x_end| >= {best.terminal_error:.3g}",
         )
     # ---- bisect: lo infeasible (or 0), hi feasible
     while hi - lo > 1:

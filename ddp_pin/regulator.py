@@ -672,10 +672,10 @@ def design_regulator(
     # hold: receding-horizon gains on the model linearised at the goal, at rest
     x_goal = np.concatenate([problem.q_end, np.zeros(nv)])
     u_hold = dm.gravity(problem.q_end)
-    try:
-        horizon = problem.duration if hold_horizon is None else float(hold_horizon)
-    except (TypeError, ValueError):
-        raise ProblemError(f"hold_horizon = {hold_horizon!r}: give a number of seconds") from None
+    if hold_horizon is not None and not _is_real(hold_horizon):
+        # a bool was 1 s, a string "0.4" was read as 0.4 s (an audit)
+        raise ProblemError(f"hold_horizon = {hold_horizon!r}: give a number of seconds")
+    horizon = problem.duration if hold_horizon is None else float(hold_horizon)
     if not (np.isfinite(horizon) and round(horizon / problem.dt) >= 1):
         raise ProblemError(
             f"hold_horizon = {hold_horizon} s must be at least one period dt = {problem.dt} s"

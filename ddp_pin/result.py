@@ -486,7 +486,7 @@ class SolveResult:
         path = Path(path)
         check_writable(path, (".json", ".npz"))
         try:
-            if path.suffix == ".json":
+            if path.suffix.lower() == ".json":
                 path.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False))
             else:
                 arrays = {k: np.asarray(getattr(self, k), float) for k in _ARRAYS}
@@ -527,7 +527,7 @@ class SolveResult:
             raise DdpPinError(f"result file {str(path)!r} is a directory")
         if not path.is_file():
             raise DdpPinError(f"result file {str(path)!r} does not exist")
-        if path.suffix not in (".json", ".npz"):
+        if path.suffix.lower() not in (".json", ".npz"):
             raise DdpPinError(f"cannot load {str(path)!r}: use a .json or .npz file")
         d = _read(path)
         missing = [k for k in _REQUIRED if k not in d]
@@ -705,7 +705,7 @@ def check_writable(path: Path, suffixes: tuple[str, ...], option: str | None = N
     where = f"cannot write {str(path)!r}" if option is None else f"{option} {str(path)!r}"
     if path.is_dir():
         raise DdpPinError(f"{where}: it is a directory; give a file name")
-    if path.suffix not in suffixes:
+    if path.suffix.lower() not in suffixes:
         raise DdpPinError(f"{where}: use a {_either(suffixes)} file")
     parent = path.parent
     check_folder(parent, where)
@@ -764,7 +764,7 @@ _TOO_DEEP = "JSON nested too deeply to read: a result's arrays are at most 4 lev
 def _read(path: Path) -> dict:
     """The saved dict of a result file, arrays included; one-line errors for foreign files."""
     foreign = f"{path}: not a ddp-pin result"
-    if path.suffix == ".json":
+    if path.suffix.lower() == ".json":
         try:
             d = json.loads(path.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -12,6 +12,9 @@ from __future__ import annotations
 from collections.abc import Hashable, Mapping, Sequence
 from typing import TypeVar
 
+import numpy as np
+
+from .errors import ProblemError
 from .regulator import Regulator, design_regulator
 from .result import SolveResult
 from .robot import Robot, bundled_robots_dir
@@ -54,6 +57,28 @@ def loaded_robots(robot: Robot, masses: Sequence[float] = PAPER_TESTS) -> dict[f
     return {float(m): robot.with_body_mass(joint, float(m)) for m in masses}
 
 
+def _checked_loads(loads) -> list[float]:
+    """The loads [kg] as floats: a sequence of distinct finite numbers, not a string.
+
+    A string was iterated (``"26"``: loads 2 and 6), and a load given twice was merged
+    into one run under one label (an audit).
+    """
+    if isinstance(loads, (str, bytes)) or not isinstance(loads, (Sequence, np.ndarray)):
+        raise ProblemError(f"loads = {loads!r}: give a sequence of masses in kg, e.g. [2, 6]")
+    out = []
+    for m in loads:
+        if isinstance(m, (bool, np.bool_)) or not isinstance(m, (int, float, np.number)):
+            raise ProblemError(f"loads = {list(loads)!r}: {m!r} is not a mass in kg")
+        if not np.isfinite(m):
+            raise ProblemError(f"loads = {list(loads)!r}: {m!r} is not a finite mass in kg")
+        if float(m) in out:
+            raise ProblemError(f"loads = {list(loads)!r}: {float(m):g} kg is given twice")
+        out.append(float(m))
+    if not out:
+        raise ProblemError("loads = []: give at least one mass in kg (or leave loads out)")
+    return out
+
+
 def perturbed_robots(robot: Robot, loads: Sequence[float] | None = None) -> dict[str, Robot]:
     """The mis-estimated robots of the playback: label -> robot.
 
@@ -63,6 +88,8 @@ def perturbed_robots(robot: Robot, loads: Sequence[float] | None = None) -> dict
     is added at the tool (default `PAYLOADS`, +1 and +2 kg; a negative one removes mass,
     as long as the tool's body keeps some).
     """
+    if loads is not None:
+        loads = _checked_loads(loads)
     if is_paper_arm(robot):
         masses = LOADS if loads is None else loads
         return {load_label(m): r for m, r in loaded_robots(robot, masses).items()}

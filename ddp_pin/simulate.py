@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from .dynamics import RK4_DAMPING_STEPS, DiscreteModel, damping_time_constant
 from .errors import ProblemError, RobotError, SimulationError
-from .regulator import Regulator, _is_whole
+from .regulator import Regulator, _is_real, _is_whole
 from .robot import Robot, joint_units
 
 #: The integrators of the real robot in `simulate_closed_loop` (module docstring).
@@ -296,11 +296,7 @@ def simulate_closed_loop(
     if substeps is not None and not (_is_whole(substeps) and substeps >= 1):
         raise ProblemError(f"substeps = {substeps!r} must be a whole number >= 1")
     substeps = SUBSTEPS if substeps is None else int(substeps)
-    if not (
-        isinstance(settle_time, (int, float, np.integer, np.floating))
-        and np.isfinite(settle_time)
-        and settle_time >= 0
-    ):
+    if not (_is_real(settle_time) and np.isfinite(settle_time) and settle_time >= 0):  # no bool
         raise ProblemError(f"settle_time = {settle_time!r} s must be a number >= 0")
     dm = regulator.model
     T, N, nq, nv = dm.dt, regulator.N, dm.nq, dm.nv

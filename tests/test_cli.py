@@ -505,3 +505,14 @@ def test_min_duration_refuses_a_relaxation_before_any_output(method, capsys):
     assert main(["tradeoff", *argv, "--from-min", "2"]) == 2
     out = capsys.readouterr()
     assert out.out == "" and "the goal reached exactly" in out.err
+
+
+def test_play_reads_a_result_whatever_the_suffix_case(tmp_path, capsys):
+    """An audit: `play small.JSON` was read as a URDF ("not valid XML")."""
+    out = tmp_path / "small.JSON"
+    assert main(["solve", *SMALL, "--quiet", "--out", str(out)]) == 0
+    page = tmp_path / "p.html"
+    assert main(["play", str(out), "--html", str(page), "--loads", "2"]) == 0
+    assert page.is_file()
+    assert main(["play", str(out), "--html", str(page), "--loads", "2", "2"]) == 2
+    assert "--loads 2 2: loads = [2.0, 2.0]: 2 kg is given twice" in capsys.readouterr().err

@@ -583,3 +583,14 @@ def test_unstable_hold_hint_does_not_blame_the_diagonal_when_full_gains_fail_too
     with pytest.warns(RuntimeWarning, match="nor do the full gains") as rec:
         design_regulator(res, terminal_weight=W)
     assert "try diagonal=False" not in str(rec[0].message)
+
+
+@pytest.mark.parametrize("value", [True, "0.4"])
+def test_hold_horizon_and_settle_time_take_numbers_only(small, value):
+    """An audit: True was taken as 1 s, "0.4" as 0.4 s (substeps=True was refused)."""
+    p, res = small
+    with pytest.raises(ProblemError, match="hold_horizon = .*: give a number of seconds"):
+        design_regulator(res, hold_horizon=value)
+    reg = design_regulator(res)
+    with pytest.raises(ProblemError, match="settle_time = .* s must be a number >= 0"):
+        simulate_closed_loop(reg, p.robot, settle_time=value)

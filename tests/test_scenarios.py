@@ -60,3 +60,16 @@ def test_closed_loop_runs_pass_the_regulators_warnings_on(ur5):
     res = solve(make_problem(ur5, q0, q0 + 0.3, 1.0, integrator="semi-implicit"))
     with pytest.warns(RuntimeWarning, match="does not bring the nominal robot itself"):
         closed_loop_runs(res, [0.5], settle_time=0.1)
+
+
+@pytest.mark.parametrize(
+    "loads, match",
+    [("26", "give a sequence of masses"), ([4, 4], "4 kg is given twice"), ([True], "True is not"),
+     ([float("nan")], "not a finite mass"), ([], "at least one mass")],
+)  # fmt: skip
+def test_bad_loads_are_refused(cartesian, loads, match):
+    """An audit: "26" gave loads 2 and 6 (a string iterated), [4, 4] one run."""
+    from ddp_pin.errors import ProblemError
+
+    with pytest.raises(ProblemError, match=match):
+        perturbed_robots(cartesian, loads)

@@ -185,6 +185,17 @@ def test_jupyter_html_embeds_the_page_without_a_server(pages):
     assert psutil.Process().children(recursive=True) == before  # no server started
 
 
+def test_a_page_is_a_html_file_and_a_view_has_a_height(pages, tmp_path):
+    """An audit: export_html wrote a page to v.txt, jupyter_html took height=-5."""
+    scene, _ = pages["cartesian"]
+    with pytest.raises(ViewError, match="give a .html file"):
+        export_html(scene, tmp_path / "v.txt")
+    assert export_html(scene, tmp_path / "V.HTML").is_file()
+    for height in (-5, 0, 2.5, True):
+        with pytest.raises(ViewError, match=f"height = {height!r}: give the view's height"):
+            jupyter_html(scene, height=height)
+
+
 def test_play_writes_the_page_of_a_solved_transfer(tmp_path):
     r = load_robot("cartesian")
     res = solve(make_problem(r, [0.1] * 3, [0.5] * 3, 0.4))

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import DdpPinError, ViewError
 from ..result import check_folder
 from .scene import Scene, build_scene
@@ -30,13 +32,15 @@ def export_html(scene_or_tracks: Scene | Sequence[Track] | Track, path: str | Pa
         The path written.
 
     Raises:
-        ViewError: ``path`` is a folder, or lies under a file or where nothing can be
-            written (checked before the scene is built).
+        ViewError: ``path`` is a folder or not a ``.html`` file, or lies under a file or
+            where nothing can be written (checked before the scene is built).
     """
     path = Path(path)
     where = f"cannot write the page {str(path)!r}"
     if path.is_dir():
         raise ViewError(f"{where}: it is a folder; give a file name such as page.html")
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise ViewError(f"{where}: give a .html file (a page for a browser), such as page.html")
     try:
         check_folder(path.parent, where)
     except DdpPinError as exc:
@@ -57,6 +61,10 @@ def jupyter_html(scene_or_tracks: Scene | Sequence[Track] | Track, height: int =
         scene_or_tracks: a `Scene`, or tracks to build one from.
         height: height of the cell's view [px].
     """
+    if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 1:
+        raise ViewError(
+            f"height = {height!r}: give the view's height in pixels, a whole number >= 1"
+        )
     page = _as_scene(scene_or_tracks).html()
     srcdoc = page.replace("&", "&amp;").replace('"', "&quot;")
     return (
