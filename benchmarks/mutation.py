@@ -548,7 +548,8 @@ MUTANTS = (
         "result-load-any-suffix",
         "results",
         "ddp_pin/result.py",
-        'if path.suffix.lower() not in (".json", ".npz"):\n            raise DdpPinError(f"cannot load',
+        'if path.suffix.lower() not in (".json", ".npz"):\n'
+        '            raise DdpPinError(f"cannot load',
         'if path.suffix.lower() in (".txt",):\n            raise DdpPinError(f"cannot load',
         "load accepts a file with another suffix",
         "test_errors_table.py",

@@ -25,8 +25,9 @@ try:
 except importlib.metadata.PackageNotFoundError:  # pragma: no cover (run from a checkout)
     VERSION = "unknown"
 
-#: A solve whose torques exceed the bounds by more than this, relative to the largest
-#: bound magnitude (at least 1 N or N m), is not converged. The default method clips to
+#: A solve whose torques exceed the bounds by more than this, relative to each joint's
+#: largest bound magnitude (no absolute floor: with bounds of 1e-4 N m a floor of 1 N m
+#: let a torque 5.9 times its bound pass, an audit), is not converged. The default method clips to
 #: the box (violation 0 to rounding); the paper method's multipliers meet the bounds only
 #: in the limit: 5e-4 of the bound on its own Table 1 transfer (0.05 N at 100 N), which
 #: passes, against 6 % (3.6 N m at 60 N m) on the MA23 transfer of issue 11, which does not.
@@ -194,16 +195,22 @@ class SolveResult:
         if not isinstance(self.status, Status):
             self.status = Status(self.status)
         if self.status is Status.CONVERGED and self.u.size:
-            scale = max(
-                1.0, float(np.max(np.abs(np.concatenate([self.problem.u_min, self.problem.u_max]))))
-            )
-            viol = self.bound_violation
-            if not viol <= BOUND_RTOL * scale:
+            lo, hi = np.asarray(self.problem.u_min, float), np.asarray(self.problem.u_max, float)
+            with np.errstate(invalid="ignore"):
+                excess = np.maximum(np.max(self.u - hi, axis=0), np.max(lo - self.u, axis=0))
+            excess = np.where(np.isnan(excess), np.inf, np.maximum(excess, 0.0))
+            scale = np.maximum(np.abs(lo), np.abs(hi))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                share = np.where(excess > 0, excess / scale, 0.0)
+            j = int(np.argmax(share))
+            if not share[j] <= BOUND_RTOL:
                 self.status = Status.STALLED
+                name = self.problem.robot.joint_names[j]
                 self.message = (
-                    f"stalled outside the bounds: torques exceed them by up to {viol:.3g} "
-                    f"(tolerance {BOUND_RTOL * scale:.3g}), so not converged although the "
-                    f"solver's stopping test was met ({self.message})"
+                    f"stalled outside the bounds: torques exceed them by up to {excess[j]:.3g} "
+                    f"on {name!r} ({share[j]:.3g} of its bound {scale[j]:.3g}; tolerance "
+                    f"{BOUND_RTOL:g} of it), so not converged although the solver's stopping "
+                    f"test was met ({self.message})"
                 )
 
     @property

@@ -1075,6 +1075,8 @@ class _BoxDdpSolver(_SolverBase):
         self.updates = 0
         # (cost, xs, us, lam, iterations done) of the cheapest iterate at the goal
         self.best: tuple[float, np.ndarray, np.ndarray, np.ndarray, int] | None = None
+        #: the note of a projection onto the goal that failed (`project_to_goal`), or ""
+        self.projection_failed = ""
         restarted = stiff_restarted = False
         polish = None  # (err, xs, us, lam, iterations) of the first converged iterate
         e_ref = np.inf  # W-norm of e at the last outer update
@@ -1496,6 +1498,14 @@ class _BoxDdpSolver(_SolverBase):
         note = (
             f"; returned the cheapest iterate that met the goal (after iteration "
             f"{k_best}, L = {L_best:.10g}); {last}"
+            + self.projection_failed
+            # the advice "solve again from this result" would restart from that iterate
+            + (
+                f" (initial_guess=result goes on from iteration {k_best}; a larger "
+                "max_iter from the last)"
+                if status is Status.ITERATION_LIMIT
+                else ""
+            )
         )
         if status is Status.INFEASIBLE:
             status = Status.STALLED
@@ -1551,6 +1561,9 @@ class _BoxDdpSolver(_SolverBase):
         w.k[:], w.K[:] = saved_k, saved_K
         if not note:
             self.set_nominal(saved)
+            self.projection_failed = (
+                f"; its projection onto the goal did not reach it in {steps} steps"
+            )
         return note
 
     def _projection_step(self, K: np.ndarray, held: np.ndarray, Winv: np.ndarray) -> bool:
@@ -1600,7 +1613,9 @@ class _BoxDdpSolver(_SolverBase):
         ndx = Winv.shape[0]
         e, gap = residual[:ndx], residual[ndx:]
         weight = np.diag(Winv)[self.lim.it[np.nonzero(held)[1]]]
-        return float(np.sqrt(max(e @ Winv @ e, 0.0) + (weight * gap**2).sum()))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial: inf, refused
+            value = float(np.sqrt(max(e @ Winv @ e, 0.0) + (weight * gap**2).sum()))
+        return value if not np.isnan(value) else float("inf")
 
     def _least_correction(
         self, e: np.ndarray, held: np.ndarray

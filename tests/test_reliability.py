@@ -593,3 +593,21 @@ def test_user_urdf_copy_keeps_its_folder(user_ma23, tmp_path):
     shutil.copy(user_ma23, copy)
     assert load_robot(copy).fingerprint() == load_robot(user_ma23).fingerprint()
     assert load_robot(copy).fingerprint() != load_robot("ma23").fingerprint()
+
+
+def test_the_bound_check_is_relative_to_each_joints_bound(ma23):
+    """An audit judged MA23's torques against bounds of +-1e-4 N m: 5.9e-4 N m (5.9 times
+    the bound) passed as converged, under a tolerance floored at 1e-3 N m. Each joint is
+    now measured against its own bound, whatever the units."""
+    p = make_problem(ma23, [0.1] * 3, [0.5] * 3, 0.4)
+    res = solve(p)
+    assert res.converged
+    for s in (1e-5, 1.0, 1e5):
+        peak = np.abs(res.u).max(axis=0)
+        tight = p.with_(u_min=-peak * s / 5.9, u_max=peak * s / 5.9)
+        forced = dataclasses.replace(res, problem=tight, u=res.u * s, status=Status.CONVERGED)
+        assert forced.status is Status.STALLED
+        assert re.search(r"by up to [\d.e+-]+ on '\w+' \(4\.9 of its bound", forced.message)
+        within = p.with_(u_min=-peak * s / (1 + 5e-4), u_max=peak * s / (1 + 5e-4))  # 5e-4 out
+        ok = dataclasses.replace(res, problem=within, u=res.u * s, status=Status.CONVERGED)
+        assert ok.status is Status.CONVERGED
