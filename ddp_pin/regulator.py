@@ -96,7 +96,7 @@ import numpy as np
 
 from . import _core
 from .dynamics import DiscreteModel
-from .errors import ProblemError
+from .errors import ProblemError, SimulationError
 from .problem import TransferProblem
 from .result import SolveResult
 
@@ -281,7 +281,8 @@ class Regulator:
         hold_spectral_radius: spectral radius of the nominal discrete hold loop.
         nominal_error: ``q (-) q_end`` [m or rad] of the nominal robot (the design model,
             RK4) under this regulator, `NOMINAL_CHECK_HOLDS` durations into the hold, shape
-            (nv,); None when not checked (a `Regulator` built by hand).
+            (nv,); inf where that run diverged, None when not checked (a `Regulator`
+            built by hand, or a hold too long to simulate).
     """
 
     model: DiscreteModel
@@ -413,7 +414,11 @@ class Regulator:
             "kv_hold": self.Kv_hold[d, d].tolist(),
             "u_hold": self.u_hold.tolist(),
             "hold_spectral_radius": self.hold_spectral_radius,
-            "nominal_error": None if self.nominal_error is None else self.nominal_error.tolist(),
+            "nominal_error": (
+                None
+                if self.nominal_error is None
+                else [float(e) if np.isfinite(e) else None for e in self.nominal_error]
+            ),
             "fit": self.fit.summary(),
         }
 
@@ -764,9 +769,20 @@ def _checked_on_nominal(
     with np.errstate(all="ignore"):
         try:
             run = simulate_closed_loop(regulator, problem.robot, settle_time=settle)
-            error = run.static_error
         except ProblemError:  # too many periods to simulate: not checked
             return regulator
+        except SimulationError as exc:  # the nominal closed loop diverged
+            regulator = dataclasses.replace(regulator, nominal_error=np.full(regulator.nv, np.inf))
+            if warn:
+                warnings.warn(
+                    f"the regulator does not bring the nominal robot itself to the goal: {exc}"
+                    + ("; try diagonal=False," if diagonal and regulator.nv > 1 else "; try")
+                    + " gains='ddp' or another terminal_weight / hold_horizon",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            return regulator
+    error = run.static_error
     regulator = dataclasses.replace(regulator, nominal_error=error)
     scales = problem.joint_scales
     share = np.where(np.isfinite(error), np.abs(error) / scales, np.inf)

@@ -409,6 +409,24 @@ def test_a_regulator_that_loses_its_own_nominal_robot_warns():
     assert full.summary()["nominal_error"] == full.nominal_error.tolist()
 
 
+def test_a_nominal_run_that_diverges_is_warned_about_not_raised(small, monkeypatch):
+    """The nominal check's simulation may diverge (SimulationError): design_regulator then
+    warns with its message and stores inf, instead of failing."""
+    import ddp_pin.simulate as simulate
+    from ddp_pin.errors import SimulationError
+
+    _, res = small
+
+    def diverges(*args, **kwargs):
+        raise SimulationError("the closed loop diverged at t = 0.3 s (non-finite state)")
+
+    monkeypatch.setattr(simulate, "simulate_closed_loop", diverges)
+    with pytest.warns(RuntimeWarning, match="itself to the goal: the closed loop diverged at t"):
+        reg = design_regulator(res)
+    assert np.isinf(reg.nominal_error).all()
+    assert reg.summary()["nominal_error"] == [None] * 3
+
+
 def test_a_regulator_on_a_penalty_reference_off_the_goal_warns(cartesian):
     """The paper's method with p = 1e4 converges to its relaxation, 0.58 m from the goal:
     `converged`, so the status gave no warning, and the regulator tracked that path to
