@@ -499,11 +499,9 @@ def _cmd_solve(args) -> int:
 def print_summary(problem, res, file=None) -> None:
     """A few lines: status, cost, terminal error, peak torque against the bounds."""
     print(res.message, file=file)
-    # the paper method's log starts with its initial guess (row 0 of the paper's Table 1)
-    n_iter = len(res.iterations) - (1 if res.method == "paper" and res.iterations else 0)
     print(
         f"cost L = {res.cost:.6f}, max|x_N - x_end| = {res.terminal_error:.3g}, "
-        f"{n_iter} iterations, {res.solve_time:.3f} s",
+        f"{res.iterations_done} iterations, {res.solve_time:.3f} s",
         file=file,
     )
     if res.position_limit_violation > 0 and not problem.position_limits:

@@ -241,8 +241,9 @@ def min_duration(
 
     Args:
         robot: the robot, or a robot name or URDF path (`load_robot`).
-        q0: start configuration, shape (nq,).
-        q_end: goal configuration, shape (nq,).
+        q0: start configuration, one value per joint (an angle for a continuous joint),
+            shape (nv,), or Pinocchio's form, shape (nq,).
+        q_end: goal configuration, as ``q0``.
         dt: sampling period [s].
         max_duration: give up above this [s] (default: 100 times the lower estimate, at
             least 10 s). Without a feasible duration the search also stops once the
@@ -291,7 +292,7 @@ def min_duration(
             round(N * dt, 12),
             res.status.value,
             res.terminal_error,
-            len(res.iterations),
+            res.iterations_done,
             res.solve_time,
             guess_u is not None,
         )

@@ -66,10 +66,15 @@ class SolverOptions:
             the goal projects it onto the goal and the path limits (a few Gauss-Newton
             corrections of least energy) and returns it when it is cheaper than every
             iterate that met them (default method; default True).
+        multiplier_estimate: start the terminal multiplier at the least-squares (SQP) one,
+            ``lam = -W^-1 y`` (docs/algorithm.md), instead of zero, where no previous result
+            gives one (default method, exact terminal state; default False).
         second_start: a solve from the default start that ends cut short away from the
-            goal (iteration limit or stall, no verdict) starts again from gravity
-            compensation at q0, with a budget of its own, and returns the better of the two
-            (default method, exact terminal state; default True).
+            goal (iteration limit or stall, no verdict) starts again, each with a budget of
+            its own, from gravity compensation at q0 and then, where the quintic's torques
+            leave the bounds, from the optimum of the problem with bounds widened to
+            `solver.WIDENED` times them, and returns the best (docs/algorithm.md, "Start";
+            default method, exact terminal state; default True).
         position_space: first solve the transfer with the knots' positions as unknowns
             (`ddp_pin.position_space`: inverse dynamics of both Euler steps, Newton's
             a primal-dual interior point on the bounds); when that converges it is the

@@ -20,12 +20,13 @@ damping [N s/m or N m s/rad]).
 Design question: where the gains come from
 ------------------------------------------
 The reference ``(u*, x*)`` is the solver's optimum. With the exact terminal state
-(``method="default"``, augmented Lagrangian) the DDP feedback is the gain of a problem
-whose terminal weight is the penalty ``mu`` (1e4 .. 1e12): as ``k -> N`` the Gramian of
-the remaining horizon vanishes and the gains must cancel any deviation at once. On the
-Cartesian small transfer ``-beta`` for z grows from 146 N/m at t = 0 to 1e4 .. 3e4 N/m
-at t = 0.38 s, more as the final ``mu`` is larger (Kv from 40 to 650 N s/m; 400 N s/m,
-i.e. Kv T / m = 1, at the last step: a dead-beat gain).
+(``method="default"``, augmented Lagrangian) the DDP feedback is the gain of its last
+subproblem, whose terminal weight is the penalty ``P = c (W^-1 + F)`` (docs/algorithm.md;
+c = 100 at the end of the small transfer's solve): as ``k -> N`` the Gramian of the
+remaining horizon vanishes and the gains must cancel a deviation in the few steps left.
+On the Cartesian small transfer ``-beta`` for z goes from 145 N/m at t = 0 to 957 N/m at
+t = 0.30 s, then falls and changes sign (-1191 N/m at the last step), while Kv grows
+from 40 to 356 N s/m at the last step (Kv T / m = 0.89: nearly dead-beat).
 Worse, rows of ``beta`` on steps where a torque bound is active are zero (the box QP
 clamps them), so axis x has no feedback at all at the start and the end of the small
 transfer. The paper's finite penalty ``p`` keeps the gains finite and close to linear,

@@ -182,7 +182,7 @@ class SolveResult:
         return (
             f"SolveResult({p.robot.name!r}, N={p.N}, method={self.method!r}, "
             f"status={self.status.value!r}, cost={self.cost:.10g}, "
-            f"terminal_error={self.terminal_error:.3g}, iterations={len(self.iterations)}, "
+            f"terminal_error={self.terminal_error:.3g}, iterations={self.iterations_done}, "
             f"solve_time={self.solve_time:.3g} s)"
         )
 
@@ -217,6 +217,15 @@ class SolveResult:
     def converged(self) -> bool:
         """True when the solve met its tolerances."""
         return self.status is Status.CONVERGED
+
+    @property
+    def iterations_done(self) -> int:
+        """The iterations the solve took: its log's rows, less the paper method's first.
+
+        The paper method's log starts with its initial guess (row 0 of the paper's Table
+        1), which is no iteration; every other method logs one row per iteration.
+        """
+        return len(self.iterations) - (1 if self.method == "paper" and self.iterations else 0)
 
     @property
     def nv(self) -> int:

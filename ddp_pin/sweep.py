@@ -911,7 +911,7 @@ def solve_row(
             result = solve(problem, options, initial_guess=guess)
             rec.update(
                 duration=problem.duration,
-                iterations=len(result.iterations),
+                iterations=result.iterations_done,
                 solve_time=result.solve_time,
                 warm_start=guess is not None,
             )

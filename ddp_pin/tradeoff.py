@@ -99,7 +99,7 @@ def _row(res: SolveResult, duration: float, N: int, warm: bool) -> TradeoffRow:
         float(np.abs(res.u).max()),
         res.saturated_fraction,
         limits,
-        len(res.iterations),
+        res.iterations_done,
         float(res.solve_time),
         warm,
     )
@@ -123,8 +123,9 @@ def tradeoff(
 
     Args:
         robot: the robot.
-        q0: start configuration, shape (nq,).
-        q_end: goal configuration, shape (nq,).
+        q0: start configuration, one value per joint (an angle for a continuous joint),
+            shape (nv,), or Pinocchio's form, shape (nq,).
+        q_end: goal configuration, as ``q0``.
         durations: the durations [s], whole numbers of dt; or None with ``from_min``.
         from_min: instead of durations, K durations from t_min (found by `min_duration`)
             to 4 t_min.

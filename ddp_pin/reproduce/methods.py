@@ -13,7 +13,7 @@ def run(ctx: Context) -> Section:
     rows = []
     for pair in ctx.comparison:
         for label, r in (("default", pair.default), (f"paper, p = {w(PAPER_PENALTY)}", pair.paper)):
-            its = len(r.iterations) - (1 if r.method == "paper" else 0)
+            its = r.iterations_done
             rows.append(
                 [
                     pair.name,
