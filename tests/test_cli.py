@@ -516,3 +516,17 @@ def test_play_reads_a_result_whatever_the_suffix_case(tmp_path, capsys):
     assert page.is_file()
     assert main(["play", str(out), "--html", str(page), "--loads", "2", "2"]) == 2
     assert "--loads 2 2: loads = [2.0, 2.0]: 2 kg is given twice" in capsys.readouterr().err
+
+
+def test_the_paper_methods_iterations_are_counted_once(capsys):
+    """Notebook 01 said 6 iterations in one cell and 7 in its table (the paper's log
+    starts with its initial guess): `SolveResult.iterations_done` is the one count."""
+    from ddp_pin import load_robot, make_problem, solve
+
+    p = make_problem(load_robot("cartesian"), [0.1] * 3, [0.5] * 3, 0.4)
+    paper, default = solve(p, method="paper"), solve(p)
+    assert paper.iterations_done == len(paper.iterations) - 1
+    assert default.iterations_done == len(default.iterations)
+    assert f"iterations={paper.iterations_done}," in repr(paper)
+    assert main(["solve", *SMALL, "--method", "paper", "--quiet"]) == 0
+    assert f", {paper.iterations_done} iterations, " in capsys.readouterr().out
