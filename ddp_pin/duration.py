@@ -120,6 +120,29 @@ def lower_estimate(
     return float(t.max())
 
 
+def free_time_scale(
+    robot: Robot, q0: np.ndarray, q_end: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
+) -> float:
+    """The transfer's own time scale [s]: `lower_estimate` without gravity.
+
+    Each joint alone at q0, accelerated both ways by half its torque range over
+    ``D_ii(q0)``, bang-bang from rest to rest: finite wherever a torque range is, also
+    when gravity at q0 takes more than the bounds allow (where `lower_estimate` is inf).
+    The minimum-duration search does not stop early below NO_NEARER_SPAN times it (an
+    audit's pendulum, which cannot be held at q0, was given up at 0.04 s; it converges in
+    0.7 s).
+    """
+    m = robot.model
+    D = pin.crba(m, m.createData(), q0)
+    d = np.abs(pin.difference(m, q0, q_end))
+    half = 0.5 * (np.asarray(u_max, float) - np.asarray(u_min, float))
+    a = half / np.maximum(np.diag(D), np.finfo(float).tiny)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = np.where(d > 0, 2.0 * np.sqrt(d / np.where(a > 0, a, np.nan)), 0.0)
+    t = t[np.isfinite(t)]
+    return float(t.max()) if t.size else 0.0
+
+
 def reaches_goal(result: SolveResult, tol: float) -> bool:
     """True when a solve shows its duration feasible: converged, or its torques reach it.
 
@@ -183,13 +206,18 @@ def _check_max_duration(max_duration, dt: float) -> None:
 
 
 def _search_up(
-    ok: Callable[[int], bool], results: dict[int, SolveResult], start: int, N_max: int
+    ok: Callable[[int], bool],
+    results: dict[int, SolveResult],
+    start: int,
+    N_max: int,
+    N_floor: float,
 ) -> tuple[int, int | None, tuple[float, int] | None]:
     """The upward bracket from an infeasible ``start``: N doubles its step to N_max.
 
     Returns (lo, hi, stopped): the last N without the goal, the first with it (None: not
-    found), and, when the search stopped early (`NO_NEARER_SPAN`), the best infeasible
-    terminal error and its N.
+    found), and, when the search stopped early (`NO_NEARER_SPAN`, never below ``N_floor``
+    periods: inf when the caller gave max_duration), the best infeasible terminal error
+    and its N.
     """
     lo, step = start, 1
     # the nearest the goal any solve came so far, and where: an iteration limit nearer the
@@ -208,7 +236,7 @@ def _search_up(
         verdict = verdict or res.status is Status.INFEASIBLE
         if res.terminal_error < NEARER * nearest[0]:
             nearest = (res.terminal_error, cand)
-        elif verdict and cand >= NO_NEARER_SPAN * nearest[1]:
+        elif verdict and cand >= max(NO_NEARER_SPAN * nearest[1], N_floor):
             return lo, None, nearest
 
 
@@ -220,8 +248,8 @@ def _how_far(stopped: tuple[float, int] | None, lo: int, N_max: int, dt: float) 
         f"found: the search stopped at {lo * dt:g} s, since none of the durations it tried "
         f"from {stopped[1] * dt:g} s on ({lo / stopped[1]:.3g} times longer) came nearer the "
         f"goal than {stopped[0]:.3g}, infeasible verdicts among them: a longer transfer does "
-        f"not seem to help (not a proof; max_duration searches on, to {N_max * dt:g} s by "
-        "default here)"
+        f"not seem to help (not a proof; a max_duration given searches on to it, past "
+        f"{N_max * dt:g} s, the default here, if longer)"
     )
 
 
@@ -246,9 +274,11 @@ def min_duration(
         q_end: goal configuration, as ``q0``.
         dt: sampling period [s].
         max_duration: give up above this [s] (default: 100 times the lower estimate, at
-            least 10 s). Without a feasible duration the search also stops once the
-            duration has grown `NO_NEARER_SPAN` times since a solve last came nearer the
-            goal, with an infeasible verdict among them (its message says so: not a proof).
+            least 10 s). Without one, the search without a feasible duration also stops
+            once the duration has grown `NO_NEARER_SPAN` times since a solve last came
+            nearer the goal, with an infeasible verdict among them, and past
+            `NO_NEARER_SPAN` times the transfer's own time scale (`free_time_scale`); its
+            message says so (not a proof). Given, the search goes on to it.
         options: solver options of every solve.
         warm_start: start each solve from the nearest feasible one's torques, resampled
             (default False: the solver's own start, which did as well or better).
@@ -268,6 +298,10 @@ def min_duration(
     options = options or SolverOptions()
     require_exact(checked_options(probe, options))
     guess = lower_estimate(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
+    # the early stop of the upward search: off when the user asks for a max_duration
+    # (the search then goes on to it), never before the transfer's own time scale
+    scale = free_time_scale(robot, probe.q0, probe.q_end, probe.u_min, probe.u_max)
+    N_floor = math.inf if max_duration is not None else NO_NEARER_SPAN * scale / dt
     if max_duration is None:
         max_duration = max(10.0, 100.0 * guess) if math.isfinite(guess) else 10.0
     _check_max_duration(max_duration, dt)
@@ -327,10 +361,22 @@ def min_duration(
                 # feasible (MA23: 0.64 s stalled where 0.45 s converges); look further down
                 step *= 2
     else:
-        lo, hi, stopped = _search_up(ok, results, start, N_max)
+        lo, hi, stopped = _search_up(ok, results, start, N_max, N_floor)
     elapsed = time.perf_counter() - t0
     if hi is None:
         best = min(results.values(), key=lambda r: r.terminal_error)
+        longest = results[max(results)]
+        if stopped is None and longest.status is not Status.INFEASIBLE:
+            # no verdict at the longest duration: nothing says the transfer is infeasible
+            # (an audit: one solve at N_max, cut short 7.6e-4 from the goal, was reported
+            # "no feasible duration"; it converges with more iterations)
+            return MinDurationResult(
+                math.nan, 0, dt, False, None, None, solves, elapsed,
+                f"no duration up to {N_max * dt:g} s shown feasible ({len(solves)} solves): "
+                f"the solve at {max(results) * dt:g} s ended {longest.status.value} "
+                f"{longest.terminal_error:.3g} from the goal, without a verdict (not a proof "
+                "of infeasibility: a larger max_iter or max_duration may find one)",
+            )  # fmt: skip
         return MinDurationResult(
             math.nan,
             0,
@@ -366,6 +412,16 @@ def min_duration(
         status = below.status.value if below is not None else "not solved"
         certified = False
         why = f"{(hi - 1) * dt:g} s ended {status}, not a proof of infeasibility"
+    nq = probe.model.nq
+    if certified and hi > 1 and (np.any(probe.x0[nq:] != 0) or np.any(probe.x_end[nq:] != 0)):
+        # moving ends: feasibility need not grow with the duration (an audit: a Cartesian
+        # axis with v0 = v_end = 2 m/s is feasible at N = 9..12 and from 52 on), so an
+        # infeasible t_min - dt rules out nothing below it
+        certified = False
+        why += (
+            " (v0 or v_end not zero: feasibility need not grow with the duration, and the "
+            "durations below were not all solved)"
+        )
     if result.status is not Status.CONVERGED:
         # feasible, not optimal: its torques reach the goal inside the bounds
         why += (

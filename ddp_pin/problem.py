@@ -334,7 +334,9 @@ class TransferProblem:
         v_end = np.zeros(nv) if self.v_end is None else _vector("v_end", self.v_end, nv, joints)
         setf("v_end", v_end)
         lo, hi = r.lower_limit, r.upper_limit
-        for label, q in (("q0", self.q0), ("q_end", self.q_end)):
+        # position_limits=False solves the paper's problem, which has no joint limits: its
+        # ends may lie outside them too (an audit: --ignore-position-limits refused them)
+        for label, q in (("q0", self.q0), ("q_end", self.q_end)) if self.position_limits else ():
             outside = [
                 i
                 for i in range(nq)

@@ -314,3 +314,63 @@ def test_a_search_that_comes_no_nearer_the_goal_stops(tmp_path):
     last = found.solves[-1].N
     best_at = next(s.N for s in found.solves if s.terminal_error == min(errors))
     assert last >= NO_NEARER_SPAN * best_at and last < 120.0 / 0.05 / 4
+
+
+_HANGING = """<?xml version="1.0"?>
+<robot name="hanging"><link name="base"/>
+<joint name="hinge" type="revolute"><parent link="base"/><child link="arm"/>
+<origin xyz="0 0 1.0"/><axis xyz="0 1 0"/>
+<limit lower="-2.5" upper="2.5" effort="3.0" velocity="8.0"/></joint>
+<link name="arm"><inertial><origin xyz="0 0 -0.5"/><mass value="1.0"/>
+<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+</robot>"""
+
+
+def test_the_search_does_not_give_up_before_the_transfers_own_time_scale(tmp_path):
+    """An audit's pendulum cannot be held at q0 (4.6 N m against +-3): `lower_estimate` is
+    inf, the search started at N = 1 and its early stop gave up at 0.04 s, though 0.7 s
+    converges; "max_duration searches on" did not either. The early stop now waits for
+    NO_NEARER_SPAN times `free_time_scale`, and a max_duration given turns it off."""
+    from ddp_pin import load_robot
+    from ddp_pin.duration import NO_NEARER_SPAN, free_time_scale, lower_estimate
+
+    path = tmp_path / "hanging.urdf"
+    path.write_text(_HANGING)
+    r = load_robot(path)
+    q0, qe = r.q_from_angles(np.array([1.2])), r.q_from_angles(np.array([-1.2]))
+    assert math.isinf(lower_estimate(r, q0, qe, np.array([-3.0]), np.array([3.0])))
+    scale = free_time_scale(r, q0, qe, np.array([-3.0]), np.array([3.0]))
+    assert 0.1 < scale < 10.0
+    found = min_duration(r, [1.2], [-1.2], dt=0.01)
+    assert math.isfinite(found.t_min) and found.certified
+    assert solve(make_problem(r, [1.2], [-1.2], found.t_min)).converged
+    given = min_duration(r, [1.2], [-1.2], dt=0.01, max_duration=3.0)
+    assert given.t_min == found.t_min
+    assert NO_NEARER_SPAN * scale > 0.04
+
+
+def test_no_verdict_at_the_longest_duration_is_not_called_infeasible(tmp_path):
+    """An audit: one solve at N_max cut short 7.6e-4 from the goal was reported "no
+    feasible duration up to 4 s"; more iterations converge there. Without an infeasible
+    verdict the message now says nothing was shown feasible, and why that is no proof."""
+    from ddp_pin.solver import SolverOptions
+
+    found = min_duration(
+        "cartesian", [0.1] * 3, [0.5] * 3, dt=0.01, max_duration=0.3,
+        options=SolverOptions(max_iter=1),
+    )  # fmt: skip
+    assert math.isnan(found.t_min)
+    assert found.solves[-1].status == "iteration limit"
+    assert "no duration up to 0.3 s shown feasible" in found.message
+    assert "not a proof of infeasibility" in found.message
+
+
+def test_moving_ends_are_not_certified(cartesian):
+    """With v0 = v_end = 2 m/s on one axis the feasible N are 9..12 and 52 on (an audit's
+    exact LP): an infeasible t_min - dt proves nothing below it, so no certificate."""
+    v = np.array([2.0, 0.0, 0.0])
+    found = min_duration(cartesian, [0.5, 0.1, 0.1], [0.7, 0.1, 0.1], 0.01, v0=v, v_end=v)
+    assert not found.certified and "v0 or v_end not zero" in found.message
+    assert solve(
+        make_problem(cartesian, [0.5, 0.1, 0.1], [0.7, 0.1, 0.1], 0.1, v0=v, v_end=v)
+    ).converged

@@ -362,3 +362,17 @@ def test_a_continuous_joint_before_it_does_not_turn_short_into_past():
         assert "joint 'joint2' must move 1 rad in 0.2 s" in res.message
         assert "joint 'joint2' ends" in res.message
         assert res.message.split("joint 'joint2' ends")[1].split(";")[0].find("short of") > 0
+
+
+def test_without_position_limits_the_ends_may_lie_outside_them(cartesian):
+    """`position_limits=False` solves the paper's problem, which has no joint limits; an
+    audit found q0 outside the URDF limits refused all the same. With the limits held it
+    still is."""
+    from ddp_pin import ProblemError, make_problem, solve
+
+    p = make_problem(cartesian, [0.1, 0.1, 1.6], [0.5, 0.5, 1.4], 0.4, position_limits=False)
+    assert solve(p).converged
+    with pytest.raises(
+        ProblemError, match=r"q0\[2\] = 1.6 \(joint 'z'\) is outside the joint limits"
+    ):
+        make_problem(cartesian, [0.1, 0.1, 1.6], [0.5, 0.5, 1.4], 0.4)
