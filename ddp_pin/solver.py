@@ -1236,6 +1236,16 @@ class _BoxDdpSolver(_SolverBase):
                 + self.shortfall_message(xs[-1])
             )
         if status is Status.INFEASIBLE:
+            if err <= o.terminal_tol:
+                # the evidence reaches the goal only outside the limits (an audit: "do not
+                # let the robot reach x_end ... ends 7.9e-13 short", a start on a limit
+                # moving outward): say that, not a shortfall of rounding size
+                return status, (
+                    f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the "
+                    f"robot reach x_end in {p.duration:g} s inside its limits; the nearest "
+                    f"path found reaches the goal (max|x_N - x_end| = {err:.3g}) only outside "
+                    "them"  # the caller adds by how much and where
+                )
             return status, (
                 f"infeasible: the torque bounds{self.held_limits_phrase()} do not let the robot "
                 f"reach x_end in {p.duration:g} s; {self.evidence.format(err=err)}: "

@@ -376,3 +376,15 @@ def test_without_position_limits_the_ends_may_lie_outside_them(cartesian):
         ProblemError, match=r"q0\[2\] = 1.6 \(joint 'z'\) is outside the joint limits"
     ):
         make_problem(cartesian, [0.1, 0.1, 1.6], [0.5, 0.5, 1.4], 0.4)
+
+
+def test_an_infeasible_verdict_at_the_goal_says_the_limits_are_why(cartesian):
+    """A start on a limit moving outward (explicit Euler: knot 1 lies past it whatever the
+    torques). The verdict said the robot cannot reach x_end and quoted a shortfall of
+    7.9e-13; it now says the path found reaches the goal only outside the limits."""
+    from ddp_pin import make_problem, solve
+
+    res = solve(make_problem(cartesian, [1.5, 0.1, 0.1], [1.0, 0.1, 0.1], 0.5, v0=[0.5, 0, 0]))
+    assert res.status.value == "infeasible"
+    assert "reaches the goal (max|x_N - x_end| = " in res.message
+    assert "only outside them; the path leaves its limits by 0.0125 (x position" in res.message
