@@ -129,8 +129,8 @@ def free_time_scale(
     ``D_ii(q0)``, bang-bang from rest to rest: finite wherever a torque range is, also
     when gravity at q0 takes more than the bounds allow (where `lower_estimate` is inf).
     The minimum-duration search does not stop early below NO_NEARER_SPAN times it (an
-    audit's pendulum, which cannot be held at q0, was given up at 0.04 s; it converges in
-    0.7 s).
+    audit's pendulum, which cannot be held at q0, was given up at 0.04 s; its t_min, 0.6 s,
+    is certified now).
     """
     m = robot.model
     D = pin.crba(m, m.createData(), q0)
