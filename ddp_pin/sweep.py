@@ -1568,14 +1568,21 @@ def _coordinate(cols: dict[str, list], name: str) -> np.ndarray:
     return np.array([math.nan if v is None else v for v in cols[name]], float)
 
 
-#: the plain columns `sweep_plots` can put on a heat map's axes or in its cells
-PLOT_COLUMNS = ("duration", "payload", "cost", "t_min", "iterations", "solve_time")
+def _numeric_columns(cols: dict[str, list]) -> list[str]:
+    """The plain columns of numbers (None for a missing one), as `sweep_plots` can draw."""
+    return [
+        k
+        for k, v in cols.items()
+        if any(x is not None for x in v)
+        and all(x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in v)
+    ]
 
 
 def _check_coordinate(cols: dict[str, list], name, what: str) -> None:
-    """Refuse a heat-map coordinate or value that names no column of the table."""
+    """Refuse a heat-map coordinate or value that names no column of numbers of the table."""
     nq = min((len(v) for v in cols.get("q0", [])), default=0)
-    valid = f"q0[i] or q_end[i] with 0 <= i < {nq}, or one of {', '.join(PLOT_COLUMNS)}"
+    plain = _numeric_columns(cols)
+    valid = f"q0[i] or q_end[i] with 0 <= i < {nq}, or one of {', '.join(plain)}"
     if not isinstance(name, str):
         raise ProblemError(f"{what} = {name!r}: give a column name ({valid})")
     if "[" in name:
@@ -1583,7 +1590,7 @@ def _check_coordinate(cols: dict[str, list], name, what: str) -> None:
         index = rest[:-1] if rest.endswith("]") else ""
         if key in ("q0", "q_end") and index.isdigit() and int(index) < nq:
             return
-    elif name in PLOT_COLUMNS and name in cols:
+    elif name in plain:
         return
     raise ProblemError(f"{what} = {name!r} names no coordinate of the table; valid: {valid}")
 
