@@ -109,15 +109,25 @@ def lower_estimate(
     """
     m = robot.model
     data = m.createData()
-    D = pin.crba(m, data, q0)
     g = pin.computeGeneralizedGravity(m, data, q0)
+    return _bang_bang(robot, q0, q_end, np.minimum(u_max - g, g - u_min))
+
+
+def _bang_bang(robot: Robot, q0: np.ndarray, q_end: np.ndarray, push: np.ndarray) -> float:
+    """The slowest joint's rest-to-rest bang-bang time [s], ``2 sqrt(d_i D_ii(q0) / push_i)``.
+
+    ``push`` (nv,): the torque [N or N m] each joint may accelerate with both ways; inf
+    where a joint that moves has none (> 0), 0 when nothing moves.
+    """
+    m = robot.model
+    D = pin.crba(m, m.createData(), q0)
     d = np.abs(pin.difference(m, q0, q_end))
-    a = np.minimum(u_max - g, g - u_min) / np.maximum(np.diag(D), np.finfo(float).tiny)
-    if np.any((a <= 0) & (d > 0)):
-        return math.inf  # cannot even hold against gravity at q0 on some joint
+    a = np.asarray(push, float) / np.maximum(np.diag(D), np.finfo(float).tiny)
+    if np.any(~(a > 0) & (d > 0)):
+        return math.inf  # a joint that moves cannot be accelerated both ways
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(d > 0, 2.0 * np.sqrt(d / np.where(a > 0, a, 1.0)), 0.0)
-    return float(t.max())
+    return float(t.max()) if t.size else 0.0
 
 
 def free_time_scale(
@@ -132,15 +142,9 @@ def free_time_scale(
     audit's pendulum, which cannot be held at q0, was given up at 0.04 s; its t_min, 0.6 s,
     is certified now).
     """
-    m = robot.model
-    D = pin.crba(m, m.createData(), q0)
-    d = np.abs(pin.difference(m, q0, q_end))
     half = 0.5 * (np.asarray(u_max, float) - np.asarray(u_min, float))
-    a = half / np.maximum(np.diag(D), np.finfo(float).tiny)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        t = np.where(d > 0, 2.0 * np.sqrt(d / np.where(a > 0, a, np.nan)), 0.0)
-    t = t[np.isfinite(t)]
-    return float(t.max()) if t.size else 0.0
+    # a joint without a torque range sets no time scale (the others do)
+    return _bang_bang(robot, q0, q_end, np.where(half > 0, half, np.inf))
 
 
 def reaches_goal(result: SolveResult, tol: float) -> bool:

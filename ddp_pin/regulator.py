@@ -767,41 +767,40 @@ def _checked_on_nominal(
     from .simulate import simulate_closed_loop  # simulate builds on this module
 
     settle = NOMINAL_CHECK_HOLDS * period
+    try_also = (
+        "; try diagonal=False, gains='ddp'"
+        if diagonal and regulator.nv > 1
+        else "; try gains='ddp'"
+    ) + " or another terminal_weight / hold_horizon"
+
+    def warn_off_goal(why: str) -> None:
+        if warn:
+            warnings.warn(
+                f"the regulator does not bring the nominal robot itself to the goal: {why}"
+                + try_also,
+                RuntimeWarning,
+                stacklevel=4,
+            )
+
     with np.errstate(all="ignore"):
         try:
             run = simulate_closed_loop(regulator, problem.robot, settle_time=settle)
         except ProblemError:  # too many periods to simulate: not checked
             return regulator
         except SimulationError as exc:  # the nominal closed loop diverged
-            regulator = dataclasses.replace(regulator, nominal_error=np.full(regulator.nv, np.inf))
-            if warn:
-                warnings.warn(
-                    f"the regulator does not bring the nominal robot itself to the goal: {exc}"
-                    + ("; try diagonal=False," if diagonal and regulator.nv > 1 else "; try")
-                    + " gains='ddp' or another terminal_weight / hold_horizon",
-                    RuntimeWarning,
-                    stacklevel=3,
-                )
-            return regulator
+            warn_off_goal(str(exc))
+            return dataclasses.replace(regulator, nominal_error=np.full(regulator.nv, np.inf))
     error = run.static_error
     regulator = dataclasses.replace(regulator, nominal_error=error)
     scales = problem.joint_scales
     share = np.where(np.isfinite(error), np.abs(error) / scales, np.inf)
     worst = int(np.argmax(share))
-    if warn and share[worst] > NOMINAL_CHECK_SHARE:
-        name = problem.robot.joint_names[worst]
-        unit = problem.robot.units()[worst]
+    if share[worst] > NOMINAL_CHECK_SHARE:
+        name, unit = problem.robot.joint_names[worst], problem.robot.units()[worst]
         lost = np.abs(run.transfer_end_error[worst]) / scales[worst] > NOMINAL_CHECK_SHARE
-        hint = "; try diagonal=False" if diagonal and regulator.nv > 1 else "; try"
-        warnings.warn(
-            f"the regulator does not bring the nominal robot itself to the goal: "
+        warn_off_goal(
             f"{settle:g} s after the transfer joint {name!r} is {error[worst]:.3g} {unit} "
             f"from q_end (its move: {scales[worst]:.3g} {unit})"
             + ("; it lost the reference during the transfer" if lost else "")
-            + hint
-            + (", " if hint != "; try" else " ")
-            + "gains='ddp' or another terminal_weight / hold_horizon",
-            RuntimeWarning,
-            stacklevel=3,
         )
     return regulator

@@ -547,6 +547,7 @@ def _durations(
     durations = _as_list(value)
     if not durations:
         raise _fail(where, "duration", value, 'need at least one duration or "min"')
+    periods: dict[int, float] = {}  # N -> the duration [s] that gave it
     for d in durations:
         if d == "min":
             md = s["max_duration"]
@@ -566,16 +567,11 @@ def _durations(
         if not _is_number(d):
             raise _fail(where, "duration", d, 'need a number of seconds > 0 or "min"')
         try:
-            make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds)
+            n = make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds).N
         except ProblemError as exc:
             # the problem's message names the duration too: once is enough
             why, prefix = str(exc), f"duration = {float(d)} s: "
             raise _fail(where, "duration", d, why.removeprefix(prefix)) from None
-    periods: dict[int, float] = {}
-    for d in durations:
-        if d == "min":
-            continue
-        n = make_problem(robot, q0, q0, float(d), dt=s["dt"], **bounds).N
         if n in periods and float(d) != periods[n]:
             # two rows of one transfer under two labels (a spec's rounding, 0.4 and
             # 0.40000000001); the same value twice is a duplicate row, dropped as such
